@@ -1,0 +1,29 @@
+# Everything runs in a local virtual environment (.venv) made from the machine's python3.
+PYTHON ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+FMUS := build/fmus/XYStage.fmu build/fmus/AdaptiveFuzzyController.fmu
+SLAVE_SOURCES := $(wildcard fmus/*.py) $(wildcard cosim/models/*.py) cosim/fmu_build.py
+
+.PHONY: demo test fmus clean
+
+$(STAMP): pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -e '.[test]'
+	touch $(STAMP)
+
+$(FMUS) &: $(STAMP) $(SLAVE_SOURCES)
+	$(BIN)/cosim build-fmus
+
+fmus: $(FMUS)
+
+demo: $(FMUS)
+	$(BIN)/cosim run scenarios/paper_circle.yaml --out results/paper_circle
+
+test: $(FMUS)
+	$(BIN)/python -m pytest
+
+clean:
+	rm -rf build results .pytest_cache

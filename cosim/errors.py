@@ -1,0 +1,31 @@
+"""Errors a user can act on; the CLI prints them without a traceback (exit 2)."""
+from __future__ import annotations
+
+
+class CosimError(Exception):
+    """Base class of every error that the CLI reports as a message."""
+
+    exit_code = 2
+
+
+class ScenarioError(CosimError):
+    """A scenario file is wrong: names the file, the key, the value and what was expected."""
+
+    def __init__(self, file: str, key: str, message: str) -> None:
+        self.file, self.key = file, key
+        super().__init__(f"{file}: {key}: {message}" if key else f"{file}: {message}")
+
+
+class FmuError(CosimError):
+    """An FMU is missing, invalid, or failed a call."""
+
+
+class SimulationDiverged(CosimError):
+    """A run produced non-finite or runaway values; the results so far are kept."""
+
+    exit_code = 3
+
+    def __init__(self, time: float, signal: str, value: float, limit: float) -> None:
+        self.time, self.signal, self.value, self.limit = time, signal, value, limit
+        super().__init__(f"simulation diverged at t = {time:.6g} s: {signal} = {value:.6g} "
+                         f"(|value| > {limit:g} or not finite)")

@@ -1,0 +1,259 @@
+"""One FMU instance, driven through fmpy, with value references resolved once.
+
+``FmuArchive`` reads and extracts an FMU (once per file, shared by all its
+instances); ``FmuInstance`` owns one ``fmpy.fmi2.FMU2Slave`` and hands out
+``RealPort`` objects that read or write a fixed set of Real variables with
+preallocated ctypes buffers, so the per-step cost is one FMI call per port.
+"""
+from __future__ import annotations
+
+import ctypes
+import difflib
+import itertools
+import logging
+import shutil
+import tempfile
+import weakref
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+from .errors import FmuError
+
+log = logging.getLogger(__name__)
+
+_STATUS = ["ok", "warning", "discard", "error", "fatal", "pending"]
+
+
+@dataclass
+class FmuArchive:
+    """A read and extracted FMI 2.0 co-simulation FMU."""
+
+    path: Path
+    model_description: object
+    unzip_dir: Path
+    variables: dict = field(default_factory=dict)
+
+    @classmethod
+    def open(cls, path: Path, extract_to: Path) -> "FmuArchive":
+        from fmpy import extract, read_model_description
+
+        path = Path(path)
+        if not path.is_file():
+            raise FmuError(f"FMU not found: {path} (run `cosim build-fmus` to build the project's FMUs)")
+        try:
+            md = read_model_description(str(path), validate=True)
+        except Exception as exc:  # fmpy raises plain Exceptions for invalid files
+            raise FmuError(f"{path}: not a valid FMU: {exc}") from None
+        if md.fmiVersion != "2.0" or md.coSimulation is None:
+            raise FmuError(f"{path}: expected an FMI 2.0 co-simulation FMU, "
+                           f"found FMI {md.fmiVersion} without co-simulation" if md.coSimulation is None
+                           else f"{path}: expected FMI 2.0, found FMI {md.fmiVersion}")
+        unzip_dir = Path(extract(str(path), unzipdir=tempfile.mkdtemp(prefix=path.stem + "_", dir=extract_to)))
+        return cls(path, md, unzip_dir, {v.name: v for v in md.modelVariables})
+
+    def variable(self, name: str, instance: str):
+        try:
+            return self.variables[name]
+        except KeyError:
+            close = difflib.get_close_matches(name, self.variables, n=3)
+            hint = f"; did you mean {', '.join(close)}?" if close else ""
+            raise FmuError(f"instance {instance!r} ({self.path.name}) has no variable {name!r}{hint}") from None
+
+    def remove(self) -> None:
+        shutil.rmtree(self.unzip_dir, ignore_errors=True)
+
+
+class RealPort:
+    """Reads or writes a fixed list of Real variables of one instance in one call."""
+
+    def __init__(self, instance: "FmuInstance", names: Sequence[str]) -> None:
+        self.instance = instance
+        self.names = tuple(names)
+        refs = [instance.real_reference(n) for n in self.names]
+        self._n = len(refs)
+        self._vr = (ctypes.c_uint * self._n)(*refs)
+        self._buffer = np.zeros(self._n)
+        self._ptr = self._buffer.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
+
+    def read(self) -> np.ndarray:
+        """The current values (a view that the next read overwrites)."""
+        if self._n:
+            self.instance.call("fmi2GetReal", self._vr, self._n, self._ptr)
+        return self._buffer
+
+    def write(self, values: np.ndarray) -> None:
+        if self._n:
+            self._buffer[:] = values
+            self.instance.call("fmi2SetReal", self._vr, self._n, self._ptr)
+
+
+_LOG_TARGETS: "weakref.WeakValueDictionary[int, FmuInstance]" = weakref.WeakValueDictionary()
+_LOG_KEYS = itertools.count(1)
+_LOGGER = None
+
+
+def _dispatching_logger():
+    """The one logger callback of the process, alive for its lifetime.
+
+    It routes each message to its instance by the componentEnvironment key, so
+    no instance's messages go to another and no freed callback is ever called.
+    """
+    global _LOGGER
+    if _LOGGER is None:
+        from fmpy.fmi2 import fmi2CallbackLoggerTYPE
+
+        def dispatch(environment, instance_name, status, category, message):
+            target = _LOG_TARGETS.get(environment or 0)
+            if target is not None:
+                target._log(status, category, message)
+            else:
+                log.warning("[%s] %s: %s", status, (instance_name or b"?").decode("utf-8", "replace"),
+                            (message or b"").decode("utf-8", "replace"))
+
+        _LOGGER = fmi2CallbackLoggerTYPE(dispatch)
+    return _LOGGER
+
+
+class FmuInstance:
+    """One instance of an FMU in an execution."""
+
+    def __init__(self, name: str, archive: FmuArchive) -> None:
+        from fmpy.fmi2 import FMU2Slave
+
+        self._log_key = next(_LOG_KEYS)
+        _LOG_TARGETS[self._log_key] = self
+        self.name = name
+        self.archive = archive
+        self.messages: list[tuple[str, str, str]] = []
+        md = archive.model_description
+        self.slave = FMU2Slave(guid=md.guid, unzipDirectory=str(archive.unzip_dir),
+                               modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
+        self._instantiated = False
+        self.fatal = False
+
+    # -- lifecycle -------------------------------------------------------------------------
+    def instantiate(self) -> None:
+        from fmpy.fmi2 import fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions
+        from fmpy.fmi1 import calloc, free
+        from fmpy.logging import addLoggerProxy
+
+        callbacks = fmi2CallbackFunctions()
+        callbacks.logger = _dispatching_logger()
+        callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        callbacks.componentEnvironment = self._log_key
+        # fmpy's printf proxy keeps ONE Python logger per process; re-register ours, because any
+        # other fmpy user (simulate_fmu, say) may have left a temporary one that is freed by now.
+        addLoggerProxy(ctypes.byref(callbacks))
+        try:
+            self.slave.instantiate(callbacks=callbacks, loggingOn=True)
+        except Exception as exc:
+            raise FmuError(f"instance {self.name!r}: fmi2Instantiate failed: {exc}{self._recent_messages()}") from None
+        self._instantiated = True
+
+    def _log(self, status: int, category: bytes | None, message: bytes | None) -> None:
+        text = (message or b"").decode("utf-8", "replace")
+        label = _STATUS[status] if 0 <= status < len(_STATUS) else str(status)
+        self.messages.append((label, (category or b"").decode("utf-8", "replace"), text))
+        log.log(logging.WARNING if status >= 1 else logging.DEBUG, "[%s] %s: %s", label, self.name, text)
+
+    def _recent_messages(self, count: int = 3) -> str:
+        relevant = [m for m in self.messages if m[0] != "ok"][-count:]
+        return "".join(f"\n  [{label}] {text}" for label, _, text in relevant)
+
+    def call(self, function: str, *args) -> None:
+        """Call an FMI function of this instance; a failing status becomes an FmuError."""
+        self._checked(getattr(self.slave, function), self.slave.component, *args)
+
+    def setup(self, start_time: float, stop_time: float | None) -> None:
+        self._checked(self.slave.setupExperiment, startTime=start_time, stopTime=stop_time)
+
+    def enter_initialization_mode(self) -> None:
+        self._checked(self.slave.enterInitializationMode)
+
+    def exit_initialization_mode(self) -> None:
+        self._checked(self.slave.exitInitializationMode)
+        errors = [text for label, _, text in self.messages if label in ("error", "fatal")]
+        if errors:
+            raise FmuError(f"instance {self.name!r} reported errors during initialization:\n  "
+                           + "\n  ".join(errors))
+
+    def do_step(self, time: float, step: float) -> None:
+        self.call("fmi2DoStep", time, step, 1)
+
+    def get_state(self):
+        return self._checked(self.slave.getFMUstate)
+
+    def set_state(self, state) -> None:
+        self._checked(self.slave.setFMUstate, state)
+
+    def free_state(self, state) -> None:
+        self._checked(self.slave.freeFMUstate, state)
+
+    def close(self) -> None:
+        """Terminate and free; safe to call after a failure.
+
+        After fmi2Fatal no FMI function may be called (pythonfmu frees its Python
+        object on a fatal error, so freeing the instance again corrupts memory):
+        such an instance is left allocated.
+        """
+        if not self._instantiated:
+            return
+        self._instantiated = False
+        if self.fatal:
+            log.warning("instance %s returned fmi2Fatal; it is not terminated or freed", self.name)
+            return
+        try:
+            self.slave.terminate()
+        except Exception as exc:  # a failed instance may refuse to terminate
+            log.debug("instance %s: terminate failed: %s", self.name, exc)
+        try:
+            self.slave.freeInstance()
+        except Exception as exc:
+            log.debug("instance %s: freeInstance failed: %s", self.name, exc)
+
+    def _checked(self, method, *args, **kwargs):
+        from fmpy.fmi1 import FMICallException
+
+        try:
+            return method(*args, **kwargs)
+        except FMICallException as exc:
+            self.fatal = self.fatal or exc.status >= 4
+            raise FmuError(f"instance {self.name!r}: {exc}{self._recent_messages()}") from None
+        except Exception as exc:
+            raise FmuError(f"instance {self.name!r}: {exc}{self._recent_messages()}") from None
+
+    # -- variables -------------------------------------------------------------------------
+    def real_reference(self, name: str) -> int:
+        variable = self.archive.variable(name, self.name)
+        if variable.type != "Real":
+            raise FmuError(f"instance {self.name!r}: variable {name!r} is {variable.type}, expected Real")
+        return variable.valueReference
+
+    def port(self, names: Sequence[str]) -> RealPort:
+        return RealPort(self, names)
+
+    def set_values(self, values: dict[str, float | int]) -> None:
+        """Set parameters or start values by name, each checked against the model description."""
+        for name, value in values.items():
+            variable = self.archive.variable(name, self.name)
+            vr = [variable.valueReference]
+            if variable.type == "Real":
+                self._checked(self.slave.setReal, vr, [float(value)])
+            elif variable.type in ("Integer", "Enumeration"):
+                self._checked(self.slave.setInteger, vr, [int(value)])
+            elif variable.type == "Boolean":
+                self._checked(self.slave.setBoolean, vr, [bool(value)])
+            else:
+                self._checked(self.slave.setString, vr, [str(value)])
+
+    def get_value(self, name: str) -> float:
+        variable = self.archive.variable(name, self.name)
+        getter = {"Real": self.slave.getReal, "Integer": self.slave.getInteger,
+                  "Boolean": self.slave.getBoolean}.get(variable.type)
+        if getter is None:
+            raise FmuError(f"instance {self.name!r}: cannot read {variable.type} variable {name!r} as a number")
+        return float(self._checked(getter, [variable.valueReference])[0])

@@ -1,0 +1,106 @@
+"""Wang's direct adaptive fuzzy controller (paper eq. 6-20).
+
+    e      = (y_m - x, y_m' - x')
+    u      = theta^T xi(z),           z = (x, x') or (e, e')
+    theta' = r (e^T p_n) xi(z),       p_n = last column of P
+    A^T P + P A = -Q,                 A = [[0, 1], [-k2, -k1]]
+
+``k1`` and ``k2`` are named as in the paper's matrix ``A``, so the error
+polynomial is ``s^2 + k1 s + k2``.  The paper also defines
+``k = (k_n, ..., k_1)``, which a careful reader may take the other way round;
+that reading is the scenario ``paper_gains_swapped.yaml``.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import fuzzy
+
+#: How the fuzzy inputs ``z`` are formed, as exposed by the FMU parameter ``fuzzy_inputs``.
+FUZZY_INPUTS_STATE = 0   # z = (x, x'), as printed in section 4
+FUZZY_INPUTS_ERROR = 1   # z = (e, e')
+FUZZY_INPUT_NAMES = {FUZZY_INPUTS_STATE: "state", FUZZY_INPUTS_ERROR: "error"}
+
+
+@dataclass(frozen=True)
+class AdaptiveFuzzyParameters:
+    """Design parameters; defaults are section 4's."""
+
+    k1: float = 1.0
+    k2: float = 10.0
+    r: float = 50.0
+    q11: float = 50.0
+    q12: float = 0.0
+    q22: float = 50.0
+    fuzzy_inputs: int = FUZZY_INPUTS_STATE
+
+    def __post_init__(self) -> None:
+        for name in ("k1", "k2", "r"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0.0):
+                raise ValueError(f"{name} must be a finite number > 0 "
+                                 f"(A must be Hurwitz, r positive), got {value!r}")
+        q = self.Q
+        if not np.all(np.isfinite(q)) or np.any(np.linalg.eigvalsh(q) <= 0.0):
+            raise ValueError(f"Q = [[q11, q12], [q12, q22]] must be positive definite, got {q.tolist()}")
+        if self.fuzzy_inputs not in FUZZY_INPUT_NAMES:
+            raise ValueError(f"fuzzy_inputs must be one of {sorted(FUZZY_INPUT_NAMES)} "
+                             f"({FUZZY_INPUT_NAMES}), got {self.fuzzy_inputs!r}")
+
+    @property
+    def A(self) -> np.ndarray:
+        return np.array([[0.0, 1.0], [-self.k2, -self.k1]])
+
+    @property
+    def Q(self) -> np.ndarray:
+        return np.array([[self.q11, self.q12], [self.q12, self.q22]])
+
+
+def solve_lyapunov(A: np.ndarray, Q: np.ndarray) -> np.ndarray:
+    """Solve ``A^T P + P A = -Q`` for ``P`` (Kronecker form; numpy only).
+
+    With column-major vec, ``vec(A^T P + P A) = (I kron A^T + A^T kron I) vec(P)``.
+    """
+    n = A.shape[0]
+    eye = np.eye(n)
+    lhs = np.kron(eye, A.T) + np.kron(A.T, eye)
+    p = np.linalg.solve(lhs, -Q.reshape(-1, order="F")).reshape((n, n), order="F")
+    return 0.5 * (p + p.T)
+
+
+class AdaptiveFuzzyLaw:
+    """The control and adaptation laws for fixed design parameters."""
+
+    def __init__(self, params: AdaptiveFuzzyParameters) -> None:
+        self.params = params
+        self.P = solve_lyapunov(params.A, params.Q)
+        if np.any(np.linalg.eigvalsh(self.P) <= 0.0):
+            raise ValueError(f"P = {self.P.tolist()} is not positive definite")
+        self.p_n = self.P[:, -1].copy()
+
+    def fuzzy_input(self, error: tuple[float, float], state: tuple[float, float]) -> tuple[float, float]:
+        return error if self.params.fuzzy_inputs == FUZZY_INPUTS_ERROR else state
+
+    def basis(self, reference: tuple[float, float], state: tuple[float, float]) -> np.ndarray:
+        """xi(z) for reference ``(y_m, y_m')`` and measured state ``(x, x')``."""
+        error = tracking_error(reference, state)
+        return fuzzy.basis(*self.fuzzy_input(error, state))
+
+    @staticmethod
+    def control(theta: np.ndarray, xi: np.ndarray) -> float:
+        """u = theta^T xi (eq. 10)."""
+        return float(theta @ xi)
+
+    def theta_rate(self, reference: tuple[float, float], state: tuple[float, float],
+                   xi: np.ndarray) -> np.ndarray:
+        """theta' = r e^T p_n xi (the adaptive law below eq. 19)."""
+        error = tracking_error(reference, state)
+        return (self.params.r * (error[0] * self.p_n[0] + error[1] * self.p_n[1])) * xi
+
+
+def tracking_error(reference: tuple[float, float], state: tuple[float, float]) -> tuple[float, float]:
+    """e = y_m - x, for position and velocity."""
+    return reference[0] - state[0], reference[1] - state[1]

@@ -1,0 +1,46 @@
+"""The fuzzy basis of the direct adaptive fuzzy controller (paper eq. 9-11).
+
+Six membership functions per input (section 4), product inference and the
+centre-average defuzzifier give ``u_D = theta^T xi(z)`` with the 36-element
+basis ``xi``.  Rule ``l = 6 (l1 - 1) + l2`` (1-based) pairs set ``l1`` of the
+first input with set ``l2`` of the second, so ``theta[l]`` is the FMU variable
+``theta[l]``.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+SET_NAMES: tuple[str, ...] = ("N3", "N2", "N1", "P1", "P2", "P3")
+SETS_PER_INPUT = len(SET_NAMES)
+RULE_COUNT = SETS_PER_INPUT ** 2
+
+
+def _falling_sigmoid(z: float) -> float:
+    """``1 / (1 + exp(z))`` without overflow for large ``|z|``."""
+    return 0.5 * (1.0 - math.tanh(0.5 * z))
+
+
+def memberships(z: float) -> np.ndarray:
+    """Degrees of membership of ``z`` in N3, N2, N1, P1, P2, P3 (section 4)."""
+    return np.array((
+        _falling_sigmoid(5.0 * (z + 2.0)),       # N3 = 1/(1 + exp(5(z + 2)))
+        math.exp(-((z + 1.5) ** 2)),              # N2
+        math.exp(-((z + 0.5) ** 2)),              # N1
+        math.exp(-((z - 0.5) ** 2)),              # P1
+        math.exp(-((z - 1.5) ** 2)),              # P2
+        _falling_sigmoid(-5.0 * (z - 2.0)),      # P3 = 1/(1 + exp(-5(z - 2)))
+    ))
+
+
+def basis(z1: float, z2: float) -> np.ndarray:
+    """The fuzzy basis functions xi(z) of eq. 11; they sum to one.
+
+    The denominator of eq. 11, the sum over all rules of the products, is the
+    product of the two membership sums, which is never zero: for any real
+    input either a Gaussian or one of the sigmoids is clearly positive.
+    """
+    m1 = memberships(z1)
+    m2 = memberships(z2)
+    return np.outer(m1, m2).ravel() / (m1.sum() * m2.sum())

@@ -1,0 +1,76 @@
+"""Single-axis stage dynamics with Stribeck friction (paper eq. 1-3).
+
+    theta'' = -(B/J) theta' + (Kt/J) i_q - (T_L + T_f(theta'))/J
+    T_f(v)  = Fc sgn(v) + (Fs - Fc) exp(-(v/vs)^2) sgn(v) + Kv v
+
+The paper writes the friction in N and m/s and the rest in N m and rad; the
+model uses one generalized coordinate per axis, so ``v`` is ``theta'`` and the
+friction is a torque in the same unit as ``T_L`` (see README, "Choices").
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields, replace
+
+
+@dataclass(frozen=True)
+class AxisParameters:
+    """Parameters of one axis; defaults are Table 1's X axis."""
+
+    Kt: float = 0.96          # torque constant [N m / A]
+    J: float = 2.9e-3         # moment of inertia [N m s^2]
+    B: float = 0.1003         # damping [N m s / rad]
+    Fc: float = 0.15          # Coulomb friction
+    Fs: float = 0.09          # static friction (Table 1 has Fs < Fc, kept as printed)
+    vs: float = 10.0          # Stribeck velocity
+    Kv: float = 0.02          # viscous friction coefficient (Table 1's alpha)
+    sgn_epsilon: float = 0.0  # 0: sharp sgn(v); > 0: tanh(v / sgn_epsilon)
+
+    def __post_init__(self) -> None:
+        for name in ("J", "vs"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0.0):
+                raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
+        for name in ("Kt", "B", "Fc", "Fs", "Kv"):
+            if not math.isfinite(getattr(self, name)):
+                raise ValueError(f"{name} must be finite, got {getattr(self, name)!r}")
+        if not (math.isfinite(self.sgn_epsilon) and self.sgn_epsilon >= 0.0):
+            raise ValueError(f"sgn_epsilon must be a finite number >= 0, got {self.sgn_epsilon!r}")
+
+    def with_values(self, **values: float) -> "AxisParameters":
+        return replace(self, **values)
+
+
+PARAMETER_NAMES: tuple[str, ...] = tuple(f.name for f in fields(AxisParameters))
+
+#: Table 1 of the paper.
+X_AXIS = AxisParameters()
+Y_AXIS = AxisParameters(J=2.79e-3, B=0.1015)
+
+
+def sign(v: float, epsilon: float) -> float:
+    """sgn(v) for ``epsilon == 0``; the smooth ``tanh(v/epsilon)`` otherwise."""
+    if epsilon > 0.0:
+        return math.tanh(v / epsilon)
+    if v > 0.0:
+        return 1.0
+    if v < 0.0:
+        return -1.0
+    return 0.0
+
+
+def friction_torque(v: float, p: AxisParameters) -> float:
+    """Stribeck friction, eq. 2."""
+    s = sign(v, p.sgn_epsilon)
+    return p.Fc * s + (p.Fs - p.Fc) * math.exp(-((v / p.vs) ** 2)) * s + p.Kv * v
+
+
+def acceleration(v: float, i_q: float, load_torque: float, p: AxisParameters) -> float:
+    """theta'' of eq. 1 with the field-oriented torque ``T_e = Kt i_q`` of eq. 3.1."""
+    return (-p.B * v + p.Kt * i_q - load_torque - friction_torque(v, p)) / p.J
+
+
+def derivative(state: tuple[float, float], i_q: float, load_torque: float,
+               p: AxisParameters) -> tuple[float, float]:
+    """Right-hand side of the axis ODE for ``state = (theta, theta')``."""
+    return state[1], acceleration(state[1], i_q, load_torque, p)

@@ -1,0 +1,38 @@
+"""Writing a run's files atomically: a reader never sees half a file.
+
+Each file is written to a temporary name in the same folder and renamed into
+place.  ``run.json`` says whether the run is complete or partial (diverged,
+failed or interrupted) and why; a partial run's other files hold what was
+computed up to that point.
+"""
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from pathlib import Path
+from typing import Any, Callable
+
+import pandas as pd
+
+
+def write_atomically(path: Path, write: Callable[[Path], None]) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp_name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    os.close(fd)
+    tmp = Path(tmp_name)
+    try:
+        write(tmp)
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+    return path
+
+
+def write_json(path: Path, data: Any) -> Path:
+    return write_atomically(path, lambda p: p.write_text(json.dumps(data, indent=2, allow_nan=False) + "\n"))
+
+
+def write_csv(path: Path, frame: pd.DataFrame) -> Path:
+    return write_atomically(path, lambda p: frame.to_csv(p, index=False, float_format="%.17g"))

@@ -1,0 +1,136 @@
+"""FMU slave: Wang's direct adaptive fuzzy controller for one axis (eq. 4-20).
+
+Inputs: reference position and velocity, measured position and velocity.
+Output: the current command ``i_q = theta^T xi(z)``, computed from the present
+inputs and ``theta`` (direct feedthrough).  Over a communication step the
+inputs are held, so the adaptive law ``theta' = r e^T p_n xi(z)`` has a
+constant right-hand side and ``theta`` is advanced exactly by ``h`` times it.
+The 36 adaptive parameters are visible as ``theta[1]`` .. ``theta[36]``.
+The law lives in ``afc_slave_lib.models`` (a copy of ``cosim.models``).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
+from pythonfmu.enums import Fmi2Initial, Fmi2Status
+
+from afc_slave_lib import support
+from afc_slave_lib.models import adaptive_fuzzy, fuzzy
+
+INPUTS = {
+    "reference_position": "reference position y_m [rad]",
+    "reference_velocity": "reference velocity y_m' [rad/s]",
+    "position": "measured position x [rad]",
+    "velocity": "measured velocity x' [rad/s]",
+}
+DESIGN = {
+    "k1": "error polynomial s^2 + k1 s + k2 (A = [[0, 1], [-k2, -k1]])",
+    "k2": "error polynomial s^2 + k1 s + k2 (A = [[0, 1], [-k2, -k1]])",
+    "r": "adaptation gain",
+    "q11": "Q[1,1] of A^T P + P A = -Q",
+    "q12": "Q[1,2] = Q[2,1] of A^T P + P A = -Q",
+    "q22": "Q[2,2] of A^T P + P A = -Q",
+}
+
+
+class AdaptiveFuzzyController(Fmi2Slave):
+    author = "cosim project"
+    description = "Direct adaptive fuzzy controller (L.X. Wang), 6x6 rules, one axis"
+
+    output_dependencies = {"i_q": list(INPUTS)}
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        defaults = adaptive_fuzzy.AdaptiveFuzzyParameters()
+        self.values: dict[str, float] = {name: 0.0 for name in INPUTS}
+        self.values.update({name: float(getattr(defaults, name)) for name in DESIGN})
+        self.values["fuzzy_inputs"] = defaults.fuzzy_inputs
+        self.theta = np.zeros(fuzzy.RULE_COUNT)
+        self.law: adaptive_fuzzy.AdaptiveFuzzyLaw | None = None
+        self._xi_key: tuple[float, ...] | None = None
+        self._xi = np.zeros(fuzzy.RULE_COUNT)
+        for name, text in INPUTS.items():
+            self._register_real(name, Fmi2Causality.input, None, text)
+        for name, text in DESIGN.items():
+            self._register_real(name, Fmi2Causality.parameter, Fmi2Variability.fixed, text)
+        self.register_variable(Integer(
+            "fuzzy_inputs", causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed,
+            description="fuzzy inputs z: 0 (x, x') as in section 4, 1 (e, e')",
+            getter=lambda: self.values["fuzzy_inputs"], setter=lambda v: self._set_design("fuzzy_inputs", int(v))))
+        self.register_variable(Real(
+            "i_q", causality=Fmi2Causality.output, initial=Fmi2Initial.calculated,
+            description="current command u = theta^T xi(z) [A]", getter=self._control))
+        for i in range(fuzzy.RULE_COUNT):
+            self.register_variable(Real(
+                f"theta[{i + 1}]", causality=Fmi2Causality.local, variability=Fmi2Variability.continuous,
+                initial=Fmi2Initial.exact, description=f"adaptive parameter of rule {i + 1}",
+                getter=lambda i=i: self.theta[i], setter=lambda v, i=i: self._set_theta(i, v)), nested=False)
+
+    def _register_real(self, name, causality, variability, description):
+        setter = (lambda v: self._set_design(name, float(v))) if name in DESIGN else \
+                 (lambda v: self.values.__setitem__(name, float(v)))
+        self.register_variable(Real(name, causality=causality, variability=variability, description=description,
+                                    getter=lambda: self.values[name], setter=setter), nested=False)
+
+    def _set_design(self, name: str, value: float) -> None:
+        self.values[name] = value
+        self.law = None
+
+    def _set_theta(self, i: int, value: float) -> None:
+        self.theta[i] = float(value)
+
+    def _current_law(self) -> adaptive_fuzzy.AdaptiveFuzzyLaw:
+        if self.law is None:
+            params = adaptive_fuzzy.AdaptiveFuzzyParameters(
+                **{name: self.values[name] for name in DESIGN}, fuzzy_inputs=int(self.values["fuzzy_inputs"]))
+            self.law = adaptive_fuzzy.AdaptiveFuzzyLaw(params)
+        return self.law
+
+    def _signals(self) -> tuple[tuple[float, float], tuple[float, float]]:
+        v = self.values
+        return (v["reference_position"], v["reference_velocity"]), (v["position"], v["velocity"])
+
+    def _basis(self) -> np.ndarray:
+        """xi(z) for the present inputs, cached: the output and the step both need it."""
+        reference, state = self._signals()
+        key = (*reference, *state, self.values["fuzzy_inputs"])
+        if key != self._xi_key:
+            self._xi = self._current_law().basis(reference, state)
+            self._xi_key = key
+        return self._xi
+
+    def _control(self) -> float:
+        try:
+            return adaptive_fuzzy.AdaptiveFuzzyLaw.control(self.theta, self._basis())
+        except ValueError as exc:
+            support.log(self, f"{self.instance_name}: cannot compute i_q: {exc}", Fmi2Status.error)
+            return math.nan
+
+    def exit_initialization_mode(self):
+        support.check_setup(self, self._current_law)
+
+    def _advance(self, current_time: float, step_size: float) -> None:
+        law = self._current_law()
+        reference, state = self._signals()
+        self.theta = self.theta + step_size * law.theta_rate(reference, state, self._basis())
+        if not np.all(np.isfinite(self.theta)):
+            raise FloatingPointError(f"theta became non-finite at t={current_time + step_size!r}")
+
+    def do_step(self, current_time, step_size):
+        return support.guarded_step(self, self._advance, current_time, step_size)
+
+    def to_xml(self, model_options=dict()):
+        return support.complete_model_structure(super().to_xml(model_options), self.output_dependencies)
+
+    def _get_fmu_state(self):
+        return support.capture_state({"values": self.values, "theta": self.theta})
+
+    def _set_fmu_state(self, state):
+        support.restore_state(self, state, arrays=("theta",))
+        self.law = None
+        self._xi_key = None
+
+    _fmu_state_to_bytes = staticmethod(support.state_to_bytes)
+    _fmu_state_from_bytes = staticmethod(support.state_from_bytes)

@@ -1,0 +1,132 @@
+"""What every slave of this project needs to dodge pythonfmu 0.7.0's traps.
+
+``cosim build-fmus`` bundles this file into each FMU as ``<slave>_lib.support``,
+so two FMUs never share a module name (pythonfmu issue #228: all Python FMUs
+in one process share one interpreter and ``sys.modules``).
+
+* ``guarded_step``: an exception escaping ``do_step`` becomes fmi2Fatal and
+  leaves a dangling instance; here it is logged with its traceback and the
+  step returns ``False`` (fmi2Discard).
+* ``log``: pythonfmu hands the message to C as a printf format; ``%`` is
+  escaped so that the text arrives as written.
+* ``capture_state``/``restore_state``/``state_to_bytes``/``state_from_bytes``:
+  the default FMU state holds only registered variables and keeps references
+  to mutable objects; these copy the full state (numpy arrays included) and
+  serialize it.
+* ``complete_model_structure``: pythonfmu writes no ``<InitialUnknowns>`` and
+  no output dependencies.
+"""
+from __future__ import annotations
+
+import json
+import traceback
+from typing import Any, Callable, Iterable, Mapping
+from xml.etree.ElementTree import Element, SubElement
+
+import numpy as np
+from pythonfmu.enums import Fmi2Status
+
+
+def escape_printf(message: str) -> str:
+    return message.replace("%", "%%")
+
+
+def log(slave: Any, message: str, status: Fmi2Status = Fmi2Status.ok) -> None:
+    slave.log(escape_printf(message), status)
+
+
+def check_setup(slave: Any, setup: Callable[[], Any]) -> None:
+    """Run the set-up of exit_initialization_mode without letting an error escape.
+
+    An exception there would be fmi2Fatal, after which no FMI call may be made
+    on any instance.  Instead the error is logged (status error, which the
+    master reads after initialization) and every later step is refused.
+    """
+    try:
+        setup()
+        slave.setup_error = None
+    except ValueError as exc:
+        slave.setup_error = f"{slave.instance_name}: invalid parameter: {exc}"
+        log(slave, slave.setup_error, Fmi2Status.error)
+
+
+def guarded_step(slave: Any, advance: Callable[[float, float], None],
+                 current_time: float, step_size: float) -> bool:
+    """Run ``advance``; on any exception log the traceback and return False."""
+    if getattr(slave, "setup_error", None):
+        log(slave, f"{slave.setup_error}; step refused", Fmi2Status.error)
+        return False
+    try:
+        advance(current_time, step_size)
+    except Exception:  # noqa: BLE001 - nothing may escape into the C layer
+        log(slave, f"{slave.instance_name}: do_step(t={current_time!r}, h={step_size!r}) "
+                   f"failed:\n{traceback.format_exc()}", Fmi2Status.error)
+        return False
+    return True
+
+
+def _plain(value: Any) -> Any:
+    """A deep, JSON-able copy: numpy arrays become lists of floats."""
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    if isinstance(value, np.generic):
+        return value.item()
+    return value
+
+
+def capture_state(attributes: Mapping[str, Any]) -> dict[str, Any]:
+    """Copy the named attributes so that later steps cannot change the copy."""
+    return {name: _plain(value) for name, value in attributes.items()}
+
+
+def restore_state(slave: Any, state: Mapping[str, Any], arrays: Iterable[str] = ()) -> None:
+    """Set attributes from a captured state, copying again so the state stays reusable."""
+    array_names = set(arrays)
+    for name, value in state.items():
+        if name in array_names:
+            setattr(slave, name, np.array(value, dtype=float))
+        elif isinstance(value, dict):
+            setattr(slave, name, dict(value))
+        else:
+            setattr(slave, name, value)
+
+
+def state_to_bytes(state: Mapping[str, Any]) -> bytes:
+    # repr-based float formatting in json round-trips every double exactly.
+    return json.dumps(state, allow_nan=True).encode("utf-8")
+
+
+def state_from_bytes(data: bytes) -> dict[str, Any]:
+    # fmpy's deSerializeFMUstate passes one trailing NUL (a C string buffer).
+    return json.loads(data.rstrip(b"\0").decode("utf-8"))
+
+
+def complete_model_structure(root: Element, output_dependencies: Mapping[str, Iterable[str]]) -> Element:
+    """Add output dependencies and the ``<InitialUnknowns>`` pythonfmu leaves out.
+
+    ``output_dependencies`` names, for each output, the inputs it depends on
+    directly (an empty list: it depends on the state only).
+    """
+    variables = root.find("ModelVariables")
+    index = {sv.get("name"): i + 1 for i, sv in enumerate(variables)}
+    structure = root.find("ModelStructure")
+    outputs = structure.find("Outputs")
+    if outputs is not None:
+        for unknown in outputs:
+            name = variables[int(unknown.get("index")) - 1].get("name")
+            if name not in output_dependencies:
+                raise ValueError(f"output {name!r} has no declared dependencies")
+            deps = sorted(index[d] for d in output_dependencies[name])
+            unknown.set("dependencies", " ".join(str(d) for d in deps))
+    initial = [i + 1 for i, sv in enumerate(variables)
+               if (sv.get("causality") == "output" and sv.get("initial") in (None, "approx", "calculated"))
+               or sv.get("causality") == "calculatedParameter"]
+    if initial:
+        node = SubElement(structure, "InitialUnknowns")
+        for i in initial:
+            SubElement(node, "Unknown", {"index": str(i)})
+    return root

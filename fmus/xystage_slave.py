@@ -1,0 +1,127 @@
+"""FMU slave: the two-axis X-Y linear stage of the paper (eq. 1-3, Table 1).
+
+Inputs per axis: current command ``i_q`` and disturbance torque ``T_L``;
+outputs per axis: ``position`` and ``velocity``.  Each communication step is
+integrated with inputs held constant, in equal internal steps of at most
+``max_internal_step`` by the method ``integrator`` (1 Euler, 2 Heun, 4 RK4).
+The physics lives in ``xystage_slave_lib.models`` (a copy of ``cosim.models``).
+"""
+from __future__ import annotations
+
+import math
+
+from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
+from pythonfmu.enums import Fmi2Initial
+
+from xystage_slave_lib import support
+from xystage_slave_lib.models import integrators, stage
+
+AXES = {"x": stage.X_AXIS, "y": stage.Y_AXIS}
+UNITS = {"Kt": "N.m/A", "J": "N.m.s2", "B": "N.m.s/rad", "Fc": "N.m", "Fs": "N.m",
+         "vs": "rad/s", "Kv": "N.m.s/rad", "sgn_epsilon": "rad/s"}
+DESCRIPTIONS = {
+    "Kt": "torque constant", "J": "moment of inertia", "B": "damping coefficient",
+    "Fc": "Coulomb friction", "Fs": "static friction", "vs": "Stribeck velocity",
+    "Kv": "viscous friction coefficient (Table 1 alpha)",
+    "sgn_epsilon": "0: sharp sgn(v) in the friction; > 0: tanh(v/sgn_epsilon)",
+}
+
+
+class XYStage(Fmi2Slave):
+    author = "cosim project"
+    description = "X-Y linear stage with Stribeck friction (Adaptive Fuzzy Control for Linear Motion Stage, eq. 1-3)"
+
+    #: Outputs are states: they depend on no input directly.
+    output_dependencies = {f"{a}.{q}": [] for a in AXES for q in ("position", "velocity")}
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.values: dict[str, float] = {"integrator": integrators.RK4, "max_internal_step": 1e-4}
+        self.started = False
+        self.params_dirty = True
+        self.axis_params: dict[str, stage.AxisParameters] = {}
+        self.register_variable(Integer(
+            "integrator", causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed,
+            description="integration method: 1 explicit Euler, 2 Heun, 4 classical Runge-Kutta",
+            getter=lambda: self.values["integrator"], setter=lambda v: self._set("integrator", int(v))))
+        self._register_real("max_internal_step", Fmi2Causality.parameter, Fmi2Variability.fixed,
+                            "longest internal integration step [s]")
+        for axis, defaults in AXES.items():
+            for name in stage.PARAMETER_NAMES:
+                self.values[f"{axis}.{name}"] = float(getattr(defaults, name))
+                self._register_real(f"{axis}.{name}", Fmi2Causality.parameter, Fmi2Variability.tunable,
+                                    f"{axis} axis: {DESCRIPTIONS[name]} [{UNITS[name]}]")
+            self.values.update({f"{axis}.position_start": 1.0, f"{axis}.velocity_start": 0.0,
+                                f"{axis}.i_q": 0.0, f"{axis}.T_L": 0.0,
+                                f"{axis}.position": 1.0, f"{axis}.velocity": 0.0})
+            self._register_real(f"{axis}.position_start", Fmi2Causality.parameter, Fmi2Variability.fixed,
+                                f"{axis} axis: initial position [rad]")
+            self._register_real(f"{axis}.velocity_start", Fmi2Causality.parameter, Fmi2Variability.fixed,
+                                f"{axis} axis: initial velocity [rad/s]")
+            self._register_real(f"{axis}.i_q", Fmi2Causality.input, None, f"{axis} axis: q-axis current command [A]")
+            self._register_real(f"{axis}.T_L", Fmi2Causality.input, None,
+                                f"{axis} axis: external disturbance torque T_L [N.m]")
+            for quantity, unit in (("position", "rad"), ("velocity", "rad/s")):
+                self._register_real(f"{axis}.{quantity}", Fmi2Causality.output, None,
+                                    f"{axis} axis: {quantity} [{unit}]", initial=Fmi2Initial.calculated)
+
+    def _register_real(self, name, causality, variability, description, initial=None):
+        self.register_variable(Real(
+            name, causality=causality, variability=variability, description=description, initial=initial,
+            getter=lambda: self.values[name], setter=lambda v: self._set(name, float(v))), nested=False)
+
+    def _set(self, name: str, value: float) -> None:
+        self.values[name] = value
+        if name.endswith("_start") and not self.started:
+            self.values[name[: -len("_start")]] = value
+        elif name not in ("integrator", "max_internal_step") and "." in name and name.split(".")[1] in stage.PARAMETER_NAMES:
+            self.params_dirty = True
+
+    def _update_parameters(self) -> None:
+        self.axis_params = {
+            axis: stage.AxisParameters(**{n: self.values[f"{axis}.{n}"] for n in stage.PARAMETER_NAMES})
+            for axis in AXES}
+        if self.values["integrator"] not in integrators.METHODS:
+            raise ValueError(f"integrator must be one of {sorted(integrators.METHODS)}, "
+                             f"got {self.values['integrator']}")
+        if not self.values["max_internal_step"] > 0.0:
+            raise ValueError(f"max_internal_step must be > 0, got {self.values['max_internal_step']}")
+        self.params_dirty = False
+
+    def exit_initialization_mode(self):
+        support.check_setup(self, self._update_parameters)
+        for axis in AXES:
+            self.values[f"{axis}.position"] = self.values[f"{axis}.position_start"]
+            self.values[f"{axis}.velocity"] = self.values[f"{axis}.velocity_start"]
+        self.started = True
+
+    def _advance(self, current_time: float, step_size: float) -> None:
+        if self.params_dirty:
+            self._update_parameters()
+        values = self.values
+        for axis in AXES:
+            p = self.axis_params[axis]
+            i_q, load = values[f"{axis}.i_q"], values[f"{axis}.T_L"]
+            position, velocity = integrators.integrate(
+                lambda s: stage.derivative(s, i_q, load, p),
+                (values[f"{axis}.position"], values[f"{axis}.velocity"]),
+                step_size, values["max_internal_step"], values["integrator"])
+            if not (math.isfinite(position) and math.isfinite(velocity)):
+                raise FloatingPointError(f"{axis} axis state became non-finite at t={current_time + step_size!r}")
+            values[f"{axis}.position"], values[f"{axis}.velocity"] = position, velocity
+
+    def do_step(self, current_time, step_size):
+        return support.guarded_step(self, self._advance, current_time, step_size)
+
+    def to_xml(self, model_options=dict()):
+        return support.complete_model_structure(super().to_xml(model_options), self.output_dependencies)
+
+    def _get_fmu_state(self):
+        return support.capture_state({"values": self.values, "started": self.started})
+
+    def _set_fmu_state(self, state):
+        support.restore_state(self, state)
+        self.params_dirty = True
+
+    _fmu_state_to_bytes = staticmethod(support.state_to_bytes)
+    _fmu_state_from_bytes = staticmethod(support.state_from_bytes)

@@ -1,0 +1,120 @@
+"""The master end to end: the paper's circle scenario, divergence, overrides, the CLI."""
+from __future__ import annotations
+
+import dataclasses
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from cosim.errors import SimulationDiverged
+from cosim.run import simulate, write_results
+from cosim.scenario import load_scenario, with_overrides
+
+from conftest import SCENARIOS
+
+
+@pytest.fixture(scope="module")
+def circle_run(fmu_dir):
+    return simulate(load_scenario(SCENARIOS / "paper_circle.yaml"), fmu_dir)
+
+
+def test_paper_circle_runs_end_to_end_and_tracks(circle_run):
+    r = circle_run
+    assert r.status == "complete" and len(r.results) == 50_001
+    e = r.results
+    ex = (e["reference.x.position"] - e["stage.x.position"]).abs()
+    ey = (e["reference.y.position"] - e["stage.y.position"]).abs()
+    late = e["time"] >= 8.0
+    # X starts on its reference (cos 0 = 1 = x(0)) and stays within 0.25 of it, within 0.15 at the end;
+    # Y starts 1 away (sin 0 = 0) and its error, slow under k1 = 1, k2 = 10, falls below 0.45 by t = 8 s.
+    assert ex.max() < 0.25 and ex[late].max() < 0.15
+    assert ey[late].max() < 0.45 and ey[late].max() < 0.6 * ey[(e["time"] > 1) & (e["time"] < 2)].max()
+    m = r.metrics
+    assert m["points"]["n"] == 50_001
+    assert m["contour"]["mean"] >= max(m["x"]["mean"], m["y"]["mean"])   # E = hypot(e_x, e_y)
+
+
+def test_time_is_exact_multiples_of_the_step(circle_run):
+    t = circle_run.results["time"].to_numpy()
+    assert np.array_equal(t, np.arange(len(t)) * 2e-4)
+
+
+def test_every_connected_signal_and_source_is_recorded(circle_run):
+    assert list(circle_run.results.columns) == [
+        "time", "stage.x.position", "stage.x.velocity", "stage.y.position", "stage.y.velocity",
+        "controller_x.i_q", "controller_y.i_q",
+        "reference.x.position", "reference.x.velocity", "disturbance.x",
+        "reference.y.position", "reference.y.velocity", "disturbance.y"]
+    r = circle_run.results
+    assert r["reference.y.velocity"].to_numpy() == pytest.approx(np.cos(r["time"].to_numpy()), abs=1e-12)
+
+
+def test_jacobi_and_gauss_seidel_agree_to_first_order(fmu_dir):
+    base = with_overrides(load_scenario(SCENARIOS / "paper_circle.yaml"), duration=1.0)
+    diffs = []
+    for h in (2e-4, 1e-4):
+        runs = [simulate(with_overrides(base, step=h, coupling=c), fmu_dir).results for c in ("jacobi", "gauss-seidel")]
+        diffs.append(np.abs(runs[0]["stage.y.position"].to_numpy() - runs[1]["stage.y.position"].to_numpy()).max())
+    assert diffs[0] < 0.05
+    assert diffs[0] / diffs[1] == pytest.approx(2.0, rel=0.25)     # the coupling error halves with the step
+
+
+def test_a_diverging_run_stops_with_time_and_signal_and_keeps_its_results(fmu_dir, tmp_path):
+    s = with_overrides(load_scenario(SCENARIOS / "paper_circle.yaml"), step=1e-3, duration=4.0)
+    r = simulate(s, fmu_dir)
+    assert r.status == "partial" and isinstance(r.error, SimulationDiverged)
+    assert 0.0 < r.error.time < 4.0 and r.error.signal in r.results.columns
+    assert r.results["time"].iloc[-1] == pytest.approx(r.error.time)
+    assert f"t = {r.error.time:.6g} s" in r.reason
+    write_results(r, tmp_path)
+    assert json.loads((tmp_path / "run.json").read_text())["status"] == "partial"
+    assert len(pd.read_csv(tmp_path / "timeseries.csv")) == len(r.results)
+
+
+def test_a_parameter_override_reaches_the_fmu(fmu_dir, tmp_path):
+    text = (SCENARIOS / "paper.yaml").read_text().replace("  velocity_start: 0.0\n",
+                                                          "  velocity_start: 0.0\n  y: {J: 0.004}\n")
+    text += "record: [stage.y.J, stage.x.J, \"controller_y.theta[8]\"]\n"
+    path = tmp_path / "override.yaml"
+    path.write_text(text)
+    r = simulate(with_overrides(load_scenario(path), duration=0.01), fmu_dir)
+    assert (r.results["stage.y.J"] == 0.004).all() and (r.results["stage.x.J"] == 2.9e-3).all()
+    assert r.results["controller_y.theta[8]"].iloc[-1] != 0.0
+
+
+def test_gauss_seidel_order_is_checked(fmu_dir):
+    s = dataclasses.replace(load_scenario(SCENARIOS / "paper.yaml"), order=("stage", "controller_x"))
+    with pytest.raises(Exception, match="must name every instance exactly once"):
+        simulate(with_overrides(s, duration=0.01), fmu_dir)
+
+
+def test_cli_run_writes_results_and_prints_the_paper_table(fmu_dir, tmp_path):
+    proc = subprocess.run([sys.executable, "-m", "cosim", "run", str(SCENARIOS / "paper_circle.yaml"),
+                           "--duration", "0.5", "--fmu-dir", str(fmu_dir), "--out", str(tmp_path)],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert "contour" in proc.stdout and "0.0790" in proc.stdout and "0.1190" in proc.stdout
+    for name in ("timeseries.csv", "metrics.json", "contour.png", "axes.png", "run.json"):
+        assert (tmp_path / name).stat().st_size > 0
+    assert not list(tmp_path.glob("*.tmp"))
+    metrics = json.loads((tmp_path / "metrics.json").read_text())
+    assert metrics["status"] == "complete" and set(metrics["eq21"]) >= {"x", "y", "contour"}
+
+
+def test_cli_exit_code_3_for_a_diverged_run(fmu_dir, tmp_path):
+    proc = subprocess.run([sys.executable, "-m", "cosim", "run", str(SCENARIOS / "paper_circle.yaml"),
+                           "--duration", "4", "--step", "1e-3", "--fmu-dir", str(fmu_dir), "--out", str(tmp_path)],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 3 and "Traceback" not in proc.stderr
+    assert "PARTIAL" in proc.stderr and "diverged at t =" in proc.stderr
+
+
+@pytest.mark.parametrize("path", sorted(SCENARIOS.glob("*.yaml")), ids=lambda p: p.stem)
+def test_every_shipped_scenario_runs(fmu_dir, path):
+    r = simulate(with_overrides(load_scenario(path), duration=0.2), fmu_dir)
+    assert r.status == "complete", r.reason
+    assert np.isfinite(r.results.to_numpy()).all()

@@ -1,0 +1,96 @@
+"""Each pythonfmu 0.7.0 trap, reproduced on this machine, and the project's way around it.
+
+The probes run in subprocesses: the traps crash or poison the interpreter they run in.
+"""
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import pytest
+
+from cosim.fmu_build import FmuSource, build_fmu
+
+SLAVES = Path(__file__).parent / "slaves"
+
+RUNNER = textwrap.dedent("""
+    import json, sys
+    from fmpy import read_model_description, extract
+    from fmpy.fmi2 import FMU2Slave
+    from cosim.fmu_instance import FmuArchive, FmuInstance
+    import tempfile
+    path, mode = sys.argv[1], int(sys.argv[2])
+    inst = FmuInstance("probe", FmuArchive.open(path, tempfile.mkdtemp()))
+    inst.instantiate()
+    inst.set_values({"mode": mode})
+    inst.setup(0.0, None); inst.enter_initialization_mode(); inst.exit_initialization_mode()
+    status = "ok"
+    try:
+        inst.do_step(0.0, 0.1)
+    except Exception as exc:
+        status = str(exc).splitlines()[0]
+    inst.close()
+    print(json.dumps({"status": status, "messages": [m[2] for m in inst.messages]}))
+""")
+
+
+@pytest.fixture(scope="module")
+def probe_fmu(tmp_path_factory) -> Path:
+    return build_fmu(FmuSource("TrapProbe", "trap_probe_slave.py", SLAVES), tmp_path_factory.mktemp("probe"))
+
+
+def _run(fmu: Path, mode: int) -> dict:
+    proc = subprocess.run([sys.executable, "-c", RUNNER, str(fmu), str(mode)], capture_output=True, text=True,
+                          timeout=60)
+    assert proc.returncode == 0, proc.stderr
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def test_unguarded_exception_is_fatal_and_guarded_one_is_a_discard_with_traceback(probe_fmu):
+    fatal = _run(probe_fmu, 2)
+    assert "status 4 (fatal)" in fatal["status"]
+    guarded = _run(probe_fmu, 1)
+    assert "status 2 (discard)" in guarded["status"]
+    assert any("Traceback" in m and "probe failure at 100%" in m for m in guarded["messages"])
+
+
+def test_log_percent_is_garbled_raw_and_intact_when_escaped(probe_fmu):
+    message = "progress 100% done, ratio 5%d %%"
+    assert message in _run(probe_fmu, 3)["messages"]
+    assert message not in _run(probe_fmu, 4)["messages"]     # printf ate the %
+
+
+def test_same_module_name_in_two_fmus_runs_the_first_ones_code(tmp_path):
+    """pythonfmu #228, reproduced: two FMUs bundling a helper called ``helper`` share it."""
+    from pythonfmu import FmuBuilder
+
+    fmus = []
+    for value in (1.0, 2.0):
+        src = tmp_path / f"src{int(value)}"
+        src.mkdir()
+        (src / "helper.py").write_text(f"VALUE = {value}\n")
+        (src / f"probe{int(value)}.py").write_text(textwrap.dedent(f"""
+            from pythonfmu import Fmi2Slave, Fmi2Causality, Real
+            import helper
+            class Probe{int(value)}(Fmi2Slave):
+                def __init__(self, **kwargs):
+                    super().__init__(**kwargs)
+                    self.y = 0.0
+                    self.register_variable(Real("y", causality=Fmi2Causality.output))
+                def do_step(self, t, h):
+                    self.y = helper.VALUE
+                    return True
+        """))
+        fmus.append(FmuBuilder.build_FMU(src / f"probe{int(value)}.py", dest=tmp_path,
+                                         project_files=[src / "helper.py"]))
+    script = textwrap.dedent("""
+        import sys
+        from fmpy import simulate_fmu
+        print([float(simulate_fmu(f, stop_time=0.1, step_size=0.1, output=["y"])["y"][-1]) for f in sys.argv[1:]])
+    """)
+    proc = subprocess.run([sys.executable, "-c", script, *map(str, fmus)], capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip().splitlines()[-1] == "[1.0, 1.0]"   # the second FMU ran the first one's helper

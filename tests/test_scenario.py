@@ -1,0 +1,133 @@
+"""Scenario files: the shipped ones load with their stated choices; bad ones get clear errors."""
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+import textwrap
+
+import pytest
+
+from cosim.errors import ScenarioError
+from cosim.scenario import load_scenario, with_overrides
+
+from conftest import SCENARIOS
+
+MINIMAL = """
+duration: 1.0
+step: 1.0e-3
+references:
+  x: {kind: sine, amplitude: 1, angular_frequency: 1}
+  y: {kind: cosine, amplitude: 2, angular_frequency: 3, phase: 0.5, offset: 0.1}
+"""
+
+
+def _write(tmp_path, text: str, name: str = "s.yaml"):
+    path = tmp_path / name
+    path.write_text(textwrap.dedent(text))
+    return path
+
+
+def test_paper_scenario_states_the_papers_settings():
+    s = load_scenario(SCENARIOS / "paper.yaml")
+    assert (s.duration, s.step, s.coupling) == (10.0, 2e-4, "gauss-seidel")
+    ctrl = s.controller_parameters["x"]
+    assert (ctrl["k1"], ctrl["k2"], ctrl["r"], ctrl["q11"], ctrl["q22"], ctrl["fuzzy_inputs"]) == (1, 10, 50, 50, 50, 0)
+    assert ctrl["theta[1]"] == ctrl["theta[36]"] == 0.0
+    assert s.stage_parameters["x.position_start"] == s.stage_parameters["y.position_start"] == 1.0
+    for axis in "xy":
+        assert s.references[axis].value(0.3) == pytest.approx(math.sin(0.3))
+        assert s.disturbances[axis].value(5.0) == 10.0
+
+
+def test_circle_contour_gives_cos_and_sin_with_derivatives():
+    s = load_scenario(SCENARIOS / "paper_circle.yaml")
+    t = 0.7
+    assert s.references["x"].value(t) == pytest.approx(math.cos(t), abs=1e-15)
+    assert s.references["x"].derivative(t) == pytest.approx(-math.sin(t), abs=1e-15)
+    assert s.references["y"].value(t) == pytest.approx(math.sin(t), abs=1e-15)
+    assert s.references["y"].derivative(t) == pytest.approx(math.cos(t), abs=1e-15)
+
+
+def test_variants_change_only_their_setting():
+    base = load_scenario(SCENARIOS / "paper_circle.yaml")
+    swapped = load_scenario(SCENARIOS / "paper_circle_gains_swapped.yaml")
+    error = load_scenario(SCENARIOS / "paper_circle_error_inputs.yaml")
+    assert (swapped.controller_parameters["y"]["k1"], swapped.controller_parameters["y"]["k2"]) == (10, 1)
+    assert error.controller_parameters["x"]["fuzzy_inputs"] == 1
+    for variant in (swapped, error):
+        assert variant.stage_parameters == base.stage_parameters
+        assert (variant.step, variant.duration, variant.coupling) == (base.step, base.duration, base.coupling)
+
+
+def test_sine_cosine_with_all_parameters(tmp_path):
+    s = load_scenario(_write(tmp_path, MINIMAL))
+    y = s.references["y"]
+    assert y.value(0.2) == pytest.approx(0.1 + 2 * math.cos(0.6 + 0.5))
+    assert y.derivative(0.2) == pytest.approx(-6 * math.sin(0.6 + 0.5))
+    assert s.disturbances["x"].value(3.0) == 0.0
+
+
+def test_axis_overrides_and_step_disturbance(tmp_path):
+    s = load_scenario(_write(tmp_path, MINIMAL + """
+stage: {Fc: 0.2, y: {Fc: 0.3, J: 0.004}}
+controller: {r: 40, x: {r: 30}}
+disturbances:
+  y: {kind: step, time: 0.5, after: 10}
+"""))
+    assert (s.stage_parameters["x.Fc"], s.stage_parameters["y.Fc"], s.stage_parameters["y.J"]) == (0.2, 0.3, 0.004)
+    assert (s.controller_parameters["x"]["r"], s.controller_parameters["y"]["r"]) == (30, 40)
+    assert (s.disturbances["y"].value(0.4999), s.disturbances["y"].value(0.5)) == (0.0, 10.0)
+
+
+@pytest.mark.parametrize("text,key,expected", [
+    ("duration: [1\n", "", "invalid YAML"),
+    (MINIMAL + "duration: 2.0\n", "", "duplicate key 'duration'"),
+    (MINIMAL + "stepp: 1\n", "stepp", "did you mean 'step'"),
+    (MINIMAL.replace("duration: 1.0", "duration: ten"), "duration", "expected a number, found a string 'ten'"),
+    (MINIMAL.replace("duration: 1.0", "duration: .nan"), "duration", "expected a finite number"),
+    (MINIMAL.replace("step: 1.0e-3", "step: -1.0e-3"), "step", "expected a number > 0"),
+    (MINIMAL.replace("step: 1.0e-3", "step: 2.0"), "step", "longer than the duration"),
+    (MINIMAL.replace("step: 1.0e-3", "step: 3.0e-3"), "duration", "whole number of steps"),
+    (MINIMAL.replace("duration: 1.0\n", ""), "duration", "required key is missing"),
+    (MINIMAL.replace("kind: sine", "kind: sawtooth"), "references.x.kind", "expected one of constant, step, sine"),
+    (MINIMAL + "controller: {k1: 0}\n", "controller.x", "k1 must be a finite number > 0"),
+    (MINIMAL + "controller: {fuzzy_inputs: errors}\n", "controller.x.fuzzy_inputs", "expected one of state, error"),
+    (MINIMAL + "stage: {x: {J: 0}}\n", "stage.x", "J must be a finite number > 0"),
+    (MINIMAL + "stage: {x: {Jx: 1}}\n", "stage.x.Jx", "did you mean 'J'"),
+    (MINIMAL + "contour: {kind: circle, radius: 1, angular_speed: 1}\n", "references", "not both"),
+    (MINIMAL + "x: !!python/object/apply:os.system ['true']\n", "", "invalid YAML"),
+    ("- just\n- a list\n", "", "expected a mapping, found a list"),
+])
+def test_bad_scenarios_name_file_key_and_expectation(tmp_path, text, key, expected):
+    path = _write(tmp_path, text)
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(path)
+    assert info.value.key == key
+    assert str(path) in str(info.value) and expected in str(info.value)
+
+
+def test_overrides_are_checked_like_the_file():
+    s = load_scenario(SCENARIOS / "paper.yaml")
+    with pytest.raises(ScenarioError, match="longer than the duration"):
+        with_overrides(s, step=20.0)
+    assert with_overrides(s, step=1e-3).step == 1e-3
+
+
+def test_cli_reports_bad_input_without_traceback_and_writes_nothing(tmp_path):
+    path = _write(tmp_path, MINIMAL + "stepp: 1\n")
+    out = tmp_path / "out"
+    proc = subprocess.run([sys.executable, "-m", "cosim", "run", str(path), "--out", str(out)],
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2
+    assert "Traceback" not in proc.stderr
+    assert f"error: {path}: stepp: unknown key; did you mean 'step'?" in proc.stderr
+    assert not out.exists()
+
+
+def test_cli_reports_a_missing_fmu(tmp_path):
+    proc = subprocess.run([sys.executable, "-m", "cosim", "run", str(SCENARIOS / "paper.yaml"),
+                           "--fmu-dir", str(tmp_path), "--out", str(tmp_path / "out")],
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr
+    assert "FMU not found" in proc.stderr and "cosim build-fmus" in proc.stderr

@@ -6,7 +6,7 @@ import logging
 import sys
 from pathlib import Path
 
-from .errors import CosimError
+from .errors import CosimError, RunInterrupted
 
 EXIT_PARTIAL = 3
 EXIT_INTERRUPTED = 130
@@ -39,7 +39,7 @@ def _run(args: argparse.Namespace) -> int:
         print(f"wrote {path}")
     if result.status != "complete":
         print(f"error: run is PARTIAL: {result.reason}", file=sys.stderr)
-        return EXIT_INTERRUPTED if isinstance(result.error, KeyboardInterrupt) else EXIT_PARTIAL
+        return EXIT_INTERRUPTED if isinstance(result.error, RunInterrupted) else EXIT_PARTIAL
     return 0
 
 

@@ -29,3 +29,9 @@ class SimulationDiverged(CosimError):
         self.time, self.signal, self.value, self.limit = time, signal, value, limit
         super().__init__(f"simulation diverged at t = {time:.6g} s: {signal} = {value:.6g} "
                          f"(|value| > {limit:g} or not finite)")
+
+
+class RunInterrupted(CosimError):
+    """The user interrupted the run (SIGINT); the results so far are kept."""
+
+    exit_code = 130

@@ -19,7 +19,7 @@ from typing import Sequence
 import numpy as np
 
 from .algorithms import SteppingAlgorithm
-from .errors import CosimError, SimulationDiverged
+from .errors import CosimError, RunInterrupted, SimulationDiverged
 from .fmu_instance import FmuArchive, FmuInstance, RealPort
 from .observers import Observer
 from .system import SystemSpec, VariableRef
@@ -50,6 +50,7 @@ class Execution:
         self.record = tuple(record)
         self.divergence_limit = divergence_limit
         self.steps_taken = 0
+        self._stop_reason: str | None = None
         self.instances: dict[str, FmuInstance] = {}
         self._archives: dict[Path, FmuArchive] = {}
         self._workdir: Path | None = None
@@ -212,7 +213,13 @@ class Execution:
             raise CosimError(f"end time {end_time!r} is not a whole number of communication steps "
                              f"{self.step_size!r} from {self.start_time!r}")
         while self.steps_taken < steps:
+            if self._stop_reason is not None:
+                raise RunInterrupted(f"{self._stop_reason} at t = {self.time:.6g} s")
             self.step()
+
+    def request_stop(self, reason: str) -> None:
+        """Ask ``run_until`` to stop before its next step (safe from a signal handler)."""
+        self._stop_reason = reason
 
     def close(self) -> None:
         for instance in self.instances.values():

@@ -8,6 +8,9 @@ files are written with ``"status": "partial"`` and the reason.
 """
 from __future__ import annotations
 
+import contextlib
+import signal
+import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -36,6 +39,23 @@ class RunResult:
     error: CosimError | BaseException | None = None
 
 
+@contextlib.contextmanager
+def _interrupt_between_steps(execution: Execution):
+    """Turn SIGINT into a stop request checked between steps.
+
+    A KeyboardInterrupt raised inside a Python FMU's code would escape into
+    pythonfmu's C layer and become fmi2Fatal; between steps it is harmless.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, lambda signum, frame: execution.request_stop("interrupted by the user"))
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
 def simulate(scenario: Scenario, fmu_dir: Path | None = None) -> RunResult:
     """Co-simulate; never raises for a failed run: the result says partial and why."""
     system = build_system(scenario, fmu_dir)
@@ -46,12 +66,11 @@ def simulate(scenario: Scenario, fmu_dir: Path | None = None) -> RunResult:
     try:
         with Execution(system, scenario.step, make_algorithm(scenario.coupling, scenario.order),
                        stop_time=scenario.duration, observers=[recorder], record=record,
-                       divergence_limit=scenario.divergence_limit) as execution:
+                       divergence_limit=scenario.divergence_limit) as execution, \
+                _interrupt_between_steps(execution):
             execution.run_until(scenario.duration)
     except CosimError as exc:
         status, reason, error = "partial", str(exc), exc
-    except KeyboardInterrupt as exc:
-        status, reason, error = "partial", "interrupted by the user", exc
     frame = recorder.to_dataframe()
     if frame.empty and error is not None:
         raise error  # nothing was computed: a set-up error, reported as such

@@ -118,3 +118,21 @@ def test_every_shipped_scenario_runs(fmu_dir, path):
     r = simulate(with_overrides(load_scenario(path), duration=0.2), fmu_dir)
     assert r.status == "complete", r.reason
     assert np.isfinite(r.results.to_numpy()).all()
+
+
+def test_an_interrupted_run_keeps_its_results_marked_partial(fmu_dir, tmp_path):
+    import signal
+    import time
+
+    proc = subprocess.Popen([sys.executable, "-m", "cosim", "run", str(SCENARIOS / "paper_circle.yaml"),
+                             "--duration", "60", "--fmu-dir", str(fmu_dir), "--out", str(tmp_path)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(4.0)
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err and "interrupted by the user at t =" in err
+    run = json.loads((tmp_path / "run.json").read_text())
+    assert run["status"] == "partial" and "interrupted" in run["reason"]
+    rows = pd.read_csv(tmp_path / "timeseries.csv")
+    assert 1 < len(rows) < 300_001 and run["steps_recorded"] == len(rows)

@@ -171,6 +171,8 @@ def test_state_save_and_restore_replays_exactly(controller_fmu, stage_fmu, open_
     plant.set_state(saved[1])
     assert trajectory() == first       # bit for bit
     assert first[0] != first[-1]
+    for instance, state in zip((ctrl, plant), saved):
+        instance.free_state(state)
 
 
 def test_two_controller_instances_stay_independent(controller_fmu, open_instance):

@@ -127,7 +127,7 @@ def test_an_interrupted_run_keeps_its_results_marked_partial(fmu_dir, tmp_path):
     proc = subprocess.Popen([sys.executable, "-m", "cosim", "run", str(SCENARIOS / "paper_circle.yaml"),
                              "--duration", "60", "--fmu-dir", str(fmu_dir), "--out", str(tmp_path)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    time.sleep(4.0)
+    time.sleep(8.0)   # well past start-up (about 2 s), so SIGINT lands while stepping
     proc.send_signal(signal.SIGINT)
     out, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, err

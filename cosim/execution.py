@@ -163,10 +163,10 @@ class Execution:
         plan = self._inputs[name]
         if not plan.port.names:
             return
-        values = np.empty(len(plan.port.names))
+        values = plan.port.values
         values[plan.from_outputs] = self.outputs[plan.output_index]
         values[plan.from_sources] = self.source_values[plan.source_index]
-        plan.port.write(values)
+        plan.port.flush()
 
     def do_step(self, name: str, time: float, step_size: float) -> None:
         try:

@@ -84,9 +84,17 @@ class RealPort:
             self.instance.call("fmi2GetReal", self._vr, self._n, self._ptr)
         return self._buffer
 
+    @property
+    def values(self) -> np.ndarray:
+        """The buffer that ``flush`` sends; fill it in place."""
+        return self._buffer
+
     def write(self, values: np.ndarray) -> None:
+        self._buffer[:] = values
+        self.flush()
+
+    def flush(self) -> None:
         if self._n:
-            self._buffer[:] = values
             self.instance.call("fmi2SetReal", self._vr, self._n, self._ptr)
 
 

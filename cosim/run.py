@@ -36,7 +36,7 @@ class RunResult:
     status: str                 # "complete" or "partial"
     reason: str | None
     wall_time: float
-    error: CosimError | BaseException | None = None
+    error: CosimError | None = None
 
 
 @contextlib.contextmanager

@@ -240,13 +240,10 @@ def _references(r: _Reader, file: str) -> dict[str, Signal]:
                       (float(centre[0]), float(centre[1])))
         return {"x": x, "y": y}
     refs.check_keys(list(AXES))
-    return {axis: _signal(refs.child(axis)) for axis in AXES if _require(refs, axis)}
-
-
-def _require(r: _Reader, name: str) -> bool:
-    if not r.has(name):
-        r.fail("required key is missing (expected a signal mapping with 'kind')", name)
-    return True
+    for axis in AXES:
+        if not refs.has(axis):
+            refs.fail("required key is missing (expected a signal mapping with 'kind')", axis)
+    return {axis: _signal(refs.child(axis)) for axis in AXES}
 
 
 def timing_problem(duration: float, step: float) -> tuple[str, str] | None:

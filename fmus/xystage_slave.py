@@ -40,6 +40,9 @@ class XYStage(Fmi2Slave):
         self.started = False
         self.params_dirty = True
         self.axis_params: dict[str, stage.AxisParameters] = {}
+        #: setting one of these rebuilds the axis parameters before the next step
+        self.parameter_names = {"integrator", "max_internal_step",
+                                *(f"{a}.{n}" for a in AXES for n in stage.PARAMETER_NAMES)}
         self.register_variable(Integer(
             "integrator", causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed,
             description="integration method: 1 explicit Euler, 2 Heun, 4 classical Runge-Kutta",
@@ -74,7 +77,7 @@ class XYStage(Fmi2Slave):
         self.values[name] = value
         if name.endswith("_start") and not self.started:
             self.values[name[: -len("_start")]] = value
-        elif name not in ("integrator", "max_internal_step") and "." in name and name.split(".")[1] in stage.PARAMETER_NAMES:
+        elif name in self.parameter_names:
             self.params_dirty = True
 
     def _update_parameters(self) -> None:

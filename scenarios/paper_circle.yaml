@@ -10,8 +10,9 @@
 # - Step: the adaptive loop is high-gain (b r ~ 1.7e4 with b = Kt/J), so a
 #   sampled loop goes unstable at steps that look small.  Measured with these
 #   FMUs on this scenario (largest stable / first diverging step, 4 s runs):
-#   Gauss-Seidel 6.7e-4 / 8.0e-4, Jacobi 2.8e-4 / 3.4e-4.  2e-4 s keeps a margin > 3 under Gauss-Seidel and
-#   changes the eq. 21 values by < 1e-3 against 5e-5 s (README, "Choosing the step").
+#   Gauss-Seidel 6.7e-4 / 8.0e-4, Jacobi 2.8e-4 / 3.4e-4.
+#   2e-4 s keeps a margin > 3 under Gauss-Seidel and changes the eq. 21
+#   values by < 1e-3 against 5e-5 s (README, "Choosing the step").
 name: paper_circle
 description: "Section 4 with the circle contour X = cos(t), Y = sin(t); k1 = 1, k2 = 10 as printed"
 duration: 10.0

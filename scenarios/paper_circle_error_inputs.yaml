@@ -10,8 +10,9 @@
 # - Step: the adaptive loop is high-gain (b r ~ 1.7e4 with b = Kt/J), so a
 #   sampled loop goes unstable at steps that look small.  Measured with these
 #   FMUs on this scenario (largest stable / first diverging step, 4 s runs):
-#   Gauss-Seidel 5.7e-4 / 6.7e-4, Jacobi 2.8e-4 / 3.4e-4.  2e-4 s keeps a margin > 2.5 under Gauss-Seidel and
-#   changes the eq. 21 values by < 1e-3 against 5e-5 s (README, "Choosing the step").
+#   Gauss-Seidel 5.7e-4 / 6.7e-4, Jacobi 2.8e-4 / 3.4e-4.
+#   2e-4 s keeps a margin > 2.5 under Gauss-Seidel and changes the eq. 21
+#   values by < 1e-3 against 5e-5 s (README, "Choosing the step").
 name: paper_circle_error_inputs
 description: "Circle contour with fuzzy inputs (e, e') instead of (x, x'); k1 = 1, k2 = 10"
 duration: 10.0

@@ -20,6 +20,7 @@ from typing import Sequence
 
 import numpy as np
 
+from . import pythonfmu_exit
 from .errors import FmuError
 
 log = logging.getLogger(__name__)
@@ -156,6 +157,7 @@ class FmuInstance:
         # fmpy's printf proxy keeps ONE Python logger per process; re-register ours, because any
         # other fmpy user (simulate_fmu, say) may have left a temporary one that is freed by now.
         addLoggerProxy(ctypes.byref(callbacks))
+        pythonfmu_exit.remember(self.slave.dll._name)
         try:
             self.slave.instantiate(callbacks=callbacks, loggingOn=True)
         except Exception as exc:

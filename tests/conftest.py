@@ -5,7 +5,11 @@ from pathlib import Path
 
 import pytest
 
+from cosim import pythonfmu_exit
 from cosim.fmu_build import FMU_SOURCES, build_fmu, fmu_path
+
+# The tests load FMUs through fmpy.simulate_fmu too: protect this process's exit as cosim does its own.
+pythonfmu_exit.install()
 
 REPO = Path(__file__).resolve().parents[1]
 SCENARIOS = REPO / "scenarios"

@@ -5,6 +5,8 @@ The probes run in subprocesses: the traps crash or poison the interpreter they r
 from __future__ import annotations
 
 import json
+import os
+import shutil
 import subprocess
 import sys
 import textwrap
@@ -89,8 +91,39 @@ def test_same_module_name_in_two_fmus_runs_the_first_ones_code(tmp_path):
     script = textwrap.dedent("""
         import sys
         from fmpy import simulate_fmu
-        print([float(simulate_fmu(f, stop_time=0.1, step_size=0.1, output=["y"])["y"][-1]) for f in sys.argv[1:]])
+        print([float(simulate_fmu(f, stop_time=0.1, step_size=0.1, output=["y"])["y"][-1]) for f in sys.argv[1:]],
+              flush=True)
+        import os
+        os._exit(0)   # skip pythonfmu 0.7.0's exit-time double free (see cosim/pythonfmu_exit.py)
     """)
     proc = subprocess.run([sys.executable, "-c", script, *map(str, fmus)], capture_output=True, text=True, timeout=60)
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.strip().splitlines()[-1] == "[1.0, 1.0]"   # the second FMU ran the first one's helper
+
+
+EXIT_HOST = textwrap.dedent("""
+    import sys
+    from fmpy import simulate_fmu
+    simulate_fmu(sys.argv[1], stop_time=0.001, step_size=0.001, output=["x.position"])
+    if sys.argv[2] == "released":
+        from cosim import pythonfmu_exit
+        assert pythonfmu_exit.release_all() == 1
+""")
+
+
+@pytest.mark.skipif(shutil.which("valgrind") is None, reason="needs valgrind to see the use after free")
+def test_exit_time_double_release_is_reproduced_and_avoided(stage_fmu, tmp_path):
+    """pythonfmu 0.7.0 frees its interpreter state twice at process exit; cosim resets it first.
+
+    The corruption aborts only some runs ("corrupted double-linked list"), so the test
+    looks at it directly: valgrind sees finalizePythonInterpreter read freed memory.
+    """
+    def invalid_reads_in_finalizer(mode: str) -> int:
+        log = tmp_path / f"{mode}.log"
+        proc = subprocess.run(["valgrind", f"--log-file={log}", sys.executable, "-c", EXIT_HOST, str(stage_fmu), mode],
+                              capture_output=True, text=True, timeout=300, env={**os.environ, "PYTHONMALLOC": "malloc"})
+        assert proc.returncode == 0, proc.stderr
+        return log.read_text().count("finalizePythonInterpreter")
+
+    assert invalid_reads_in_finalizer("plain") > 0
+    assert invalid_reads_in_finalizer("released") == 0

@@ -28,7 +28,9 @@ HOST = textwrap.dedent("""
     from_repo = sorted(m.__name__ for m in list(sys.modules.values())
                        if (getattr(m, "__file__", None) or "").startswith(repo)
                        and "/.venv/" not in (m.__file__ or ""))
-    print(float(r["x.position"][-1]), float(c["i_q"][-1]), from_repo)
+    print(float(r["x.position"][-1]), float(c["i_q"][-1]), from_repo, flush=True)
+    import os
+    os._exit(0)   # skip pythonfmu 0.7.0's exit-time double free (see cosim/pythonfmu_exit.py)
 """)
 
 

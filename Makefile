@@ -6,7 +6,7 @@ STAMP := $(VENV)/.installed
 FMUS := build/fmus/XYStage.fmu build/fmus/AdaptiveFuzzyController.fmu
 SLAVE_SOURCES := $(wildcard fmus/*.py) $(wildcard cosim/models/*.py) cosim/fmu_build.py
 
-.PHONY: demo test fmus clean
+.PHONY: demo test report fmus clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -21,6 +21,9 @@ fmus: $(FMUS)
 
 demo: $(FMUS)
 	$(BIN)/cosim run scenarios/paper_circle.yaml --out results/paper_circle
+
+report: $(FMUS)
+	$(BIN)/cosim report --out results/report
 
 test: $(FMUS)
 	$(BIN)/python -m pytest

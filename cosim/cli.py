@@ -20,18 +20,37 @@ def _build_fmus(args: argparse.Namespace) -> int:
     return 0
 
 
+def _scenario(args: argparse.Namespace):
+    from .scenario import load_scenario, with_overrides, with_stage_parameters
+
+    scenario = with_overrides(load_scenario(args.scenario), step=getattr(args, "step", None),
+                              coupling=getattr(args, "coupling", None), duration=args.duration)
+    if args.sgn_epsilon is not None:
+        scenario = with_stage_parameters(scenario, {f"{a}.sgn_epsilon": args.sgn_epsilon for a in ("x", "y")})
+    return scenario
+
+
+def _solver(args: argparse.Namespace):
+    from .monolithic import SolverSettings
+
+    return SolverSettings(args.method, args.rtol, args.atol)
+
+
 def _run(args: argparse.Namespace) -> int:
     from .metrics import summary_table
-    from .run import simulate, write_results
-    from .scenario import load_scenario, with_overrides
+    from .run import simulate, simulate_monolithic, write_results
 
-    scenario = with_overrides(load_scenario(args.scenario), step=args.step, coupling=args.coupling,
-                              duration=args.duration)
-    out = Path(args.out) if args.out else Path("results") / scenario.name
-    result = simulate(scenario, Path(args.fmu_dir) if args.fmu_dir else None)
+    scenario = _scenario(args)
+    out = Path(args.out) if args.out else Path("results") / (scenario.name + ("_monolithic" if args.monolithic else ""))
+    if args.monolithic:
+        result = simulate_monolithic(scenario, _solver(args))
+        how = f"monolithic, {args.method} rtol {args.rtol:g} atol {args.atol:g}"
+    else:
+        result = simulate(scenario, Path(args.fmu_dir) if args.fmu_dir else None)
+        how = f"step {scenario.step:g} s, {scenario.coupling}"
     written = write_results(result, out)
-    print(f"{scenario.name}: {scenario.duration:g} s, step {scenario.step:g} s, {scenario.coupling}, "
-          f"{len(result.results)} points, {result.wall_time:.1f} s wall time")
+    print(f"{scenario.name}: {scenario.duration:g} s, {how}, {len(result.results)} points, "
+          f"{result.wall_time:.1f} s wall time")
     if result.metrics is not None:
         print("eq. 21 tracking error (this run vs. the paper):")
         print(summary_table(result.metrics))
@@ -41,6 +60,86 @@ def _run(args: argparse.Namespace) -> int:
         print(f"error: run is PARTIAL: {result.reason}", file=sys.stderr)
         return EXIT_INTERRUPTED if isinstance(result.error, RunInterrupted) else EXIT_PARTIAL
     return 0
+
+
+def _steps(text: str) -> list[float]:
+    try:
+        steps = [float(s) for s in text.split(",") if s.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got {text!r}") from None
+    if not steps:
+        raise argparse.ArgumentTypeError("expected at least one step")
+    return steps
+
+
+def _positive(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = float("nan")
+    if not value > 0.0 or value == float("inf"):
+        raise argparse.ArgumentTypeError(f"expected a finite number > 0, got {text!r}")
+    return value
+
+
+def _fraction(text: str) -> float:
+    value = _positive(text)
+    if value >= 1.0:
+        raise argparse.ArgumentTypeError(f"expected a number between 0 and 1, got {text!r}")
+    return value
+
+
+def _couplings(text: str) -> list[str]:
+    from .scenario import COUPLINGS
+
+    names = [c.strip() for c in text.split(",") if c.strip()]
+    bad = [c for c in names if c not in COUPLINGS]
+    if bad or not names:
+        raise argparse.ArgumentTypeError(f"expected a comma-separated list of {', '.join(COUPLINGS)}, got {text!r}")
+    return names
+
+
+def _compare(args: argparse.Namespace) -> int:
+    from .compare import compare, format_table, write_comparison
+
+    scenario = _scenario(args)
+    out = Path(args.out) if args.out else Path("results") / f"{scenario.name}_compare"
+    comparison = compare(scenario, args.steps, args.coupling, Path(args.fmu_dir) if args.fmu_dir else None,
+                         _solver(args), args.trust_tolerance, args.find_stable_step, args.stable_step_tolerance,
+                         log=lambda line: print(line, file=sys.stderr, flush=True))
+    print(format_table(comparison))
+    for path in write_comparison(comparison, out):
+        print(f"wrote {path}")
+    return 0
+
+
+def _report(args: argparse.Namespace) -> int:
+    from .report import write_report
+
+    path = write_report(Path(args.out), Path(args.scenarios), Path(args.fmu_dir) if args.fmu_dir else None,
+                        _solver(args), args.duration, log=lambda line: print(line, file=sys.stderr, flush=True))
+    print(f"wrote {path}")
+    return 0
+
+
+def _add_solver_options(parser: argparse.ArgumentParser) -> None:
+    from .monolithic import SOLVER_METHODS, SolverSettings
+
+    defaults = SolverSettings()
+    group = parser.add_argument_group("monolithic solver (scipy solve_ivp)")
+    group.add_argument("--method", choices=SOLVER_METHODS, default=defaults.method, help="default: %(default)s")
+    group.add_argument("--rtol", type=float, default=defaults.rtol, help="relative tolerance (default: %(default)g)")
+    group.add_argument("--atol", type=float, default=defaults.atol, help="absolute tolerance (default: %(default)g)")
+
+
+def _add_model_options(parser: argparse.ArgumentParser, fmu_default: Path) -> None:
+    parser.add_argument("scenario", help="scenario YAML file")
+    parser.add_argument("--fmu-dir", help=f"folder with the built FMUs (default: the scenario's fmu_dir, "
+                                          f"else {fmu_default})")
+    parser.add_argument("--duration", type=float, help="override the duration [s]")
+    parser.add_argument("--sgn-epsilon", type=float,
+                        help="override the friction's sgn(v) on both axes: 0 sharp, > 0 tanh(v/eps), in the FMU "
+                             "and the monolithic model alike")
 
 
 def make_parser() -> argparse.ArgumentParser:
@@ -59,17 +158,52 @@ def make_parser() -> argparse.ArgumentParser:
     build.add_argument("--dest", default=str(DEFAULT_FMU_DIR), help="output folder (default: %(default)s)")
     build.set_defaults(func=_build_fmus)
 
-    run = sub.add_parser("run", help="run a scenario file as a co-simulation",
+    run = sub.add_parser("run", help="run a scenario file as a co-simulation (or the monolithic model)",
                          description="Run SCENARIO.yaml; write timeseries.csv, metrics.json, contour.png, "
                                      "axes.png and run.json, and print eq. 21 beside the paper's values.")
-    run.add_argument("scenario", help="scenario YAML file")
-    run.add_argument("--out", help="output folder (default: results/<scenario name>)")
-    run.add_argument("--fmu-dir", help=f"folder with the built FMUs (default: the scenario's fmu_dir, "
-                                       f"else {DEFAULT_FMU_DIR})")
-    run.add_argument("--step", type=float, help="override the communication step [s]")
-    run.add_argument("--duration", type=float, help="override the duration [s]")
+    _add_model_options(run, DEFAULT_FMU_DIR)
+    run.add_argument("--out", help="output folder (default: results/<scenario name>[_monolithic])")
+    run.add_argument("--step", type=float, help="override the communication step [s] (the output step "
+                                                "of a monolithic run)")
     run.add_argument("--coupling", choices=("jacobi", "gauss-seidel"), help="override the coupling")
+    run.add_argument("--monolithic", action="store_true",
+                     help="solve the closed loop as one ODE instead of co-simulating the FMUs; same files")
+    _add_solver_options(run)
     run.set_defaults(func=_run)
+
+    cmp = sub.add_parser(
+        "compare", help="cross-check co-simulation against the monolithic reference",
+        description="Solve the monolithic reference once, co-simulate for each step and coupling, and report "
+                    "the differences, the observed convergence order, the eq. 21 changes, divergence and "
+                    "wall time. Writes comparison.csv, comparison.json and convergence.png.")
+    _add_model_options(cmp, DEFAULT_FMU_DIR)
+    cmp.add_argument("--out", help="output folder (default: results/<scenario name>_compare)")
+    cmp.add_argument("--steps", type=_steps, help="comma-separated communication steps [s] (default: 4, 2, 1 "
+                                                  "and 0.5 times the scenario's step)")
+    cmp.add_argument("--coupling", type=_couplings, default=["jacobi", "gauss-seidel"],
+                     help="comma-separated couplings (default: jacobi,gauss-seidel)")
+    cmp.add_argument("--trust-tolerance", type=_positive, default=1e-6,
+                     help="the reference is trusted while it and its 100x looser re-solve agree within this "
+                          "[rad] on the positions (default: %(default)g)")
+    cmp.add_argument("--find-stable-step", action="store_true",
+                     help="bisect for the largest step of each coupling that runs without diverging")
+    cmp.add_argument("--stable-step-tolerance", type=_fraction, default=0.02,
+                     help="relative width at which the bisection stops (default: %(default)g)")
+    _add_solver_options(cmp)
+    cmp.set_defaults(func=_compare)
+
+    report = sub.add_parser(
+        "report", help="write the paper reproduction page (every paper*.yaml, co-simulated and monolithic)",
+        description="Run every paper*.yaml scenario as a co-simulation and as the monolithic model, plus "
+                    "variants of paper_circle, and write report.md with the eq. 21 table beside the paper's "
+                    "values, the figures and the paper's ambiguities with what each reading does.")
+    report.add_argument("--out", default="results/report", help="output folder (default: %(default)s)")
+    report.add_argument("--scenarios", default="scenarios", help="folder with the paper*.yaml files "
+                                                                 "(default: %(default)s)")
+    report.add_argument("--fmu-dir", help=f"folder with the built FMUs (default: {DEFAULT_FMU_DIR})")
+    report.add_argument("--duration", type=float, help="override every scenario's duration [s]")
+    _add_solver_options(report)
+    report.set_defaults(func=_report)
     return parser
 
 

@@ -11,6 +11,7 @@ import pandas as pd
 
 #: Section 4 of the paper: (mean, standard deviation).
 PAPER = {"x": (0.0488, 0.0647), "y": (0.0530, 0.1347), "contour": (0.079, 0.119)}
+INDEXES = tuple(PAPER)
 
 
 def tracking_errors(results: pd.DataFrame) -> pd.DataFrame:

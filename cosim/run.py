@@ -1,25 +1,30 @@
-"""Run a scenario as a co-simulation of FMUs and write its results.
+"""Run a scenario, as a co-simulation of FMUs or as the monolithic model, and write its results.
 
 Files in the output folder: ``timeseries.csv`` (every recorded signal at every
 communication point), ``metrics.json`` (eq. 21), ``contour.png`` and
 ``axes.png`` (as Fig. 1), and ``run.json`` (settings, wall time and status).
-A run that diverges, fails or is interrupted keeps what it computed: the
-files are written with ``"status": "partial"`` and the reason.
+Both kinds of run write the same files with the same columns, so they can be
+compared point by point.  A run that diverges, fails or is interrupted keeps
+what it computed: the files are written with ``"status": "partial"`` and the
+reason.
 """
 from __future__ import annotations
 
 import contextlib
+import math
 import signal
 import threading
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Callable, Iterator
 
+import numpy as np
 import pandas as pd
 
-from . import metrics, plots
+from . import metrics, monolithic, plots
 from .algorithms import make_algorithm
-from .errors import CosimError
+from .errors import CosimError, RunInterrupted
 from .execution import Execution
 from .observers import RecordingObserver
 from .results import write_csv, write_json
@@ -37,11 +42,13 @@ class RunResult:
     reason: str | None
     wall_time: float
     error: CosimError | None = None
+    #: how the run was computed, written into run.json
+    details: dict = field(default_factory=dict)
 
 
 @contextlib.contextmanager
-def _interrupt_between_steps(execution: Execution):
-    """Turn SIGINT into a stop request checked between steps.
+def _stop_on_interrupt(request_stop: Callable[[str], None]) -> Iterator[None]:
+    """Turn SIGINT into a stop request that the run checks at a safe point.
 
     A KeyboardInterrupt raised inside a Python FMU's code would escape into
     pythonfmu's C layer and become fmi2Fatal; between steps it is harmless.
@@ -49,11 +56,23 @@ def _interrupt_between_steps(execution: Execution):
     if threading.current_thread() is not threading.main_thread():
         yield
         return
-    previous = signal.signal(signal.SIGINT, lambda signum, frame: execution.request_stop("interrupted by the user"))
+    previous = signal.signal(signal.SIGINT, lambda signum, frame: request_stop("interrupted by the user"))
     try:
         yield
     finally:
         signal.signal(signal.SIGINT, previous)
+
+
+def _eq21(scenario: Scenario, frame: pd.DataFrame) -> dict | None:
+    try:
+        return metrics.eq21(frame, scenario.metrics_start)
+    except ValueError:
+        return None
+
+
+def communication_times(duration: float, step: float) -> np.ndarray:
+    """The co-simulation's communication points from 0, computed as the execution does (``n h``)."""
+    return np.arange(round(duration / step) + 1) * step
 
 
 def simulate(scenario: Scenario, fmu_dir: Path | None = None) -> RunResult:
@@ -67,7 +86,7 @@ def simulate(scenario: Scenario, fmu_dir: Path | None = None) -> RunResult:
         with Execution(system, scenario.step, make_algorithm(scenario.coupling, scenario.order),
                        stop_time=scenario.duration, observers=[recorder], record=record,
                        divergence_limit=scenario.divergence_limit) as execution, \
-                _interrupt_between_steps(execution):
+                _stop_on_interrupt(execution.request_stop):
             execution.run_until(scenario.duration)
     except CosimError as exc:
         status, reason, error = "partial", str(exc), exc
@@ -75,11 +94,37 @@ def simulate(scenario: Scenario, fmu_dir: Path | None = None) -> RunResult:
     if frame.empty and error is not None:
         raise error  # nothing was computed: a set-up error, reported as such
     wall = time.perf_counter() - started
-    try:
-        values = metrics.eq21(frame, scenario.metrics_start)
-    except ValueError:
-        values = None
-    return RunResult(scenario, frame, values, status, reason, wall, error)
+    details = {"model": "co-simulation", "coupling": scenario.coupling,
+               "order": list(scenario.order) if scenario.order else None}
+    return RunResult(scenario, frame, _eq21(scenario, frame), status, reason, wall, error, details)
+
+
+def simulate_monolithic(scenario: Scenario, settings: monolithic.SolverSettings = monolithic.SolverSettings(),
+                        times: np.ndarray | None = None) -> RunResult:
+    """The monolithic reference at the scenario's communication points (or at ``times``).
+
+    Never raises for a failed or interrupted solve: the result says partial and why.
+    """
+    model = monolithic.ClosedLoopModel.from_system(build_system(scenario))
+    record = tuple(scenario.record)
+    for name in record:
+        model.signal(name)          # refuses a name the model cannot compute, before solving
+    stop: list[str] = []
+    started = time.perf_counter()
+    with _stop_on_interrupt(stop.append):
+        grid = communication_times(scenario.duration, scenario.step) if times is None else times
+        solution = monolithic.solve(model, grid, settings, should_stop=lambda: bool(stop))
+    frame = monolithic.to_dataframe(model, solution, record)
+    wall = time.perf_counter() - started
+    status, reason, error = "complete", None, None
+    if not solution.complete:
+        status, reason = "partial", solution.reason
+        error = RunInterrupted(reason) if stop else monolithic.MonolithicError(reason)
+    details = {"model": "monolithic", "solver": {"method": settings.method, "rtol": settings.rtol,
+                                                 "atol": settings.atol,
+                                                 "max_step": None if math.isinf(settings.max_step) else settings.max_step},
+               "rhs_evaluations": solution.rhs_evaluations, "friction_events": len(solution.events)}
+    return RunResult(scenario, frame, _eq21(scenario, frame), status, reason, wall, error, details)
 
 
 def write_results(result: RunResult, out_dir: Path) -> list[Path]:
@@ -95,6 +140,5 @@ def write_results(result: RunResult, out_dir: Path) -> list[Path]:
         written.append(plots.axes_plot(result.results, out_dir / "axes.png", s.name))
     written.append(write_json(out_dir / "run.json", {
         **status, "scenario": str(s.path), "name": s.name, "duration": s.duration, "step": s.step,
-        "coupling": s.coupling, "order": list(s.order) if s.order else None,
-        "steps_recorded": len(result.results), "wall_time_s": round(result.wall_time, 3)}))
+        **result.details, "steps_recorded": len(result.results), "wall_time_s": round(result.wall_time, 3)}))
     return written

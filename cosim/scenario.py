@@ -269,6 +269,17 @@ def with_overrides(scenario: Scenario, **overrides: Any) -> Scenario:
     return changed
 
 
+def with_stage_parameters(scenario: Scenario, values: dict[str, float]) -> Scenario:
+    """The scenario with stage FMU parameters (by FMI name, e.g. ``x.sgn_epsilon``) replaced."""
+    params = {**scenario.stage_parameters, **values}
+    for axis, defaults in (("x", stage.X_AXIS), ("y", stage.Y_AXIS)):
+        try:
+            defaults.with_values(**{n: params.get(f"{axis}.{n}", getattr(defaults, n)) for n in stage.PARAMETER_NAMES})
+        except ValueError as exc:
+            raise ScenarioError(f"{scenario.path} (with command-line overrides)", f"stage.{axis}", str(exc)) from None
+    return dataclasses.replace(scenario, stage_parameters=params)
+
+
 def load_scenario(path: str | Path) -> Scenario:
     path = Path(path)
     file = str(path)

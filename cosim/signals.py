@@ -3,6 +3,8 @@
 The controller needs the reference velocity, so every signal gives ``value(t)``
 and ``derivative(t)`` in closed form.  A step's derivative is zero (its Dirac
 impulse is not representable; a reference step is a setpoint change).
+``breakpoints()`` lists the times where a signal jumps, so that a variable-step
+solver (the monolithic model) can stop there instead of stepping across.
 """
 from __future__ import annotations
 
@@ -16,6 +18,8 @@ class Signal(Protocol):
 
     def derivative(self, t: float) -> float: ...
 
+    def breakpoints(self) -> tuple[float, ...]: ...
+
 
 @dataclass(frozen=True)
 class Constant:
@@ -26,6 +30,9 @@ class Constant:
 
     def derivative(self, t: float) -> float:
         return 0.0
+
+    def breakpoints(self) -> tuple[float, ...]:
+        return ()
 
 
 @dataclass(frozen=True)
@@ -41,6 +48,9 @@ class Step:
 
     def derivative(self, t: float) -> float:
         return 0.0
+
+    def breakpoints(self) -> tuple[float, ...]:
+        return (self.time,)
 
 
 @dataclass(frozen=True)
@@ -60,6 +70,9 @@ class Sinusoid:
 
     def derivative(self, t: float) -> float:
         return self.amplitude * self.angular_frequency * math.cos(self.angular_frequency * t + self.phase)
+
+    def breakpoints(self) -> tuple[float, ...]:
+        return ()
 
 
 def cosine(amplitude: float, angular_frequency: float, phase: float = 0.0, offset: float = 0.0) -> Sinusoid:

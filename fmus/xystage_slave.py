@@ -54,9 +54,10 @@ class XYStage(Fmi2Slave):
                 self.values[f"{axis}.{name}"] = float(getattr(defaults, name))
                 self._register_real(f"{axis}.{name}", Fmi2Causality.parameter, Fmi2Variability.tunable,
                                     f"{axis} axis: {DESCRIPTIONS[name]} [{UNITS[name]}]")
-            self.values.update({f"{axis}.position_start": 1.0, f"{axis}.velocity_start": 0.0,
+            position, velocity = stage.INITIAL_STATE
+            self.values.update({f"{axis}.position_start": position, f"{axis}.velocity_start": velocity,
                                 f"{axis}.i_q": 0.0, f"{axis}.T_L": 0.0,
-                                f"{axis}.position": 1.0, f"{axis}.velocity": 0.0})
+                                f"{axis}.position": position, f"{axis}.velocity": velocity})
             self._register_real(f"{axis}.position_start", Fmi2Causality.parameter, Fmi2Variability.fixed,
                                 f"{axis} axis: initial position [rad]")
             self._register_real(f"{axis}.velocity_start", Fmi2Causality.parameter, Fmi2Variability.fixed,

@@ -43,6 +43,9 @@ class AxisParameters:
 
 PARAMETER_NAMES: tuple[str, ...] = tuple(f.name for f in fields(AxisParameters))
 
+#: x(0) = [1 0] of section 4: initial (position, velocity) of each axis.
+INITIAL_STATE = (1.0, 0.0)
+
 #: Table 1 of the paper.
 X_AXIS = AxisParameters()
 Y_AXIS = AxisParameters(J=2.79e-3, B=0.1015)
@@ -59,15 +62,20 @@ def sign(v: float, epsilon: float) -> float:
     return 0.0
 
 
-def friction_torque(v: float, p: AxisParameters) -> float:
-    """Stribeck friction, eq. 2."""
-    s = sign(v, p.sgn_epsilon)
+def friction_torque(v: float, p: AxisParameters, direction: float | None = None) -> float:
+    """Stribeck friction, eq. 2.
+
+    ``direction`` replaces ``sgn(v)`` when given: an event-located solver
+    integrates each stretch of motion with the sign of the branch it is on.
+    """
+    s = sign(v, p.sgn_epsilon) if direction is None else direction
     return p.Fc * s + (p.Fs - p.Fc) * math.exp(-((v / p.vs) ** 2)) * s + p.Kv * v
 
 
-def acceleration(v: float, i_q: float, load_torque: float, p: AxisParameters) -> float:
+def acceleration(v: float, i_q: float, load_torque: float, p: AxisParameters,
+                 direction: float | None = None) -> float:
     """theta'' of eq. 1 with the field-oriented torque ``T_e = Kt i_q`` of eq. 3.1."""
-    return (-p.B * v + p.Kt * i_q - load_torque - friction_torque(v, p)) / p.J
+    return (-p.B * v + p.Kt * i_q - load_torque - friction_torque(v, p, direction)) / p.J
 
 
 def derivative(state: tuple[float, float], i_q: float, load_torque: float,

@@ -1,0 +1,60 @@
+"""The paper reproduction report: every paper scenario on the page, with the numbers of its own runs."""
+from __future__ import annotations
+
+import json
+import re
+import subprocess
+import sys
+
+import pytest
+
+from cosim.metrics import PAPER
+from cosim.report import VARIANTS, write_report
+
+from conftest import SCENARIOS
+
+PAPER_SCENARIOS = sorted(p.stem for p in SCENARIOS.glob("paper*.yaml"))
+
+
+@pytest.fixture(scope="module")
+def report(fmu_dir, tmp_path_factory):
+    out = tmp_path_factory.mktemp("report")
+    return write_report(out, SCENARIOS, fmu_dir, duration=0.4)
+
+
+def _row(text: str, label: str) -> list[str]:
+    (line,) = [l for l in text.splitlines() if l.startswith(f"| {label} |")]
+    return re.findall(r"(\d+\.\d{4}) / (\d+\.\d{4})", line)
+
+
+def test_the_page_shows_the_paper_and_every_scenario_with_the_numbers_of_its_runs(report):
+    text = report.read_text()
+    assert _row(text, "**the paper (reported)**") == [(f"{m:.4f}", f"{s:.4f}") for m, s in PAPER.values()]
+    assert len(PAPER_SCENARIOS) >= 4
+    for name in PAPER_SCENARIOS:
+        for kind, label in (("cosim", f"`{name}` co-simulation (gauss-seidel, 0.0002 s)"),
+                            ("monolithic", f"`{name}` monolithic")):
+            saved = json.loads((report.parent / name / kind / "metrics.json").read_text())["eq21"]
+            assert _row(text, label) == [(f"{saved[k]['mean']:.4f}", f"{saved[k]['std']:.4f}") for k in PAPER]
+            for figure in ("contour.png", "axes.png"):
+                assert (report.parent / name / kind / figure).stat().st_size > 10_000
+        assert f"]({name}/cosim/contour.png)" in text
+
+
+def test_the_page_lists_the_ambiguities_with_the_effect_of_each_reading(report):
+    text = report.read_text()
+    section = text.split("## Where the paper is ambiguous")[1].split("## Figures")[0]
+    items = re.findall(r"^\d+\. \*\*", section, flags=re.M)
+    assert len(items) >= 9
+    assert section.count("Contour mean / std") >= 7
+    for variant in VARIANTS:
+        assert f"({variant.short})" in section
+        assert f"`paper_circle`, {variant.label} (monolithic)" in text
+    assert "trusted horizon" in text
+
+
+def test_report_refuses_a_folder_without_paper_scenarios(tmp_path):
+    done = subprocess.run([sys.executable, "-m", "cosim", "report", "--scenarios", str(tmp_path), "--out",
+                           str(tmp_path / "out")], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 2 and "no paper*.yaml scenario files" in done.stderr and "Traceback" not in done.stderr
+    assert not (tmp_path / "out").exists()

@@ -20,11 +20,11 @@ def _build_fmus(args: argparse.Namespace) -> int:
     return 0
 
 
-def _scenario(args: argparse.Namespace):
+def _scenario(args: argparse.Namespace, coupling: str | None = None):
     from .scenario import load_scenario, with_overrides, with_stage_parameters
 
     scenario = with_overrides(load_scenario(args.scenario), step=getattr(args, "step", None),
-                              coupling=getattr(args, "coupling", None), duration=args.duration)
+                              coupling=coupling, duration=args.duration)
     if args.sgn_epsilon is not None:
         scenario = with_stage_parameters(scenario, {f"{a}.sgn_epsilon": args.sgn_epsilon for a in ("x", "y")})
     return scenario
@@ -40,7 +40,7 @@ def _run(args: argparse.Namespace) -> int:
     from .metrics import summary_table
     from .run import simulate, simulate_monolithic, write_results
 
-    scenario = _scenario(args)
+    scenario = _scenario(args, args.coupling)
     out = Path(args.out) if args.out else Path("results") / (scenario.name + ("_monolithic" if args.monolithic else ""))
     if args.monolithic:
         result = simulate_monolithic(scenario, _solver(args))

@@ -28,7 +28,7 @@ import numpy as np
 import pandas as pd
 
 from . import monolithic
-from .errors import CosimError, SimulationDiverged
+from .errors import CosimError, RunInterrupted, SimulationDiverged
 from .metrics import INDEXES
 from .results import write_csv, write_json
 from .run import RunResult, communication_times, simulate, simulate_monolithic
@@ -140,12 +140,52 @@ def trusted_horizon(reference: pd.DataFrame, check: pd.DataFrame, tolerance: flo
     return float(t[-1]) if beyond.size == 0 else float(t[max(beyond[0] - 1, 0)])
 
 
+#: The re-solve that estimates the reference's own error is this many times looser.
+CHECK_LOOSENING = 100.0
+DEFAULT_TRUST_TOLERANCE = 1e-6
+
+
+@dataclass
+class Reference:
+    """The monolithic reference, its looser re-solve, and how far the two agree."""
+
+    result: RunResult
+    check: RunResult
+    trusted_until: float
+    trust_tolerance: float
+
+
+def solve_reference(scenario: Scenario, settings: monolithic.SolverSettings, times: np.ndarray | None = None,
+                    trust_tolerance: float = DEFAULT_TRUST_TOLERANCE) -> Reference:
+    """Solve the monolithic model twice (``settings`` and 100x looser) and find the trusted horizon."""
+    results = []
+    for s in (settings, settings.loosened(CHECK_LOOSENING)):
+        result = simulate_monolithic(scenario, s, times)
+        if isinstance(result.error, RunInterrupted):
+            raise result.error
+        if result.status != "complete":
+            raise monolithic.MonolithicError(f"{scenario.path}: the monolithic reference failed: {result.reason}")
+        results.append(result)
+    return Reference(results[0], results[1], trusted_horizon(results[0].results, results[1].results, trust_tolerance),
+                     trust_tolerance)
+
+
+def simulate_or_stop(scenario: Scenario, fmu_dir: Path | None) -> RunResult:
+    """A co-simulation run; an interruption by the user stops the whole study instead of counting as a failure."""
+    result = simulate(scenario, fmu_dir)
+    if isinstance(result.error, RunInterrupted):
+        raise result.error
+    return result
+
+
 def observed_orders(cases: Sequence[CaseResult]) -> None:
     """Fill ``order``: log(e1/e2)/log(h1/h2) between successive complete steps of one coupling."""
     for coupling in {c.coupling for c in cases}:
         runs = sorted((c for c in cases if c.coupling == coupling and c.status == "complete"),
                       key=lambda c: -c.step)
         for coarse, fine in zip(runs, runs[1:]):
+            if not coarse.step > fine.step:
+                continue
             for signal, (e_fine, _) in fine.errors.items():
                 e_coarse = coarse.errors[signal][0]
                 if e_fine > 0.0 and e_coarse > 0.0:
@@ -188,7 +228,7 @@ def find_stable_step(scenario: Scenario, fmu_dir: Path | None, stable: float | N
     probes: list[StabilityProbe] = []
 
     def probe(step: float) -> bool:
-        result = simulate(with_overrides(scenario, step=step), fmu_dir)
+        result = simulate_or_stop(with_overrides(scenario, step=step), fmu_dir)
         ok = result.status == "complete"
         probes.append(StabilityProbe(step, ok, "stable" if ok else result.reason or "failed"))
         log(f"  {scenario.coupling} step {step:.4g}: {'stable' if ok else 'unstable: ' + (result.reason or '')}")
@@ -229,22 +269,18 @@ def find_stable_step(scenario: Scenario, fmu_dir: Path | None, stable: float | N
 
 def compare(scenario: Scenario, steps: Sequence[float] | None = None, couplings: Sequence[str] = COUPLINGS,
             fmu_dir: Path | None = None, settings: monolithic.SolverSettings = monolithic.SolverSettings(),
-            trust_tolerance: float = 1e-6, stable_step: bool = False, rel_tol: float = 0.02,
+            trust_tolerance: float = DEFAULT_TRUST_TOLERANCE, stable_step: bool = False, rel_tol: float = 0.02,
             log: Callable[[str], None] = lambda _: None) -> Comparison:
-    steps = tuple(sorted(steps or default_steps(scenario), reverse=True))
+    by_count = {round(scenario.duration / h): h for h in (steps or default_steps(scenario))}   # one run per step
+    steps = tuple(sorted(by_count.values(), reverse=True))
     runs = [with_overrides(scenario, step=h, coupling=c) for c in couplings for h in steps]  # checks each timing
-    grid = union_grid(scenario.duration, steps)
     log(f"monolithic reference ({settings.method}, rtol {settings.rtol:g}, atol {settings.atol:g}) ...")
-    reference = simulate_monolithic(scenario, settings, grid)
-    check = simulate_monolithic(scenario, settings.loosened(100.0), grid)
-    for result in (reference, check):
-        if result.status != "complete":
-            raise monolithic.MonolithicError(f"the monolithic reference failed: {result.reason}")
-    trusted_until = trusted_horizon(reference.results, check.results, trust_tolerance)
-    log(f"  {reference.wall_time + check.wall_time:.1f} s; trusted up to t = {trusted_until:.4g} s")
+    ref = solve_reference(scenario, settings, union_grid(scenario.duration, steps), trust_tolerance)
+    reference, trusted_until = ref.result, ref.trusted_until
+    log(f"  {reference.wall_time + ref.check.wall_time:.1f} s; trusted up to t = {trusted_until:.4g} s")
     cases = []
     for run in runs:
-        result = simulate(run, fmu_dir)
+        result = simulate_or_stop(run, fmu_dir)
         signals = compared_signals(run, result.results.columns)
         cases.append(_case(run, result, reference, signals, trusted_until))
         log(f"{run.coupling} step {run.step:.4g}: {cases[-1].status}, {result.wall_time:.1f} s")
@@ -285,8 +321,8 @@ def format_table(comparison: Comparison) -> str:
     solver = comparison.reference.details["solver"]
     lines += [
         f"dx, dy: stage positions, co-simulation minus monolithic, up to t = {comparison.trusted_until:.4g} s "
-        f"(the trusted horizon: the reference and its 100x looser re-solve agree within "
-        f"{comparison.trust_tolerance:g} until then); full max: whole run.",
+        f"(the trusted horizon: the last point before the reference and its {CHECK_LOOSENING:g}x looser re-solve "
+        f"differ by more than {comparison.trust_tolerance:g}); full max: whole run.",
         f"d mean, d std: contour eq. 21 over the whole run, co-simulation minus monolithic.  Reference: "
         f"{solver['method']}, rtol {solver['rtol']:g}, atol {solver['atol']:g}, "
         f"{comparison.reference.wall_time:.1f} s."]

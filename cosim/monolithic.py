@@ -346,7 +346,9 @@ def solve(model: ClosedLoopModel, times: np.ndarray, settings: SolverSettings = 
                                  f"(Zeno behaviour?)", events, evaluations)
         else:
             t, y = segment_end, sol.y[:, -1].copy()
-            modes = _after_breakpoint(model, modes, t, y)
+            before, modes = modes, _after_breakpoint(model, modes, t, y)
+            events += [(t, loop.axis, f"released at a source jump -> {_MODE_NAMES[new]}")
+                       for loop, old, new in zip(model.loops, before, modes) if old != new]
     return _solution(out_t, out_y, True, None, events, evaluations)
 
 

@@ -17,10 +17,10 @@ from typing import Callable
 import pandas as pd
 
 from . import metrics, monolithic
-from .compare import trusted_horizon
-from .errors import CosimError
+from .compare import CHECK_LOOSENING, DEFAULT_TRUST_TOLERANCE, simulate_or_stop, solve_reference
+from .errors import CosimError, RunInterrupted
 from .results import write_atomically
-from .run import RunResult, simulate, simulate_monolithic, write_results
+from .run import RunResult, simulate_monolithic, write_results
 from .scenario import Scenario, load_scenario, with_overrides, with_stage_parameters
 from .signals import Constant
 
@@ -63,24 +63,19 @@ VARIANTS = (
 )
 
 
-def run_scenario(scenario: Scenario, fmu_dir: Path | None, settings: monolithic.SolverSettings,
-                 out_dir: Path) -> ScenarioRuns:
-    cosim = simulate(scenario, fmu_dir)
-    mono = simulate_monolithic(scenario, settings)
-    check = simulate_monolithic(scenario, settings.loosened(100.0))
-    for result in (mono, check):
-        if result.status != "complete":
-            raise CosimError(f"{scenario.path}: the monolithic model failed: {result.reason}")
-    write_results(cosim, out_dir / scenario.name / "cosim")
-    write_results(mono, out_dir / scenario.name / "monolithic")
-    return ScenarioRuns(scenario, cosim, mono, check, trusted_horizon(mono.results, check.results, 1e-6))
+def run_scenario(scenario: Scenario, fmu_dir: Path | None, settings: monolithic.SolverSettings) -> ScenarioRuns:
+    cosim = simulate_or_stop(scenario, fmu_dir)
+    reference = solve_reference(scenario, settings)
+    return ScenarioRuns(scenario, cosim, reference.result, reference.check, reference.trusted_until)
 
 
 def _pair(m: dict | None, key: str) -> str:
     return "-" if m is None else f"{m[key]['mean']:.4f} / {m[key]['std']:.4f}"
 
 
-def _row(label: str, m: dict | None) -> str:
+def _row(label: str, m: dict | None, result: RunResult | None = None) -> str:
+    if result is not None and result.status != "complete":
+        label += f" **partial: {result.reason}**"
     return f"| {label} | " + " | ".join(_pair(m, k) for k in metrics.INDEXES) + " |"
 
 
@@ -91,20 +86,26 @@ def _max_delta(a: dict | None, b: dict | None) -> float:
     return max(abs(a[k][s] - b[k][s]) for k in metrics.INDEXES if k in a and k in b for s in ("mean", "std"))
 
 
-def _windowed(frame: pd.DataFrame, start: float = 0.0, end: float = float("inf")) -> dict:
-    return metrics.eq21(frame[frame["time"] <= end], start)
-
-
-def _effect(name_a: str, a: dict, name_b: str, b: dict) -> str:
+def _effect(name_a: str, a: dict | None, name_b: str, b: dict | None) -> str:
     """The contour index under two readings, as a sentence fragment."""
+    if a is None or b is None:
+        return f"(no eq. 21 values to compare for {name_a if a is None else name_b})"
     c = "contour"
-    change = _max_delta({c: a[c]}, {c: b[c]}) if a and b else float("nan")
-    note = " (no change at this precision)" if change < 5e-4 else ""
-    return (f"Contour mean / std {a[c]['mean']:.3f} / {a[c]['std']:.3f} ({name_a}) -> "
-            f"{b[c]['mean']:.3f} / {b[c]['std']:.3f} ({name_b}){note}")
+    change = _max_delta({c: a[c]}, {c: b[c]})
+    note = " (no change at this precision)" if change < 5e-5 else ""
+    return (f"Contour mean / std {a[c]['mean']:.4f} / {a[c]['std']:.4f} ({name_a}) -> "
+            f"{b[c]['mean']:.4f} / {b[c]['std']:.4f} ({name_b}){note}")
 
 
-def render(runs: list[ScenarioRuns], variant_runs: dict[str, RunResult], variant_labels: dict[str, str]) -> str:
+def _windowed(frame: pd.DataFrame, start: float = 0.0, end: float = float("inf")) -> dict | None:
+    try:
+        return metrics.eq21(frame[frame["time"] <= end], start)
+    except ValueError:
+        return None
+
+
+def render(runs: list[ScenarioRuns], variant_runs: dict[str, RunResult], variant_labels: dict[str, str],
+           settings: monolithic.SolverSettings) -> str:
     paper = {k: {"mean": v[0], "std": v[1]} for k, v in metrics.PAPER.items()}
     by_name = {r.scenario.name: r for r in runs}
     variants = {k: r.metrics for k, r in variant_runs.items() if r.status == "complete"}
@@ -114,12 +115,11 @@ def render(runs: list[ScenarioRuns], variant_runs: dict[str, RunResult], variant
              "| run | X axis | Y axis | contour |", "|---|---|---|---|", _row("**the paper (reported)**", paper)]
     for r in runs:
         s = r.scenario
-        lines.append(_row(f"`{s.name}` co-simulation ({s.coupling}, {s.step:g} s)", r.cosim.metrics))
+        lines.append(_row(f"`{s.name}` co-simulation ({s.coupling}, {s.step:g} s)", r.cosim.metrics, r.cosim))
         lines.append(_row(f"`{s.name}` monolithic", r.mono.metrics))
     for key, result in variant_runs.items():
         label = f"`{BASELINE}`, {variant_labels[key]} (monolithic)"
-        lines.append(_row(label, result.metrics) if result.status == "complete"
-                     else f"| {label} | partial: {result.reason} | | |")
+        lines.append(_row(label, result.metrics, result))
     lines += ["", "Each scenario's reading of the paper:", ""]
     lines += [f"- `{r.scenario.name}`: {r.scenario.description}" for r in runs]
     lines += ["", "## How far the numbers can be trusted", "",
@@ -128,8 +128,10 @@ def render(runs: list[ScenarioRuns], variant_runs: dict[str, RunResult], variant
     for r in runs:
         lines.append(f"| `{r.scenario.name}` | {_max_delta(r.cosim.metrics, r.mono.metrics):.1e} | "
                      f"{_max_delta(r.mono.metrics, r.check.metrics):.1e} | {r.trusted_until:.3g} s |")
-    lines += ["", "The trusted horizon is the first time at which two solutions of the same monolithic model "
-              "(rtol 1e-10 and 1e-8) differ by more than 1e-6 rad in position. The adaptive loop bursts: at times "
+    check = settings.loosened(CHECK_LOOSENING)
+    lines += ["", f"The trusted horizon is the last point before two solutions of the same monolithic model "
+              f"(rtol {settings.rtol:g} and {check.rtol:g}) first differ by more than {DEFAULT_TRUST_TOLERANCE:g} rad "
+              "in position. The adaptive loop bursts: at times "
               "it amplifies any perturbation, round-off included, by orders of magnitude within tens of "
               "milliseconds. Trajectories after the horizon, and so the last digits of eq. 21 over 10 s, "
               "depend on round-off. The third column is the size of that effect on eq. 21; the second adds the "
@@ -206,7 +208,7 @@ def write_report(out_dir: Path, scenario_dir: Path, fmu_dir: Path | None = None,
     for path in paths:
         scenario = with_overrides(load_scenario(path), duration=duration)
         log(f"{scenario.name}: co-simulation and monolithic ...")
-        runs.append(run_scenario(scenario, fmu_dir, settings, out_dir))
+        runs.append(run_scenario(scenario, fmu_dir, settings))
         if runs[-1].cosim.status != "complete":
             log(f"  co-simulation is PARTIAL: {runs[-1].cosim.reason}")
     variants: dict[str, RunResult] = {}
@@ -215,5 +217,10 @@ def write_report(out_dir: Path, scenario_dir: Path, fmu_dir: Path | None = None,
         for variant in VARIANTS:
             log(f"{BASELINE}, {variant.label} (monolithic) ...")
             variants[variant.key] = simulate_monolithic(variant.change(base), settings)
-    text = render(runs, variants, {v.key: v.label for v in VARIANTS})
+            if isinstance(variants[variant.key].error, RunInterrupted):
+                raise variants[variant.key].error
+    text = render(runs, variants, {v.key: v.label for v in VARIANTS}, settings)
+    for r in runs:                       # every run is done: only now is anything written
+        write_results(r.cosim, out_dir / r.scenario.name / "cosim")
+        write_results(r.mono, out_dir / r.scenario.name / "monolithic")
     return write_atomically(out_dir / "report.md", lambda p: p.write_text(text, encoding="utf-8"))

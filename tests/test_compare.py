@@ -164,3 +164,29 @@ def test_cli_compare_refuses_bad_options_without_a_traceback(tmp_path, args, mes
                   str(tmp_path / "out"), cwd=tmp_path)
     assert done.returncode == 2 and message in done.stderr and "Traceback" not in done.stderr
     assert not (tmp_path / "out").exists()
+
+
+def test_a_repeated_step_runs_once(fmu_dir):
+    scenario = with_overrides(load_scenario(SCENARIOS / "paper_circle.yaml"), duration=0.2)
+    comparison = compare(scenario, [2e-4, 0.0002, 4e-4], ["gauss-seidel"], fmu_dir)
+    assert [c.step for c in comparison.cases] == [4e-4, 2e-4]
+    assert 0.5 < comparison.cases[1].order["stage.x.position"] < 1.5
+
+
+def test_an_interrupted_run_stops_the_study_instead_of_counting_as_unstable(fmu_dir, monkeypatch):
+    import cosim.compare as module
+    from cosim.errors import RunInterrupted
+
+    real = module.simulate
+
+    def interrupted(scenario, fmu_dir=None):
+        result = real(scenario, fmu_dir)
+        result.status, result.error = "partial", RunInterrupted("interrupted by the user at t = 0.1 s")
+        return result
+
+    monkeypatch.setattr(module, "simulate", interrupted)
+    scenario = with_overrides(load_scenario(SCENARIOS / "paper_circle.yaml"), duration=0.2)
+    with pytest.raises(RunInterrupted):
+        compare(scenario, [2e-4], ["jacobi"], fmu_dir)
+    with pytest.raises(RunInterrupted):
+        find_stable_step(scenario, fmu_dir, stable=2e-4, unstable=None)

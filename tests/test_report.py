@@ -58,3 +58,13 @@ def test_report_refuses_a_folder_without_paper_scenarios(tmp_path):
                            str(tmp_path / "out")], capture_output=True, text=True, timeout=120)
     assert done.returncode == 2 and "no paper*.yaml scenario files" in done.stderr and "Traceback" not in done.stderr
     assert not (tmp_path / "out").exists()
+
+
+def test_a_scenario_without_eq21_values_is_shown_as_such_not_a_traceback(fmu_dir, tmp_path):
+    folder = tmp_path / "scenarios"
+    folder.mkdir()
+    text = (SCENARIOS / "paper_circle.yaml").read_text().replace("fmu_dir", "#") + "\nmetrics: {start: 5}\n"
+    (folder / "paper_circle.yaml").write_text(text)
+    page = write_report(tmp_path / "out", folder, fmu_dir, duration=0.02).read_text()
+    assert "| `paper_circle` monolithic | - | - | - |" in page
+    assert "no eq. 21 values to compare" in page

@@ -6,7 +6,7 @@ STAMP := $(VENV)/.installed
 FMUS := build/fmus/XYStage.fmu build/fmus/AdaptiveFuzzyController.fmu
 SLAVE_SOURCES := $(wildcard fmus/*.py) $(wildcard cosim/models/*.py) cosim/fmu_build.py
 
-.PHONY: demo test report fmus clean
+.PHONY: demo test report bench fmus clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -24,6 +24,9 @@ demo: $(FMUS)
 
 report: $(FMUS)
 	$(BIN)/cosim report --out results/report
+
+bench: $(FMUS)
+	$(BIN)/python bench/stepping.py
 
 test: $(FMUS)
 	$(BIN)/python -m pytest

@@ -1,18 +1,23 @@
-"""Stepping algorithms: how one communication step of an execution is taken.
+"""Stepping algorithms: how the instances of an execution advance over one step.
 
 An algorithm only orders the execution's primitives (set inputs, step, read
-outputs); the execution owns the instances and the exchanged values.
+outputs); the execution owns the instances, the exchanged values and time.
+``step(execution, tick, ticks)`` advances from ``tick`` by ``ticks`` base
+ticks.  In a multi-rate execution ``ticks`` is 1, and an instance steps when
+the tick is a multiple of its rate, over its own step.
 
-* Jacobi: every instance gets its inputs from the outputs of the last
-  communication point, then all step.  A connection therefore acts with the
-  delay of one step, and instances could step in parallel.
-* Gauss-Seidel: instances step one after another in ``order``; each gets the
-  outputs of those that already stepped to ``t + h``.
+* Jacobi: every due instance gets its inputs from samples at or before the
+  step's start, then all step.  A connection acts with the delay of one
+  producer step, and the instances could step in parallel.
+* Gauss-Seidel: due instances step one after another in ``order``; each gets
+  the newest values, including those of instances that already stepped.  The
+  default order comes from the dependency graph (``dependencies.py``).
 """
 from __future__ import annotations
 
 from typing import TYPE_CHECKING, Protocol, Sequence
 
+from .dependencies import declared_dependencies, gauss_seidel_order
 from .errors import CosimError
 
 if TYPE_CHECKING:
@@ -22,25 +27,30 @@ if TYPE_CHECKING:
 class SteppingAlgorithm(Protocol):
     name: str
 
-    def bind(self, instance_names: Sequence[str]) -> None:
-        """Check the algorithm against the instances before the run starts."""
+    def bind(self, execution: "Execution") -> None:
+        """Check the algorithm against the execution's instances before the run starts."""
 
-    def step(self, execution: "Execution", time: float, step_size: float) -> None: ...
+    def step(self, execution: "Execution", tick: int, ticks: int) -> None: ...
+
+
+def _due(execution: "Execution", order: Sequence[str], tick: int) -> list[str]:
+    return [name for name in order if tick % execution.rates[name] == 0]
 
 
 class Jacobi:
     name = "jacobi"
 
-    def bind(self, instance_names: Sequence[str]) -> None:
-        self.order = tuple(instance_names)
+    def bind(self, execution: "Execution") -> None:
+        self.order = tuple(execution.instances)
 
-    def step(self, execution: "Execution", time: float, step_size: float) -> None:
-        for name in self.order:
-            execution.set_inputs(name)
-        for name in self.order:
-            execution.do_step(name, time, step_size)
-        for name in self.order:
-            execution.read_outputs(name)
+    def step(self, execution: "Execution", tick: int, ticks: int) -> None:
+        due = _due(execution, self.order, tick)
+        for name in due:
+            execution.set_inputs(name, tick, execution.rates[name] * ticks, latest_tick=tick)
+        for name in due:
+            execution.do_step(name, tick, execution.rates[name] * ticks)
+        for name in due:
+            execution.read_outputs(name, tick + execution.rates[name] * ticks)
 
 
 class GaussSeidel:
@@ -49,20 +59,23 @@ class GaussSeidel:
     def __init__(self, order: Sequence[str] | None = None) -> None:
         self.requested = tuple(order) if order else None
 
-    def bind(self, instance_names: Sequence[str]) -> None:
+    def bind(self, execution: "Execution") -> None:
+        names = tuple(execution.instances)
         if self.requested is None:
-            self.order = tuple(instance_names)
+            dependencies = {n: declared_dependencies(execution.archive(n).model_description) for n in names}
+            self.order = gauss_seidel_order(names, execution.system.connections, dependencies)
             return
-        if sorted(self.requested) != sorted(instance_names):
+        if sorted(self.requested) != sorted(names):
             raise CosimError(f"Gauss-Seidel order {list(self.requested)} must name every instance "
-                             f"exactly once: {list(instance_names)}")
+                             f"exactly once: {list(names)}")
         self.order = self.requested
 
-    def step(self, execution: "Execution", time: float, step_size: float) -> None:
-        for name in self.order:
-            execution.set_inputs(name)
-            execution.do_step(name, time, step_size)
-            execution.read_outputs(name)
+    def step(self, execution: "Execution", tick: int, ticks: int) -> None:
+        for name in _due(execution, self.order, tick):
+            length = execution.rates[name] * ticks
+            execution.set_inputs(name, tick, length, latest_tick=None)
+            execution.do_step(name, tick, length)
+            execution.read_outputs(name, tick + length)
 
 
 def make_algorithm(coupling: str, order: Sequence[str] | None = None) -> SteppingAlgorithm:

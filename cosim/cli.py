@@ -47,7 +47,10 @@ def _run(args: argparse.Namespace) -> int:
         how = f"monolithic, {args.method} rtol {args.rtol:g} atol {args.atol:g}"
     else:
         result = simulate(scenario, Path(args.fmu_dir) if args.fmu_dir else None)
-        how = f"step {scenario.step:g} s, {scenario.coupling}"
+        control = result.details.get("step_control")
+        how = (f"error-controlled steps (rtol {control['rtol']:g}, atol {control['atol']:g}: "
+               f"{control['accepted_steps']} accepted, {control['rejected_steps']} rejected), {scenario.coupling}"
+               if control else f"step {scenario.step:g} s, {scenario.coupling}")
     written = write_results(result, out)
     print(f"{scenario.name}: {scenario.duration:g} s, {how}, {len(result.results)} points, "
           f"{result.wall_time:.1f} s wall time")
@@ -110,6 +113,19 @@ def _compare(args: argparse.Namespace) -> int:
     print(format_table(comparison))
     for path in write_comparison(comparison, out):
         print(f"wrote {path}")
+    return 0
+
+
+def _check(args: argparse.Namespace) -> int:
+    from .preflight import preflight
+    from .xy_system import build_system
+
+    scenario = _scenario(args)
+    system = build_system(scenario, Path(args.fmu_dir) if args.fmu_dir else None)
+    base = scenario.step_control.tick if scenario.step_control else scenario.step
+    print(f"{args.scenario}: valid; {scenario.duration:g} s, step {scenario.step:g} s, {scenario.coupling}"
+          + (", error-controlled" if scenario.step_control else ""))
+    print(preflight(system, base, scenario.coupling, scenario.order))
     return 0
 
 
@@ -191,6 +207,14 @@ def make_parser() -> argparse.ArgumentParser:
                      help="relative width at which the bisection stops (default: %(default)g)")
     _add_solver_options(cmp)
     cmp.set_defaults(func=_compare)
+
+    check = sub.add_parser(
+        "check", help="validate a scenario and print the preflight report (nothing is run)",
+        description="Validate SCENARIO.yaml, then print what each FMU declares (step, state handling, output "
+                    "dependencies), the delay each connection gets under each coupling, and which stepping "
+                    "algorithms the system supports (the error-controlled mode is tried on the FMUs).")
+    _add_model_options(check, DEFAULT_FMU_DIR)
+    check.set_defaults(func=_check)
 
     report = sub.add_parser(
         "report", help="write the paper reproduction page (every paper*.yaml, co-simulated and monolithic)",

@@ -1,6 +1,18 @@
-"""Observers are told every communication point and record what they need."""
+"""Observers are told every communication point and record what they need.
+
+They are plug-ins of an execution: ``start`` gets the column names once,
+``observe`` every communication point, ``finish`` the end of the run
+(complete or not).  Three are provided: ``RecordingObserver`` keeps
+everything in memory for a DataFrame, ``CsvStreamObserver`` writes rows to a
+file as they come (long runs, other processes reading along), and
+``LastValueObserver`` keeps only the newest values (a notebook driving an
+execution step by step).
+"""
 from __future__ import annotations
 
+import csv
+import os
+from pathlib import Path
 from typing import Protocol, Sequence
 
 import numpy as np
@@ -11,6 +23,8 @@ class Observer(Protocol):
     def start(self, columns: Sequence[str]) -> None: ...
 
     def observe(self, time: float, values: np.ndarray) -> None: ...
+
+    def finish(self) -> None: ...
 
 
 class RecordingObserver:
@@ -35,7 +49,64 @@ class RecordingObserver:
         self._rows[self._count] = values
         self._count += 1
 
+    def finish(self) -> None:
+        pass
+
     def to_dataframe(self) -> pd.DataFrame:
         frame = pd.DataFrame(self._rows[: self._count].copy(), columns=list(self.columns))
         frame.insert(0, "time", self._times[: self._count].copy())
         return frame
+
+
+class CsvStreamObserver:
+    """Writes each communication point to ``path`` as it comes.
+
+    While the run goes on, the rows are in ``<path>.partial`` (flushed every
+    ``flush_every`` rows, so a reader or a crash loses at most that many);
+    ``finish`` renames it to ``path``.  Numbers are written with 17
+    significant digits, as ``results.write_csv`` does.
+    """
+
+    def __init__(self, path: Path, flush_every: int = 1000) -> None:
+        self.path = Path(path)
+        self.partial = self.path.with_name(self.path.name + ".partial")
+        self.flush_every = flush_every
+        self._file = None
+        self._rows = 0
+
+    def start(self, columns: Sequence[str]) -> None:
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._file = open(self.partial, "w", newline="", encoding="utf-8")
+        self._writer = csv.writer(self._file)
+        self._writer.writerow(["time", *columns])
+
+    def observe(self, time: float, values: np.ndarray) -> None:
+        self._writer.writerow([f"{time:.17g}", *(f"{v:.17g}" for v in values)])
+        self._rows += 1
+        if self._rows % self.flush_every == 0:
+            self._file.flush()
+
+    def finish(self) -> None:
+        if self._file is not None:
+            self._file.close()
+            self._file = None
+            os.replace(self.partial, self.path)
+
+
+class LastValueObserver:
+    """The newest communication point only: ``time`` and ``values`` by column name."""
+
+    def __init__(self) -> None:
+        self.columns: tuple[str, ...] = ()
+        self.time: float | None = None
+        self.values: dict[str, float] = {}
+
+    def start(self, columns: Sequence[str]) -> None:
+        self.columns = tuple(columns)
+
+    def observe(self, time: float, values: np.ndarray) -> None:
+        self.time = time
+        self.values = dict(zip(self.columns, values.tolist()))
+
+    def finish(self) -> None:
+        pass

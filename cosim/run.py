@@ -2,7 +2,8 @@
 
 Files in the output folder: ``timeseries.csv`` (every recorded signal at every
 communication point), ``metrics.json`` (eq. 21), ``contour.png`` and
-``axes.png`` (as Fig. 1), and ``run.json`` (settings, wall time and status).
+``axes.png`` (as Fig. 1), ``run.json`` (settings, wall time and status), and
+for an error-controlled run ``steps.csv`` (every accepted and rejected step).
 Both kinds of run write the same files with the same columns, so they can be
 compared point by point.  A run that diverges, fails or is interrupted keeps
 what it computed: the files are written with ``"status": "partial"`` and the
@@ -11,6 +12,7 @@ reason.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import math
 import signal
 import threading
@@ -29,6 +31,7 @@ from .execution import Execution
 from .observers import RecordingObserver
 from .results import write_csv, write_json
 from .scenario import Scenario
+from .step_control import StepLog, run_error_controlled
 from .system import VariableRef
 from .xy_system import build_system
 
@@ -44,6 +47,8 @@ class RunResult:
     error: CosimError | None = None
     #: how the run was computed, written into run.json
     details: dict = field(default_factory=dict)
+    #: error-controlled runs: every accepted and rejected step (time, step, error, accepted)
+    step_log: pd.DataFrame | None = None
 
 
 @contextlib.contextmanager
@@ -78,16 +83,23 @@ def communication_times(duration: float, step: float) -> np.ndarray:
 def simulate(scenario: Scenario, fmu_dir: Path | None = None) -> RunResult:
     """Co-simulate; never raises for a failed run: the result says partial and why."""
     system = build_system(scenario, fmu_dir)
+    control = scenario.step_control
+    base_step = control.tick if control else scenario.step
     recorder = RecordingObserver(initial_rows=int(scenario.duration / scenario.step) + 2)
     record = tuple(VariableRef(*name.split(".", 1)) for name in scenario.record)
+    step_log = StepLog()
     started = time.perf_counter()
     status, reason, error = "complete", None, None
     try:
-        with Execution(system, scenario.step, make_algorithm(scenario.coupling, scenario.order),
+        with Execution(system, base_step, make_algorithm(scenario.coupling, scenario.order),
                        stop_time=scenario.duration, observers=[recorder], record=record,
                        divergence_limit=scenario.divergence_limit) as execution, \
                 _stop_on_interrupt(execution.request_stop):
-            execution.run_until(scenario.duration)
+            if control:
+                run_error_controlled(execution, control, scenario.duration, step_log,
+                                     lambda: execution.stop_requested)
+            else:
+                execution.run_until(scenario.duration)
     except CosimError as exc:
         status, reason, error = "partial", str(exc), exc
     frame = recorder.to_dataframe()
@@ -95,8 +107,14 @@ def simulate(scenario: Scenario, fmu_dir: Path | None = None) -> RunResult:
         raise error  # nothing was computed: a set-up error, reported as such
     wall = time.perf_counter() - started
     details = {"model": "co-simulation", "coupling": scenario.coupling,
-               "order": list(scenario.order) if scenario.order else None}
-    return RunResult(scenario, frame, _eq21(scenario, frame), status, reason, wall, error, details)
+               "order": list(scenario.order) if scenario.order else None,
+               "instance_steps": dict(scenario.instance_steps) or None,
+               "approximation": dict(scenario.approximation)}
+    if control:
+        details["step_control"] = {**dataclasses.asdict(control), "accepted_steps": step_log.accepted,
+                                   "rejected_steps": step_log.rejected}
+    return RunResult(scenario, frame, _eq21(scenario, frame), status, reason, wall, error, details,
+                     step_log.to_dataframe() if control else None)
 
 
 def simulate_monolithic(scenario: Scenario, settings: monolithic.SolverSettings = monolithic.SolverSettings(),
@@ -131,6 +149,8 @@ def write_results(result: RunResult, out_dir: Path) -> list[Path]:
     s = result.scenario
     out_dir = Path(out_dir)
     written = [write_csv(out_dir / "timeseries.csv", result.results)]
+    if result.step_log is not None:
+        written.append(write_csv(out_dir / "steps.csv", result.step_log))
     status = {"status": result.status, "reason": result.reason}
     if result.metrics is not None:
         written.append(write_json(out_dir / "metrics.json", {**status, "eq21": result.metrics,

@@ -10,6 +10,7 @@ from __future__ import annotations
 import dataclasses
 import difflib
 import math
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -17,8 +18,10 @@ from typing import Any
 import yaml
 
 from .errors import ScenarioError
+from .history import APPROXIMATIONS
 from .models import adaptive_fuzzy, integrators, stage
 from .signals import Constant, Signal, Sinusoid, Step, circle, cosine
+from .step_control import StepControl
 
 AXES = ("x", "y")
 COUPLINGS = ("jacobi", "gauss-seidel")
@@ -46,6 +49,11 @@ class Scenario:
     divergence_limit: float
     fmu_dir: Path | None
     record: tuple[str, ...] = field(default=())
+    #: instance name -> its own communication step [s] (multi-rate); absent: the base ``step``
+    instance_steps: dict[str, float] = field(default_factory=dict)
+    #: connection target ('instance.variable') or 'default' -> approximation kind (zoh, linear, quadratic)
+    approximation: dict[str, str] = field(default_factory=lambda: {"default": "zoh"})
+    step_control: "StepControl | None" = None
 
 
 class _Reader:
@@ -138,6 +146,11 @@ def _construct_mapping(loader: yaml.SafeLoader, node: yaml.MappingNode, deep: bo
 
 
 _UniqueKeyLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_mapping)
+# YAML 1.1 (PyYAML) reads 1e-3 as a string: it wants a dot (1.0e-3).  Numbers as people write them are floats.
+_UniqueKeyLoader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"^[-+]?(?:[0-9][0-9_]*)(?:\.[0-9_]*)?[eE][-+]?[0-9]+$"),
+    list("-+0123456789"))
 
 
 def _read_yaml(path: Path) -> Any:
@@ -246,6 +259,48 @@ def _references(r: _Reader, file: str) -> dict[str, Signal]:
     return {axis: _signal(refs.child(axis)) for axis in AXES}
 
 
+def _instance_steps(r: _Reader, step: float) -> dict[str, float]:
+    result = {}
+    for name in r.data:
+        if not isinstance(name, str):
+            r.fail(f"keys must be instance names, found {_describe(name)}")
+        value = r.number(name, positive=True)
+        ratio = value / step
+        if abs(ratio - round(ratio)) > 1e-9 * max(1.0, ratio) or round(ratio) < 1:
+            r.fail(f"{value:g} s is not a whole multiple of the base step {step:g} s (ratio {ratio:.9g}); "
+                   f"multi-rate steps must be integer multiples", name)
+        result[name] = value
+    return result
+
+
+def _approximation(file: str, data: Any, path: str) -> dict[str, str]:
+    kinds = tuple(APPROXIMATIONS)
+    if isinstance(data, str) or data is None:
+        r = _Reader(file, {"approximation": data if data is not None else "zoh"}, "")
+        return {"default": r.string("approximation", kinds)}
+    r = _Reader(file, data, path)
+    result = {"default": "zoh"}
+    for key in r.data:
+        if not isinstance(key, str) or (key != "default" and "." not in key):
+            r.fail(f"keys must be 'default' or a connection target 'instance.variable', found {_describe(key)}")
+        result[key] = r.string(key, kinds)
+    return result
+
+
+def _step_control(r: _Reader, step: float) -> StepControl:
+    r.check_keys(["rtol", "atol", "min_step", "max_step", "initial_step", "safety"])
+    values = {"rtol": r.number("rtol", positive=True), "atol": r.number("atol", positive=True),
+              "min_step": r.number("min_step", step, positive=True),
+              "max_step": r.number("max_step", positive=True),
+              "safety": r.number("safety", 0.9, positive=True)}
+    if r.has("initial_step"):
+        values["initial_step"] = r.number("initial_step", positive=True)
+    try:
+        return StepControl(**values)
+    except ValueError as exc:
+        r.fail(str(exc))
+
+
 def timing_problem(duration: float, step: float) -> tuple[str, str] | None:
     """What is wrong with a duration and communication step, as (key, message), or None."""
     if not (math.isfinite(step) and step > 0.0):
@@ -286,7 +341,8 @@ def load_scenario(path: str | Path) -> Scenario:
     data = _read_yaml(path)
     r = _Reader(file, data, "")
     r.check_keys(["name", "description", "duration", "step", "coupling", "order", "stage", "controller",
-                  "references", "contour", "disturbances", "metrics", "divergence_limit", "fmu_dir", "record"])
+                  "references", "contour", "disturbances", "metrics", "divergence_limit", "fmu_dir", "record",
+                  "instance_steps", "approximation", "step_control"])
     duration = r.number("duration", positive=True)
     step = r.number("step", positive=True)
     problem = timing_problem(duration, step)
@@ -322,4 +378,7 @@ def load_scenario(path: str | Path) -> Scenario:
         divergence_limit=r.number("divergence_limit", 1e6, positive=True),
         fmu_dir=(path.parent / fmu_dir) if fmu_dir else None,
         record=tuple(record),
+        instance_steps=_instance_steps(r.child("instance_steps"), step),
+        approximation=_approximation(file, r.data.get("approximation"), "approximation"),
+        step_control=_step_control(r.child("step_control"), step) if r.has("step_control") else None,
     )

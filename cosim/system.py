@@ -27,12 +27,16 @@ class InstanceSpec:
     name: str
     fmu: Path
     parameters: dict[str, float | int] = field(default_factory=dict)
+    #: its own communication step [s], a whole multiple of the execution's base step (None: the base step)
+    step: float | None = None
 
 
 @dataclass(frozen=True)
 class Connection:
     source: VariableRef
     target: VariableRef
+    #: how the target's value is approximated from the source's samples: 0 hold, 1 linear, 2 quadratic
+    approximation: int = 0
 
 
 @dataclass(frozen=True)

@@ -131,3 +131,41 @@ def test_cli_reports_a_missing_fmu(tmp_path):
                           capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2 and "Traceback" not in proc.stderr
     assert "FMU not found" in proc.stderr and "cosim build-fmus" in proc.stderr
+
+
+def test_numbers_written_as_people_write_them_are_numbers(tmp_path):
+    """PyYAML (YAML 1.1) would read 1e-3 as the string '1e-3'."""
+    scenario = load_scenario(_write(tmp_path, MINIMAL.replace("step: 1.0e-3", "step: 1e-3") + "divergence_limit: 2E+6\n"))
+    assert scenario.step == 1e-3 and scenario.divergence_limit == 2e6
+
+
+def test_master_settings_are_read_and_checked(tmp_path):
+    text = MINIMAL + textwrap.dedent("""
+        instance_steps: {controller_x: 2e-3, controller_y: 2e-3}
+        approximation: {default: linear, stage.x.i_q: quadratic}
+    """)
+    scenario = load_scenario(_write(tmp_path, text))
+    assert scenario.instance_steps == {"controller_x": 2e-3, "controller_y": 2e-3}
+    assert scenario.approximation == {"default": "linear", "stage.x.i_q": "quadratic"}
+    bad = _write(tmp_path, MINIMAL + "approximation: cubic\n", "bad.yaml")
+    with pytest.raises(ScenarioError, match="approximation: expected one of zoh, linear, quadratic, found a string 'cubic'"):
+        load_scenario(bad)
+
+
+def test_cli_check_validates_and_prints_the_preflight_report(fmu_dir, tmp_path):
+    proc = subprocess.run([sys.executable, "-m", "cosim", "check", str(SCENARIOS / "paper_circle.yaml"),
+                           "--fmu-dir", str(fmu_dir)], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    out = proc.stdout
+    assert "valid; 10 s, step 0.0002 s, gauss-seidel" in out
+    assert "output i_q depends directly on: reference_position, reference_velocity, position, velocity" in out
+    assert "controller_x.i_q -> stage.x.i_q: zoh; Jacobi: one step of controller_x (0.0002 s)" in out
+    assert "stage.x.position -> controller_x.position: zoh; Jacobi: one step of stage (0.0002 s); " \
+           "Gauss-Seidel: none (steps after its producer)" in out
+    assert "gauss-seidel: yes, order stage, controller_x, controller_y" in out
+    assert "error-controlled steps: yes (round trip reproduces every output exactly)" in out
+    bad = _write(tmp_path, MINIMAL + "approximation: {stage.x.T_L: linear}\n")
+    proc = subprocess.run([sys.executable, "-m", "cosim", "check", str(bad), "--fmu-dir", str(fmu_dir)],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2 and "approximation.stage.x.T_L: no connection feeds this input" in proc.stderr
+    assert "Traceback" not in proc.stderr

@@ -1,0 +1,39 @@
+"""Time as integer ticks of a base step, so that it never drifts.
+
+Every time the master uses is ``start + n * tick`` for an integer ``n``:
+one multiplication, never a running sum, so after a million steps the time
+is exactly ``start + 1e6 * tick`` as the float product gives it.  Each
+instance steps a whole number of ticks (its rate); a step that is not a
+whole number of ticks is refused.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from .errors import CosimError
+
+#: How close (relative) a ratio must be to an integer to count as one.
+RATIO_TOLERANCE = 1e-9
+
+
+@dataclass(frozen=True)
+class TimeBase:
+    tick: float
+    start: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.tick) and self.tick > 0.0):
+            raise CosimError(f"base step must be a finite number > 0, got {self.tick!r}")
+
+    def time(self, ticks: int) -> float:
+        return self.start + ticks * self.tick
+
+    def ticks(self, duration: float, what: str) -> int:
+        """``duration`` as a whole number of ticks, or a clear error naming ``what``."""
+        ratio = duration / self.tick
+        n = round(ratio)
+        if n < 1 or abs(ratio - n) > RATIO_TOLERANCE * max(1.0, ratio):
+            raise CosimError(f"{what} {duration!r} s is not a whole number (>= 1) of the base step "
+                             f"{self.tick!r} s (ratio {ratio:.12g})")
+        return n

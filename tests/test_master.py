@@ -296,3 +296,13 @@ def test_the_error_controlled_oscillator_stays_within_its_tolerance(integrator_f
     with Execution(oscillator(integrator_fmu), control.tick, GaussSeidel(), stop_time=2.0, observers=[tighter]) as ex:
         run_error_controlled(ex, control, 2.0, StepLog())
     assert oscillator_error(tighter.to_dataframe()) < oscillator_error(frame) / 10
+
+
+def test_the_readme_step_by_step_example_runs(fmu_dir):
+    text = (REPO / "README.md").read_text()
+    start = text.index("### Driving an execution step by step")
+    code = text[text.index("```python", start) + len("```python"):text.index("```", text.index("```python", start) + 9)]
+    code = code.replace("build_system(scenario)", "build_system(scenario, FMU_DIR)").replace("print(", "(")
+    namespace = {"FMU_DIR": fmu_dir}
+    exec(compile(code, "README.md", "exec"), namespace)
+    assert namespace["last"].time == pytest.approx(2.0)

@@ -129,6 +129,49 @@ def _check(args: argparse.Namespace) -> int:
     return 0
 
 
+def _export(args: argparse.Namespace) -> int:
+    from .export import standalone_system, write_osp, write_ssp
+
+    if not (args.ssp or args.osp):
+        raise CosimError("nothing to export: give --ssp FILE.ssp and/or --osp DIR")
+    scenario = _scenario(args)
+    system = standalone_system(scenario, Path(args.fmu_dir) if args.fmu_dir else None)
+    if args.ssp:
+        print(f"wrote {write_ssp(system, scenario, Path(args.ssp))} (validated against FMPy's SSP schema)")
+    if args.osp:
+        print(f"wrote {write_osp(system, scenario, Path(args.osp))} and the FMUs beside it")
+    return 0
+
+
+def _crosscheck(args: argparse.Namespace) -> int:
+    from .crosscheck import crosscheck, format_agreement
+    from .export import standalone_system, write_osp, write_ssp
+    from .results import write_csv
+
+    scenario = _scenario(args, "jacobi")
+    out = Path(args.out) if args.out else Path("results") / f"{scenario.name}_crosscheck"
+    system = standalone_system(scenario, Path(args.fmu_dir) if args.fmu_dir else None)
+    ssp = write_ssp(system, scenario, out / f"{scenario.name}.ssp")
+    osp = write_osp(system, scenario, out / "osp").parent
+    table = crosscheck(system, scenario, ssp, osp, args.tools,
+                       log=lambda line: print(line, file=sys.stderr, flush=True))
+    print(f"{scenario.name}: {scenario.duration:g} s, step {scenario.step:g} s, Jacobi; "
+          f"max |position difference| at common time points")
+    print(format_agreement(table))
+    print(f"wrote {write_csv(out / 'agreement.csv', table)}")
+    return 0
+
+
+def _tools(text: str) -> list[str]:
+    from .crosscheck import TOOLS
+
+    names = [t.strip() for t in text.split(",") if t.strip()]
+    bad = [t for t in names if t not in TOOLS]
+    if bad or not names:
+        raise argparse.ArgumentTypeError(f"expected a comma-separated list of {', '.join(TOOLS)}, got {text!r}")
+    return names
+
+
 def _report(args: argparse.Namespace) -> int:
     from .report import write_report
 
@@ -215,6 +258,27 @@ def make_parser() -> argparse.ArgumentParser:
                     "algorithms the system supports (the error-controlled mode is tried on the FMUs).")
     _add_model_options(check, DEFAULT_FMU_DIR)
     check.set_defaults(func=_check)
+
+    export = sub.add_parser(
+        "export", help="write the scenario's system as SSP and/or OSP files for other FMI tools",
+        description="Replace the scenario's sources by the trajectory generator FMU and write the system as an "
+                    "SSP package (SystemStructure.ssd and the FMUs, validated against FMPy's SSP schema) and/or "
+                    "an OSP folder for libcosim (OspSystemStructure.xml and the FMUs).")
+    _add_model_options(export, DEFAULT_FMU_DIR)
+    export.add_argument("--ssp", help="SSP package to write (FILE.ssp)")
+    export.add_argument("--osp", help="folder to write OspSystemStructure.xml and the FMUs into")
+    export.set_defaults(func=_export)
+
+    cross = sub.add_parser(
+        "crosscheck", help="run the exported system in other masters and compare with this one",
+        description="Export the scenario (SSP and OSP), run it in libcosim and in FMPy's simulate_ssp and in "
+                    "this project's master (Jacobi, the scenario's step), and print how far the stage positions "
+                    "agree and each tool's wall time. Writes the files and agreement.csv.")
+    _add_model_options(cross, DEFAULT_FMU_DIR)
+    cross.add_argument("--tools", type=_tools, default=["libcosim", "fmpy-ssp"],
+                       help="comma-separated: libcosim, fmpy-ssp (default: both)")
+    cross.add_argument("--out", help="output folder (default: results/<scenario name>_crosscheck)")
+    cross.set_defaults(func=_crosscheck)
 
     report = sub.add_parser(
         "report", help="write the paper reproduction page (every paper*.yaml, co-simulated and monolithic)",

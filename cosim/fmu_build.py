@@ -40,6 +40,7 @@ class FmuSource:
 FMU_SOURCES: tuple[FmuSource, ...] = (
     FmuSource("XYStage", "xystage_slave.py"),
     FmuSource("AdaptiveFuzzyController", "afc_slave.py"),
+    FmuSource("TrajectoryGenerator", "trajectory_slave.py"),
 )
 
 

@@ -22,7 +22,7 @@ from .errors import CosimError, RunInterrupted
 from .results import write_atomically
 from .run import RunResult, simulate_monolithic, write_results
 from .scenario import Scenario, load_scenario, with_overrides, with_stage_parameters
-from .signals import Constant
+from .models.signals import Constant
 
 PAPER_SCENARIOS = "paper*.yaml"
 #: The scenario the variants and the ambiguity list start from.

@@ -20,7 +20,7 @@ import yaml
 from .errors import ScenarioError
 from .history import APPROXIMATIONS
 from .models import adaptive_fuzzy, integrators, stage
-from .signals import Constant, Signal, Sinusoid, Step, circle, cosine
+from .models.signals import Constant, Signal, Sinusoid, Step, circle, cosine
 from .step_control import StepControl
 
 AXES = ("x", "y")

@@ -10,7 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .signals import Signal
+from .models.signals import Signal
 
 
 @dataclass(frozen=True)

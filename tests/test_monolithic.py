@@ -12,7 +12,7 @@ from cosim.models import integrators
 from cosim.monolithic import STUCK, ClosedLoopModel, MonolithicError, SolverSettings, solve
 from cosim.run import communication_times, simulate, simulate_monolithic
 from cosim.scenario import load_scenario, with_overrides, with_stage_parameters
-from cosim.signals import Step
+from cosim.models.signals import Step
 from cosim.system import SystemSpec
 from cosim.xy_system import build_system
 

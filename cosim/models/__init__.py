@@ -1,4 +1,4 @@
-"""The physics and the control law, written once.
+"""The physics, the control law and the signals, written once.
 
 Plain Python and numpy, no FMI: the FMU slaves, the master's tests and the
 monolithic model all use these modules.  Only relative imports are allowed

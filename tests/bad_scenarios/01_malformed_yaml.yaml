@@ -1,0 +1,3 @@
+# expect: invalid YAML
+duration: 1.0
+step: [1.0e-3

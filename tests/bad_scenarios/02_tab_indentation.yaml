@@ -1,0 +1,3 @@
+# expect: invalid YAML
+references:
+	x: {kind: sine}

@@ -1,0 +1,5 @@
+# expect: duration: required key is missing
+step: 1.0e-3
+references:
+  x: {kind: sine, amplitude: 1, angular_frequency: 1}
+  y: {kind: cosine, amplitude: 1, angular_frequency: 1}

@@ -1,0 +1,6 @@
+# expect: step: expected a number > 0, found -0.001
+duration: 1.0
+step: -1.0e-3
+references:
+  x: {kind: sine, amplitude: 1, angular_frequency: 1}
+  y: {kind: cosine, amplitude: 1, angular_frequency: 1}

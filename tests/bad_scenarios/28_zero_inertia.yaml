@@ -1,0 +1,7 @@
+# expect: J must be a finite number > 0
+duration: 1.0
+step: 1.0e-3
+references:
+  x: {kind: sine, amplitude: 1, angular_frequency: 1}
+  y: {kind: cosine, amplitude: 1, angular_frequency: 1}
+stage: {y: {J: 0}}

@@ -1,0 +1,7 @@
+# expect: has no variable 'x.acceleration'
+duration: 1.0
+step: 1.0e-3
+references:
+  x: {kind: sine, amplitude: 1, angular_frequency: 1}
+  y: {kind: cosine, amplitude: 1, angular_frequency: 1}
+record: [stage.x.acceleration]

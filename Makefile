@@ -3,7 +3,7 @@ PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
-FMUS := build/fmus/XYStage.fmu build/fmus/AdaptiveFuzzyController.fmu build/fmus/TrajectoryGenerator.fmu
+FMUS := build/fmus/XYStage.fmu build/fmus/AdaptiveFuzzyController.fmu build/fmus/TrajectoryGenerator.fmu build/fmus/PidController.fmu
 SLAVE_SOURCES := $(wildcard fmus/*.py) $(wildcard cosim/models/*.py) cosim/fmu_build.py
 
 .PHONY: demo test report bench fmus clean

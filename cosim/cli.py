@@ -20,14 +20,19 @@ def _build_fmus(args: argparse.Namespace) -> int:
     return 0
 
 
-def _scenario(args: argparse.Namespace, coupling: str | None = None):
-    from .scenario import load_scenario, with_overrides, with_stage_parameters
+def _overridden(args: argparse.Namespace, scenario, coupling: str | None = None):
+    from .scenario import with_overrides, with_stage_parameters
 
-    scenario = with_overrides(load_scenario(args.scenario), step=getattr(args, "step", None),
-                              coupling=coupling, duration=args.duration)
+    scenario = with_overrides(scenario, step=getattr(args, "step", None), coupling=coupling, duration=args.duration)
     if args.sgn_epsilon is not None:
         scenario = with_stage_parameters(scenario, {f"{a}.sgn_epsilon": args.sgn_epsilon for a in ("x", "y")})
     return scenario
+
+
+def _scenario(args: argparse.Namespace, coupling: str | None = None):
+    from .scenario import load_scenario
+
+    return _overridden(args, load_scenario(args.scenario), coupling)
 
 
 def _solver(args: argparse.Namespace):
@@ -36,12 +41,10 @@ def _solver(args: argparse.Namespace):
     return SolverSettings(args.method, args.rtol, args.atol)
 
 
-def _run(args: argparse.Namespace) -> int:
+def _run_one(args: argparse.Namespace, scenario, out: Path):
     from .metrics import summary_table
     from .run import simulate, simulate_monolithic, write_results
 
-    scenario = _scenario(args, args.coupling)
-    out = Path(args.out) if args.out else Path("results") / (scenario.name + ("_monolithic" if args.monolithic else ""))
     if args.monolithic:
         result = simulate_monolithic(scenario, _solver(args))
         how = f"monolithic, {args.method} rtol {args.rtol:g} atol {args.atol:g}"
@@ -61,8 +64,31 @@ def _run(args: argparse.Namespace) -> int:
         print(f"wrote {path}")
     if result.status != "complete":
         print(f"error: run is PARTIAL: {result.reason}", file=sys.stderr)
-        return EXIT_INTERRUPTED if isinstance(result.error, RunInterrupted) else EXIT_PARTIAL
-    return 0
+    return result
+
+
+def _run(args: argparse.Namespace) -> int:
+    from .scenario import load_cases
+
+    cases = [_overridden(args, case, args.coupling) for case in load_cases(args.scenario)]   # all checked first
+    suffix = "_monolithic" if args.monolithic else ""
+    if len(cases) == 1 and "[" not in cases[0].name:
+        out = Path(args.out) if args.out else Path("results") / (cases[0].name + suffix)
+        results = [_run_one(args, cases[0], out)]
+    else:
+        from .sweep import write_sweep_table
+
+        base = Path(args.out) if args.out else Path("results") / (Path(args.scenario).stem + suffix)
+        results = []
+        for case in cases:
+            results.append(_run_one(args, case, base / case.name.replace("/", "_")))
+            if isinstance(results[-1].error, RunInterrupted):
+                break                                  # the cases not run are not in the table
+        print(f"wrote {write_sweep_table(results, base)}")
+    for result in results:
+        if isinstance(result.error, RunInterrupted):
+            return EXIT_INTERRUPTED
+    return EXIT_PARTIAL if any(r.status != "complete" for r in results) else 0
 
 
 def _steps(text: str) -> list[float]:
@@ -117,11 +143,13 @@ def _compare(args: argparse.Namespace) -> int:
 
 
 def _check(args: argparse.Namespace) -> int:
+    from .parameters import check_parameters
     from .preflight import preflight
     from .xy_system import build_system
 
     scenario = _scenario(args)
     system = build_system(scenario, Path(args.fmu_dir) if args.fmu_dir else None)
+    check_parameters(system)
     base = scenario.step_control.tick if scenario.step_control else scenario.step
     print(f"{args.scenario}: valid; {scenario.duration:g} s, step {scenario.step:g} s, {scenario.coupling}"
           + (", error-controlled" if scenario.step_control else ""))

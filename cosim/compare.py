@@ -27,11 +27,11 @@ from typing import Callable, Sequence
 import numpy as np
 import pandas as pd
 
-from . import monolithic
+from . import events, monolithic
 from .errors import CosimError, RunInterrupted, SimulationDiverged
 from .metrics import INDEXES
 from .results import write_csv, write_json
-from .run import RunResult, communication_times, simulate, simulate_monolithic
+from .run import RunResult, simulate, simulate_monolithic
 from .scenario import COUPLINGS, Scenario, with_overrides
 from .xy_system import build_system
 
@@ -103,9 +103,10 @@ def default_steps(scenario: Scenario) -> tuple[float, ...]:
     return tuple(scenario.step * f for f in DEFAULT_STEP_FACTORS)
 
 
-def union_grid(duration: float, steps: Sequence[float]) -> np.ndarray:
-    """Every communication point of every step, each computed as the execution computes it."""
-    return np.unique(np.concatenate([communication_times(duration, h) for h in steps]))
+def union_grid(scenario: Scenario, steps: Sequence[float]) -> np.ndarray:
+    """Every communication point of every step (breakpoints included), each computed as the execution does."""
+    system = build_system(scenario)
+    return np.unique(np.concatenate([events.communication_times(system, scenario.duration, h) for h in steps]))
 
 
 def _reference_rows(times: np.ndarray, reference: pd.DataFrame) -> np.ndarray:
@@ -275,7 +276,7 @@ def compare(scenario: Scenario, steps: Sequence[float] | None = None, couplings:
     steps = tuple(sorted(by_count.values(), reverse=True))
     runs = [with_overrides(scenario, step=h, coupling=c) for c in couplings for h in steps]  # checks each timing
     log(f"monolithic reference ({settings.method}, rtol {settings.rtol:g}, atol {settings.atol:g}) ...")
-    ref = solve_reference(scenario, settings, union_grid(scenario.duration, steps), trust_tolerance)
+    ref = solve_reference(scenario, settings, union_grid(scenario, steps), trust_tolerance)
     reference, trusted_until = ref.result, ref.trusted_until
     log(f"  {reference.wall_time + ref.check.wall_time:.1f} s; trusted up to t = {trusted_until:.4g} s")
     cases = []

@@ -11,9 +11,13 @@ class CosimError(Exception):
 class ScenarioError(CosimError):
     """A scenario file is wrong: names the file, the key, the value and what was expected."""
 
-    def __init__(self, file: str, key: str, message: str) -> None:
-        self.file, self.key = file, key
-        super().__init__(f"{file}: {key}: {message}" if key else f"{file}: {message}")
+    def __init__(self, file: str, key: str, message: str, line: int | None = None, column: int | None = None) -> None:
+        self.file, self.key, self.message, self.line, self.column = file, key, message, line, column
+        where = f"line {line}, column {column}: " if line is not None else ""
+        super().__init__(f"{file}: {where}{key}: {message}" if key else f"{file}: {where}{message}")
+
+    def located(self, line: int, column: int) -> "ScenarioError":
+        return ScenarioError(self.file, self.key, self.message, line, column)
 
 
 class FmuError(CosimError):

@@ -50,6 +50,7 @@ class _InputPlan:
     source_positions: np.ndarray
     sources: list               # Source objects, in the order of source_positions
     pinned: dict[int, float]    # position -> value set through ``Execution.set``
+    perturbations: list         # (position, signal) added to a connection's value
 
 
 @dataclass
@@ -65,8 +66,8 @@ class Execution:
     def __init__(self, system: SystemSpec, step_size: float, algorithm: SteppingAlgorithm,
                  start_time: float = 0.0, stop_time: float | None = None,
                  observers: Sequence[Observer] = (), record: Sequence[VariableRef] = (),
-                 divergence_limit: float = 1e6) -> None:
-        self.timebase = TimeBase(float(step_size), float(start_time))
+                 divergence_limit: float = 1e6, exact_times: dict[int, float] | None = None) -> None:
+        self.timebase = TimeBase(float(step_size), float(start_time), dict(exact_times or {}))
         self.system = system
         self.stop_time = stop_time
         self.algorithm = algorithm
@@ -166,16 +167,18 @@ class Execution:
         for c in self.system.connections:
             self._register_feed(fed, inputs, feeds, c.target, f"connection from {c.source}",
                                 ("output", c.source.instance, outputs[c.source.instance].index(c.source.variable),
-                                 c.approximation))
+                                 c.approximation, c.perturbation))
         for s in self.system.sources:
             self._register_feed(fed, inputs, feeds, s.target, f"source {s.name!r}", ("source", s))
         self._inputs: dict[str, _InputPlan] = {}
         for name in self.instances:
             groups: dict[tuple[str, int], tuple[list[int], list[int]]] = {}
-            source_positions, sources = [], []
+            source_positions, sources, perturbations = [], [], []
             for position, feed in enumerate(feeds[name]):
                 if feed[0] == "output":
-                    _, producer, column, order = feed
+                    _, producer, column, order, perturbation = feed
+                    if perturbation is not None:
+                        perturbations.append((position, perturbation))
                     group = groups.setdefault((producer, order), ([], []))
                     group[0].append(position)
                     group[1].append(column)
@@ -186,7 +189,8 @@ class Execution:
                 port=self.instances[name].port(inputs[name]),
                 feeds=[_Feed(p, o, np.array(pos, dtype=int), np.array(col, dtype=int))
                        for (p, o), (pos, col) in groups.items()],
-                source_positions=np.array(source_positions, dtype=int), sources=sources, pinned={})
+                source_positions=np.array(source_positions, dtype=int), sources=sources, pinned={},
+                perturbations=perturbations)
         self.source_names = [s.name for s in self.system.sources]
         self._record_ports = []
         for ref in self.record:
@@ -197,7 +201,10 @@ class Execution:
             observer.start(self.columns)
 
     def _register_feed(self, fed, inputs, feeds, target: VariableRef, what: str, feed) -> None:
-        self._check_causality(target, "input", f"{what} to")
+        variable = self._instance(target, f"{what} to").archive.variable(target.variable, target.instance)
+        tunable = variable.causality == "parameter" and variable.variability == "tunable"
+        if feed[0] == "output" or not tunable:   # a source may also drive a tunable parameter
+            self._check_causality(target, "input", f"{what} to")
         if target in fed:
             raise CosimError(f"input {target} has two sources: {fed[target]} and {what}")
         fed[target] = what
@@ -226,9 +233,11 @@ class Execution:
         for feed in plan.feeds:
             values[feed.positions] = approximate(self._histories[feed.producer], feed.columns, feed.order,
                                                  latest_tick, start_tick, step_ticks)
-        if plan.sources:
+        if plan.sources or plan.perturbations:
             t = self.timebase.time(start_tick)
             values[plan.source_positions] = [s.value(t) for s in plan.sources]
+            for position, signal in plan.perturbations:
+                values[position] += signal.value(t)
         for position, value in plan.pinned.items():
             values[position] = value
         plan.port.flush()
@@ -324,6 +333,14 @@ class Execution:
             if self._stop_reason is not None:
                 raise RunInterrupted(f"{self._stop_reason} at t = {self.time:.6g} s")
             self.step()
+
+    def run_points(self, points: Sequence[int]) -> None:
+        """Step to each of ``points`` (increasing ticks) in turn and communicate there: uneven steps."""
+        for point in points:
+            if self._stop_reason is not None:
+                raise RunInterrupted(f"{self._stop_reason} at t = {self.time:.6g} s")
+            self.advance(point - self.tick)
+            self.communicate()
 
     def request_stop(self, reason: str) -> None:
         """Ask ``run_until`` to stop before its next step (safe from a signal handler)."""

@@ -16,7 +16,6 @@ the FMUs: base step, initial values and connections.
 """
 from __future__ import annotations
 
-import math
 import shutil
 import tempfile
 import zipfile
@@ -26,6 +25,7 @@ from xml.etree import ElementTree as ET
 from .errors import CosimError
 from .fmu_build import DEFAULT_FMU_DIR, fmu_path
 from .models.signals import Constant, Signal, Sinusoid, Step
+from .parameters import check_parameters
 from .results import _umask, write_atomically
 from .scenario import Scenario
 from .system import Connection, InstanceSpec, SystemSpec, VariableRef
@@ -98,16 +98,6 @@ def _typed_value(parent: ET.Element, namespace: str, variable, value) -> None:
     ET.SubElement(parent, f"{{{namespace}}}{kind}", value=text)
 
 
-def _check_values(system: SystemSpec, md: dict) -> None:
-    for spec in system.instances:
-        variables = {v.name: v for v in md[spec.name].modelVariables}
-        for name, value in spec.parameters.items():
-            if name not in variables:
-                raise CosimError(f"instance {spec.name!r}: no variable {name!r} in {Path(spec.fmu).name}")
-            if not math.isfinite(float(value)):
-                raise CosimError(f"instance {spec.name!r}: {name} = {value!r} is not a finite number")
-
-
 def ssd_document(system: SystemSpec, scenario: Scenario, md: dict) -> ET.ElementTree:
     ET.register_namespace("ssd", SSD)
     ET.register_namespace("ssc", SSC)
@@ -144,8 +134,8 @@ def write_ssp(system: SystemSpec, scenario: Scenario, path: Path) -> Path:
     """The SSP package, validated against FMPy's SSP schema before it replaces ``path``."""
     from fmpy.ssp.ssd import read_ssd
 
+    check_parameters(system)
     md = _model_descriptions(system)
-    _check_values(system, md)
     document = ssd_document(system, scenario, md)
 
     def write(tmp: Path) -> None:
@@ -188,8 +178,8 @@ def osp_document(system: SystemSpec, scenario: Scenario, md: dict) -> ET.Element
 
 def write_osp(system: SystemSpec, scenario: Scenario, out_dir: Path) -> Path:
     """``OspSystemStructure.xml`` and the FMUs in ``out_dir`` (built in a temporary folder, then moved)."""
+    check_parameters(system)
     md = _model_descriptions(system)
-    _check_values(system, md)
     out_dir = Path(out_dir)
     out_dir.parent.mkdir(parents=True, exist_ok=True)
     staging = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", dir=out_dir.parent))

@@ -41,6 +41,7 @@ FMU_SOURCES: tuple[FmuSource, ...] = (
     FmuSource("XYStage", "xystage_slave.py"),
     FmuSource("AdaptiveFuzzyController", "afc_slave.py"),
     FmuSource("TrajectoryGenerator", "trajectory_slave.py"),
+    FmuSource("PidController", "pid_slave.py"),
 )
 
 

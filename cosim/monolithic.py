@@ -1,7 +1,8 @@
 """The monolithic reference: the built-in closed loop as one ODE, solved by scipy.
 
 Both stage axes, both adaptive fuzzy controllers and the scenario's sources
-form one state vector, ``[x, x', theta[1..36]]`` per axis (76 states), whose
+form one state vector, ``[x, x', the controller's states]`` per axis (76
+states with the adaptive fuzzy controllers' theta, 6 with PID), whose
 right-hand side is assembled from ``cosim.models``: the functions the FMU
 slaves run, so no formula is written twice.  The model is built from the
 same ``SystemSpec`` the co-simulation runs: the instances' parameter values
@@ -24,6 +25,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
+from pathlib import Path
 from typing import Callable, Mapping
 
 import numpy as np
@@ -31,14 +33,14 @@ import pandas as pd
 from scipy.integrate import solve_ivp
 
 from .errors import CosimError
-from .models import adaptive_fuzzy, fuzzy, stage
+from .controller_models import ControllerModel, controller_model, refuse_unknown
+from .models import stage
+from .models.signals import Signal
 from .system import Source, SystemSpec, VariableRef
 from .xy_system import AXES, STAGE, controller_name
 
 #: Settings of the stage FMU's own integration, which the monolithic model does not need.
 STAGE_NUMERICS = ("integrator", "max_internal_step")
-CONTROLLER_DESIGN = ("k1", "k2", "r", "q11", "q12", "q22")
-STATES_PER_AXIS = 2 + fuzzy.RULE_COUNT
 FORWARD, BACKWARD, STUCK = 1, -1, 0
 MAX_EVENTS = 100_000
 SOLVER_METHODS = ("DOP853", "RK45", "Radau", "BDF", "LSODA")
@@ -74,47 +76,54 @@ class AxisLoop:
 
     axis: str
     plant: stage.AxisParameters
-    law: adaptive_fuzzy.AdaptiveFuzzyLaw
-    initial_state: np.ndarray            # [x, x', theta[1..36]]
+    controller: ControllerModel
+    initial_state: np.ndarray            # [x, x', the controller's states]
     reference_position: Source
     reference_velocity: Source
     disturbance: Source
+    #: (parameter name, source) for plant parameters that follow a signal
+    varying: tuple[tuple[str, Source], ...] = ()
+    #: added to the position the controller measures (the connection's perturbation)
+    measurement_noise: Signal | None = None
+
+    def measured(self, t: float, y: np.ndarray) -> tuple[float, float]:
+        noise = 0.0 if self.measurement_noise is None else self.measurement_noise.value(t)
+        return y[0] + noise, y[1]
 
     @property
     def sharp_friction(self) -> bool:
         return self.plant.sgn_epsilon == 0.0
 
+    def plant_at(self, t: float) -> stage.AxisParameters:
+        if not self.varying:
+            return self.plant
+        return self.plant.with_values(**{name: source.value(t) for name, source in self.varying})
+
     def accelerations_at_rest(self, t: float, y: np.ndarray) -> tuple[float, float]:
         """theta'' at ``v = 0`` on the forward and on the backward friction branch."""
-        xi, u, load = self.drive(t, y)
-        return (stage.acceleration(0.0, u, load, self.plant, FORWARD),
-                stage.acceleration(0.0, u, load, self.plant, BACKWARD))
+        u, load = self.drive(t, y)
+        plant = self.plant_at(t)
+        return (stage.acceleration(0.0, u, load, plant, FORWARD),
+                stage.acceleration(0.0, u, load, plant, BACKWARD))
 
-    def drive(self, t: float, y: np.ndarray) -> tuple[np.ndarray, float, float]:
-        """Fuzzy basis, command ``i_q`` and load torque at time ``t`` for this axis' slice ``y``."""
+    @property
+    def size(self) -> int:
+        return len(self.initial_state)
+
+    def drive(self, t: float, y: np.ndarray) -> tuple[float, float]:
+        """Command ``i_q`` and load torque at time ``t`` for this axis' slice ``y``."""
         reference = (self.reference_position.value(t), self.reference_velocity.value(t))
-        xi = self.law.basis(reference, (y[0], y[1]))
-        return xi, self.law.control(y[2:], xi), self.disturbance.value(t)
+        return self.controller.evaluate(reference, self.measured(t, y), y[2:])[0], self.disturbance.value(t)
 
     def derivative(self, t: float, y: np.ndarray, mode: int | None, out: np.ndarray) -> None:
         reference = (self.reference_position.value(t), self.reference_velocity.value(t))
-        state = (y[0], y[1])
-        xi = self.law.basis(reference, state)
+        u, rate = self.controller.evaluate(reference, self.measured(t, y), y[2:])
         if mode == STUCK:
             out[0] = out[1] = 0.0
         else:
-            u = self.law.control(y[2:], xi)
             out[0] = y[1]
-            out[1] = stage.acceleration(y[1], u, self.disturbance.value(t), self.plant, mode)
-        out[2:] = self.law.theta_rate(reference, state, xi)
-
-
-def _take(params: Mapping[str, float | int], instance: str, known: set[str]) -> dict[str, float | int]:
-    unknown = sorted(set(params) - known)
-    if unknown:
-        raise MonolithicError(f"instance {instance!r}: parameter(s) {', '.join(unknown)} have no counterpart "
-                              f"in the monolithic model")
-    return dict(params)
+            out[1] = stage.acceleration(y[1], u, self.disturbance.value(t), self.plant_at(t), mode)
+        out[2:] = rate
 
 
 def _plant(params: Mapping[str, float | int], axis: str) -> tuple[stage.AxisParameters, tuple[float, float]]:
@@ -128,26 +137,9 @@ def _plant(params: Mapping[str, float | int], axis: str) -> tuple[stage.AxisPara
         raise MonolithicError(f"instance {STAGE!r}, {axis} axis: {exc}") from None
 
 
-def _controller(params: Mapping[str, float | int], instance: str) -> tuple[adaptive_fuzzy.AdaptiveFuzzyLaw, np.ndarray]:
-    defaults = adaptive_fuzzy.AdaptiveFuzzyParameters()
-    try:
-        design = adaptive_fuzzy.AdaptiveFuzzyParameters(
-            **{n: float(params.get(n, getattr(defaults, n))) for n in CONTROLLER_DESIGN},
-            fuzzy_inputs=int(params.get("fuzzy_inputs", defaults.fuzzy_inputs)))
-        law = adaptive_fuzzy.AdaptiveFuzzyLaw(design)
-    except ValueError as exc:
-        raise MonolithicError(f"instance {instance!r}: {exc}") from None
-    theta = np.array([float(params.get(f"theta[{i + 1}]", 0.0)) for i in range(fuzzy.RULE_COUNT)])
-    return law, theta
-
-
 def _stage_parameter_names() -> set[str]:
     per_axis = (*stage.PARAMETER_NAMES, "position_start", "velocity_start")
     return {*STAGE_NUMERICS, *(f"{a}.{n}" for a in AXES for n in per_axis)}
-
-
-def _controller_parameter_names() -> set[str]:
-    return {*CONTROLLER_DESIGN, "fuzzy_inputs", *(f"theta[{i + 1}]" for i in range(fuzzy.RULE_COUNT))}
 
 
 class ClosedLoopModel:
@@ -156,7 +148,8 @@ class ClosedLoopModel:
     def __init__(self, loops: tuple[AxisLoop, ...], system: SystemSpec) -> None:
         self.loops = loops
         self.system = system
-        self.breakpoints = tuple(sorted({t for s in system.sources for t in s.signal.breakpoints()}))
+        ends = np.cumsum([loop.size for loop in loops])
+        self._slices = [slice(int(end - loop.size), int(end)) for loop, end in zip(loops, ends)]
 
     @classmethod
     def from_system(cls, system: SystemSpec) -> "ClosedLoopModel":
@@ -173,12 +166,19 @@ class ClosedLoopModel:
             raise MonolithicError("the monolithic model covers the built-in X-Y connections only; "
                                   f"different: {sorted(map(str, (t for _, t in found ^ wanted)))}")
         sources = {s.target: s for s in system.sources}
-        stage_params = _take(instances[STAGE].parameters, STAGE, _stage_parameter_names())
+        stage_params = instances[STAGE].parameters
+        try:
+            refuse_unknown(stage_params, _stage_parameter_names(), STAGE)
+        except CosimError as exc:
+            raise MonolithicError(str(exc)) from None
         loops = []
         for axis in AXES:
             ctrl = controller_name(axis)
             plant, start = _plant(stage_params, axis)
-            law, theta = _controller(_take(instances[ctrl].parameters, ctrl, _controller_parameter_names()), ctrl)
+            try:
+                controller = controller_model(Path(instances[ctrl].fmu).stem, instances[ctrl].parameters, ctrl)
+            except CosimError as exc:
+                raise MonolithicError(str(exc)) from None
             feeds = {}
             for role, target in (("reference_position", VariableRef(ctrl, "reference_position")),
                                  ("reference_velocity", VariableRef(ctrl, "reference_velocity")),
@@ -186,15 +186,31 @@ class ClosedLoopModel:
                 if target not in sources:
                     raise MonolithicError(f"input {target} has no source; the monolithic model needs one")
                 feeds[role] = sources[target]
-            loops.append(AxisLoop(axis, plant, law, np.concatenate((start, theta)), **feeds))
+            varying = tuple((target.variable.split(".", 1)[1], source) for target, source in sources.items()
+                            if target.instance == STAGE and target.variable.startswith(f"{axis}.")
+                            and target.variable.split(".", 1)[1] in stage.PARAMETER_NAMES)
+            if any(name == "sgn_epsilon" for name, _ in varying):
+                raise MonolithicError("sgn_epsilon cannot follow a signal in the monolithic model")
+            noise = [c.perturbation for c in system.connections if c.target == VariableRef(ctrl, "position")]
+            if any(c.perturbation for c in system.connections if c.target != VariableRef(ctrl, "position")
+                   and c.target.instance == ctrl):
+                raise MonolithicError(f"{ctrl}: the monolithic model adds noise to the measured position only")
+            loops.append(AxisLoop(axis, plant, controller, np.concatenate((start, controller.initial_state())),
+                                  **feeds, varying=varying, measurement_noise=noise[0] if noise else None))
         return cls(tuple(loops), system)
+
+    def breakpoints_in(self, start: float, end: float) -> tuple[float, ...]:
+        """Where a source or a measurement noise jumps (or its slope does) inside ``(start, end)``."""
+        signals = [s.signal for s in self.system.sources]
+        signals += [c.perturbation for c in self.system.connections if c.perturbation is not None]
+        return tuple(sorted({t for signal in signals for t in signal.breakpoints(start, end)}))
 
     @property
     def initial_state(self) -> np.ndarray:
         return np.concatenate([loop.initial_state for loop in self.loops])
 
     def slices(self) -> list[slice]:
-        return [slice(k * STATES_PER_AXIS, (k + 1) * STATES_PER_AXIS) for k in range(len(self.loops))]
+        return self._slices
 
     def derivative(self, t: float, y: np.ndarray, modes: tuple[int | None, ...]) -> np.ndarray:
         """dy/dt with each axis' friction mode (None: ``sgn`` evaluated from ``v``)."""
@@ -213,9 +229,9 @@ class ClosedLoopModel:
             if name == f"{STAGE}.{a}.velocity":
                 return lambda t, y, o=part.start: y[o + 1]
             if name == f"{ctrl}.i_q":
-                return lambda t, y, loop=loop, part=part: loop.drive(t, y[part])[1]
-            for i in range(fuzzy.RULE_COUNT):
-                if name == f"{ctrl}.theta[{i + 1}]":
+                return lambda t, y, loop=loop, part=part: loop.drive(t, y[part])[0]
+            for i, state in enumerate(loop.controller.state_names):
+                if name == f"{ctrl}.{state}":
                     return lambda t, y, o=part.start + 2 + i: y[o]
         for source in self.system.sources:
             if name == source.name:
@@ -302,7 +318,7 @@ def solve(model: ClosedLoopModel, times: np.ndarray, settings: SolverSettings = 
     events: list[tuple[float, str, str]] = []
     evaluations = 0
     end = float(times[-1])
-    breakpoints = [b for b in model.breakpoints if t < b < end]
+    breakpoints = model.breakpoints_in(t, end)
     while t < end:
         segment_end = next((b for b in breakpoints if b > t), end)
         # Sources are read at the segment's left limit of a breakpoint, so a jump acts from it on.

@@ -24,11 +24,12 @@ from typing import Callable, Iterator
 import numpy as np
 import pandas as pd
 
-from . import metrics, monolithic, plots
+from . import events, metrics, monolithic, plots
 from .algorithms import make_algorithm
 from .errors import CosimError, RunInterrupted
 from .execution import Execution
 from .observers import RecordingObserver
+from .parameters import check_parameters
 from .results import write_csv, write_json
 from .scenario import Scenario
 from .step_control import StepLog, run_error_controlled
@@ -75,16 +76,21 @@ def _eq21(scenario: Scenario, frame: pd.DataFrame) -> dict | None:
         return None
 
 
-def communication_times(duration: float, step: float) -> np.ndarray:
-    """The co-simulation's communication points from 0, computed as the execution does (``n h``)."""
-    return np.arange(round(duration / step) + 1) * step
-
-
 def simulate(scenario: Scenario, fmu_dir: Path | None = None) -> RunResult:
     """Co-simulate; never raises for a failed run: the result says partial and why."""
     system = build_system(scenario, fmu_dir)
+    try:
+        check_parameters(system)
+    except CosimError as exc:
+        raise type(exc)(f"{scenario.path}: {exc}") from None
     control = scenario.step_control
-    base_step = control.tick if control else scenario.step
+    split = None if control else events.schedule(scenario.duration, scenario.step,
+                                                 events.breakpoints(system, scenario.duration))
+    if split and scenario.instance_steps:
+        raise CosimError(f"{scenario.path}: sources jump between communication points (at "
+                         f"{', '.join(f'{t:g}' for t in list(split.exact.values())[:3])} s); with instance_steps "
+                         f"the jumps must lie on the base step's grid")
+    base_step = control.tick if control else (split.tick if split else scenario.step)
     recorder = RecordingObserver(initial_rows=int(scenario.duration / scenario.step) + 2)
     record = tuple(VariableRef(*name.split(".", 1)) for name in scenario.record)
     step_log = StepLog()
@@ -93,11 +99,14 @@ def simulate(scenario: Scenario, fmu_dir: Path | None = None) -> RunResult:
     try:
         with Execution(system, base_step, make_algorithm(scenario.coupling, scenario.order),
                        stop_time=scenario.duration, observers=[recorder], record=record,
-                       divergence_limit=scenario.divergence_limit) as execution, \
+                       divergence_limit=scenario.divergence_limit,
+                       exact_times=split.exact if split else None) as execution, \
                 _stop_on_interrupt(execution.request_stop):
             if control:
                 run_error_controlled(execution, control, scenario.duration, step_log,
                                      lambda: execution.stop_requested)
+            elif split:
+                execution.run_points(split.points)
             else:
                 execution.run_until(scenario.duration)
     except CosimError as exc:
@@ -130,7 +139,7 @@ def simulate_monolithic(scenario: Scenario, settings: monolithic.SolverSettings 
     stop: list[str] = []
     started = time.perf_counter()
     with _stop_on_interrupt(stop.append):
-        grid = communication_times(scenario.duration, scenario.step) if times is None else times
+        grid = events.communication_times(model.system, scenario.duration, scenario.step) if times is None else times
         solution = monolithic.solve(model, grid, settings, should_stop=lambda: bool(stop))
     frame = monolithic.to_dataframe(model, solution, record)
     wall = time.perf_counter() - started

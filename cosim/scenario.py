@@ -7,20 +7,24 @@ documented in the README ("Scenario files").
 """
 from __future__ import annotations
 
+import copy
 import dataclasses
 import difflib
+import itertools
 import math
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import pandas as pd
 import yaml
 
 from .errors import ScenarioError
 from .history import APPROXIMATIONS
-from .models import adaptive_fuzzy, integrators, stage
-from .models.signals import Constant, Signal, Sinusoid, Step, circle, cosine
+from .models import adaptive_fuzzy, integrators, pid, stage
+from .models.signals import (Chirp, Constant, Noise, Product, Ramp, Signal, Sinusoid, Square, Step, Sum, Table,
+                             Triangle, circle, cosine)
 from .step_control import StepControl
 
 AXES = ("x", "y")
@@ -54,6 +58,14 @@ class Scenario:
     #: connection target ('instance.variable') or 'default' -> approximation kind (zoh, linear, quadratic)
     approximation: dict[str, str] = field(default_factory=lambda: {"default": "zoh"})
     step_control: "StepControl | None" = None
+    #: instance name -> FMI variable name -> value, applied after the built-in settings
+    parameters: dict[str, dict[str, Any]] = field(default_factory=dict)
+    #: stage parameter (FMI name, e.g. ``x.Fc``) -> the signal it follows during the run
+    stage_signals: dict[str, Signal] = field(default_factory=dict)
+    #: which controller FMU each axis gets: a key of CONTROLLER_KINDS
+    controller_kind: str = "adaptive_fuzzy"
+    #: axis -> a signal added to the position its controller measures
+    measurement_noise: dict[str, Signal] = field(default_factory=dict)
 
 
 class _Reader:
@@ -153,7 +165,36 @@ _UniqueKeyLoader.add_implicit_resolver(
     list("-+0123456789"))
 
 
-def _read_yaml(path: Path) -> Any:
+Positions = dict[str, tuple[int, int]]
+
+
+def _positions(node: yaml.Node | None, path: str = "", into: Positions | None = None) -> Positions:
+    """Key path (``references.x.terms[1].kind``) -> (line, column) of its key in the file, 1-based."""
+    into = {} if into is None else into
+    if isinstance(node, yaml.MappingNode):
+        for key_node, value_node in node.value:
+            key = f"{path}.{key_node.value}" if path else str(key_node.value)
+            into[key] = (key_node.start_mark.line + 1, key_node.start_mark.column + 1)
+            _positions(value_node, key, into)
+    elif isinstance(node, yaml.SequenceNode):
+        for i, item in enumerate(node.value):
+            key = f"{path}[{i}]"
+            into[key] = (item.start_mark.line + 1, item.start_mark.column + 1)
+            _positions(item, key, into)
+    return into
+
+
+def _locate(error: ScenarioError, positions: Positions) -> ScenarioError:
+    """The error with the line and column of its key, or of the nearest enclosing key the file has."""
+    key = error.key
+    while key:
+        if key in positions:
+            return error.located(*positions[key])
+        key = key.rsplit(".", 1)[0] if "." in key else key.split("[", 1)[0] if "[" in key else ""
+    return error
+
+
+def _read_yaml(path: Path) -> tuple[Any, Positions]:
     try:
         text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
@@ -161,7 +202,8 @@ def _read_yaml(path: Path) -> Any:
     except (OSError, UnicodeDecodeError) as exc:
         raise ScenarioError(str(path), "", f"cannot read the file: {exc}") from None
     try:
-        return yaml.load(text, Loader=_UniqueKeyLoader)
+        data = yaml.load(text, Loader=_UniqueKeyLoader)
+        return data, _positions(yaml.compose(text, Loader=_UniqueKeyLoader))
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark else ""
@@ -169,20 +211,129 @@ def _read_yaml(path: Path) -> Any:
         raise ScenarioError(str(path), "", f"{where}invalid YAML: {problem}") from None
 
 
-SIGNAL_KINDS = ("constant", "step", "sine", "cosine")
+SIGNAL_KINDS = ("constant", "step", "ramp", "sine", "cosine", "square", "triangle", "chirp", "points", "table",
+                "noise", "sum", "product")
+MAX_TABLE_ROWS = 10_000_000
 
 
 def _signal(r: _Reader) -> Signal:
     kind = r.string("kind", SIGNAL_KINDS)
-    if kind == "constant":
-        r.check_keys(["kind", "value"])
-        return Constant(r.number("value"))
-    if kind == "step":
-        r.check_keys(["kind", "time", "before", "after"])
-        return Step(r.number("time", minimum=0.0), r.number("before", 0.0), r.number("after"))
+    try:
+        return _SIGNALS[kind](r)
+    except ValueError as exc:          # the signal's own checks (a table's times, ...)
+        r.fail(str(exc))
+
+
+def _constant(r: _Reader) -> Signal:
+    r.check_keys(["kind", "value"])
+    return Constant(r.number("value"))
+
+
+def _step(r: _Reader) -> Signal:
+    r.check_keys(["kind", "time", "before", "after"])
+    return Step(r.number("time", minimum=0.0), r.number("before", 0.0), r.number("after"))
+
+
+def _ramp(r: _Reader) -> Signal:
+    r.check_keys(["kind", "slope", "start_time", "initial"])
+    return Ramp(r.number("slope"), r.number("start_time", 0.0, minimum=0.0), r.number("initial", 0.0))
+
+
+def _sinusoid(r: _Reader) -> Signal:
     r.check_keys(["kind", "amplitude", "angular_frequency", "phase", "offset"])
-    make = Sinusoid if kind == "sine" else cosine
+    make = Sinusoid if r.data["kind"] == "sine" else cosine
     return make(r.number("amplitude"), r.number("angular_frequency"), r.number("phase", 0.0), r.number("offset", 0.0))
+
+
+def _square(r: _Reader) -> Signal:
+    r.check_keys(["kind", "amplitude", "period", "duty", "offset", "delay"])
+    duty = r.number("duty", 0.5, positive=True)
+    if duty >= 1.0:
+        r.fail(f"expected a number between 0 and 1, found {duty:g}", "duty")
+    return Square(r.number("amplitude"), r.number("period", positive=True), duty, r.number("offset", 0.0),
+                  r.number("delay", 0.0))
+
+
+def _triangle(r: _Reader) -> Signal:
+    r.check_keys(["kind", "amplitude", "period", "offset", "delay"])
+    return Triangle(r.number("amplitude"), r.number("period", positive=True), r.number("offset", 0.0),
+                    r.number("delay", 0.0))
+
+
+def _chirp(r: _Reader) -> Signal:
+    r.check_keys(["kind", "amplitude", "f0", "f1", "sweep_time", "phase", "offset"])
+    return Chirp(r.number("amplitude"), r.number("f0", minimum=0.0), r.number("f1", minimum=0.0),
+                 r.number("sweep_time", positive=True), r.number("phase", 0.0), r.number("offset", 0.0))
+
+
+def _points(r: _Reader) -> Signal:
+    r.check_keys(["kind", "points", "interpolation"])
+    points = r.data.get("points")
+    if (not isinstance(points, list) or not points or not all(
+            isinstance(p, list) and len(p) == 2 and all(_is_number(v) for v in p) for p in points)):
+        r.fail(f"expected a list of [time, value] pairs of numbers, found {_describe(points)}", "points")
+    return Table(tuple(float(p[0]) for p in points), tuple(float(p[1]) for p in points),
+                 r.string("interpolation", ("linear", "previous"), "linear"))
+
+
+def _table(r: _Reader) -> Signal:
+    """A column of a CSV file (path relative to the scenario file): a ``time`` column and value columns."""
+    r.check_keys(["kind", "file", "column", "interpolation"])
+    name = r.text("file")
+    if not name:
+        r.fail("required key is missing (expected the path of a CSV file)", "file")
+    path = _scenario_file(r.file).parent / name
+    column = r.text("column")
+    if not column:
+        r.fail("required key is missing (expected a column name of the CSV file)", "column")
+    try:
+        frame = pd.read_csv(path, nrows=MAX_TABLE_ROWS + 1)
+    except FileNotFoundError:
+        r.fail(f"CSV file {path} not found", "file")
+    except (OSError, ValueError, UnicodeDecodeError, pd.errors.ParserError) as exc:
+        r.fail(f"cannot read CSV file {path}: {exc}", "file")
+    if len(frame) > MAX_TABLE_ROWS:
+        r.fail(f"{path} has more than {MAX_TABLE_ROWS} rows", "file")
+    for needed in ("time", column):
+        if needed not in frame.columns:
+            r.fail(f"{path} has no column {needed!r} (columns: {', '.join(map(str, frame.columns))})",
+                   "column" if needed == column else "file")
+    try:
+        times = pd.to_numeric(frame["time"]).astype(float)
+        values = pd.to_numeric(frame[column]).astype(float)
+    except (ValueError, TypeError) as exc:
+        r.fail(f"{path}: columns 'time' and {column!r} must hold numbers: {exc}", "file")
+    try:
+        return Table(tuple(times), tuple(values), r.string("interpolation", ("linear", "previous"), "linear"))
+    except ValueError as exc:
+        r.fail(f"{path}: {exc}", "file")
+
+
+def _noise(r: _Reader) -> Signal:
+    r.check_keys(["kind", "std", "sample_time", "seed", "mean"])
+    seed = r.data.get("seed", 0)
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        r.fail(f"expected a whole number >= 0, found {_describe(seed)}", "seed")
+    return Noise(r.number("std", minimum=0.0), r.number("sample_time", positive=True), seed, r.number("mean", 0.0))
+
+
+def _combination(r: _Reader) -> Signal:
+    key = "terms" if r.data["kind"] == "sum" else "factors"
+    r.check_keys(["kind", key])
+    parts = r.data.get(key)
+    if not isinstance(parts, list) or not parts:
+        r.fail(f"expected a list of signal mappings, found {_describe(parts)}", key)
+    signals = tuple(_signal(_Reader(r.file, part, f"{r.key(key)}[{i}]")) for i, part in enumerate(parts))
+    return Sum(signals) if key == "terms" else Product(signals)
+
+
+_SIGNALS = {"constant": _constant, "step": _step, "ramp": _ramp, "sine": _sinusoid, "cosine": _sinusoid,
+            "square": _square, "triangle": _triangle, "chirp": _chirp, "points": _points, "table": _table,
+            "noise": _noise, "sum": _combination, "product": _combination}
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
 
 
 def _axis_blocks(r: _Reader, keys: tuple[str, ...]) -> dict[str, dict[str, Any]]:
@@ -196,7 +347,12 @@ def _axis_blocks(r: _Reader, keys: tuple[str, ...]) -> dict[str, dict[str, Any]]
     return blocks
 
 
-def _stage_parameters(r: _Reader) -> dict[str, float | int]:
+#: Stage parameters a scenario may vary along a signal ("all the parameters in (2) are time-varying").
+TIME_VARYING = ("Kt", "J", "B", "Fc", "Fs", "vs", "Kv")
+
+
+def _stage_parameters(r: _Reader, signals: dict[str, Signal]) -> dict[str, float | int]:
+    """The stage's parameter values; signals for time-varying ones go into ``signals``."""
     r.check_keys(["integrator", "max_internal_step", *STAGE_AXIS_KEYS, *AXES])
     params: dict[str, float | int] = {
         "integrator": INTEGRATORS[r.string("integrator", tuple(INTEGRATORS), "rk4")],
@@ -205,7 +361,15 @@ def _stage_parameters(r: _Reader) -> dict[str, float | int]:
     for axis, block in _axis_blocks(r, STAGE_AXIS_KEYS).items():
         sub = _Reader(r.file, block, r.key(axis))
         for name in STAGE_AXIS_KEYS:
-            if sub.has(name):
+            if not sub.has(name):
+                continue
+            if isinstance(sub.data[name], dict) and name in TIME_VARYING:
+                signal = _signal(sub.child(name))
+                signals[f"{axis}.{name}"] = signal
+                params[f"{axis}.{name}"] = signal.value(0.0)     # its start value, checked like a number
+            elif isinstance(sub.data[name], dict):
+                sub.fail(f"only {', '.join(TIME_VARYING)} can follow a signal; expected a number", name)
+            else:
                 params[f"{axis}.{name}"] = sub.number(name)
         defaults = stage.X_AXIS if axis == "x" else stage.Y_AXIS
         try:
@@ -215,21 +379,48 @@ def _stage_parameters(r: _Reader) -> dict[str, float | int]:
     return params
 
 
+#: controller kind -> (its FMU's model name, its keys in the ``controller`` section)
+CONTROLLER_KINDS = {
+    "adaptive_fuzzy": ("AdaptiveFuzzyController", CONTROLLER_KEYS),
+    "pid": ("PidController", ("kp", "ki", "kd", "integral_start")),
+}
+
+
+def controller_kind(r: _Reader) -> str:
+    return r.string("kind", tuple(CONTROLLER_KINDS), "adaptive_fuzzy")
+
+
 def _controller_parameters(r: _Reader) -> dict[str, dict[str, float | int]]:
-    r.check_keys([*CONTROLLER_KEYS, *AXES])
+    kind = controller_kind(r)
+    keys = CONTROLLER_KINDS[kind][1]
+    r.check_keys(["kind", *keys, *AXES])
     result = {}
-    for axis, block in _axis_blocks(r, CONTROLLER_KEYS).items():
+    for axis, block in _axis_blocks(r, keys).items():
         sub = _Reader(r.file, block, r.key(axis))
-        params: dict[str, float | int] = {n: sub.number(n) for n in ("k1", "k2", "r", "q11", "q12", "q22") if sub.has(n)}
-        params["fuzzy_inputs"] = FUZZY_INPUTS[sub.string("fuzzy_inputs", tuple(FUZZY_INPUTS), "state")]
-        try:
-            adaptive_fuzzy.AdaptiveFuzzyLaw(adaptive_fuzzy.AdaptiveFuzzyParameters(**params))
-        except ValueError as exc:
-            sub.fail(str(exc))
-        theta = sub.number("theta_start", 0.0)
-        params.update({f"theta[{i + 1}]": theta for i in range(36)})
-        result[axis] = params
+        result[axis] = (_adaptive_fuzzy_parameters if kind == "adaptive_fuzzy" else _pid_parameters)(sub)
     return result
+
+
+def _adaptive_fuzzy_parameters(sub: _Reader) -> dict[str, float | int]:
+    params: dict[str, float | int] = {n: sub.number(n) for n in ("k1", "k2", "r", "q11", "q12", "q22") if sub.has(n)}
+    params["fuzzy_inputs"] = FUZZY_INPUTS[sub.string("fuzzy_inputs", tuple(FUZZY_INPUTS), "state")]
+    try:
+        adaptive_fuzzy.AdaptiveFuzzyLaw(adaptive_fuzzy.AdaptiveFuzzyParameters(**params))
+    except ValueError as exc:
+        sub.fail(str(exc))
+    theta = sub.number("theta_start", 0.0)
+    params.update({f"theta[{i + 1}]": theta for i in range(36)})
+    return params
+
+
+def _pid_parameters(sub: _Reader) -> dict[str, float | int]:
+    params: dict[str, float | int] = {n: sub.number(n) for n in ("kp", "ki", "kd") if sub.has(n)}
+    try:
+        pid.PidParameters(**params)
+    except ValueError as exc:
+        sub.fail(str(exc))
+    params["integral"] = sub.number("integral_start", 0.0)
+    return params
 
 
 def _references(r: _Reader, file: str) -> dict[str, Signal]:
@@ -287,6 +478,21 @@ def _approximation(file: str, data: Any, path: str) -> dict[str, str]:
     return result
 
 
+def _parameters(r: _Reader) -> dict[str, dict[str, Any]]:
+    result = {}
+    for instance in r.data:
+        if not isinstance(instance, str):
+            r.fail(f"keys must be instance names, found {_describe(instance)}")
+        values = r.child(instance)
+        for name, value in values.data.items():
+            if not isinstance(name, str):
+                values.fail(f"keys must be FMI variable names, found {_describe(name)}")
+            if not isinstance(value, (bool, int, float, str)):
+                values.fail(f"expected a number, true/false or text, found {_describe(value)}", name)
+        result[instance] = dict(values.data)
+    return result
+
+
 def _step_control(r: _Reader, step: float) -> StepControl:
     r.check_keys(["rtol", "atol", "min_step", "max_step", "initial_step", "safety"])
     values = {"rtol": r.number("rtol", positive=True), "atol": r.number("atol", positive=True),
@@ -299,6 +505,11 @@ def _step_control(r: _Reader, step: float) -> StepControl:
         return StepControl(**values)
     except ValueError as exc:
         r.fail(str(exc))
+
+
+def _axis_signals(r: _Reader) -> dict[str, Signal]:
+    r.check_keys(list(AXES))
+    return {axis: _signal(r.child(axis)) for axis in AXES if r.has(axis)}
 
 
 def timing_problem(duration: float, step: float) -> tuple[str, str] | None:
@@ -335,14 +546,101 @@ def with_stage_parameters(scenario: Scenario, values: dict[str, float]) -> Scena
     return dataclasses.replace(scenario, stage_parameters=params)
 
 
+TOP_KEYS = ("name", "description", "duration", "step", "coupling", "order", "stage", "controller", "references",
+            "contour", "disturbances", "metrics", "divergence_limit", "fmu_dir", "record", "instance_steps",
+            "approximation", "step_control", "parameters", "measurement_noise")
+MAX_CASES = 10_000
+
+
 def load_scenario(path: str | Path) -> Scenario:
+    """One scenario; a file with a ``sweep`` is refused here: ``load_cases`` expands it."""
     path = Path(path)
-    file = str(path)
-    data = _read_yaml(path)
+    data, positions = _read_yaml(path)
+    try:
+        if isinstance(data, dict) and "sweep" in data:
+            raise ScenarioError(str(path), "sweep", "this file is a sweep of several cases; load it with "
+                                                    "load_cases (`cosim run` does)")
+        return _scenario(data, path)
+    except ScenarioError as exc:
+        raise _locate(exc, positions) from None
+
+
+def load_cases(path: str | Path) -> list[Scenario]:
+    """The scenario, or the cases of its ``sweep``: every combination of the listed values.
+
+    ``sweep`` maps dotted key paths of the file (``step``, ``controller.k1``,
+    ``disturbances.x.value``) to lists of values.  Each case is the file with
+    those values in place, checked like any scenario, and named
+    ``<name>[key=value,...]``.
+    """
+    path = Path(path)
+    data, positions = _read_yaml(path)
+    try:
+        return _cases(data, path)
+    except ScenarioError as exc:
+        raise _locate(exc, positions) from None
+
+
+def _cases(data: Any, path: Path) -> list[Scenario]:
+    if not (isinstance(data, dict) and "sweep" in data):
+        return [_scenario(data, path)]
+    sweep = _Reader(str(path), data["sweep"], "sweep")
+    if not sweep.data:
+        sweep.fail("expected at least one 'key.path: [values]' entry")
+    keys, lists = [], []
+    for key, values in sweep.data.items():
+        if not isinstance(key, str) or key.split(".")[0] not in TOP_KEYS or key.split(".")[0] in ("sweep", "name"):
+            sweep.fail(f"expected a dotted key path of the scenario (such as step or controller.k1), found {_describe(key)}")
+        if not isinstance(values, list) or not values:
+            sweep.fail(f"expected a non-empty list of values, found {_describe(values)}", key)
+        keys.append(key)
+        lists.append(values)
+    count = math.prod(len(v) for v in lists)
+    if count > MAX_CASES:
+        sweep.fail(f"{count} cases; at most {MAX_CASES} are allowed")
+    base = {k: v for k, v in data.items() if k != "sweep"}
+    name = base.get("name", path.stem)
+    cases = []
+    for combination in itertools.product(*lists):
+        document = copy.deepcopy(base)
+        for key, value in zip(keys, combination):
+            _put(document, key, value, str(path))
+        label = ",".join(f"{k}={_label(v)}" for k, v in zip(keys, combination))
+        document["name"] = f"{name}[{label}]"
+        cases.append(_scenario(document, path, label))
+    return cases
+
+
+_CASE_SUFFIX = " (sweep case "
+
+
+def _scenario_file(file: str) -> Path:
+    """The scenario file a reader's ``file`` names (a sweep case adds its label after the path)."""
+    return Path(file.split(_CASE_SUFFIX, 1)[0])
+
+
+def _label(value: Any) -> str:
+    if isinstance(value, dict):            # a whole section swept: name it by its kind
+        return str(value.get("kind", "mapping"))
+    return format(value, "g") if isinstance(value, float) else str(value)
+
+
+def _put(document: dict, key: str, value: Any, file: str) -> None:
+    parts = key.split(".")
+    node = document
+    for i, part in enumerate(parts[:-1]):
+        child = node.setdefault(part, {})
+        if not isinstance(child, dict):
+            raise ScenarioError(file, f"sweep.{key}", f"{'.'.join(parts[:i + 1])} is not a mapping in the file")
+        node = child
+    node[parts[-1]] = value
+
+
+def _scenario(data: Any, path: Path, case: str | None = None) -> Scenario:
+    """The scenario in ``data`` (read from ``path``); ``case`` labels a sweep case in every error."""
+    file = str(path) if case is None else f"{path}{_CASE_SUFFIX}{case})"
     r = _Reader(file, data, "")
-    r.check_keys(["name", "description", "duration", "step", "coupling", "order", "stage", "controller",
-                  "references", "contour", "disturbances", "metrics", "divergence_limit", "fmu_dir", "record",
-                  "instance_steps", "approximation", "step_control"])
+    r.check_keys(list(TOP_KEYS))
     duration = r.number("duration", positive=True)
     step = r.number("step", positive=True)
     problem = timing_problem(duration, step)
@@ -361,6 +659,7 @@ def load_scenario(path: str | Path) -> Scenario:
     fmu_dir = r.data.get("fmu_dir")
     if fmu_dir is not None and not isinstance(fmu_dir, str):
         r.fail(f"expected a path (string), found {_describe(fmu_dir)}", "fmu_dir")
+    stage_signals: dict[str, Signal] = {}
     return Scenario(
         path=path,
         name=r.text("name", path.stem),
@@ -369,7 +668,7 @@ def load_scenario(path: str | Path) -> Scenario:
         step=step,
         coupling=r.string("coupling", COUPLINGS, "gauss-seidel"),
         order=tuple(order) if order else None,
-        stage_parameters=_stage_parameters(r.child("stage")),
+        stage_parameters=_stage_parameters(r.child("stage"), stage_signals),
         controller_parameters=_controller_parameters(r.child("controller")),
         references=_references(r, file),
         disturbances={axis: _signal(disturbances.child(axis)) if disturbances.has(axis) else Constant(0.0)
@@ -381,4 +680,8 @@ def load_scenario(path: str | Path) -> Scenario:
         instance_steps=_instance_steps(r.child("instance_steps"), step),
         approximation=_approximation(file, r.data.get("approximation"), "approximation"),
         step_control=_step_control(r.child("step_control"), step) if r.has("step_control") else None,
+        parameters=_parameters(r.child("parameters")),
+        stage_signals=stage_signals,
+        controller_kind=controller_kind(r.child("controller")),
+        measurement_noise=_axis_signals(r.child("measurement_noise")),
     )

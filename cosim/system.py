@@ -37,6 +37,8 @@ class Connection:
     target: VariableRef
     #: how the target's value is approximated from the source's samples: 0 hold, 1 linear, 2 quadratic
     approximation: int = 0
+    #: a signal added to the value the target gets (measurement noise), evaluated at the target's step start
+    perturbation: Signal | None = None
 
 
 @dataclass(frozen=True)

@@ -9,7 +9,7 @@ whole number of ticks is refused.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from .errors import CosimError
 
@@ -21,13 +21,16 @@ RATIO_TOLERANCE = 1e-9
 class TimeBase:
     tick: float
     start: float = 0.0
+    #: ticks whose time is given exactly (a source's breakpoint: see ``events.py``)
+    exact: dict[int, float] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.tick) and self.tick > 0.0):
             raise CosimError(f"base step must be a finite number > 0, got {self.tick!r}")
 
     def time(self, ticks: int) -> float:
-        return self.start + ticks * self.tick
+        exact = self.exact.get(ticks)
+        return self.start + ticks * self.tick if exact is None else exact
 
     def ticks(self, duration: float, what: str) -> int:
         """``duration`` as a whole number of ticks, or a clear error naming ``what``."""

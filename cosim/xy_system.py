@@ -12,7 +12,7 @@ from pathlib import Path
 from .errors import ScenarioError
 from .fmu_build import DEFAULT_FMU_DIR, fmu_path
 from .history import APPROXIMATIONS
-from .scenario import AXES, Scenario
+from .scenario import AXES, CONTROLLER_KINDS, Scenario
 from .system import Connection, InstanceSpec, Source, SystemSpec, VariableRef
 
 STAGE = "stage"
@@ -25,18 +25,22 @@ def controller_name(axis: str) -> str:
 def build_system(scenario: Scenario, fmu_dir: Path | None = None) -> SystemSpec:
     fmu_dir = Path(fmu_dir or scenario.fmu_dir or DEFAULT_FMU_DIR)
     names = [STAGE, *(controller_name(a) for a in AXES)]
-    for name in scenario.instance_steps:
-        if name not in names:
-            raise ScenarioError(str(scenario.path), f"instance_steps.{name}",
-                                f"no such instance; the instances are {', '.join(names)}")
+    for key, mapping in (("instance_steps", scenario.instance_steps), ("parameters", scenario.parameters)):
+        for name in mapping:
+            if name not in names:
+                raise ScenarioError(str(scenario.path), f"{key}.{name}",
+                                    f"no such instance; the instances are {', '.join(names)}")
     steps = scenario.instance_steps
-    instances = [InstanceSpec(STAGE, fmu_path("XYStage", fmu_dir), dict(scenario.stage_parameters), steps.get(STAGE))]
+    extra = scenario.parameters
+    instances = [InstanceSpec(STAGE, fmu_path("XYStage", fmu_dir),
+                              {**scenario.stage_parameters, **extra.get(STAGE, {})}, steps.get(STAGE))]
     links: list[tuple[VariableRef, VariableRef]] = []
     sources: list[Source] = []
     for axis in AXES:
         ctrl = controller_name(axis)
-        instances.append(InstanceSpec(ctrl, fmu_path("AdaptiveFuzzyController", fmu_dir),
-                                      dict(scenario.controller_parameters[axis]), steps.get(ctrl)))
+        instances.append(InstanceSpec(ctrl, fmu_path(CONTROLLER_KINDS[scenario.controller_kind][0], fmu_dir),
+                                      {**scenario.controller_parameters[axis], **extra.get(ctrl, {})},
+                                      steps.get(ctrl)))
         for quantity in ("position", "velocity"):
             links.append((VariableRef(STAGE, f"{axis}.{quantity}"), VariableRef(ctrl, quantity)))
         links.append((VariableRef(ctrl, "i_q"), VariableRef(STAGE, f"{axis}.i_q")))
@@ -46,12 +50,15 @@ def build_system(scenario: Scenario, fmu_dir: Path | None = None) -> SystemSpec:
             Source(f"reference.{axis}.velocity", VariableRef(ctrl, "reference_velocity"), reference, derivative=True),
             Source(f"disturbance.{axis}", VariableRef(STAGE, f"{axis}.T_L"), scenario.disturbances[axis]),
         ]
+    sources += [Source(f"{STAGE}.{name}", VariableRef(STAGE, name), signal)
+                for name, signal in scenario.stage_signals.items()]
     targets = {str(target) for _, target in links}
     for key in scenario.approximation:
         if key != "default" and key not in targets:
             raise ScenarioError(str(scenario.path), f"approximation.{key}",
                                 f"no connection feeds this input; connected inputs: {', '.join(sorted(targets))}")
     kind = scenario.approximation
-    connections = [Connection(source, target, APPROXIMATIONS[kind.get(str(target), kind["default"])])
+    noise = {VariableRef(controller_name(a), "position"): signal for a, signal in scenario.measurement_noise.items()}
+    connections = [Connection(source, target, APPROXIMATIONS[kind.get(str(target), kind["default"])], noise.get(target))
                    for source, target in links]
     return SystemSpec(tuple(instances), tuple(connections), tuple(sources))

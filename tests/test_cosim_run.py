@@ -12,7 +12,7 @@ import pytest
 
 from cosim.errors import SimulationDiverged
 from cosim.run import simulate, write_results
-from cosim.scenario import load_scenario, with_overrides
+from cosim.scenario import load_cases, load_scenario, with_overrides
 
 from conftest import SCENARIOS
 
@@ -115,7 +115,7 @@ def test_cli_exit_code_3_for_a_diverged_run(fmu_dir, tmp_path):
 
 @pytest.mark.parametrize("path", sorted(SCENARIOS.glob("*.yaml")), ids=lambda p: p.stem)
 def test_every_shipped_scenario_runs(fmu_dir, path):
-    r = simulate(with_overrides(load_scenario(path), duration=0.2), fmu_dir)
+    r = simulate(with_overrides(load_cases(path)[0], duration=0.2), fmu_dir)
     assert r.status == "complete", r.reason
     assert np.isfinite(r.results.to_numpy()).all()
 

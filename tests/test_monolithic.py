@@ -10,7 +10,8 @@ from fmpy import read_model_description
 from cosim import monolithic
 from cosim.models import integrators
 from cosim.monolithic import STUCK, ClosedLoopModel, MonolithicError, SolverSettings, solve
-from cosim.run import communication_times, simulate, simulate_monolithic
+from cosim.events import regular_grid
+from cosim.run import simulate, simulate_monolithic
 from cosim.scenario import load_scenario, with_overrides, with_stage_parameters
 from cosim.models.signals import Step
 from cosim.system import SystemSpec
@@ -18,7 +19,7 @@ from cosim.xy_system import build_system
 
 from conftest import SCENARIOS
 
-POSITIONS = (0, monolithic.STATES_PER_AXIS)       # x and y position in the state vector
+POSITIONS = (0, 38)       # x and y position in the state vector: [x, x', theta[1..36]] per axis
 
 
 def _circle(duration: float, **stage) -> "Scenario":
@@ -83,10 +84,10 @@ def test_a_step_in_a_source_ends_a_segment_and_acts_from_its_time(fmu_dir):
     scenario = _circle(0.6)
     scenario = dataclasses.replace(scenario, disturbances={"x": Step(0.3, 10.0, -5.0), "y": scenario.disturbances["y"]})
     model = ClosedLoopModel.from_system(build_system(scenario))
-    assert model.breakpoints == (0.3,)
-    times = communication_times(0.6, 1e-3)
+    assert model.breakpoints_in(0.0, 0.6) == (0.3,)
+    times = regular_grid(0.6, 1e-3)
     split = solve(model, times)
-    model.breakpoints = ()
+    model.breakpoints_in = lambda start, end: ()
     across = solve(model, times)
     assert split.rhs_evaluations < across.rhs_evaluations    # measured: 16787 against 17505
     assert np.max(np.abs(split.states[:, list(POSITIONS)] - across.states[:, list(POSITIONS)])) < 1e-8
@@ -99,7 +100,7 @@ def test_a_step_in_a_source_ends_a_segment_and_acts_from_its_time(fmu_dir):
 def test_the_solver_stops_on_request_and_keeps_what_it_computed():
     model = ClosedLoopModel.from_system(build_system(_circle(1.0)))
     calls = []
-    solution = solve(model, communication_times(1.0, 1e-3), should_stop=lambda: calls.append(1) or len(calls) > 10_000)
+    solution = solve(model, regular_grid(1.0, 1e-3), should_stop=lambda: calls.append(1) or len(calls) > 10_000)
     assert not solution.complete and "interrupted" in solution.reason
     assert 1 < len(solution.times) < 1001
     assert np.all(np.diff(solution.times) > 0)
@@ -122,7 +123,7 @@ def test_every_fmu_parameter_is_known_to_the_monolithic_model_with_the_same_defa
     a, b = ClosedLoopModel.from_system(from_fmus), ClosedLoopModel.from_system(empty)
     for la, lb in zip(a.loops, b.loops):
         assert la.plant == lb.plant
-        assert la.law.params == lb.law.params
+        assert la.controller == lb.controller
         assert np.array_equal(la.initial_state, lb.initial_state)
 
 

@@ -147,7 +147,7 @@ def test_export_refuses_what_the_generator_cannot_produce(fmu_dir, tmp_path):
     class Ramp:
         def value(self, t): return t
         def derivative(self, t): return 1.0
-        def breakpoints(self): return ()
+        def breakpoints(self, start, end): return ()
 
     odd = dataclasses.replace(load_scenario(SCENARIOS / "paper.yaml"), references={"x": Ramp(), "y": Ramp()})
     with pytest.raises(CosimError, match="x.reference: a Ramp signal has no counterpart in the trajectory generator"):

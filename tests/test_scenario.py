@@ -90,7 +90,7 @@ disturbances:
     (MINIMAL.replace("step: 1.0e-3", "step: 2.0"), "step", "longer than the duration"),
     (MINIMAL.replace("step: 1.0e-3", "step: 3.0e-3"), "duration", "whole number of steps"),
     (MINIMAL.replace("duration: 1.0\n", ""), "duration", "required key is missing"),
-    (MINIMAL.replace("kind: sine", "kind: sawtooth"), "references.x.kind", "expected one of constant, step, sine"),
+    (MINIMAL.replace("kind: sine", "kind: sawtooth"), "references.x.kind", "expected one of constant, step, ramp, sine"),
     (MINIMAL + "controller: {k1: 0}\n", "controller.x", "k1 must be a finite number > 0"),
     (MINIMAL + "controller: {fuzzy_inputs: errors}\n", "controller.x.fuzzy_inputs", "expected one of state, error"),
     (MINIMAL + "stage: {x: {J: 0}}\n", "stage.x", "J must be a finite number > 0"),
@@ -121,7 +121,7 @@ def test_cli_reports_bad_input_without_traceback_and_writes_nothing(tmp_path):
                           capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2
     assert "Traceback" not in proc.stderr
-    assert f"error: {path}: stepp: unknown key; did you mean 'step'?" in proc.stderr
+    assert f"error: {path}: line 7, column 1: stepp: unknown key; did you mean 'step'?" in proc.stderr
     assert not out.exists()
 
 
@@ -169,3 +169,39 @@ def test_cli_check_validates_and_prints_the_preflight_report(fmu_dir, tmp_path):
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2 and "approximation.stage.x.T_L: no connection feeds this input" in proc.stderr
     assert "Traceback" not in proc.stderr
+
+
+def test_a_sweep_expands_into_named_cases_each_checked(tmp_path):
+    from cosim.scenario import load_cases
+
+    path = _write(tmp_path, MINIMAL + "sweep:\n  step: [1.0e-3, 5.0e-4]\n  controller.k1: [1, 10]\n")
+    cases = load_cases(path)
+    assert [c.name for c in cases] == ["s[step=0.001,controller.k1=1]", "s[step=0.001,controller.k1=10]",
+                                       "s[step=0.0005,controller.k1=1]", "s[step=0.0005,controller.k1=10]"]
+    assert [(c.step, c.controller_parameters["x"]["k1"]) for c in cases] == [
+        (1e-3, 1.0), (1e-3, 10.0), (5e-4, 1.0), (5e-4, 10.0)]
+    with pytest.raises(ScenarioError, match="sweep: this file is a sweep of several cases"):
+        load_scenario(path)
+    bad = _write(tmp_path, MINIMAL + "sweep:\n  controller.k1: [1, -1]\n", "bad.yaml")
+    with pytest.raises(ScenarioError, match=r"bad.yaml \(sweep case controller.k1=-1\): controller.x: k1 must be"):
+        load_cases(bad)
+    for text, message in (("sweep: {stepp: [1]}", "expected a dotted key path of the scenario"),
+                          ("sweep: {step: []}", "sweep.step: expected a non-empty list of values"),
+                          ("sweep: {step: 1.0e-3}", "sweep.step: expected a non-empty list of values")):
+        with pytest.raises(ScenarioError, match=message):
+            load_cases(_write(tmp_path, MINIMAL + text + "\n", "bad2.yaml"))
+
+
+def test_cli_runs_a_sweep_and_writes_one_table(fmu_dir, tmp_path):
+    import pandas as pd
+
+    path = _write(tmp_path, MINIMAL + "sweep:\n  controller.k2: [10, 1]\n")
+    out = tmp_path / "out"
+    proc = subprocess.run([sys.executable, "-m", "cosim", "run", str(path), "--duration", "0.05", "--out", str(out),
+                           "--fmu-dir", str(fmu_dir)], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    table = pd.read_csv(out / "sweep.csv")
+    assert list(table["case"]) == ["s[controller.k2=10]", "s[controller.k2=1]"]
+    assert set(table["status"]) == {"complete"} and table["contour.mean"].nunique() == 2
+    for case in table["case"]:
+        assert (out / case / "metrics.json").is_file()

@@ -1,4 +1,4 @@
-# expect: references.x.kind: expected one of constant, step, sine, cosine, found a string 'sawtooth'
+# expect: references.x.kind: expected one of constant, step, ramp, sine, cosine, square, triangle, chirp, points, table, noise, sum, product, found a string 'sawtooth'
 duration: 1.0
 step: 1.0e-3
 references:

@@ -1,0 +1,34 @@
+"""A PID position controller for one axis: the baseline the adaptive fuzzy controller is compared with.
+
+    e   = y_m - x,   e' = y_m' - x'
+    i_q = kp e + ki z + kd e'        z' = e   (the integral of the position error)
+
+The derivative term uses the measured velocity, so no derivative filter is
+needed.  The integral removes the steady error a constant load torque leaves.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class PidParameters:
+    kp: float = 100.0
+    ki: float = 500.0
+    kd: float = 4.0
+
+    def __post_init__(self) -> None:
+        for name in ("kp", "ki", "kd"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0.0):
+                raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
+
+
+def command(p: PidParameters, error: tuple[float, float], integral: float) -> float:
+    """i_q from the errors of position and velocity and the integral of the position error."""
+    return p.kp * error[0] + p.ki * integral + p.kd * error[1]
+
+
+def integral_rate(error: tuple[float, float]) -> float:
+    return error[0]

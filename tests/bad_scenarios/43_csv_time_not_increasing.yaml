@@ -1,0 +1,6 @@
+# expect: nonmonotonic.csv: times must increase strictly; sample 3 (t = 0.4) does not come after t = 0.5
+duration: 1.0
+step: 1.0e-3
+references:
+  y: {kind: cosine, amplitude: 1, angular_frequency: 1}
+  x: {kind: table, file: nonmonotonic.csv, column: x}

@@ -1,0 +1,7 @@
+# expect: x.Fc is Real; expected a finite number, found 'high'
+duration: 1.0
+step: 1.0e-3
+references:
+  x: {kind: sine, amplitude: 1, angular_frequency: 1}
+  y: {kind: cosine, amplitude: 1, angular_frequency: 1}
+parameters: {stage: {x.Fc: high}}

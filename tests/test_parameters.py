@@ -1,0 +1,56 @@
+"""Parameters and start values by FMI name: checked against the modelDescription, reaching FMU and model alike."""
+from __future__ import annotations
+
+import textwrap
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from cosim.errors import CosimError
+from cosim.parameters import check_parameters, check_value
+from cosim.run import simulate, simulate_monolithic
+from cosim.scenario import load_scenario, with_overrides
+from cosim.xy_system import build_system
+
+from conftest import SCENARIOS
+
+
+def _variable(**kw):
+    base = dict(name="v", type="Real", causality="parameter", variability="fixed", initial=None, min=None, max=None)
+    return SimpleNamespace(**{**base, **kw})
+
+
+def test_values_are_checked_for_type_and_declared_range():
+    check_value(_variable(min="0", max="1"), 0.5, "here")
+    with pytest.raises(CosimError, match=r"here: v = 2.0 is outside its declared range \[0, 1\]"):
+        check_value(_variable(min="0", max="1"), 2.0, "here")
+    with pytest.raises(CosimError, match="v is Integer; expected a whole number, found True"):
+        check_value(_variable(type="Integer"), True, "here")
+    with pytest.raises(CosimError, match="v is Boolean; expected true or false, found 1"):
+        check_value(_variable(type="Boolean"), 1, "here")
+    with pytest.raises(CosimError, match="only parameters and start values can be set"):
+        check_value(_variable(causality="local", variability="continuous", initial="calculated"), 1.0, "here")
+    check_value(_variable(causality="local", variability="continuous", initial="exact"), 1.0, "here")   # theta[i]
+
+
+def test_a_parameter_by_name_reaches_the_fmu_and_the_monolithic_model(fmu_dir, tmp_path):
+    path = tmp_path / "s.yaml"
+    path.write_text((SCENARIOS / "paper_circle.yaml").read_text() + textwrap.dedent("""
+        parameters:
+          stage: {x.Kv: 2.0}
+          controller_y: {k2: 3.0, "theta[15]": 0.5}
+    """))
+    scenario = with_overrides(load_scenario(path), duration=0.3, step=1e-4)
+    system = build_system(scenario, fmu_dir)
+    check_parameters(system)
+    params = {i.name: i.parameters for i in system.instances}
+    assert params["stage"]["x.Kv"] == 2.0 and params["controller_y"]["k2"] == 3.0
+    assert params["controller_x"]["k2"] == 10.0                         # the others keep the scenario's
+    changed = simulate(scenario, fmu_dir).results
+    plain = simulate(with_overrides(load_scenario(SCENARIOS / "paper_circle.yaml"), duration=0.3, step=1e-4),
+                     fmu_dir).results
+    mono = simulate_monolithic(scenario).results
+    columns = ["stage.x.position", "stage.y.position"]
+    effect = np.max(np.abs(changed[columns].to_numpy() - plain[columns].to_numpy()))
+    assert effect > 1e-2 and np.max(np.abs(changed[columns].to_numpy() - mono[columns].to_numpy())) < 5e-4

@@ -1,0 +1,142 @@
+"""Signal kinds: values, derivatives, breakpoints, reproducible noise; and the master landing on breakpoints."""
+from __future__ import annotations
+
+import dataclasses
+import math
+import textwrap
+
+import numpy as np
+import pytest
+
+from cosim.errors import ScenarioError
+from cosim.events import schedule
+from cosim.models.signals import (Chirp, Constant, Noise, Product, Ramp, Sinusoid, Square, Step, Sum, Table,
+                                  Triangle)
+from cosim.run import simulate, simulate_monolithic
+from cosim.scenario import load_scenario, with_overrides
+
+from conftest import SCENARIOS
+
+SMOOTH_SIGNALS = [
+    Ramp(2.0, 0.3, -1.0), Sinusoid(0.7, 3.0, 0.2, 0.1), Square(1.5, 0.4, 0.3, 0.2, 0.05),
+    Triangle(2.0, 0.5, 0.1, 0.02), Chirp(1.0, 0.5, 4.0, 1.5, 0.3), Table((0.0, 0.4, 1.0), (1.0, -2.0, 3.0)),
+    Sum((Sinusoid(1.0, 2.0), Ramp(0.5))), Product((Sinusoid(1.0, 2.0), Triangle(1.0, 0.7, 0.5))),
+]
+
+
+@pytest.mark.parametrize("signal", SMOOTH_SIGNALS, ids=lambda s: type(s).__name__)
+def test_the_derivative_is_the_slope_of_the_value_away_from_breakpoints(signal):
+    h = 1e-6
+    kinks = signal.breakpoints(0.0, 2.0)
+    for t in np.linspace(0.013, 1.987, 157):
+        if any(abs(t - k) < 3 * h for k in kinks):
+            continue
+        numeric = (signal.value(t + h) - signal.value(t - h)) / (2 * h)
+        assert signal.derivative(t) == pytest.approx(numeric, rel=1e-6, abs=1e-6), t
+
+
+def test_breakpoints_are_where_signals_jump_or_bend():
+    assert Square(1.0, 0.4, 0.25, delay=0.1).breakpoints(0.0, 1.0) == pytest.approx((0.1, 0.2, 0.5, 0.6, 0.9))
+    assert Triangle(1.0, 0.4).breakpoints(0.0, 1.0) == pytest.approx((0.2, 0.4, 0.6, 0.8))
+    assert Table((0.0, 0.5, 2.0), (0.0, 1.0, 1.0)).breakpoints(0.0, 1.0) == (0.5,)
+    assert Sum((Step(0.3, 0, 1), Ramp(1.0, 0.7))).breakpoints(0.0, 1.0) == (0.3, 0.7)
+    assert Step(0.3, 0, 1).breakpoints(0.3, 1.0) == ()          # open interval: the start is not a breakpoint
+    assert Square(1.0, 0.5).value(0.1) == 1.0 and Square(1.0, 0.5).value(0.3) == -1.0
+    assert Triangle(2.0, 1.0).value(0.0) == -2.0 and Triangle(2.0, 1.0).value(0.5) == 2.0
+    assert Table((0.0, 1.0), (1.0, 3.0), "previous").value(0.99) == 1.0
+    assert Table((0.0, 1.0), (1.0, 3.0)).value(0.25) == 1.5 and Table((0.0, 1.0), (1.0, 3.0)).value(5.0) == 3.0
+
+
+def test_noise_is_reproducible_whatever_order_it_is_asked_in_and_has_its_statistics():
+    a, b = Noise(0.2, 1e-3, seed=7, mean=1.0), Noise(0.2, 1e-3, seed=7, mean=1.0)
+    times = np.linspace(0.0, 10.0, 10_001)[:-1] + 1e-4
+    forward = [a.value(t) for t in times]
+    backward = [b.value(t) for t in times[::-1]][::-1]
+    assert forward == backward
+    assert Noise(0.2, 1e-3, seed=8, mean=1.0).value(0.5) != a.value(0.5)
+    assert a.value(0.0101) == a.value(0.0109)                     # held over its sample time
+    assert np.mean(forward) == pytest.approx(1.0, abs=0.01) and np.std(forward) == pytest.approx(0.2, rel=0.03)
+
+
+def test_a_table_refuses_times_that_do_not_increase():
+    with pytest.raises(ValueError, match=r"sample 3 \(t = 0.5\) does not come after t = 0.5"):
+        Table((0.0, 0.5, 0.5), (1.0, 2.0, 3.0))
+
+
+def _scenario(tmp_path, references: str, extra: str = ""):
+    path = tmp_path / "s.yaml"
+    path.write_text(textwrap.dedent("""
+        duration: 1.0
+        step: 1.0e-3
+        references:
+    """) + textwrap.indent(textwrap.dedent(references), "  ") + textwrap.dedent(extra))
+    return load_scenario(path)
+
+
+def test_every_signal_kind_is_read_from_a_scenario(tmp_path):
+    (tmp_path / "traj.csv").write_text("time,x,y\n0,0,1\n0.5,1,1\n1,0,2\n")
+    scenario = _scenario(tmp_path, """
+        x: {kind: sum, terms: [{kind: ramp, slope: 2, start_time: 0.1},
+                               {kind: product, factors: [{kind: square, amplitude: 1, period: 0.2},
+                                                         {kind: triangle, amplitude: 1, period: 0.4}]},
+                               {kind: chirp, amplitude: 1, f0: 0.5, f1: 2, sweep_time: 1},
+                               {kind: noise, std: 0.01, sample_time: 1.0e-3, seed: 3},
+                               {kind: points, points: [[0, 0], [1, 1]]}]}
+        y: {kind: table, file: traj.csv, column: y, interpolation: previous}
+    """)
+    x, y = scenario.references["x"], scenario.references["y"]
+    assert isinstance(x, Sum) and [type(t).__name__ for t in x.terms] == ["Ramp", "Product", "Chirp", "Noise", "Table"]
+    assert y.value(0.7) == 1.0 and y.value(1.0) == 2.0
+
+
+def test_a_jump_between_communication_points_is_landed_on_exactly(fmu_dir):
+    """A disturbance step at 0.10003 s, communication step 2e-4 s: the master steps to 0.10003 s and on."""
+    base = with_overrides(load_scenario(SCENARIOS / "paper_circle.yaml"), duration=0.2)
+    scenario = dataclasses.replace(base, disturbances={"x": Step(0.10003, 10.0, 0.0), "y": Constant(10.0)})
+    plan = schedule(0.2, 2e-4, (0.10003,))
+    assert plan.tick == pytest.approx(1e-5) and len(plan.points) == 1001
+    run = simulate(scenario, fmu_dir).results
+    t = run["time"].to_numpy()
+    k = int(np.flatnonzero(t == 0.10003)[0])
+    assert t[k - 1] == pytest.approx(0.1) and t[k + 1] == pytest.approx(0.1002)
+    assert run["disturbance.x"].iloc[k - 1] == 10.0 and run["disturbance.x"].iloc[k] == 0.0
+    regular = np.delete(t, k)
+    assert np.allclose(regular, np.arange(1001) * 2e-4, rtol=0, atol=1e-15)
+    mono = simulate_monolithic(scenario).results
+    assert np.array_equal(mono["time"].to_numpy(), t)
+    assert np.max(np.abs(mono["stage.x.position"] - run["stage.x.position"])) < 1e-3
+
+
+def test_a_jump_on_the_grid_changes_nothing_in_the_schedule_and_a_missing_table_is_named(tmp_path):
+    assert schedule(1.0, 0.01, (0.5, 0.25)) is None
+    with pytest.raises(ScenarioError, match="references.x.file: CSV file .*missing.csv not found"):
+        _scenario(tmp_path, "x: {kind: table, file: missing.csv, column: x}\ny: {kind: constant, value: 0}")
+
+
+def test_a_friction_parameter_can_follow_a_signal_in_the_fmu_and_the_monolithic_model(fmu_dir, tmp_path):
+    text = textwrap.dedent("""
+        duration: 1.0
+        step: 2.0e-4
+        stage:
+          x:
+            Kv: {kind: step, time: 0.50003, before: 0.02, after: 2.0}
+        contour: {kind: circle, radius: 1, angular_speed: 1}
+        disturbances:
+          x: {kind: constant, value: 10}
+          y: {kind: constant, value: 10}
+    """)
+    path = tmp_path / "friction.yaml"
+    path.write_text(text)
+    scenario = load_scenario(path)
+    assert scenario.stage_parameters["x.Kv"] == 0.02 and isinstance(scenario.stage_signals["x.Kv"], Step)
+    run = simulate(scenario, fmu_dir).results
+    k = int(np.flatnonzero(run["time"].to_numpy() == 0.50003)[0])
+    assert run["stage.x.Kv"].iloc[k - 1] == 0.02 and run["stage.x.Kv"].iloc[k] == 2.0
+    mono = simulate_monolithic(scenario).results
+    constant = simulate_monolithic(dataclasses.replace(scenario, stage_signals={}), times=mono["time"].to_numpy()).results
+    columns = ["stage.x.position", "stage.y.position"]
+    assert np.max(np.abs(run[columns].to_numpy() - mono[columns].to_numpy())) < 5e-4      # measured 4.3e-4
+    assert np.max(np.abs(mono[columns].to_numpy() - constant[columns].to_numpy())) > 5e-3  # the change acts
+    path.write_text(text.replace("Kv: {kind: step", "sgn_epsilon: {kind: step"))
+    with pytest.raises(ScenarioError, match="stage.x.sgn_epsilon: only Kt, J, B, Fc, Fs, vs, Kv can follow a signal"):
+        load_scenario(path)

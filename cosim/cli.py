@@ -200,6 +200,15 @@ def _tools(text: str) -> list[str]:
     return names
 
 
+def _schema(args: argparse.Namespace) -> int:
+    import json
+
+    from .schema import scenario_schema
+
+    print(json.dumps(scenario_schema(), indent=2))
+    return 0
+
+
 def _report(args: argparse.Namespace) -> int:
     from .report import write_report
 
@@ -307,6 +316,11 @@ def make_parser() -> argparse.ArgumentParser:
                        help="comma-separated: libcosim, fmpy-ssp (default: both)")
     cross.add_argument("--out", help="output folder (default: results/<scenario name>_crosscheck)")
     cross.set_defaults(func=_crosscheck)
+
+    schema = sub.add_parser("schema", help="print the JSON Schema of scenario files (for editors)",
+                            description="Print the JSON Schema (draft 2020-12) of scenario files, built from the "
+                                        "keys the loader checks: editors use it to complete and check YAML.")
+    schema.set_defaults(func=_schema)
 
     report = sub.add_parser(
         "report", help="write the paper reproduction page (every paper*.yaml, co-simulated and monolithic)",

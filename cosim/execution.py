@@ -118,8 +118,8 @@ class Execution:
             if key not in self._archives:
                 self._archives[key] = FmuArchive.open(key, self._workdir)
             self.instances[spec.name] = FmuInstance(spec.name, self._archives[key])
+        self._resolve()                          # names checked before the algorithm orders anything
         self.algorithm.bind(self)
-        self._resolve()
         for spec in self.system.instances:
             instance = self.instances[spec.name]
             instance.instantiate()

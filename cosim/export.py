@@ -66,6 +66,9 @@ def _generator_output(source_name: str) -> tuple[str, str]:
 
 def standalone_system(scenario: Scenario, fmu_dir: Path | None = None) -> SystemSpec:
     """The scenario's system with the trajectory generator FMU in place of the master's sources."""
+    if scenario.custom_system is not None:
+        raise CosimError(f"{scenario.path}: export covers the built-in X-Y system; write an SSP or OSP file for "
+                         f"your own system by hand for now")
     if scenario.instance_steps or scenario.step_control:
         raise CosimError(f"{scenario.path}: export covers fixed, single-rate stepping; remove instance_steps "
                          f"and step_control")

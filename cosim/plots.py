@@ -13,6 +13,10 @@ if TYPE_CHECKING:
     from .compare import Comparison
 
 
+#: what the figures like Fig. 1 plot (a custom system without them gets none)
+COLUMNS = ("reference.x.position", "reference.y.position", "stage.x.position", "stage.y.position")
+
+
 def _pyplot():
     import matplotlib
 

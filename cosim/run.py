@@ -70,9 +70,10 @@ def _stop_on_interrupt(request_stop: Callable[[str], None]) -> Iterator[None]:
 
 
 def _eq21(scenario: Scenario, frame: pd.DataFrame) -> dict | None:
+    """eq. 21, or None without points after the start or without the columns (a custom system's)."""
     try:
         return metrics.eq21(frame, scenario.metrics_start)
-    except ValueError:
+    except (ValueError, KeyError):
         return None
 
 
@@ -112,8 +113,10 @@ def simulate(scenario: Scenario, fmu_dir: Path | None = None) -> RunResult:
     except CosimError as exc:
         status, reason, error = "partial", str(exc), exc
     frame = recorder.to_dataframe()
-    if frame.empty and error is not None:
-        raise error  # nothing was computed: a set-up error, reported as such
+    if frame.empty and error is not None:         # nothing was computed: a set-up error, reported as such
+        if str(scenario.path) in str(error):
+            raise error
+        raise type(error)(f"{scenario.path}: {error}") from None
     wall = time.perf_counter() - started
     details = {"model": "co-simulation", "coupling": scenario.coupling,
                "order": list(scenario.order) if scenario.order else None,
@@ -164,7 +167,7 @@ def write_results(result: RunResult, out_dir: Path) -> list[Path]:
     if result.metrics is not None:
         written.append(write_json(out_dir / "metrics.json", {**status, "eq21": result.metrics,
                                                               "paper": metrics.PAPER}))
-    if len(result.results) > 1:
+    if len(result.results) > 1 and set(plots.COLUMNS) <= set(result.results.columns):
         written.append(plots.contour_plot(result.results, out_dir / "contour.png", s.name))
         written.append(plots.axes_plot(result.results, out_dir / "axes.png", s.name))
     written.append(write_json(out_dir / "run.json", {

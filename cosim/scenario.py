@@ -25,7 +25,10 @@ from .history import APPROXIMATIONS
 from .models import adaptive_fuzzy, integrators, pid, stage
 from .models.signals import (Chirp, Constant, Noise, Product, Ramp, Signal, Sinusoid, Square, Step, Sum, Table,
                              Triangle, circle, cosine)
+from .custom_system import read_system
+from .scenario_files import case_file, scenario_file
 from .step_control import StepControl
+from .system import SystemSpec
 
 AXES = ("x", "y")
 COUPLINGS = ("jacobi", "gauss-seidel")
@@ -66,6 +69,8 @@ class Scenario:
     controller_kind: str = "adaptive_fuzzy"
     #: axis -> a signal added to the position its controller measures
     measurement_noise: dict[str, Signal] = field(default_factory=dict)
+    #: the scenario's own system (``system:``) instead of the built-in X-Y stage with two controllers
+    custom_system: "SystemSpec | None" = None
 
 
 class _Reader:
@@ -211,8 +216,27 @@ def _read_yaml(path: Path) -> tuple[Any, Positions]:
         raise ScenarioError(str(path), "", f"{where}invalid YAML: {problem}") from None
 
 
-SIGNAL_KINDS = ("constant", "step", "ramp", "sine", "cosine", "square", "triangle", "chirp", "points", "table",
-                "noise", "sum", "product")
+#: The keys each signal kind takes (``kind`` included): the readers and the JSON Schema use them.
+SIGNAL_KEYS: dict[str, tuple[str, ...]] = {
+    "constant": ("kind", "value"),
+    "step": ("kind", "time", "before", "after"),
+    "ramp": ("kind", "slope", "start_time", "initial"),
+    "sine": ("kind", "amplitude", "angular_frequency", "phase", "offset"),
+    "cosine": ("kind", "amplitude", "angular_frequency", "phase", "offset"),
+    "square": ("kind", "amplitude", "period", "duty", "offset", "delay"),
+    "triangle": ("kind", "amplitude", "period", "offset", "delay"),
+    "chirp": ("kind", "amplitude", "f0", "f1", "sweep_time", "phase", "offset"),
+    "points": ("kind", "points", "interpolation"),
+    "table": ("kind", "file", "column", "interpolation"),
+    "noise": ("kind", "std", "sample_time", "seed", "mean"),
+    "sum": ("kind", "terms"),
+    "product": ("kind", "factors"),
+}
+SIGNAL_KINDS = tuple(SIGNAL_KEYS)
+CONTOUR_KEYS = ("kind", "radius", "angular_speed", "angle_step", "sample_time", "phase", "centre")
+STEP_CONTROL_KEYS = ("rtol", "atol", "min_step", "max_step", "initial_step", "safety")
+METRICS_KEYS = ("start",)
+STAGE_KEYS = ("integrator", "max_internal_step", *STAGE_AXIS_KEYS)
 MAX_TABLE_ROWS = 10_000_000
 
 
@@ -225,28 +249,28 @@ def _signal(r: _Reader) -> Signal:
 
 
 def _constant(r: _Reader) -> Signal:
-    r.check_keys(["kind", "value"])
+    r.check_keys(SIGNAL_KEYS["constant"])
     return Constant(r.number("value"))
 
 
 def _step(r: _Reader) -> Signal:
-    r.check_keys(["kind", "time", "before", "after"])
+    r.check_keys(SIGNAL_KEYS["step"])
     return Step(r.number("time", minimum=0.0), r.number("before", 0.0), r.number("after"))
 
 
 def _ramp(r: _Reader) -> Signal:
-    r.check_keys(["kind", "slope", "start_time", "initial"])
+    r.check_keys(SIGNAL_KEYS["ramp"])
     return Ramp(r.number("slope"), r.number("start_time", 0.0, minimum=0.0), r.number("initial", 0.0))
 
 
 def _sinusoid(r: _Reader) -> Signal:
-    r.check_keys(["kind", "amplitude", "angular_frequency", "phase", "offset"])
+    r.check_keys(SIGNAL_KEYS["sine"])
     make = Sinusoid if r.data["kind"] == "sine" else cosine
     return make(r.number("amplitude"), r.number("angular_frequency"), r.number("phase", 0.0), r.number("offset", 0.0))
 
 
 def _square(r: _Reader) -> Signal:
-    r.check_keys(["kind", "amplitude", "period", "duty", "offset", "delay"])
+    r.check_keys(SIGNAL_KEYS["square"])
     duty = r.number("duty", 0.5, positive=True)
     if duty >= 1.0:
         r.fail(f"expected a number between 0 and 1, found {duty:g}", "duty")
@@ -255,19 +279,19 @@ def _square(r: _Reader) -> Signal:
 
 
 def _triangle(r: _Reader) -> Signal:
-    r.check_keys(["kind", "amplitude", "period", "offset", "delay"])
+    r.check_keys(SIGNAL_KEYS["triangle"])
     return Triangle(r.number("amplitude"), r.number("period", positive=True), r.number("offset", 0.0),
                     r.number("delay", 0.0))
 
 
 def _chirp(r: _Reader) -> Signal:
-    r.check_keys(["kind", "amplitude", "f0", "f1", "sweep_time", "phase", "offset"])
+    r.check_keys(SIGNAL_KEYS["chirp"])
     return Chirp(r.number("amplitude"), r.number("f0", minimum=0.0), r.number("f1", minimum=0.0),
                  r.number("sweep_time", positive=True), r.number("phase", 0.0), r.number("offset", 0.0))
 
 
 def _points(r: _Reader) -> Signal:
-    r.check_keys(["kind", "points", "interpolation"])
+    r.check_keys(SIGNAL_KEYS["points"])
     points = r.data.get("points")
     if (not isinstance(points, list) or not points or not all(
             isinstance(p, list) and len(p) == 2 and all(_is_number(v) for v in p) for p in points)):
@@ -278,11 +302,11 @@ def _points(r: _Reader) -> Signal:
 
 def _table(r: _Reader) -> Signal:
     """A column of a CSV file (path relative to the scenario file): a ``time`` column and value columns."""
-    r.check_keys(["kind", "file", "column", "interpolation"])
+    r.check_keys(SIGNAL_KEYS["table"])
     name = r.text("file")
     if not name:
         r.fail("required key is missing (expected the path of a CSV file)", "file")
-    path = _scenario_file(r.file).parent / name
+    path = scenario_file(r.file).parent / name
     column = r.text("column")
     if not column:
         r.fail("required key is missing (expected a column name of the CSV file)", "column")
@@ -310,7 +334,7 @@ def _table(r: _Reader) -> Signal:
 
 
 def _noise(r: _Reader) -> Signal:
-    r.check_keys(["kind", "std", "sample_time", "seed", "mean"])
+    r.check_keys(SIGNAL_KEYS["noise"])
     seed = r.data.get("seed", 0)
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         r.fail(f"expected a whole number >= 0, found {_describe(seed)}", "seed")
@@ -319,7 +343,7 @@ def _noise(r: _Reader) -> Signal:
 
 def _combination(r: _Reader) -> Signal:
     key = "terms" if r.data["kind"] == "sum" else "factors"
-    r.check_keys(["kind", key])
+    r.check_keys(SIGNAL_KEYS[r.data["kind"]])
     parts = r.data.get(key)
     if not isinstance(parts, list) or not parts:
         r.fail(f"expected a list of signal mappings, found {_describe(parts)}", key)
@@ -353,7 +377,7 @@ TIME_VARYING = ("Kt", "J", "B", "Fc", "Fs", "vs", "Kv")
 
 def _stage_parameters(r: _Reader, signals: dict[str, Signal]) -> dict[str, float | int]:
     """The stage's parameter values; signals for time-varying ones go into ``signals``."""
-    r.check_keys(["integrator", "max_internal_step", *STAGE_AXIS_KEYS, *AXES])
+    r.check_keys([*STAGE_KEYS, *AXES])
     params: dict[str, float | int] = {
         "integrator": INTEGRATORS[r.string("integrator", tuple(INTEGRATORS), "rk4")],
         "max_internal_step": r.number("max_internal_step", 1e-4, positive=True),
@@ -430,7 +454,7 @@ def _references(r: _Reader, file: str) -> dict[str, Signal]:
         raise ScenarioError(file, "references", "give either 'references' (one signal per axis) or 'contour', "
                                                 "not both and not neither")
     if contour is not None:
-        contour.check_keys(["kind", "radius", "angular_speed", "angle_step", "sample_time", "phase", "centre"])
+        contour.check_keys(CONTOUR_KEYS)
         contour.string("kind", ("circle",))
         if contour.has("angular_speed") == contour.has("angle_step"):
             contour.fail("give either 'angular_speed' [rad/s] or 'angle_step' with 'sample_time'")
@@ -494,7 +518,7 @@ def _parameters(r: _Reader) -> dict[str, dict[str, Any]]:
 
 
 def _step_control(r: _Reader, step: float) -> StepControl:
-    r.check_keys(["rtol", "atol", "min_step", "max_step", "initial_step", "safety"])
+    r.check_keys(STEP_CONTROL_KEYS)
     values = {"rtol": r.number("rtol", positive=True), "atol": r.number("atol", positive=True),
               "min_step": r.number("min_step", step, positive=True),
               "max_step": r.number("max_step", positive=True),
@@ -505,6 +529,23 @@ def _step_control(r: _Reader, step: float) -> StepControl:
         return StepControl(**values)
     except ValueError as exc:
         r.fail(str(exc))
+
+
+def _custom_scenario(r: _Reader, path: Path, duration: float, step: float, order, metrics: _Reader,
+                     record: list) -> Scenario:
+    for key in BUILT_IN_KEYS:
+        if r.has(key):
+            r.fail("belongs to the built-in X-Y system; with 'system:' give instances, connections and sources "
+                   "there", key)
+    system = read_system(r.child("system"), _signal, _describe)
+    return Scenario(
+        path=path, name=r.text("name", path.stem), description=r.text("description"), duration=duration, step=step,
+        coupling=r.string("coupling", COUPLINGS, "gauss-seidel"), order=tuple(order) if order else None,
+        stage_parameters={}, controller_parameters={}, references={}, disturbances={},
+        metrics_start=metrics.number("start", 0.0, minimum=0.0),
+        divergence_limit=r.number("divergence_limit", 1e6, positive=True), fmu_dir=None, record=tuple(record),
+        step_control=_step_control(r.child("step_control"), step) if r.has("step_control") else None,
+        approximation={"default": "zoh"}, custom_system=system)
 
 
 def _axis_signals(r: _Reader) -> dict[str, Signal]:
@@ -548,7 +589,10 @@ def with_stage_parameters(scenario: Scenario, values: dict[str, float]) -> Scena
 
 TOP_KEYS = ("name", "description", "duration", "step", "coupling", "order", "stage", "controller", "references",
             "contour", "disturbances", "metrics", "divergence_limit", "fmu_dir", "record", "instance_steps",
-            "approximation", "step_control", "parameters", "measurement_noise")
+            "approximation", "step_control", "parameters", "measurement_noise", "system")
+#: the built-in system's sections, which a scenario with its own ``system`` does not have
+BUILT_IN_KEYS = ("stage", "controller", "references", "contour", "disturbances", "instance_steps", "approximation",
+                 "parameters", "measurement_noise")
 MAX_CASES = 10_000
 
 
@@ -611,14 +655,6 @@ def _cases(data: Any, path: Path) -> list[Scenario]:
     return cases
 
 
-_CASE_SUFFIX = " (sweep case "
-
-
-def _scenario_file(file: str) -> Path:
-    """The scenario file a reader's ``file`` names (a sweep case adds its label after the path)."""
-    return Path(file.split(_CASE_SUFFIX, 1)[0])
-
-
 def _label(value: Any) -> str:
     if isinstance(value, dict):            # a whole section swept: name it by its kind
         return str(value.get("kind", "mapping"))
@@ -638,7 +674,7 @@ def _put(document: dict, key: str, value: Any, file: str) -> None:
 
 def _scenario(data: Any, path: Path, case: str | None = None) -> Scenario:
     """The scenario in ``data`` (read from ``path``); ``case`` labels a sweep case in every error."""
-    file = str(path) if case is None else f"{path}{_CASE_SUFFIX}{case})"
+    file = case_file(path, case)
     r = _Reader(file, data, "")
     r.check_keys(list(TOP_KEYS))
     duration = r.number("duration", positive=True)
@@ -652,13 +688,15 @@ def _scenario(data: Any, path: Path, case: str | None = None) -> Scenario:
     disturbances = r.child("disturbances")
     disturbances.check_keys(list(AXES))
     metrics = r.child("metrics")
-    metrics.check_keys(["start"])
+    metrics.check_keys(METRICS_KEYS)
     record = r.data.get("record", [])
     if not isinstance(record, list) or not all(isinstance(v, str) and "." in v for v in record):
         r.fail(f"expected a list of 'instance.variable' names, found {_describe(record)}", "record")
     fmu_dir = r.data.get("fmu_dir")
     if fmu_dir is not None and not isinstance(fmu_dir, str):
         r.fail(f"expected a path (string), found {_describe(fmu_dir)}", "fmu_dir")
+    if r.has("system"):
+        return _custom_scenario(r, path, duration, step, order, metrics, record)
     stage_signals: dict[str, Signal] = {}
     return Scenario(
         path=path,

@@ -23,6 +23,9 @@ def controller_name(axis: str) -> str:
 
 
 def build_system(scenario: Scenario, fmu_dir: Path | None = None) -> SystemSpec:
+    """The built-in system, or the scenario's own (``system:``; its FMU paths are its own)."""
+    if scenario.custom_system is not None:
+        return scenario.custom_system
     fmu_dir = Path(fmu_dir or scenario.fmu_dir or DEFAULT_FMU_DIR)
     names = [STAGE, *(controller_name(a) for a in AXES)]
     for key, mapping in (("instance_steps", scenario.instance_steps), ("parameters", scenario.parameters)):

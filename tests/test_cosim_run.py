@@ -17,6 +17,29 @@ from cosim.scenario import load_cases, load_scenario, with_overrides
 from conftest import SCENARIOS
 
 
+def with_custom_fmus_from(scenario, fmu_dir):
+    """A scenario's own system with its FMUs taken from the session's fresh build (same file names)."""
+    if scenario.custom_system is None:
+        return scenario
+    system = scenario.custom_system
+    instances = tuple(dataclasses.replace(i, fmu=fmu_dir / i.fmu.name) for i in system.instances)
+    return dataclasses.replace(scenario, custom_system=dataclasses.replace(system, instances=instances))
+
+
+def test_a_custom_system_runs_with_its_own_names_and_no_paper_metrics(fmu_dir, tmp_path):
+    scenario = with_custom_fmus_from(with_overrides(load_scenario(SCENARIOS / "custom_pid_system.yaml"), duration=1.0),
+                                     fmu_dir)
+    result = simulate(scenario, fmu_dir)
+    assert result.status == "complete" and result.metrics is None
+    frame = result.results
+    assert {"plant.x.position", "pid_x.i_q", "reference.x.position", "load.x", "pid_x.integral"} <= set(frame.columns)
+    error = (frame["reference.x.position"] - frame["plant.x.position"]).abs()
+    assert error[frame["time"] > 0.5].max() < 0.01          # the PID tracks the sine
+    assert frame["plant.y.position"].abs().max() < 1e-12     # Y is held at 0, no load
+    written = {p.name for p in write_results(result, tmp_path)}
+    assert written == {"timeseries.csv", "run.json"}
+
+
 @pytest.fixture(scope="module")
 def circle_run(fmu_dir):
     return simulate(load_scenario(SCENARIOS / "paper_circle.yaml"), fmu_dir)
@@ -115,7 +138,8 @@ def test_cli_exit_code_3_for_a_diverged_run(fmu_dir, tmp_path):
 
 @pytest.mark.parametrize("path", sorted(SCENARIOS.glob("*.yaml")), ids=lambda p: p.stem)
 def test_every_shipped_scenario_runs(fmu_dir, path):
-    r = simulate(with_overrides(load_cases(path)[0], duration=0.2), fmu_dir)
+    scenario = with_custom_fmus_from(with_overrides(load_cases(path)[0], duration=0.2), fmu_dir)
+    r = simulate(scenario, fmu_dir)
     assert r.status == "complete", r.reason
     assert np.isfinite(r.results.to_numpy()).all()
 

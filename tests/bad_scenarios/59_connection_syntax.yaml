@@ -1,0 +1,9 @@
+# expect: system.connections[0]: expected 'instance.output -> instance.input', found a string 'plant.x.position => pid_x.position'
+duration: 1.0
+step: 1.0e-3
+system:
+  instances:
+    - {name: plant, fmu: ../../build/fmus/XYStage.fmu}
+    - {name: pid_x, fmu: ../../build/fmus/PidController.fmu}
+  connections:
+    - plant.x.position => pid_x.position

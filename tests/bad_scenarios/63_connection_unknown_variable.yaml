@@ -1,0 +1,9 @@
+# expect: has no variable 'x.pos'; did you mean x.vs, x.position, x.Fs?
+duration: 1.0
+step: 1.0e-3
+system:
+  instances:
+    - {name: plant, fmu: ../../build/fmus/XYStage.fmu}
+    - {name: pid_x, fmu: ../../build/fmus/PidController.fmu}
+  connections:
+    - plant.x.pos -> pid_x.position

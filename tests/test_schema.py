@@ -1,0 +1,48 @@
+"""`cosim schema`: a JSON Schema that every shipped scenario meets and that refuses what is malformed."""
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import jsonschema
+import pytest
+import yaml
+
+from cosim import scenario as sc
+from cosim.scenario import _UniqueKeyLoader
+from cosim.schema import scenario_schema
+
+from conftest import REPO, SCENARIOS
+
+SCHEMA = scenario_schema()
+VALIDATOR = jsonschema.Draft202012Validator(SCHEMA)
+
+
+def _document(path):
+    return yaml.load(path.read_text(), Loader=_UniqueKeyLoader)
+
+
+def test_the_schema_is_valid_and_printed_by_the_command_line():
+    jsonschema.Draft202012Validator.check_schema(SCHEMA)
+    done = subprocess.run([sys.executable, "-m", "cosim", "schema"], capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0 and json.loads(done.stdout) == SCHEMA
+
+
+def test_the_schema_has_exactly_the_loaders_keys_and_signal_kinds():
+    assert set(SCHEMA["properties"]) == set(sc.TOP_KEYS) | {"sweep"}
+    kinds = [variant["properties"]["kind"]["const"] for variant in SCHEMA["$defs"]["signal"]["oneOf"]]
+    assert kinds == list(sc.SIGNAL_KINDS)
+
+
+@pytest.mark.parametrize("path", sorted(SCENARIOS.glob("*.yaml")), ids=lambda p: p.stem)
+def test_every_shipped_scenario_meets_the_schema(path):
+    VALIDATOR.validate(_document(path))
+
+
+@pytest.mark.parametrize("name", ["15_unknown_top_key", "16_unknown_stage_key", "17_unknown_signal_kind",
+                                  "08_step_is_text", "06_missing_duration", "21_boolean_as_number",
+                                  "45_points_not_pairs", "59_connection_syntax", "54_parameter_not_a_scalar"])
+def test_malformed_files_fail_the_schema_too(name):
+    document = _document(REPO / "tests" / "bad_scenarios" / f"{name}.yaml")
+    assert not VALIDATOR.is_valid(document)

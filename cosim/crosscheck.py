@@ -9,6 +9,9 @@ the tools is stated and corrected, not hidden:
   Jacobi and starts from the initial outputs, as ours does.  Its time series
   come in integer nanoseconds.  (libcosimpy 0.0.6 trims a sample from any
   request that includes step 0, so samples are read from step 1.)
+* Ecos (``ecospy``, the SSP file): it applies one named parameter set at
+  initialization, so every component's set is named ``initial``.  Its library
+  needs ``libtbb.so.12`` from the ``tbb`` wheel, loaded by path first.
 * FMPy ``simulate_ssp`` (the SSP file): it does not apply the SSD's parameter
   bindings (they are read back from the file with FMPy's reader and passed as
   its ``parameter_set``); it starts every input at 0.0 instead of the
@@ -42,7 +45,7 @@ from .system import SystemSpec
 COMPARED = ("stage.x.position", "stage.y.position")
 #: "agrees": positions within this [rad]; ``agrees_until`` is the last common time point before they part
 AGREEMENT = 1e-9
-TOOLS = ("libcosim", "fmpy-ssp")
+TOOLS = ("libcosim", "fmpy-ssp", "ecos")
 
 
 @dataclass
@@ -103,6 +106,43 @@ def run_libcosim(osp_dir: Path, scenario: Scenario) -> ToolRun:
     return ToolRun("libcosim", pd.DataFrame(columns), wall, "OSP file; times from nanoseconds")
 
 
+def load_tbb() -> None:
+    """ecospy's library needs libtbb.so.12, which the tbb wheel puts in <prefix>/lib, off the loader's path."""
+    import ctypes
+    import glob
+    import sys
+
+    for path in sorted(glob.glob(f"{sys.prefix}/lib/libtbb.so.12*")):
+        ctypes.CDLL(path, mode=ctypes.RTLD_GLOBAL)
+        return
+
+
+def run_ecos(ssp: Path, scenario: Scenario) -> ToolRun:
+    from .export import PARAMETER_SET
+
+    try:
+        load_tbb()
+        from ecospy import EcosSimulation
+    except (ImportError, OSError) as exc:
+        raise CosimError(f"Ecos is not available: pip install ecospy tbb (make test installs them): {exc}") from None
+    steps = round(scenario.duration / scenario.step)
+    started = time.perf_counter()
+    try:
+        simulation = EcosSimulation(step_size=scenario.step, ssp_path=str(ssp))
+    except Exception as exc:  # ecospy raises plain exceptions
+        raise CosimError(f"Ecos could not load {ssp}: {exc}") from None
+    if not simulation.init(0.0, PARAMETER_SET):
+        raise CosimError(f"Ecos could not initialize {ssp} with parameter set {PARAMETER_SET!r}")
+    rows = np.empty((steps, 1 + len(COMPARED)))
+    names = [f"stage::{name.split('.', 1)[1]}" for name in COMPARED]
+    for k in range(steps):
+        rows[k, 0] = simulation.step(1)
+        rows[k, 1:] = [simulation.get_real(name) for name in names]
+    wall = time.perf_counter() - started
+    return ToolRun("ecos", pd.DataFrame(rows, columns=["time", *COMPARED]), wall,
+                   f"SSP file; parameter set {PARAMETER_SET!r} applied at init")
+
+
 def fmpy_parameter_set(ssp: Path):
     """The SSD's inline parameter bindings, read with FMPy, as the parameter_set simulate_ssp applies."""
     from fmpy.ssp.ssd import Parameter, ParameterSet, read_ssd
@@ -159,6 +199,9 @@ def crosscheck(system: SystemSpec, scenario: Scenario, ssp: Path, osp_dir: Path,
     if "libcosim" in tools:
         log("libcosim ...")
         rows.append(agreement(run_libcosim(osp_dir, scenario), ours, scenario.step))
+    if "ecos" in tools:
+        log("Ecos ...")
+        rows.append(agreement(run_ecos(ssp, scenario), ours, scenario.step))
     if "fmpy-ssp" in tools:
         log("cosim with FMPy's start, and FMPy simulate_ssp ...")
         ours_zero = run_master(system, scenario, zero_first_inputs=True)

@@ -32,6 +32,8 @@ from .system import Connection, InstanceSpec, SystemSpec, VariableRef
 from .xy_system import build_system
 
 GENERATOR = "trajectory"
+#: every component's parameter set has this name, so a tool applying one named set (Ecos) applies them all
+PARAMETER_SET = "initial"
 #: the generator's ``<channel>.kind`` codes (fmus/trajectory_slave.py)
 CONSTANT, SINE, STEP = 0, 1, 2
 
@@ -120,7 +122,7 @@ def ssd_document(system: SystemSpec, scenario: Scenario, md: dict) -> ET.Element
         if spec.parameters:
             bindings = ET.SubElement(component, f"{{{SSD}}}ParameterBindings")
             values = ET.SubElement(ET.SubElement(bindings, f"{{{SSD}}}ParameterBinding"), f"{{{SSD}}}ParameterValues")
-            parameter_set = ET.SubElement(values, f"{{{SSV}}}ParameterSet", version="1.0", name=spec.name)
+            parameter_set = ET.SubElement(values, f"{{{SSV}}}ParameterSet", version="1.0", name=PARAMETER_SET)
             parameters = ET.SubElement(parameter_set, f"{{{SSV}}}Parameters")
             for name, value in spec.parameters.items():
                 _typed_value(ET.SubElement(parameters, f"{{{SSV}}}Parameter", name=name), SSV, variables[name], value)

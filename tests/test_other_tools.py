@@ -1,4 +1,4 @@
-"""The FMUs in other FMI tools: the generator alone in FMPy, SSP and OSP export, libcosim and FMPy's SSP master."""
+"""The FMUs in other FMI tools: the generator alone in FMPy, SSP and OSP export, libcosim, Ecos and FMPy's SSP master."""
 from __future__ import annotations
 
 import dataclasses
@@ -15,7 +15,7 @@ import pytest
 from fmpy import simulate_fmu
 from fmpy.ssp.ssd import read_ssd
 
-from cosim.crosscheck import COMPARED, crosscheck, fmpy_parameter_set, run_libcosim
+from cosim.crosscheck import COMPARED, crosscheck, fmpy_parameter_set, load_tbb, run_libcosim
 from cosim.errors import CosimError
 from cosim.export import GENERATOR, standalone_system, write_osp, write_ssp
 from cosim.fmu_build import fmu_path
@@ -26,6 +26,8 @@ from cosim.system import InstanceSpec, SystemSpec
 from conftest import SCENARIOS
 
 pytest.importorskip("libcosimpy", reason="make test installs libcosimpy (the 'tools' extra)")
+load_tbb()                                       # ecospy's library needs it loaded first
+pytest.importorskip("ecospy", reason="make test installs ecospy and tbb (the 'tools' extra)")
 
 
 @pytest.fixture(scope="module")
@@ -92,13 +94,13 @@ def test_the_osp_file_names_the_step_the_values_and_the_connections(exported):
                                                      "TrajectoryGenerator.fmu", "XYStage.fmu"]
 
 
-def test_libcosim_and_fmpy_ssp_agree_with_this_master(exported):
+def test_libcosim_ecos_and_fmpy_ssp_agree_with_this_master(exported):
     """Same FMUs, same Jacobi semantics: round-off apart.  FMPy starts every input at 0.0, so it is
     compared with our master started the same way; that start itself moves the result by about 1.6e-3."""
     scenario, system, ssp, osp = exported
     table = crosscheck(system, scenario, ssp, osp).set_index("tool")
     steps = round(scenario.duration / scenario.step)
-    for tool in ("libcosim", "fmpy-ssp"):
+    for tool in ("libcosim", "ecos", "fmpy-ssp"):
         row = table.loc[tool]
         assert row["points"] == steps and row["time_offset"] < 1e-12 and row["agrees_until"] == pytest.approx(0.4)
         assert max(row[f"max_abs[{name}]"] for name in COMPARED) < 1e-9, row

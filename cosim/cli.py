@@ -118,14 +118,18 @@ def _fraction(text: str) -> float:
     return value
 
 
+def _choices(text: str, allowed: tuple[str, ...]) -> list[str]:
+    """A comma-separated list of some of ``allowed``."""
+    names = [c.strip() for c in text.split(",") if c.strip()]
+    if not names or any(c not in allowed for c in names):
+        raise argparse.ArgumentTypeError(f"expected a comma-separated list of {', '.join(allowed)}, got {text!r}")
+    return names
+
+
 def _couplings(text: str) -> list[str]:
     from .scenario import COUPLINGS
 
-    names = [c.strip() for c in text.split(",") if c.strip()]
-    bad = [c for c in names if c not in COUPLINGS]
-    if bad or not names:
-        raise argparse.ArgumentTypeError(f"expected a comma-separated list of {', '.join(COUPLINGS)}, got {text!r}")
-    return names
+    return _choices(text, COUPLINGS)
 
 
 def _compare(args: argparse.Namespace) -> int:
@@ -193,11 +197,7 @@ def _crosscheck(args: argparse.Namespace) -> int:
 def _tools(text: str) -> list[str]:
     from .crosscheck import TOOLS
 
-    names = [t.strip() for t in text.split(",") if t.strip()]
-    bad = [t for t in names if t not in TOOLS]
-    if bad or not names:
-        raise argparse.ArgumentTypeError(f"expected a comma-separated list of {', '.join(TOOLS)}, got {text!r}")
-    return names
+    return _choices(text, TOOLS)
 
 
 def _schema(args: argparse.Namespace) -> int:

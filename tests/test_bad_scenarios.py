@@ -47,6 +47,14 @@ def test_a_bad_scenario_is_refused_with_its_message(path, fmu_dir, tmp_path, cap
 
 
 VALID = (SCENARIOS / "paper.yaml").read_text()
+
+
+def _loads_or_refuses(path) -> None:
+    """The loader's whole contract: a scenario, or its own error; anything else fails the test."""
+    try:
+        load_scenario(path)
+    except ScenarioError:
+        pass
 scalars = st.one_of(st.none(), st.booleans(), st.integers(), st.floats(allow_nan=True, allow_infinity=True),
                     st.text(max_size=20))
 documents = st.recursive(scalars, lambda inner: st.one_of(
@@ -59,10 +67,7 @@ documents = st.recursive(scalars, lambda inner: st.one_of(
 def test_any_yaml_document_gives_a_scenario_or_a_scenario_error(document, tmp_path):
     path = tmp_path / "any.yaml"
     path.write_text(yaml.safe_dump(document))
-    try:
-        load_scenario(path)
-    except ScenarioError:
-        pass
+    _loads_or_refuses(path)
 
 
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
@@ -79,10 +84,7 @@ def test_a_valid_scenario_with_one_value_changed_gives_a_scenario_or_a_scenario_
         break
     path = tmp_path / "mutated.yaml"
     path.write_text(yaml.safe_dump(document))
-    try:
-        load_scenario(path)
-    except ScenarioError:
-        pass
+    _loads_or_refuses(path)
 
 
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
@@ -90,7 +92,4 @@ def test_a_valid_scenario_with_one_value_changed_gives_a_scenario_or_a_scenario_
 def test_any_text_gives_a_scenario_or_a_scenario_error(text, tmp_path):
     path = tmp_path / "text.yaml"
     path.write_text(text, encoding="utf-8")
-    try:
-        load_scenario(path)
-    except ScenarioError:
-        pass
+    _loads_or_refuses(path)

@@ -1,7 +1,8 @@
 """Fixed against error-controlled communication steps on a paper scenario.
 
-For each run: macro steps taken, rejected steps, wall time, and the largest
-position difference from the monolithic reference.  The ratios compare the
+For each run: macro steps taken, rejected steps, FMU steps per instance (an
+error-controlled attempt costs three: one of h and two of h/2), wall time, and
+the largest position difference from the monolithic reference.  The ratios compare the
 error-controlled runs with the fixed-step run that has the same or a smaller
 error, in the same process and on the same machine.
 
@@ -42,6 +43,7 @@ def main(argv: list[str] | None = None) -> int:
     for h in FIXED_STEPS:
         run = simulate(with_overrides(scenario, step=h))
         rows.append({"mode": "fixed", "setting": h, "steps": len(run.results) - 1, "rejected": 0,
+                     "fmu_steps": len(run.results) - 1,
                      "wall_s": run.wall_time, "error": position_error(run, scenario) if run.status == "complete"
                      else float("nan"), "status": run.status})
     for tol in TOLERANCES:
@@ -49,22 +51,26 @@ def main(argv: list[str] | None = None) -> int:
         run = simulate(dataclasses.replace(scenario, step_control=control))
         log = run.step_log
         rows.append({"mode": "error-controlled", "setting": tol, "steps": int(log["accepted"].sum()),
-                     "rejected": int((~log["accepted"]).sum()), "wall_s": run.wall_time,
+                     "rejected": int((~log["accepted"]).sum()),
+                     "fmu_steps": 3 * len(log),          # each attempt: one step of h and two of h/2
+                     "wall_s": run.wall_time,
                      "error": position_error(run, scenario), "status": run.status})
     fixed = [r for r in rows if r["mode"] == "fixed" and r["status"] == "complete"]
     print(f"{scenario.name}, {args.duration:g} s, {scenario.coupling}; error: max |position - monolithic| [rad]")
-    print(f"{'mode':17} {'setting':>8} {'steps':>7} {'rejected':>8} {'wall s':>7} {'error':>9}   vs fixed step with <= error")
+    print(f"{'mode':17} {'setting':>8} {'steps':>7} {'rejected':>8} {'FMU steps':>9} {'wall s':>7} {'error':>9}   "
+          f"vs fixed step with <= error")
     for r in rows:
-        line = (f"{r['mode']:17} {r['setting']:8.2g} {r['steps']:7d} {r['rejected']:8d} {r['wall_s']:7.2f} "
-                f"{r['error']:9.2e}")
+        line = (f"{r['mode']:17} {r['setting']:8.2g} {r['steps']:7d} {r['rejected']:8d} {r['fmu_steps']:9d} "
+                f"{r['wall_s']:7.2f} {r['error']:9.2e}")
         if r["mode"] == "error-controlled":
             match = next((f for f in fixed if f["error"] <= r["error"]), None)
             if match:
                 r["baseline_step"] = match["setting"]
                 r["step_ratio"] = match["steps"] / r["steps"]
+                r["fmu_step_ratio"] = match["fmu_steps"] / r["fmu_steps"]
                 r["wall_ratio"] = match["wall_s"] / r["wall_s"]
                 line += (f"   {match['setting']:g} s: {r['step_ratio']:.1f}x fewer macro steps, "
-                         f"{r['wall_ratio']:.2f}x the speed")
+                         f"{r['fmu_step_ratio']:.1f}x fewer FMU steps, {r['wall_ratio']:.2f}x the speed")
             else:
                 line += "   (no fixed step in the list is as accurate)"
         print(line)

@@ -76,8 +76,9 @@ def _run(args: argparse.Namespace) -> int:
         out = Path(args.out) if args.out else Path("results") / (cases[0].name + suffix)
         results = [_run_one(args, cases[0], out)]
     else:
-        from .sweep import write_sweep_table
+        from .sweep import check_cases, write_sweep_table
 
+        check_cases(cases, Path(args.fmu_dir) if args.fmu_dir else None, args.monolithic)
         base = Path(args.out) if args.out else Path("results") / (Path(args.scenario).stem + suffix)
         results = []
         for case in cases:

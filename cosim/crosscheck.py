@@ -27,6 +27,7 @@ the positions agree within ``AGREEMENT``.
 """
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -180,7 +181,10 @@ def agreement(run: ToolRun, reference: ToolRun, step: float) -> dict:
         raise CosimError(f"{run.tool} and {reference.tool} have no time point in common")
     spread = np.max([np.abs(both[name] - both[f"{name}_ref"]).to_numpy() for name in COMPARED], axis=0)
     beyond = np.flatnonzero(spread > AGREEMENT)
-    until = both["time_ref"].iloc[-1] if beyond.size == 0 else both["time_ref"].iloc[max(beyond[0] - 1, 0)]
+    if beyond.size == 0:
+        until = both["time_ref"].iloc[-1]
+    else:                                    # NaN: they differ from the first common point on
+        until = both["time_ref"].iloc[beyond[0] - 1] if beyond[0] > 0 else float("nan")
     return {"tool": run.tool, "against": reference.tool, "points": len(both),
             "time_offset": float(np.max(np.abs(both["time"] - both["time_ref"]))),
             "agrees_until": float(until),
@@ -215,6 +219,8 @@ def format_agreement(table: pd.DataFrame) -> str:
              f"{'within 1e-9 until':>17} {'wall s':>7}  how"]
     for _, r in table.iterrows():
         lines.append(f"{r['tool']:20} {r['against']:20} {r['points']:7d} {r['max_abs[stage.x.position]']:10.2e} "
-                     f"{r['max_abs[stage.y.position]']:10.2e} {r['agrees_until']:15.4g} s {r['wall_time_s']:7.2f}  "
+                     f"{r['max_abs[stage.y.position]']:10.2e} "
+                     f"{'never' if math.isnan(r['agrees_until']) else format(r['agrees_until'], '.4g') + ' s':>17} "
+                     f"{r['wall_time_s']:7.2f}  "
                      f"{r['note']}")
     return "\n".join(lines)

@@ -8,7 +8,9 @@ and held over it, so a jump at ``t_e`` acts from ``t_e`` on, whatever the
 step.  The execution's tick becomes the largest one that holds both the step
 and every breakpoint, from their exact rational values (to 1e-9 s
 resolution).  Each breakpoint's own float is used as the time at its tick.
-Runs whose breakpoints all lie on the grid are not changed at all.
+A breakpoint on the grid keeps the grid; only the time at its tick is the
+breakpoint's own float (``5 * 3e-4`` is 0.0014999999999999998, and a jump at
+0.0015 must act there).
 """
 from __future__ import annotations
 
@@ -23,20 +25,26 @@ from .errors import CosimError
 from .system import SystemSpec
 
 #: Times are made rational with denominators up to this: a resolution of 1e-9 s.
-RESOLUTION = 10 ** 9
+DENOMINATOR = 10 ** 9
 MAX_TICKS = 2 ** 62
 
 
 @dataclass(frozen=True)
 class Schedule:
-    """Communication points as ticks of ``tick``; ``exact`` maps a breakpoint's tick to its float time."""
+    """Communication points as ticks of ``tick``; ``exact`` maps a breakpoint's tick to its float time.
+
+    ``points`` is None when every breakpoint lies on the grid: the run steps as
+    usual, and only the times at the breakpoints' ticks are their own floats.
+    """
 
     tick: float
-    points: tuple[int, ...]          # ticks of every communication point after the start, increasing
+    points: tuple[int, ...] | None   # ticks of every communication point after the start, increasing
     exact: dict[int, float]
+    duration: float
 
     def times(self) -> np.ndarray:
-        return np.array([0.0, *(self.exact.get(p, p * self.tick) for p in self.points)])
+        points = self.points if self.points is not None else range(1, round(self.duration / self.tick) + 1)
+        return np.array([0.0, *(self.exact.get(p, p * self.tick) for p in points)])
 
 
 def breakpoints(system: SystemSpec, duration: float) -> tuple[float, ...]:
@@ -46,15 +54,23 @@ def breakpoints(system: SystemSpec, duration: float) -> tuple[float, ...]:
 
 
 def _rational(x: float) -> Fraction:
-    return Fraction(x).limit_denominator(RESOLUTION)
+    return Fraction(x).limit_denominator(DENOMINATOR)
 
 
 def schedule(duration: float, step: float, events: Sequence[float]) -> Schedule | None:
-    """The split schedule, or None when every event is on the grid of ``step`` (nothing to split)."""
+    """How to land on ``events``, or None without events.
+
+    An event on the grid of ``step`` keeps the grid, with the event's own float
+    as the time at its tick: ``5 * 3e-4`` is 0.0014999999999999998, and a
+    jump at 0.0015 must act there.  Events off the grid split steps.
+    """
+    if not events:
+        return None
     h = _rational(step)
+    on_grid = {int(_rational(e) / h): e for e in events if (_rational(e) / h).denominator == 1}
     off_grid = [e for e in events if (_rational(e) / h).denominator != 1]
     if not off_grid:
-        return None
+        return Schedule(step, None, on_grid, duration)
     values = [h, *(_rational(e) for e in off_grid)]
     denominator = math.lcm(*(v.denominator for v in values))
     g = math.gcd(*(v.numerator * (denominator // v.denominator) for v in values))
@@ -64,9 +80,9 @@ def schedule(duration: float, step: float, events: Sequence[float]) -> Schedule 
         raise CosimError(f"the breakpoints {', '.join(f'{e:g}' for e in off_grid[:5])} s and the step {step:g} s "
                          f"need a time base finer than the duration allows")
     per_step = int(h / tick)
-    event_ticks = {int(_rational(e) / tick): e for e in off_grid}
+    event_ticks = {int(_rational(e) / tick): e for e in events}
     points = sorted(set(range(per_step, int(end) + 1, per_step)) | set(event_ticks))
-    return Schedule(float(tick), tuple(points), event_ticks)
+    return Schedule(float(tick), tuple(points), event_ticks, duration)
 
 
 def regular_grid(duration: float, step: float) -> np.ndarray:
@@ -77,4 +93,4 @@ def regular_grid(duration: float, step: float) -> np.ndarray:
 def communication_times(system: SystemSpec, duration: float, step: float) -> np.ndarray:
     """Every communication point of a fixed-step run, breakpoints included."""
     split = schedule(duration, step, breakpoints(system, duration))
-    return split.times() if split else regular_grid(duration, step)
+    return split.times() if split is not None else regular_grid(duration, step)

@@ -317,6 +317,9 @@ class Execution:
     # -- running ---------------------------------------------------------------------------
     def advance(self, ticks: int = 1) -> None:
         """Advance every instance by ``ticks`` (multi-rate: one tick, each instance when due); no observers."""
+        if ticks != 1 and self.macro_ticks != 1:
+            raise CosimError(f"a step of {ticks} ticks with instances on their own steps: multi-rate runs "
+                             f"advance one base tick at a time")
         self.algorithm.step(self, self.tick, ticks)
         self.tick += ticks
 

@@ -63,7 +63,9 @@ def _generator_output(source_name: str) -> tuple[str, str]:
     kind, axis, *rest = source_name.split(".")
     if kind == "reference":
         return f"{axis}.reference", f"{axis}.{rest[0]}"
-    return f"{axis}.disturbance", f"{axis}.disturbance"
+    if kind == "disturbance":
+        return f"{axis}.disturbance", f"{axis}.disturbance"
+    raise CosimError(f"source {source_name!r} has no trajectory generator output")
 
 
 def standalone_system(scenario: Scenario, fmu_dir: Path | None = None) -> SystemSpec:
@@ -71,6 +73,9 @@ def standalone_system(scenario: Scenario, fmu_dir: Path | None = None) -> System
     if scenario.custom_system is not None:
         raise CosimError(f"{scenario.path}: export covers the built-in X-Y system; write an SSP or OSP file for "
                          f"your own system by hand for now")
+    if scenario.stage_signals or scenario.measurement_noise:
+        raise CosimError(f"{scenario.path}: the trajectory generator covers references and disturbances only; "
+                         f"time-varying stage parameters and measurement noise cannot be exported yet")
     if scenario.instance_steps or scenario.step_control:
         raise CosimError(f"{scenario.path}: export covers fixed, single-rate stepping; remove instance_steps "
                          f"and step_control")

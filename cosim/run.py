@@ -32,7 +32,7 @@ from .observers import RecordingObserver
 from .parameters import check_parameters
 from .results import write_csv, write_json
 from .scenario import Scenario
-from .step_control import StepLog, run_error_controlled
+from .step_control import StepLog, check_rollback, run_error_controlled
 from .system import VariableRef
 from .xy_system import build_system
 
@@ -77,6 +77,13 @@ def _eq21(scenario: Scenario, frame: pd.DataFrame) -> dict | None:
         return None
 
 
+class _Refused(Exception):
+    """A mode refused after the FMUs were opened but before any step: reported like a set-up error."""
+
+    def __init__(self, error: CosimError) -> None:
+        self.error = error
+
+
 def simulate(scenario: Scenario, fmu_dir: Path | None = None) -> RunResult:
     """Co-simulate; never raises for a failed run: the result says partial and why."""
     system = build_system(scenario, fmu_dir)
@@ -87,11 +94,12 @@ def simulate(scenario: Scenario, fmu_dir: Path | None = None) -> RunResult:
     control = scenario.step_control
     split = None if control else events.schedule(scenario.duration, scenario.step,
                                                  events.breakpoints(system, scenario.duration))
-    if split and scenario.instance_steps:
+    multi_rate = any(spec.step is not None for spec in system.instances)
+    if split is not None and split.points is not None and multi_rate:
         raise CosimError(f"{scenario.path}: sources jump between communication points (at "
-                         f"{', '.join(f'{t:g}' for t in list(split.exact.values())[:3])} s); with instance_steps "
-                         f"the jumps must lie on the base step's grid")
-    base_step = control.tick if control else (split.tick if split else scenario.step)
+                         f"{', '.join(f'{t:g}' for t in list(split.exact.values())[:3])} s); with instances on "
+                         f"their own steps the jumps must lie on the base step's grid")
+    base_step = control.tick if control else (split.tick if split is not None else scenario.step)
     recorder = RecordingObserver(initial_rows=int(scenario.duration / scenario.step) + 2)
     record = tuple(VariableRef(*name.split(".", 1)) for name in scenario.record)
     step_log = StepLog()
@@ -101,15 +109,21 @@ def simulate(scenario: Scenario, fmu_dir: Path | None = None) -> RunResult:
         with Execution(system, base_step, make_algorithm(scenario.coupling, scenario.order),
                        stop_time=scenario.duration, observers=[recorder], record=record,
                        divergence_limit=scenario.divergence_limit,
-                       exact_times=split.exact if split else None) as execution, \
+                       exact_times=split.exact if split is not None else None) as execution, \
                 _stop_on_interrupt(execution.request_stop):
             if control:
+                try:
+                    check_rollback(execution)
+                except CosimError as exc:       # a refusal before any step: a set-up error, nothing written
+                    raise _Refused(exc) from None
                 run_error_controlled(execution, control, scenario.duration, step_log,
                                      lambda: execution.stop_requested)
-            elif split:
+            elif split is not None and split.points is not None:
                 execution.run_points(split.points)
             else:
                 execution.run_until(scenario.duration)
+    except _Refused as refused:
+        raise type(refused.error)(f"{scenario.path}: {refused.error}") from None
     except CosimError as exc:
         status, reason, error = "partial", str(exc), exc
     frame = recorder.to_dataframe()

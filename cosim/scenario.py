@@ -28,6 +28,7 @@ from .models.signals import (Chirp, Constant, Noise, Product, Ramp, Signal, Sinu
 from .custom_system import read_system
 from .scenario_files import case_file, scenario_file
 from .step_control import StepControl
+from .timebase import RESOLUTION, whole_ratio
 from .system import SystemSpec
 
 AXES = ("x", "y")
@@ -71,6 +72,8 @@ class Scenario:
     measurement_noise: dict[str, Signal] = field(default_factory=dict)
     #: the scenario's own system (``system:``) instead of the built-in X-Y stage with two controllers
     custom_system: "SystemSpec | None" = None
+    #: a sweep case's swept key paths and values
+    case_values: dict[str, Any] = field(default_factory=dict)
 
 
 class _Reader:
@@ -480,9 +483,8 @@ def _instance_steps(r: _Reader, step: float) -> dict[str, float]:
         if not isinstance(name, str):
             r.fail(f"keys must be instance names, found {_describe(name)}")
         value = r.number(name, positive=True)
-        ratio = value / step
-        if abs(ratio - round(ratio)) > 1e-9 * max(1.0, ratio) or round(ratio) < 1:
-            r.fail(f"{value:g} s is not a whole multiple of the base step {step:g} s (ratio {ratio:.9g}); "
+        if whole_ratio(value, step) is None:
+            r.fail(f"{value:g} s is not a whole multiple of the base step {step:g} s (ratio {value / step:.9g}); "
                    f"multi-rate steps must be integer multiples", name)
         result[name] = value
     return result
@@ -517,6 +519,15 @@ def _parameters(r: _Reader) -> dict[str, dict[str, Any]]:
     return result
 
 
+def _step_control_fits(r: _Reader, control: StepControl, duration: float, instance_steps: dict) -> StepControl:
+    if instance_steps:
+        r.fail("error-controlled steps need one communication step for all instances; remove instance_steps "
+               "or step_control")
+    if whole_ratio(duration, control.min_step) is None:
+        r.fail(f"the duration {duration:g} s must be a whole number of min_step {control.min_step:g} s")
+    return control
+
+
 def _step_control(r: _Reader, step: float) -> StepControl:
     r.check_keys(STEP_CONTROL_KEYS)
     values = {"rtol": r.number("rtol", positive=True), "atol": r.number("atol", positive=True),
@@ -544,7 +555,9 @@ def _custom_scenario(r: _Reader, path: Path, duration: float, step: float, order
         stage_parameters={}, controller_parameters={}, references={}, disturbances={},
         metrics_start=metrics.number("start", 0.0, minimum=0.0),
         divergence_limit=r.number("divergence_limit", 1e6, positive=True), fmu_dir=None, record=tuple(record),
-        step_control=_step_control(r.child("step_control"), step) if r.has("step_control") else None,
+        step_control=_step_control_fits(r.child("step_control"), _step_control(r.child("step_control"), step), duration,
+                                        {i.name: i.step for i in system.instances if i.step})
+        if r.has("step_control") else None,
         approximation={"default": "zoh"}, custom_system=system)
 
 
@@ -557,12 +570,14 @@ def timing_problem(duration: float, step: float) -> tuple[str, str] | None:
     """What is wrong with a duration and communication step, as (key, message), or None."""
     if not (math.isfinite(step) and step > 0.0):
         return "step", f"expected a finite number > 0, found {step!r}"
+    if step < RESOLUTION:
+        return "step", f"{step:g} s is below the time resolution of {RESOLUTION:g} s"
     if step > duration:
         return "step", f"the communication step {step:g} s is longer than the duration {duration:g} s"
     steps = duration / step
     if steps > MAX_STEPS:
         return "step", f"duration / step = {steps:.3g} steps; at most {MAX_STEPS:.0e} are allowed"
-    if abs(steps - round(steps)) > 1e-6 * max(1.0, steps):
+    if whole_ratio(duration, step) is None:
         return "duration", f"the duration {duration:g} s must be a whole number of steps of {step:g} s"
     return None
 
@@ -644,14 +659,19 @@ def _cases(data: Any, path: Path) -> list[Scenario]:
         sweep.fail(f"{count} cases; at most {MAX_CASES} are allowed")
     base = {k: v for k, v in data.items() if k != "sweep"}
     name = base.get("name", path.stem)
+    combinations = list(itertools.product(*lists))
+    labels = [",".join(f"{k}={_label(v)}" for k, v in zip(keys, combination)) for combination in combinations]
+    if len(set(labels)) < len(labels):                  # values that print alike: number the cases
+        labels = [f"{label},#{i + 1}" for i, label in enumerate(labels)]
     cases = []
-    for combination in itertools.product(*lists):
+    for combination, label in zip(combinations, labels):
         document = copy.deepcopy(base)
         for key, value in zip(keys, combination):
             _put(document, key, value, str(path))
-        label = ",".join(f"{k}={_label(v)}" for k, v in zip(keys, combination))
         document["name"] = f"{name}[{label}]"
-        cases.append(_scenario(document, path, label))
+        case = _scenario(document, path, label)
+        cases.append(dataclasses.replace(case, case_values={k: _label(v) if isinstance(v, dict) else v
+                                                            for k, v in zip(keys, combination)}))
     return cases
 
 
@@ -717,7 +737,8 @@ def _scenario(data: Any, path: Path, case: str | None = None) -> Scenario:
         record=tuple(record),
         instance_steps=_instance_steps(r.child("instance_steps"), step),
         approximation=_approximation(file, r.data.get("approximation"), "approximation"),
-        step_control=_step_control(r.child("step_control"), step) if r.has("step_control") else None,
+        step_control=_step_control_fits(r.child("step_control"), _step_control(r.child("step_control"), step), duration,
+                                        r.data.get("instance_steps") or {}) if r.has("step_control") else None,
         parameters=_parameters(r.child("parameters")),
         stage_signals=stage_signals,
         controller_kind=controller_kind(r.child("controller")),

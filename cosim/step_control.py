@@ -113,14 +113,17 @@ def _even(ticks: float, low: int, high: int) -> int:
 
 def run_error_controlled(execution: "Execution", control: StepControl, end_time: float,
                          log: StepLog, should_stop: Callable[[], str | None] = lambda: None) -> None:
-    """Step ``execution`` (whose base step is ``control.tick``) to ``end_time`` under error control."""
+    """Step ``execution`` (whose base step is ``control.tick``) to ``end_time`` under error control.
+
+    Call ``check_rollback`` first: this loop relies on faithful save and restore.
+    Breakpoints of the sources are not landed on: steps are whole ticks of min_step / 2.
+    """
     end = execution.timebase.ticks(end_time - execution.start_time, "end time minus start time")
     low = 2
     high = max(low, _even(control.max_step / control.tick + 1e-9, low, 1 << 62))
     ticks = _even((control.initial_step or control.min_step) / control.tick + 1e-9, low, high)
     if end % 2:
         raise CosimError(f"the duration must be a whole number of min_step {control.min_step:g} s")
-    check_rollback(execution)
     while execution.tick < end:
         reason = should_stop()
         if reason is not None:

@@ -15,6 +15,20 @@ from .errors import CosimError
 
 #: How close (relative) a ratio must be to an integer to count as one.
 RATIO_TOLERANCE = 1e-9
+#: Times are resolved to this (events.py makes them exact rationals at this resolution).
+RESOLUTION = 1e-9
+
+
+def whole_ratio(value: float, unit: float) -> int | None:
+    """``value / unit`` if it is a whole number >= 1 (within RATIO_TOLERANCE), else None.
+
+    The loader, the time base and the multi-rate check all ask this one question.
+    """
+    ratio = value / unit
+    n = round(ratio)
+    if n < 1 or abs(ratio - n) > RATIO_TOLERANCE * max(1.0, ratio):
+        return None
+    return n
 
 
 @dataclass(frozen=True)
@@ -34,9 +48,8 @@ class TimeBase:
 
     def ticks(self, duration: float, what: str) -> int:
         """``duration`` as a whole number of ticks, or a clear error naming ``what``."""
-        ratio = duration / self.tick
-        n = round(ratio)
-        if n < 1 or abs(ratio - n) > RATIO_TOLERANCE * max(1.0, ratio):
+        n = whole_ratio(duration, self.tick)
+        if n is None:
             raise CosimError(f"{what} {duration!r} s is not a whole number (>= 1) of the base step "
-                             f"{self.tick!r} s (ratio {ratio:.12g})")
+                             f"{self.tick!r} s (ratio {duration / self.tick:.12g})")
         return n

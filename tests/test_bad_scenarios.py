@@ -93,3 +93,18 @@ def test_any_text_gives_a_scenario_or_a_scenario_error(text, tmp_path):
     path = tmp_path / "text.yaml"
     path.write_text(text, encoding="utf-8")
     _loads_or_refuses(path)
+
+
+@settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(key=st.sampled_from(["step", "duration", "controller.k1", "stage.x.Fc", "disturbances.x", "coupling",
+                            "name", "sweep", "references.x.kind", "nonsense.key"]),
+       values=st.one_of(st.lists(documents, max_size=3), documents))
+def test_any_sweep_gives_cases_or_a_scenario_error(key, values, tmp_path):
+    from cosim.scenario import load_cases
+
+    path = tmp_path / "sweep.yaml"
+    path.write_text(VALID + "\n" + yaml.safe_dump({"sweep": {key: values}}))
+    try:
+        load_cases(path)
+    except ScenarioError:
+        pass

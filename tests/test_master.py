@@ -256,7 +256,7 @@ def test_error_control_meets_its_tolerance_with_fewer_steps_than_a_fixed_step(fm
     log = run.step_log
     reference = simulate_monolithic(scenario, times=run.results["time"].to_numpy()).results
     error = max(e[0] for e in differences(run.results, reference, POSITIONS).values())
-    assert error < 1e-3
+    assert error < 3e-4                              # measured 1.5e-4; the tolerance asked is local, 1e-3
     fixed = simulate(with_overrides(scenario, step=1e-4), fmu_dir)
     fixed_error = max(e[0] for e in differences(fixed.results, simulate_monolithic(with_overrides(scenario, step=1e-4)).results,
                                                 POSITIONS).values())
@@ -306,3 +306,16 @@ def test_the_readme_step_by_step_example_runs(fmu_dir):
     namespace = {"FMU_DIR": fmu_dir}
     exec(compile(code, "README.md", "exec"), namespace)
     assert namespace["last"].time == pytest.approx(2.0)
+
+
+def test_a_refused_error_control_is_a_set_up_error_not_a_partial_run(fmu_dir, monkeypatch):
+    import cosim.run as run_module
+
+    def refuse(execution):
+        raise CosimError("error-controlled steps refused: a save/step/restore/step round trip does not reproduce")
+
+    monkeypatch.setattr(run_module, "check_rollback", refuse)
+    scenario = dataclasses.replace(with_overrides(load_scenario(SCENARIOS / "paper_circle.yaml"), duration=0.01),
+                                   step_control=StepControl(rtol=1e-3, atol=1e-3, min_step=2.5e-5, max_step=6.4e-4))
+    with pytest.raises(CosimError, match=r"paper_circle.yaml: error-controlled steps refused"):
+        simulate(scenario, fmu_dir)

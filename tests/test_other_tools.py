@@ -145,6 +145,9 @@ def test_export_refuses_what_the_generator_cannot_produce(fmu_dir, tmp_path):
     scenario = load_scenario(SCENARIOS / "circle_multirate.yaml")
     with pytest.raises(CosimError, match="export covers fixed, single-rate stepping"):
         standalone_system(scenario, fmu_dir)
+    for name in ("friction_change", "noisy_measurement"):
+        with pytest.raises(CosimError, match="time-varying stage parameters and measurement noise cannot be exported"):
+            standalone_system(load_scenario(SCENARIOS / f"{name}.yaml"), fmu_dir)
 
     class Ramp:
         def value(self, t): return t

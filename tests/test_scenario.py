@@ -205,3 +205,40 @@ def test_cli_runs_a_sweep_and_writes_one_table(fmu_dir, tmp_path):
     assert set(table["status"]) == {"complete"} and table["contour.mean"].nunique() == 2
     for case in table["case"]:
         assert (out / case / "metrics.json").is_file()
+
+
+def test_a_sweep_is_checked_whole_before_any_case_runs_and_names_the_bad_case(fmu_dir, tmp_path):
+    path = _write(tmp_path, MINIMAL + 'sweep:\n  parameters.controller_x.k2: [3.0, "abc"]\n')
+    out = tmp_path / "out"
+    proc = subprocess.run([sys.executable, "-m", "cosim", "run", str(path), "--duration", "0.01", "--out", str(out),
+                           "--fmu-dir", str(fmu_dir)], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr
+    assert "(s[parameters.controller_x.k2=abc])" in proc.stderr and "k2 is Real; expected a finite number" in proc.stderr
+    assert not out.exists()
+
+
+def test_sweep_cases_that_print_alike_are_numbered_and_the_table_has_the_swept_values(tmp_path):
+    from cosim.scenario import load_cases
+    from cosim.sweep import sweep_table
+    from cosim.run import RunResult
+
+    path = _write(tmp_path, MINIMAL + "sweep:\n  disturbances.x: [{kind: constant, value: 0}, {kind: constant, value: 10}]\n")
+    cases = load_cases(path)
+    assert [c.name for c in cases] == ["s[disturbances.x=constant,#1]", "s[disturbances.x=constant,#2]"]
+    results = [RunResult(c, None, None, "complete", None, 0.0) for c in cases]
+    table = sweep_table(results)
+    assert list(table["disturbances.x"]) == ["constant", "constant"] and list(table["case"]) == [c.name for c in cases]
+
+
+def test_error_control_refusals_are_bad_input_with_nothing_written(fmu_dir, tmp_path):
+    for extra, message in (
+            ("instance_steps: {controller_x: 2.0e-3}\nstep_control: {rtol: 1e-3, atol: 1e-3, max_step: 1e-3}\n",
+             "step_control: error-controlled steps need one communication step for all instances"),
+            ("step_control: {rtol: 1e-3, atol: 1e-3, min_step: 3.0e-3, max_step: 1e-2}\n",
+             "the duration 1 s must be a whole number of min_step 0.003 s")):
+        path = _write(tmp_path, MINIMAL + extra)
+        out = tmp_path / "out"
+        proc = subprocess.run([sys.executable, "-m", "cosim", "run", str(path), "--out", str(out),
+                               "--fmu-dir", str(fmu_dir)], capture_output=True, text=True, timeout=300)
+        assert proc.returncode == 2 and message in proc.stderr and "Traceback" not in proc.stderr, proc.stderr
+        assert not out.exists()

@@ -107,8 +107,19 @@ def test_a_jump_between_communication_points_is_landed_on_exactly(fmu_dir):
     assert np.max(np.abs(mono["stage.x.position"] - run["stage.x.position"])) < 1e-3
 
 
-def test_a_jump_on_the_grid_changes_nothing_in_the_schedule_and_a_missing_table_is_named(tmp_path):
-    assert schedule(1.0, 0.01, (0.5, 0.25)) is None
+def test_a_jump_on_the_grid_keeps_the_grid_and_acts_at_its_own_time(fmu_dir, tmp_path):
+    plan = schedule(1.0, 0.01, (0.5, 0.25))
+    assert plan.points is None and plan.exact == {50: 0.5, 25: 0.25}
+    # 5 * 3e-4 is 0.0014999999999999998: without its own time the jump at 0.0015 would act a step late
+    base = with_overrides(load_scenario(SCENARIOS / "paper_circle.yaml"), duration=0.003, step=3e-4)
+    scenario = dataclasses.replace(base, disturbances={"x": Step(0.0015, 0.0, 10.0), "y": Constant(10.0)})
+    run = simulate(scenario, fmu_dir).results
+    assert len(run) == 11 and run["time"].iloc[5] == 0.0015
+    assert run["disturbance.x"].iloc[4] == 0.0 and run["disturbance.x"].iloc[5] == 10.0
+    assert np.array_equal(simulate_monolithic(scenario).results["time"], run["time"])
+
+
+def test_a_missing_table_is_named(tmp_path):
     with pytest.raises(ScenarioError, match="references.x.file: CSV file .*missing.csv not found"):
         _scenario(tmp_path, "x: {kind: table, file: missing.csv, column: x}\ny: {kind: constant, value: 0}")
 

@@ -20,7 +20,6 @@ before any instance steps: names, causality (an output feeds an input), type
 from __future__ import annotations
 
 import re
-from pathlib import Path
 from typing import Any, Callable
 
 from .history import APPROXIMATIONS

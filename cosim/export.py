@@ -91,17 +91,6 @@ def standalone_system(scenario: Scenario, fmu_dir: Path | None = None) -> System
     return SystemSpec((generator, *base.instances), tuple(connections), ())
 
 
-def _model_descriptions(system: SystemSpec) -> dict[str, object]:
-    from fmpy import read_model_description
-
-    result = {}
-    for spec in system.instances:
-        if not Path(spec.fmu).is_file():
-            raise CosimError(f"FMU not found: {spec.fmu} (run `cosim build-fmus`)")
-        result[spec.name] = read_model_description(str(spec.fmu))
-    return result
-
-
 def _typed_value(parent: ET.Element, namespace: str, variable, value) -> None:
     kind = "Integer" if variable.type in ("Integer", "Enumeration") else variable.type
     text = repr(float(value)) if kind == "Real" else str(int(value))
@@ -144,8 +133,7 @@ def write_ssp(system: SystemSpec, scenario: Scenario, path: Path) -> Path:
     """The SSP package, validated against FMPy's SSP schema before it replaces ``path``."""
     from fmpy.ssp.ssd import read_ssd
 
-    check_parameters(system)
-    md = _model_descriptions(system)
+    md = check_parameters(system)
     document = ssd_document(system, scenario, md)
 
     def write(tmp: Path) -> None:
@@ -188,8 +176,7 @@ def osp_document(system: SystemSpec, scenario: Scenario, md: dict) -> ET.Element
 
 def write_osp(system: SystemSpec, scenario: Scenario, out_dir: Path) -> Path:
     """``OspSystemStructure.xml`` and the FMUs in ``out_dir`` (built in a temporary folder, then moved)."""
-    check_parameters(system)
-    md = _model_descriptions(system)
+    md = check_parameters(system)
     out_dir = Path(out_dir)
     out_dir.parent.mkdir(parents=True, exist_ok=True)
     staging = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", dir=out_dir.parent))

@@ -6,6 +6,8 @@ recorded points and ``E_s`` its standard deviation with divisor ``n`` (eq. 21.2)
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pandas as pd
 
@@ -37,6 +39,14 @@ def eq21(results: pd.DataFrame, start: float = 0.0) -> dict[str, dict[str, float
     return {"x": _index(np.abs(ex)), "y": _index(np.abs(ey)), "contour": _index(np.hypot(ex, ey)),
             "points": {"n": int(len(ex)), "start": float(errors["time"].iloc[0]),
                        "end": float(errors["time"].iloc[-1])}}
+
+
+def eq21_or_none(results: pd.DataFrame, start: float = 0.0, end: float = math.inf) -> dict | None:
+    """eq. 21 over ``[start, end]``, or None without points there or without the columns (a custom system's)."""
+    try:
+        return eq21(results[results["time"] <= end], start)
+    except (ValueError, KeyError):
+        return None
 
 
 def summary_table(metrics: dict[str, dict[str, float]]) -> str:

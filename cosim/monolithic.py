@@ -127,12 +127,10 @@ class AxisLoop:
 
 
 def _plant(params: Mapping[str, float | int], axis: str) -> tuple[stage.AxisParameters, tuple[float, float]]:
-    defaults = stage.X_AXIS if axis == "x" else stage.Y_AXIS
-    values = {n: float(params.get(f"{axis}.{n}", getattr(defaults, n))) for n in stage.PARAMETER_NAMES}
     start = (float(params.get(f"{axis}.position_start", stage.INITIAL_STATE[0])),
              float(params.get(f"{axis}.velocity_start", stage.INITIAL_STATE[1])))
     try:
-        return defaults.with_values(**values), start
+        return stage.axis_parameters(params, axis), start
     except ValueError as exc:
         raise MonolithicError(f"instance {STAGE!r}, {axis} axis: {exc}") from None
 

@@ -50,8 +50,8 @@ def check_value(variable, value, where: str) -> None:
                              f"[{variable.min}, {variable.max}]")
 
 
-def check_parameters(system: SystemSpec) -> None:
-    """Every instance's values against its FMU, before anything runs."""
+def check_parameters(system: SystemSpec) -> dict[str, object]:
+    """Every instance's values against its FMU, before anything runs; returns each instance's modelDescription."""
     from fmpy import read_model_description
 
     descriptions: dict[Path, object] = {}
@@ -72,3 +72,4 @@ def check_parameters(system: SystemSpec) -> None:
                 hint = f"; did you mean {', '.join(close)}?" if close else ""
                 raise CosimError(f"{where}: no variable {name!r}{hint}")
             check_value(variables[name], value, where)
+    return {spec.name: descriptions[Path(spec.fmu)] for spec in system.instances}

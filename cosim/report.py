@@ -14,7 +14,6 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
-import pandas as pd
 
 from . import metrics, monolithic
 from .compare import CHECK_LOOSENING, DEFAULT_TRUST_TOLERANCE, simulate_or_stop, solve_reference
@@ -97,13 +96,6 @@ def _effect(name_a: str, a: dict | None, name_b: str, b: dict | None) -> str:
             f"{b[c]['mean']:.4f} / {b[c]['std']:.4f} ({name_b}){note}")
 
 
-def _windowed(frame: pd.DataFrame, start: float = 0.0, end: float = float("inf")) -> dict | None:
-    try:
-        return metrics.eq21(frame[frame["time"] <= end], start)
-    except ValueError:
-        return None
-
-
 def render(runs: list[ScenarioRuns], variant_runs: dict[str, RunResult], variant_labels: dict[str, str],
            settings: monolithic.SolverSettings) -> str:
     paper = {k: {"mean": v[0], "std": v[1]} for k, v in metrics.PAPER.items()}
@@ -173,9 +165,9 @@ def _ambiguities(by_name: dict[str, ScenarioRuns], variants: dict[str, dict]) ->
     half, fifth = base.scenario.duration / 2, base.scenario.duration / 5
     item("Horizon and samples.", f"Neither the duration nor the sample count of eq. 21 is given. Over the first "
          f"{half:g} s instead of {2 * half:g} s: "
-         + _effect(f"{2 * half:g} s", m, f"{half:g} s", _windowed(base.mono.results, end=half))
+         + _effect(f"{2 * half:g} s", m, f"{half:g} s", metrics.eq21_or_none(base.mono.results, end=half))
          + f"; leaving out the first {fifth:g} s (the paper describes a transient of about 2 s): "
-         + _effect("from 0 s", m, f"from {fifth:g} s", _windowed(base.mono.results, start=fifth)) + ".")
+         + _effect("from 0 s", m, f"from {fifth:g} s", metrics.eq21_or_none(base.mono.results, start=fifth)) + ".")
     labels = {v.key: v.short for v in VARIANTS}
     for key, title, text in (
             ("no_disturbance", "\"The external disturbance is set to 10\".",

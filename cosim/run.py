@@ -70,11 +70,7 @@ def _stop_on_interrupt(request_stop: Callable[[str], None]) -> Iterator[None]:
 
 
 def _eq21(scenario: Scenario, frame: pd.DataFrame) -> dict | None:
-    """eq. 21, or None without points after the start or without the columns (a custom system's)."""
-    try:
-        return metrics.eq21(frame, scenario.metrics_start)
-    except (ValueError, KeyError):
-        return None
+    return metrics.eq21_or_none(frame, scenario.metrics_start)
 
 
 class _Refused(Exception):

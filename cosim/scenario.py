@@ -398,9 +398,8 @@ def _stage_parameters(r: _Reader, signals: dict[str, Signal]) -> dict[str, float
                 sub.fail(f"only {', '.join(TIME_VARYING)} can follow a signal; expected a number", name)
             else:
                 params[f"{axis}.{name}"] = sub.number(name)
-        defaults = stage.X_AXIS if axis == "x" else stage.Y_AXIS
         try:
-            defaults.with_values(**{n: params.get(f"{axis}.{n}", getattr(defaults, n)) for n in stage.PARAMETER_NAMES})
+            stage.axis_parameters(params, axis)
         except ValueError as exc:
             sub.fail(str(exc))
     return params
@@ -519,16 +518,11 @@ def _parameters(r: _Reader) -> dict[str, dict[str, Any]]:
     return result
 
 
-def _step_control_fits(r: _Reader, control: StepControl, duration: float, instance_steps: dict) -> StepControl:
+def _step_control(r: _Reader, step: float, duration: float, instance_steps: dict) -> StepControl:
+    """The error control settings, checked against the run they control."""
     if instance_steps:
         r.fail("error-controlled steps need one communication step for all instances; remove instance_steps "
                "or step_control")
-    if whole_ratio(duration, control.min_step) is None:
-        r.fail(f"the duration {duration:g} s must be a whole number of min_step {control.min_step:g} s")
-    return control
-
-
-def _step_control(r: _Reader, step: float) -> StepControl:
     r.check_keys(STEP_CONTROL_KEYS)
     values = {"rtol": r.number("rtol", positive=True), "atol": r.number("atol", positive=True),
               "min_step": r.number("min_step", step, positive=True),
@@ -537,9 +531,12 @@ def _step_control(r: _Reader, step: float) -> StepControl:
     if r.has("initial_step"):
         values["initial_step"] = r.number("initial_step", positive=True)
     try:
-        return StepControl(**values)
+        control = StepControl(**values)
     except ValueError as exc:
         r.fail(str(exc))
+    if whole_ratio(duration, control.min_step) is None:
+        r.fail(f"the duration {duration:g} s must be a whole number of min_step {control.min_step:g} s")
+    return control
 
 
 def _custom_scenario(r: _Reader, path: Path, duration: float, step: float, order, metrics: _Reader,
@@ -555,8 +552,8 @@ def _custom_scenario(r: _Reader, path: Path, duration: float, step: float, order
         stage_parameters={}, controller_parameters={}, references={}, disturbances={},
         metrics_start=metrics.number("start", 0.0, minimum=0.0),
         divergence_limit=r.number("divergence_limit", 1e6, positive=True), fmu_dir=None, record=tuple(record),
-        step_control=_step_control_fits(r.child("step_control"), _step_control(r.child("step_control"), step), duration,
-                                        {i.name: i.step for i in system.instances if i.step})
+        step_control=_step_control(r.child("step_control"), step, duration,
+                                   {i.name: i.step for i in system.instances if i.step})
         if r.has("step_control") else None,
         approximation={"default": "zoh"}, custom_system=system)
 
@@ -594,9 +591,9 @@ def with_overrides(scenario: Scenario, **overrides: Any) -> Scenario:
 def with_stage_parameters(scenario: Scenario, values: dict[str, float]) -> Scenario:
     """The scenario with stage FMU parameters (by FMI name, e.g. ``x.sgn_epsilon``) replaced."""
     params = {**scenario.stage_parameters, **values}
-    for axis, defaults in (("x", stage.X_AXIS), ("y", stage.Y_AXIS)):
+    for axis in AXES:
         try:
-            defaults.with_values(**{n: params.get(f"{axis}.{n}", getattr(defaults, n)) for n in stage.PARAMETER_NAMES})
+            stage.axis_parameters(params, axis)
         except ValueError as exc:
             raise ScenarioError(f"{scenario.path} (with command-line overrides)", f"stage.{axis}", str(exc)) from None
     return dataclasses.replace(scenario, stage_parameters=params)
@@ -737,8 +734,8 @@ def _scenario(data: Any, path: Path, case: str | None = None) -> Scenario:
         record=tuple(record),
         instance_steps=_instance_steps(r.child("instance_steps"), step),
         approximation=_approximation(file, r.data.get("approximation"), "approximation"),
-        step_control=_step_control_fits(r.child("step_control"), _step_control(r.child("step_control"), step), duration,
-                                        r.data.get("instance_steps") or {}) if r.has("step_control") else None,
+        step_control=_step_control(r.child("step_control"), step, duration, r.data.get("instance_steps") or {})
+        if r.has("step_control") else None,
         parameters=_parameters(r.child("parameters")),
         stage_signals=stage_signals,
         controller_kind=controller_kind(r.child("controller")),

@@ -22,7 +22,7 @@ from conftest import SCENARIOS
 POSITIONS = (0, 38)       # x and y position in the state vector: [x, x', theta[1..36]] per axis
 
 
-def _circle(duration: float, **stage) -> "Scenario":
+def _circle(duration: float, **stage):
     scenario = with_overrides(load_scenario(SCENARIOS / "paper_circle.yaml"), duration=duration)
     return with_stage_parameters(scenario, stage) if stage else scenario
 

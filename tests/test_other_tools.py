@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
 import subprocess
 import sys
@@ -10,18 +9,17 @@ import textwrap
 import zipfile
 from xml.etree import ElementTree as ET
 
-import numpy as np
 import pytest
 from fmpy import simulate_fmu
 from fmpy.ssp.ssd import read_ssd
 
-from cosim.crosscheck import COMPARED, crosscheck, fmpy_parameter_set, load_tbb, run_libcosim
+from cosim.crosscheck import COMPARED, crosscheck, fmpy_parameter_set, load_tbb
 from cosim.errors import CosimError
 from cosim.export import GENERATOR, standalone_system, write_osp, write_ssp
 from cosim.fmu_build import fmu_path
 from cosim.models.signals import Sinusoid, Step
 from cosim.scenario import load_scenario, with_overrides
-from cosim.system import InstanceSpec, SystemSpec
+from cosim.system import SystemSpec
 
 from conftest import SCENARIOS
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, fields, replace
+from typing import Mapping
 
 
 @dataclass(frozen=True)
@@ -49,6 +50,16 @@ INITIAL_STATE = (1.0, 0.0)
 #: Table 1 of the paper.
 X_AXIS = AxisParameters()
 Y_AXIS = AxisParameters(J=2.79e-3, B=0.1015)
+DEFAULTS = {"x": X_AXIS, "y": Y_AXIS}
+
+
+def axis_parameters(values: Mapping[str, float], axis: str) -> AxisParameters:
+    """One axis' parameters from values by FMI name (``x.Fc``), Table 1's where none is given.
+
+    Raises ValueError for a value the model refuses.
+    """
+    return DEFAULTS[axis].with_values(**{n: float(values[f"{axis}.{n}"]) for n in PARAMETER_NAMES
+                                         if f"{axis}.{n}" in values})
 
 
 def sign(v: float, epsilon: float) -> float:

@@ -15,11 +15,11 @@ import dataclasses
 import sys
 from pathlib import Path
 
-from cosim.compare import differences
+from cosim.master.algorithms.step_control import StepControl
 from cosim.results import write_json
-from cosim.run import simulate, simulate_monolithic
-from cosim.scenario import load_scenario, with_overrides
-from cosim.step_control import StepControl
+from cosim.scenario.loader import load_scenario, with_overrides
+from cosim.studies.compare import differences
+from cosim.studies.run import simulate, simulate_monolithic
 
 POSITIONS = ["stage.x.position", "stage.y.position"]
 FIXED_STEPS = (4e-4, 2e-4, 1e-4, 5e-5, 2.5e-5)

@@ -1,3 +1,78 @@
-"""FMI 2.0 co-simulation of an X-Y linear stage under adaptive fuzzy control."""
+"""FMI 2.0 co-simulation of an X-Y linear stage under adaptive fuzzy control.
 
-__version__ = "0.1.0"
+The public API, imported on first use (``import cosim`` stays cheap, and a
+program that needs only the master does not load the studies' plotting)::
+
+    from cosim import Execution, GaussSeidel, LastValueObserver, build_system, load_scenario
+"""
+from __future__ import annotations
+
+import importlib
+from importlib.metadata import PackageNotFoundError, version
+
+try:
+    __version__ = version("cosim")
+except PackageNotFoundError:        # a checkout on sys.path that was never installed
+    __version__ = "0+unknown"
+
+#: public name -> the module that defines it
+_EXPORTS = {
+    # the master
+    "Execution": "cosim.master.execution",
+    "Snapshot": "cosim.master.execution",
+    "SystemSpec": "cosim.master.system",
+    "InstanceSpec": "cosim.master.system",
+    "Connection": "cosim.master.system",
+    "Source": "cosim.master.system",
+    "VariableRef": "cosim.master.system",
+    "Jacobi": "cosim.master.algorithms.fixed_step",
+    "GaussSeidel": "cosim.master.algorithms.fixed_step",
+    "make_algorithm": "cosim.master.algorithms.fixed_step",
+    "StepControl": "cosim.master.algorithms.step_control",
+    "StepLog": "cosim.master.algorithms.step_control",
+    "check_rollback": "cosim.master.algorithms.step_control",
+    "run_error_controlled": "cosim.master.algorithms.step_control",
+    "Observer": "cosim.master.observers",
+    "RecordingObserver": "cosim.master.observers",
+    "CsvStreamObserver": "cosim.master.observers",
+    "LastValueObserver": "cosim.master.observers",
+    "check_parameters": "cosim.master.parameters",
+    # the scenario language
+    "Scenario": "cosim.scenario.loader",
+    "load_scenario": "cosim.scenario.loader",
+    "load_cases": "cosim.scenario.loader",
+    "with_overrides": "cosim.scenario.loader",
+    # the X-Y system
+    "build_system": "cosim.xy.system",
+    "eq21": "cosim.xy.metrics",
+    "ClosedLoopModel": "cosim.xy.monolithic",
+    "SolverSettings": "cosim.xy.monolithic",
+    # studies
+    "RunResult": "cosim.studies.run",
+    "simulate": "cosim.studies.run",
+    "simulate_monolithic": "cosim.studies.run",
+    "write_results": "cosim.studies.run",
+    "compare": "cosim.studies.compare",
+    # errors
+    "CosimError": "cosim.errors",
+    "ScenarioError": "cosim.errors",
+    "FmuError": "cosim.errors",
+    "SimulationDiverged": "cosim.errors",
+    "RunInterrupted": "cosim.errors",
+}
+
+__all__ = ["__version__", *_EXPORTS]
+
+
+def __getattr__(name: str):
+    try:
+        module = _EXPORTS[name]
+    except KeyError:
+        raise AttributeError(f"module 'cosim' has no attribute {name!r}") from None
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(__all__)

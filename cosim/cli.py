@@ -6,14 +6,15 @@ import logging
 import sys
 from pathlib import Path
 
-from .errors import CosimError, RunInterrupted
+from cosim import __version__
+from cosim.errors import CosimError, RunInterrupted
 
 EXIT_PARTIAL = 3
 EXIT_INTERRUPTED = 130
 
 
 def _build_fmus(args: argparse.Namespace) -> int:
-    from .fmu_build import build_all
+    from cosim.fmu_build import build_all
 
     for path in build_all(Path(args.dest)):
         print(f"built {path}")
@@ -21,7 +22,7 @@ def _build_fmus(args: argparse.Namespace) -> int:
 
 
 def _overridden(args: argparse.Namespace, scenario, coupling: str | None = None):
-    from .scenario import with_overrides, with_stage_parameters
+    from cosim.scenario.loader import with_overrides, with_stage_parameters
 
     scenario = with_overrides(scenario, step=getattr(args, "step", None), coupling=coupling, duration=args.duration)
     if args.sgn_epsilon is not None:
@@ -30,20 +31,20 @@ def _overridden(args: argparse.Namespace, scenario, coupling: str | None = None)
 
 
 def _scenario(args: argparse.Namespace, coupling: str | None = None):
-    from .scenario import load_scenario
+    from cosim.scenario.loader import load_scenario
 
     return _overridden(args, load_scenario(args.scenario), coupling)
 
 
 def _solver(args: argparse.Namespace):
-    from .monolithic import SolverSettings
+    from cosim.xy.monolithic import SolverSettings
 
     return SolverSettings(args.method, args.rtol, args.atol)
 
 
 def _run_one(args: argparse.Namespace, scenario, out: Path):
-    from .metrics import summary_table
-    from .run import simulate, simulate_monolithic, write_results
+    from cosim.studies.run import simulate, simulate_monolithic, write_results
+    from cosim.xy.metrics import summary_table
 
     if args.monolithic:
         result = simulate_monolithic(scenario, _solver(args))
@@ -68,7 +69,7 @@ def _run_one(args: argparse.Namespace, scenario, out: Path):
 
 
 def _run(args: argparse.Namespace) -> int:
-    from .scenario import load_cases
+    from cosim.scenario.loader import load_cases
 
     cases = [_overridden(args, case, args.coupling) for case in load_cases(args.scenario)]   # all checked first
     suffix = "_monolithic" if args.monolithic else ""
@@ -76,7 +77,7 @@ def _run(args: argparse.Namespace) -> int:
         out = Path(args.out) if args.out else Path("results") / (cases[0].name + suffix)
         results = [_run_one(args, cases[0], out)]
     else:
-        from .sweep import check_cases, write_sweep_table
+        from cosim.studies.sweep import check_cases, write_sweep_table
 
         check_cases(cases, Path(args.fmu_dir) if args.fmu_dir else None, args.monolithic)
         base = Path(args.out) if args.out else Path("results") / (Path(args.scenario).stem + suffix)
@@ -128,13 +129,14 @@ def _choices(text: str, allowed: tuple[str, ...]) -> list[str]:
 
 
 def _couplings(text: str) -> list[str]:
-    from .scenario import COUPLINGS
+    from cosim.scenario.loader import COUPLINGS
 
     return _choices(text, COUPLINGS)
 
 
 def _compare(args: argparse.Namespace) -> int:
-    from .compare import compare, format_table, write_comparison
+    from cosim.studies.compare import compare
+    from cosim.studies.compare_output import format_table, write_comparison
 
     scenario = _scenario(args)
     out = Path(args.out) if args.out else Path("results") / f"{scenario.name}_compare"
@@ -148,9 +150,9 @@ def _compare(args: argparse.Namespace) -> int:
 
 
 def _check(args: argparse.Namespace) -> int:
-    from .parameters import check_parameters
-    from .preflight import preflight
-    from .xy_system import build_system
+    from cosim.master.parameters import check_parameters
+    from cosim.master.preflight import preflight
+    from cosim.xy.system import build_system
 
     scenario = _scenario(args)
     system = build_system(scenario, Path(args.fmu_dir) if args.fmu_dir else None)
@@ -163,7 +165,7 @@ def _check(args: argparse.Namespace) -> int:
 
 
 def _export(args: argparse.Namespace) -> int:
-    from .export import standalone_system, write_osp, write_ssp
+    from cosim.interop.export import standalone_system, write_osp, write_ssp
 
     if not (args.ssp or args.osp):
         raise CosimError("nothing to export: give --ssp FILE.ssp and/or --osp DIR")
@@ -177,9 +179,9 @@ def _export(args: argparse.Namespace) -> int:
 
 
 def _crosscheck(args: argparse.Namespace) -> int:
-    from .crosscheck import crosscheck, format_agreement
-    from .export import standalone_system, write_osp, write_ssp
-    from .results import write_csv
+    from cosim.interop.crosscheck import crosscheck, format_agreement
+    from cosim.interop.export import standalone_system, write_osp, write_ssp
+    from cosim.results import write_csv
 
     scenario = _scenario(args, "jacobi")
     out = Path(args.out) if args.out else Path("results") / f"{scenario.name}_crosscheck"
@@ -196,7 +198,7 @@ def _crosscheck(args: argparse.Namespace) -> int:
 
 
 def _tools(text: str) -> list[str]:
-    from .crosscheck import TOOLS
+    from cosim.interop.crosscheck import TOOLS
 
     return _choices(text, TOOLS)
 
@@ -204,14 +206,14 @@ def _tools(text: str) -> list[str]:
 def _schema(args: argparse.Namespace) -> int:
     import json
 
-    from .schema import scenario_schema
+    from cosim.scenario.schema import scenario_schema
 
     print(json.dumps(scenario_schema(), indent=2))
     return 0
 
 
 def _report(args: argparse.Namespace) -> int:
-    from .report import write_report
+    from cosim.studies.report import write_report
 
     path = write_report(Path(args.out), Path(args.scenarios), Path(args.fmu_dir) if args.fmu_dir else None,
                         _solver(args), args.duration, log=lambda line: print(line, file=sys.stderr, flush=True))
@@ -220,7 +222,7 @@ def _report(args: argparse.Namespace) -> int:
 
 
 def _add_solver_options(parser: argparse.ArgumentParser) -> None:
-    from .monolithic import SOLVER_METHODS, SolverSettings
+    from cosim.xy.monolithic import SOLVER_METHODS, SolverSettings
 
     defaults = SolverSettings()
     group = parser.add_argument_group("monolithic solver (scipy solve_ivp)")
@@ -240,7 +242,7 @@ def _add_model_options(parser: argparse.ArgumentParser, fmu_default: Path) -> No
 
 
 def make_parser() -> argparse.ArgumentParser:
-    from .fmu_build import DEFAULT_FMU_DIR
+    from cosim.fmu_build import DEFAULT_FMU_DIR
 
     parser = argparse.ArgumentParser(
         prog="cosim",
@@ -248,6 +250,7 @@ def make_parser() -> argparse.ArgumentParser:
         epilog="Exit codes: 0 success, 2 bad input (scenario, parameter, FMU), 3 partial run "
                "(diverged or failed; files written and marked partial), 130 interrupted.")
     parser.add_argument("-v", "--verbose", action="store_true", help="log FMU messages and progress")
+    parser.add_argument("--version", action="version", version=f"cosim {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     build = sub.add_parser("build-fmus", help="build the FMUs from fmus/ with pythonfmu",

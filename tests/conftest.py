@@ -5,8 +5,8 @@ from pathlib import Path
 
 import pytest
 
-from cosim import pythonfmu_exit
 from cosim.fmu_build import FMU_SOURCES, build_fmu, fmu_path
+from cosim.master.fmi import pythonfmu_exit
 
 # The tests load FMUs through fmpy.simulate_fmu too: protect this process's exit as cosim does its own.
 pythonfmu_exit.install()

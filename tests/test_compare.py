@@ -9,12 +9,18 @@ import sys
 import numpy as np
 import pandas as pd
 import pytest
-
-from cosim.compare import (CaseResult, compare, differences, find_stable_step, format_table, observed_orders,
-                           trusted_horizon, write_comparison)
-from cosim.scenario import load_scenario, with_overrides
-
 from conftest import SCENARIOS
+
+from cosim.scenario.loader import load_scenario, with_overrides
+from cosim.studies.compare import (
+    CaseResult,
+    compare,
+    differences,
+    observed_orders,
+    trusted_horizon,
+)
+from cosim.studies.compare_output import format_table, write_comparison
+from cosim.studies.stable_step import find_stable_step
 
 POSITIONS = ("stage.x.position", "stage.y.position")
 PAPER_SCENARIOS = sorted(SCENARIOS.glob("paper*.yaml"))
@@ -174,7 +180,7 @@ def test_a_repeated_step_runs_once(fmu_dir):
 
 
 def test_an_interrupted_run_stops_the_study_instead_of_counting_as_unstable(fmu_dir, monkeypatch):
-    import cosim.compare as module
+    import cosim.studies.run as module
     from cosim.errors import RunInterrupted
 
     real = module.simulate

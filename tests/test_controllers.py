@@ -5,14 +5,13 @@ import textwrap
 
 import numpy as np
 import pytest
+from conftest import SCENARIOS
 from fmpy import simulate_fmu
 
-from cosim.compare import compare
 from cosim.fmu_build import fmu_path
 from cosim.models import pid
-from cosim.scenario import load_cases, load_scenario, with_overrides
-
-from conftest import SCENARIOS
+from cosim.scenario.loader import load_cases, load_scenario, with_overrides
+from cosim.studies.compare import compare
 
 PID_CIRCLE = """
 duration: 1.0
@@ -55,7 +54,7 @@ def test_pid_co_simulation_converges_to_the_monolithic_model(fmu_dir, tmp_path, 
 def test_measurement_noise_reaches_the_controller_in_both(fmu_dir, tmp_path):
     """The stage's response to the noise matches (correlation 0.9996 measured).  The command itself is compared
     less well: at each noise sample's edge the co-simulated controller still holds the previous sample for a step."""
-    from cosim.run import simulate, simulate_monolithic
+    from cosim.studies.run import simulate, simulate_monolithic
 
     quiet, noisy = tmp_path / "quiet.yaml", tmp_path / "noisy.yaml"
     quiet.write_text(textwrap.dedent(PID_CIRCLE))

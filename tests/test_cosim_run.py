@@ -9,12 +9,11 @@ import sys
 import numpy as np
 import pandas as pd
 import pytest
+from conftest import SCENARIOS
 
 from cosim.errors import SimulationDiverged
-from cosim.run import simulate, write_results
-from cosim.scenario import load_cases, load_scenario, with_overrides
-
-from conftest import SCENARIOS
+from cosim.scenario.loader import load_cases, load_scenario, with_overrides
+from cosim.studies.run import simulate, write_results
 
 
 def with_custom_fmus_from(scenario, fmu_dir):

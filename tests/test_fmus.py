@@ -14,7 +14,7 @@ from scipy.integrate import solve_ivp
 
 from cosim.errors import FmuError
 from cosim.fmu_build import FMU_SOURCES, build_fmu
-from cosim.fmu_instance import FmuArchive, FmuInstance
+from cosim.master.fmi.instance import FmuArchive, FmuInstance
 from cosim.models import stage
 
 

@@ -11,23 +11,31 @@ import math
 import numpy as np
 import pandas as pd
 import pytest
-
-from cosim.algorithms import GaussSeidel, Jacobi, make_algorithm
-from cosim.compare import differences
-from cosim.dependencies import find_algebraic_loop, gauss_seidel_order
-from cosim.errors import CosimError, ScenarioError
-from cosim.execution import Execution
-from cosim.fmu_build import FmuSource, build_fmu
-from cosim.history import OutputHistory, approximate, mean_weights
-from cosim.observers import CsvStreamObserver, LastValueObserver, RecordingObserver
-from cosim.run import simulate, simulate_monolithic, write_results
-from cosim.scenario import load_scenario, with_overrides
-from cosim.step_control import StepControl, StepLog, check_rollback, run_error_controlled
-from cosim.system import Connection, InstanceSpec, SystemSpec, VariableRef
-from cosim.timebase import TimeBase
-from cosim.xy_system import build_system
-
 from conftest import REPO, SCENARIOS
+
+from cosim.errors import CosimError, ScenarioError
+from cosim.fmu_build import FmuSource, build_fmu
+from cosim.master.algorithms.dependencies import find_algebraic_loop, gauss_seidel_order
+from cosim.master.algorithms.fixed_step import GaussSeidel, Jacobi, make_algorithm
+from cosim.master.algorithms.step_control import (
+    StepControl,
+    StepLog,
+    check_rollback,
+    run_error_controlled,
+)
+from cosim.master.execution import Execution
+from cosim.master.history import OutputHistory, approximate, mean_weights
+from cosim.master.observers import (
+    CsvStreamObserver,
+    LastValueObserver,
+    RecordingObserver,
+)
+from cosim.master.system import Connection, InstanceSpec, SystemSpec, VariableRef
+from cosim.master.timebase import TimeBase
+from cosim.scenario.loader import load_scenario, with_overrides
+from cosim.studies.compare import differences
+from cosim.studies.run import simulate, simulate_monolithic, write_results
+from cosim.xy.system import build_system
 
 POSITIONS = ["stage.x.position", "stage.y.position"]
 
@@ -309,7 +317,7 @@ def test_the_readme_step_by_step_example_runs(fmu_dir):
 
 
 def test_a_refused_error_control_is_a_set_up_error_not_a_partial_run(fmu_dir, monkeypatch):
-    import cosim.run as run_module
+    import cosim.studies.run as run_module
 
     def refuse(execution):
         raise CosimError("error-controlled steps refused: a save/step/restore/step round trip does not reproduce")

@@ -5,19 +5,24 @@ import dataclasses
 
 import numpy as np
 import pytest
+from conftest import SCENARIOS
 from fmpy import read_model_description
 
-from cosim import monolithic
+from cosim.master.algorithms.events import regular_grid
+from cosim.master.system import SystemSpec
 from cosim.models import integrators
-from cosim.monolithic import STUCK, ClosedLoopModel, MonolithicError, SolverSettings, solve
-from cosim.events import regular_grid
-from cosim.run import simulate, simulate_monolithic
-from cosim.scenario import load_scenario, with_overrides, with_stage_parameters
 from cosim.models.signals import Step
-from cosim.system import SystemSpec
-from cosim.xy_system import build_system
-
-from conftest import SCENARIOS
+from cosim.scenario.loader import load_scenario, with_overrides, with_stage_parameters
+from cosim.studies.run import simulate, simulate_monolithic
+from cosim.xy import monolithic
+from cosim.xy.monolithic import (
+    STUCK,
+    ClosedLoopModel,
+    MonolithicError,
+    SolverSettings,
+    solve,
+)
+from cosim.xy.system import build_system
 
 POSITIONS = (0, 38)       # x and y position in the state vector: [x, x', theta[1..36]] per axis
 

@@ -10,18 +10,18 @@ import zipfile
 from xml.etree import ElementTree as ET
 
 import pytest
+from conftest import SCENARIOS
 from fmpy import simulate_fmu
 from fmpy.ssp.ssd import read_ssd
 
-from cosim.crosscheck import COMPARED, crosscheck, fmpy_parameter_set, load_tbb
 from cosim.errors import CosimError
-from cosim.export import GENERATOR, standalone_system, write_osp, write_ssp
 from cosim.fmu_build import fmu_path
+from cosim.interop.crosscheck import crosscheck, fmpy_parameter_set, load_tbb
+from cosim.interop.export import GENERATOR, standalone_system, write_osp, write_ssp
+from cosim.master.system import SystemSpec
 from cosim.models.signals import Sinusoid, Step
-from cosim.scenario import load_scenario, with_overrides
-from cosim.system import SystemSpec
-
-from conftest import SCENARIOS
+from cosim.scenario.loader import load_scenario, with_overrides
+from cosim.xy.names import POSITIONS
 
 pytest.importorskip("libcosimpy", reason="make test installs libcosimpy (the 'tools' extra)")
 load_tbb()                                       # ecospy's library needs it loaded first
@@ -101,9 +101,9 @@ def test_libcosim_ecos_and_fmpy_ssp_agree_with_this_master(exported):
     for tool in ("libcosim", "ecos", "fmpy-ssp"):
         row = table.loc[tool]
         assert row["points"] == steps and row["time_offset"] < 1e-12 and row["agrees_until"] == pytest.approx(0.4)
-        assert max(row[f"max_abs[{name}]"] for name in COMPARED) < 1e-9, row
+        assert max(row[f"max_abs[{name}]"] for name in POSITIONS) < 1e-9, row
     start = table.loc["cosim (FMPy start)"]
-    assert min(start[f"max_abs[{name}]"] for name in COMPARED) > 1e-4
+    assert min(start[f"max_abs[{name}]"] for name in POSITIONS) > 1e-4
 
 
 def test_libcosim_ends_with_an_error_not_a_crash_when_a_controller_fails_mid_run(exported, tmp_path):
@@ -119,9 +119,9 @@ def test_libcosim_ends_with_an_error_not_a_crash_when_a_controller_fails_mid_run
     xml.write_text(xml.read_text().replace('value="12345.0"', 'value="NaN"'))   # export refuses NaN itself
     script = textwrap.dedent(f"""
         import sys
-        from cosim.crosscheck import run_libcosim
+        from cosim.interop.crosscheck import run_libcosim
         from cosim.errors import CosimError
-        from cosim.scenario import load_scenario, with_overrides
+        from cosim.scenario.loader import load_scenario, with_overrides
         scenario = with_overrides(load_scenario({str(SCENARIOS / 'paper_circle.yaml')!r}), duration=0.4)
         try:
             run_libcosim({str(osp)!r}, scenario)

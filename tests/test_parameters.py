@@ -6,14 +6,13 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
+from conftest import SCENARIOS
 
 from cosim.errors import CosimError
-from cosim.parameters import check_parameters, check_value
-from cosim.run import simulate, simulate_monolithic
-from cosim.scenario import load_scenario, with_overrides
-from cosim.xy_system import build_system
-
-from conftest import SCENARIOS
+from cosim.master.parameters import check_parameters, check_value
+from cosim.scenario.loader import load_scenario, with_overrides
+from cosim.studies.run import simulate, simulate_monolithic
+from cosim.xy.system import build_system
 
 
 def _variable(**kw):

@@ -22,7 +22,7 @@ RUNNER = textwrap.dedent("""
     import json, sys
     from fmpy import read_model_description, extract
     from fmpy.fmi2 import FMU2Slave
-    from cosim.fmu_instance import FmuArchive, FmuInstance
+    from cosim.master.fmi.instance import FmuArchive, FmuInstance
     import tempfile
     path, mode = sys.argv[1], int(sys.argv[2])
     inst = FmuInstance("probe", FmuArchive.open(path, tempfile.mkdtemp()))
@@ -94,7 +94,7 @@ def test_same_module_name_in_two_fmus_runs_the_first_ones_code(tmp_path):
         print([float(simulate_fmu(f, stop_time=0.1, step_size=0.1, output=["y"])["y"][-1]) for f in sys.argv[1:]],
               flush=True)
         import os
-        os._exit(0)   # skip pythonfmu 0.7.0's exit-time double free (see cosim/pythonfmu_exit.py)
+        os._exit(0)   # skip pythonfmu 0.7.0's exit-time double free (see cosim/master/fmi/pythonfmu_exit.py)
     """)
     proc = subprocess.run([sys.executable, "-c", script, *map(str, fmus)], capture_output=True, text=True, timeout=60)
     assert proc.returncode == 0, proc.stderr
@@ -106,7 +106,7 @@ EXIT_HOST = textwrap.dedent("""
     from fmpy import simulate_fmu
     simulate_fmu(sys.argv[1], stop_time=0.001, step_size=0.001, output=["x.position"])
     if sys.argv[2] == "released":
-        from cosim import pythonfmu_exit
+        from cosim.master.fmi import pythonfmu_exit
         assert pythonfmu_exit.release_all() == 1
 """)
 

@@ -7,11 +7,10 @@ import subprocess
 import sys
 
 import pytest
-
-from cosim.metrics import PAPER
-from cosim.report import VARIANTS, write_report
-
 from conftest import SCENARIOS
+
+from cosim.studies.report import VARIANTS, write_report
+from cosim.xy.metrics import PAPER
 
 PAPER_SCENARIOS = sorted(p.stem for p in SCENARIOS.glob("paper*.yaml"))
 

@@ -7,11 +7,10 @@ import sys
 import textwrap
 
 import pytest
+from conftest import SCENARIOS
 
 from cosim.errors import ScenarioError
-from cosim.scenario import load_scenario, with_overrides
-
-from conftest import SCENARIOS
+from cosim.scenario.loader import load_scenario, with_overrides
 
 MINIMAL = """
 duration: 1.0
@@ -172,7 +171,7 @@ def test_cli_check_validates_and_prints_the_preflight_report(fmu_dir, tmp_path):
 
 
 def test_a_sweep_expands_into_named_cases_each_checked(tmp_path):
-    from cosim.scenario import load_cases
+    from cosim.scenario.loader import load_cases
 
     path = _write(tmp_path, MINIMAL + "sweep:\n  step: [1.0e-3, 5.0e-4]\n  controller.k1: [1, 10]\n")
     cases = load_cases(path)
@@ -218,9 +217,9 @@ def test_a_sweep_is_checked_whole_before_any_case_runs_and_names_the_bad_case(fm
 
 
 def test_sweep_cases_that_print_alike_are_numbered_and_the_table_has_the_swept_values(tmp_path):
-    from cosim.scenario import load_cases
-    from cosim.sweep import sweep_table
-    from cosim.run import RunResult
+    from cosim.scenario.loader import load_cases
+    from cosim.studies.run import RunResult
+    from cosim.studies.sweep import sweep_table
 
     path = _write(tmp_path, MINIMAL + "sweep:\n  disturbances.x: [{kind: constant, value: 0}, {kind: constant, value: 10}]\n")
     cases = load_cases(path)

@@ -8,12 +8,11 @@ import sys
 import jsonschema
 import pytest
 import yaml
-
-from cosim import scenario as sc
-from cosim.scenario import _UniqueKeyLoader
-from cosim.schema import scenario_schema
-
 from conftest import REPO, SCENARIOS
+
+from cosim.scenario import loader as sc
+from cosim.scenario.loader import _UniqueKeyLoader
+from cosim.scenario.schema import scenario_schema
 
 SCHEMA = scenario_schema()
 VALIDATOR = jsonschema.Draft202012Validator(SCHEMA)

@@ -30,7 +30,7 @@ HOST = textwrap.dedent("""
                        and "/.venv/" not in (m.__file__ or ""))
     print(float(r["x.position"][-1]), float(c["i_q"][-1]), from_repo, flush=True)
     import os
-    os._exit(0)   # skip pythonfmu 0.7.0's exit-time double free (see cosim/pythonfmu_exit.py)
+    os._exit(0)   # skip pythonfmu 0.7.0's exit-time double free (see cosim/master/fmi/pythonfmu_exit.py)
 """)
 
 

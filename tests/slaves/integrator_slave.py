@@ -5,10 +5,9 @@ whose solution p = cos t, v = -sin t is the analytic reference for the
 master's couplings and input approximations.  Its output ``x`` is a state
 (no direct feedthrough), and it saves and restores its state for rollback.
 """
+from integrator_slave_lib import support
 from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
 from pythonfmu.enums import Fmi2Initial
-
-from integrator_slave_lib import support
 
 
 class Integrator(Fmi2Slave):

@@ -7,7 +7,6 @@ mode 4: log the same message through the raw Fmi2Slave.log (printf garbles it)
 """
 from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
 from pythonfmu.enums import Fmi2Status
-
 from trap_probe_slave_lib import support
 
 MESSAGE = "progress 100% done, ratio 5%d %%"

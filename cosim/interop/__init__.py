@@ -1,0 +1,1 @@
+"""The system in other FMI tools: SSP and OSP export, and the crosscheck against other masters."""

@@ -1,0 +1,75 @@
+"""Parameter and start values by FMI name, checked against each FMU's modelDescription before a run.
+
+Each value an instance gets is checked before anything is instantiated:
+- the name must exist (otherwise the closest names are offered);
+- the variable must be settable before initialization: a parameter, or a
+  variable with ``initial="exact"`` or ``"approx"``, and not ``constant``;
+- the value's type must fit the variable's (a Real takes any number; an
+  Integer a whole number; a Boolean true or false; a String text);
+- a number must lie within the declared ``min`` and ``max``.
+"""
+from __future__ import annotations
+
+import difflib
+import math
+from pathlib import Path
+
+from cosim.errors import CosimError
+from cosim.master.system import SystemSpec
+
+
+def _number(text: str | None) -> float | None:
+    return None if text is None else float(text)
+
+
+def check_value(variable, value, where: str) -> None:
+    """Refuse ``value`` for ``variable`` with a message naming ``where`` and what was expected."""
+    settable = variable.causality == "parameter" or variable.initial in ("exact", "approx")
+    if not settable or variable.variability == "constant":
+        raise CosimError(f"{where}: {variable.name} is {variable.causality} with initial {variable.initial!r} and "
+                         f"variability {variable.variability!r}; only parameters and start values can be set")
+    kind = variable.type
+    if kind == "Real":
+        ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+        expected = "a finite number"
+    elif kind in ("Integer", "Enumeration"):
+        ok = isinstance(value, int) and not isinstance(value, bool)
+        expected = "a whole number"
+    elif kind == "Boolean":
+        ok = isinstance(value, bool)
+        expected = "true or false"
+    else:
+        ok = isinstance(value, str)
+        expected = "text"
+    if not ok:
+        raise CosimError(f"{where}: {variable.name} is {kind}; expected {expected}, found {value!r}")
+    if kind in ("Real", "Integer", "Enumeration"):
+        low, high = _number(variable.min), _number(variable.max)
+        if (low is not None and value < low) or (high is not None and value > high):
+            raise CosimError(f"{where}: {variable.name} = {value!r} is outside its declared range "
+                             f"[{variable.min}, {variable.max}]")
+
+
+def check_parameters(system: SystemSpec) -> dict[str, object]:
+    """Every instance's values against its FMU, before anything runs; returns each instance's modelDescription."""
+    from fmpy import read_model_description
+
+    descriptions: dict[Path, object] = {}
+    for spec in system.instances:
+        path = Path(spec.fmu)
+        if not path.is_file():
+            raise CosimError(f"FMU not found: {path} (run `cosim build-fmus` to build the project's FMUs)")
+        if path not in descriptions:
+            try:
+                descriptions[path] = read_model_description(str(path))
+            except Exception as exc:  # fmpy raises plain Exceptions for invalid files
+                raise CosimError(f"{path}: not a valid FMU: {exc}") from None
+        variables = {v.name: v for v in descriptions[path].modelVariables}
+        for name, value in spec.parameters.items():
+            where = f"instance {spec.name!r} ({path.name})"
+            if name not in variables:
+                close = difflib.get_close_matches(name, variables, n=3)
+                hint = f"; did you mean {', '.join(close)}?" if close else ""
+                raise CosimError(f"{where}: no variable {name!r}{hint}")
+            check_value(variables[name], value, where)
+    return {spec.name: descriptions[Path(spec.fmu)] for spec in system.instances}

@@ -1,0 +1,88 @@
+"""The preflight report: what a system's FMUs declare and what each coupling will do with them.
+
+Printed by ``cosim check`` before anything runs: per instance its FMU, its
+step and the capabilities its modelDescription declares, with each output's
+direct dependencies; per connection the approximation and the delay each
+coupling introduces; and which stepping algorithms the system supports.  The
+error-controlled mode is tried for real: the FMUs are instantiated and a
+save/step/restore/step round trip must reproduce the outputs exactly.
+"""
+from __future__ import annotations
+
+import shutil
+import tempfile
+from pathlib import Path
+
+from cosim.errors import CosimError
+from cosim.master.algorithms.dependencies import (
+    declared_dependencies,
+    find_algebraic_loop,
+    gauss_seidel_order,
+)
+from cosim.master.algorithms.fixed_step import GaussSeidel, Jacobi
+from cosim.master.algorithms.step_control import check_rollback
+from cosim.master.execution import Execution
+from cosim.master.fmi.instance import FmuArchive
+from cosim.master.history import APPROXIMATIONS
+from cosim.master.system import SystemSpec
+
+CAPABILITIES = ("canHandleVariableCommunicationStepSize", "canGetAndSetFMUstate", "canSerializeFMUstate",
+                "providesDirectionalDerivative", "canInterpolateInputs", "maxOutputDerivativeOrder")
+_APPROXIMATION_NAMES = {order: name for name, order in APPROXIMATIONS.items()}
+
+
+def _rollback_verdict(system: SystemSpec, base_step: float) -> str:
+    try:
+        with Execution(system, base_step, Jacobi()) as execution:
+            check_rollback(execution)
+    except CosimError as exc:
+        return f"no: {exc}"
+    return "yes (round trip reproduces every output exactly)"
+
+
+def preflight(system: SystemSpec, base_step: float, coupling: str, order: tuple[str, ...] | None = None) -> str:
+    workdir = Path(tempfile.mkdtemp(prefix="cosim_check_"))
+    try:
+        archives = {}
+        for spec in system.instances:
+            archives.setdefault(Path(spec.fmu).resolve(), FmuArchive.open(Path(spec.fmu), workdir))
+        md = {spec.name: archives[Path(spec.fmu).resolve()].model_description for spec in system.instances}
+    finally:
+        shutil.rmtree(workdir, ignore_errors=True)
+    dependencies = {name: declared_dependencies(m) for name, m in md.items()}
+    steps = {spec.name: spec.step or base_step for spec in system.instances}
+    lines = ["instances:"]
+    for spec in system.instances:
+        m = md[spec.name]
+        cs = m.coSimulation
+        lines.append(f"  {spec.name}: {Path(spec.fmu).name} (model {m.modelName}, {m.generationTool}), "
+                     f"step {steps[spec.name]:g} s")
+        lines.append("    " + ", ".join(f"{c} {getattr(cs, c)}" for c in CAPABILITIES))
+        for output, inputs in dependencies[spec.name].items():
+            lines.append(f"    output {output} depends directly on: {', '.join(inputs) or 'no input (a state)'}")
+    loop = find_algebraic_loop(system.connections, dependencies)
+    gs_order = None if loop else (tuple(order) if order else
+                                  gauss_seidel_order(system.instance_names(), system.connections, dependencies))
+    lines.append("connections (approximation; delay it adds under each coupling):")
+    for c in system.connections:
+        producer = c.source.instance
+        jacobi = f"one step of {producer} ({steps[producer]:g} s)"
+        if gs_order is None:
+            gauss = "-"
+        elif gs_order.index(producer) < gs_order.index(c.target.instance):
+            gauss = "none (steps after its producer)"
+        else:
+            gauss = jacobi
+        lines.append(f"  {c.source} -> {c.target}: {_APPROXIMATION_NAMES[c.approximation]}; "
+                     f"Jacobi: {jacobi}; Gauss-Seidel: {gauss}")
+    for s in system.sources:
+        lines.append(f"  source {s.name} -> {s.target}: evaluated at each step's start")
+    lines.append("algorithms:")
+    lines.append(f"  {Jacobi.name}: yes")
+    lines.append(f"  {GaussSeidel.name}: " + (f"no: algebraic loop {' -> '.join(loop)}" if loop
+                                             else f"yes, order {', '.join(gs_order)}"))
+    ratios = {n: round(h / base_step) for n, h in steps.items()}
+    lines.append(f"  multi-rate: {'yes, ratios ' + ', '.join(f'{n} {r}' for n, r in ratios.items()) if len(set(ratios.values())) > 1 else 'not used (one step for all)'}")
+    lines.append(f"  error-controlled steps: {_rollback_verdict(system, base_step)}")
+    lines.append(f"chosen: {coupling}")
+    return "\n".join(lines)

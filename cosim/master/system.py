@@ -1,0 +1,64 @@
+"""What a co-simulation consists of, independent of how it is stepped.
+
+A ``SystemSpec`` lists FMU instances (with parameter values), connections
+from an output of one instance to an input of another, and sources: signals
+the master evaluates and sets on inputs.  It holds names only; ``Execution``
+resolves them against the FMUs.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from cosim.models.signals import Signal
+
+
+@dataclass(frozen=True)
+class VariableRef:
+    instance: str
+    variable: str
+
+    def __str__(self) -> str:
+        return f"{self.instance}.{self.variable}"
+
+
+@dataclass(frozen=True)
+class InstanceSpec:
+    name: str
+    fmu: Path
+    parameters: dict[str, float | int] = field(default_factory=dict)
+    #: its own communication step [s], a whole multiple of the execution's base step (None: the base step)
+    step: float | None = None
+
+
+@dataclass(frozen=True)
+class Connection:
+    source: VariableRef
+    target: VariableRef
+    #: how the target's value is approximated from the source's samples: 0 hold, 1 linear, 2 quadratic
+    approximation: int = 0
+    #: a signal added to the value the target gets (measurement noise), evaluated at the target's step start
+    perturbation: Signal | None = None
+
+
+@dataclass(frozen=True)
+class Source:
+    """A master-side signal feeding an input; ``derivative`` feeds its time derivative."""
+
+    name: str
+    target: VariableRef
+    signal: Signal
+    derivative: bool = False
+
+    def value(self, t: float) -> float:
+        return self.signal.derivative(t) if self.derivative else self.signal.value(t)
+
+
+@dataclass(frozen=True)
+class SystemSpec:
+    instances: tuple[InstanceSpec, ...]
+    connections: tuple[Connection, ...]
+    sources: tuple[Source, ...]
+
+    def instance_names(self) -> tuple[str, ...]:
+        return tuple(i.name for i in self.instances)

@@ -1,0 +1,51 @@
+"""The metrics table of a sweep: one row per case, its swept values, eq. 21, status and wall time.
+
+Every case is checked before the first one runs (``check_cases``), so a bad value in
+the last case does not leave the others' folders behind without a table.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Sequence
+
+import pandas as pd
+
+from cosim.results import write_csv
+from cosim.studies.run import RunResult
+from cosim.xy.metrics import INDEXES
+
+
+def sweep_table(results: Sequence[RunResult]) -> pd.DataFrame:
+    rows = []
+    for r in results:
+        row = {"case": r.scenario.name, **r.scenario.case_values, "status": r.status, "reason": r.reason,
+               "wall_time_s": round(r.wall_time, 3)}
+        for key in INDEXES:
+            for stat in ("mean", "std"):
+                row[f"{key}.{stat}"] = r.metrics[key][stat] if r.metrics else None
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def check_cases(cases, fmu_dir: Path | None, monolithic: bool) -> None:
+    """Build every case's system and check its values against the FMUs (or the monolithic model)."""
+    from cosim.errors import CosimError, ScenarioError
+    from cosim.master.parameters import check_parameters
+    from cosim.xy import monolithic as model
+    from cosim.xy.system import build_system
+
+    for case in cases:
+        try:
+            system = build_system(case, fmu_dir)
+            if monolithic:
+                model.ClosedLoopModel.from_system(system)
+            else:
+                check_parameters(system)
+        except ScenarioError as exc:
+            raise ScenarioError(f"{case.path} ({case.name})", exc.key, exc.message) from None
+        except CosimError as exc:
+            raise type(exc)(f"{case.path} ({case.name}): {exc}") from None
+
+
+def write_sweep_table(results: Sequence[RunResult], out_dir: Path) -> Path:
+    return write_csv(Path(out_dir) / "sweep.csv", sweep_table(results))

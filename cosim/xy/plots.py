@@ -1,0 +1,60 @@
+"""The figures like the paper's Fig. 1: the X-Y contour, and each axis against its reference."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import pandas as pd
+
+from cosim.results import write_atomically
+from cosim.xy.metrics import tracking_errors
+from cosim.xy.names import position, reference
+
+
+def pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def contour_plot(results: pd.DataFrame, path: Path, title: str) -> Path:
+    plt = pyplot()
+    fig, ax = plt.subplots(figsize=(5.5, 5.5))
+    ax.plot(results[reference("x")], results[reference("y")], "k--", lw=1, label="reference")
+    ax.plot(results[position("x")], results[position("y")], "C0", lw=1.2, label="stage")
+    ax.set_xlabel("X position [rad]")
+    ax.set_ylabel("Y position [rad]")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_title(f"{title}: contour tracking (Fig. 1(a))")
+    ax.legend(loc="upper right")
+    ax.grid(True, alpha=0.3)
+    fig.tight_layout()
+    write_atomically(path, lambda p: fig.savefig(p, dpi=120, format="png"))
+    plt.close(fig)
+    return path
+
+
+def axes_plot(results: pd.DataFrame, path: Path, title: str) -> Path:
+    plt = pyplot()
+    errors = tracking_errors(results)
+    fig, axes = plt.subplots(3, 1, figsize=(8, 8), sharex=True)
+    t = results["time"]
+    for ax, axis in zip(axes[:2], ("x", "y")):
+        ax.plot(t, results[reference(axis)], "k--", lw=1, label="reference")
+        ax.plot(t, results[position(axis)], "C0", lw=1.2, label="position")
+        ax.set_ylabel(f"{axis.upper()} [rad]")
+        ax.legend(loc="upper right")
+        ax.grid(True, alpha=0.3)
+    axes[2].plot(t, errors["x"], "C1", lw=1, label="e_x")
+    axes[2].plot(t, errors["y"], "C2", lw=1, label="e_y")
+    axes[2].set_ylabel("tracking error [rad]")
+    axes[2].set_xlabel("time [s]")
+    axes[2].legend(loc="upper right")
+    axes[2].grid(True, alpha=0.3)
+    axes[0].set_title(f"{title}: X and Y axes (Fig. 1(b))")
+    fig.tight_layout()
+    write_atomically(path, lambda p: fig.savefig(p, dpi=120, format="png"))
+    plt.close(fig)
+    return path

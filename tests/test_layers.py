@@ -1,0 +1,132 @@
+"""The package layout is the design: imports point down the layers only, and no two modules import each other.
+
+Every import in ``cosim`` counts, including those inside functions (lazy) and
+under ``TYPE_CHECKING`` (type-only): each is a dependency of the module.
+"""
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import pytest
+
+PACKAGE = Path(__file__).resolve().parents[1] / "cosim"
+
+#: lowest first; a module may import from its own layer and the layers before it
+LAYERS: tuple[tuple[str, ...], ...] = (
+    ("cosim.errors", "cosim.results", "cosim.fmu_build", "cosim.models"),
+    ("cosim.master",),
+    ("cosim.scenario",),
+    ("cosim.xy",),
+    ("cosim.interop", "cosim.studies"),
+    ("cosim.cli", "cosim.__main__", "cosim"),
+)
+
+
+def module_name(path: Path) -> str:
+    parts = path.relative_to(PACKAGE.parent).with_suffix("").parts
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def modules() -> dict[str, Path]:
+    return {module_name(p): p for p in sorted(PACKAGE.rglob("*.py"))}
+
+
+def layer(module: str) -> int:
+    best = None
+    for index, prefixes in enumerate(LAYERS):
+        for prefix in prefixes:
+            if module == prefix or module.startswith(prefix + "."):
+                if best is None or len(prefix) > best[1]:
+                    best = (index, len(prefix))
+    if best is None:
+        raise AssertionError(f"{module} is in no layer: add it to LAYERS")
+    return best[0]
+
+
+def imports(module: str, path: Path, known: set[str]) -> set[str]:
+    """Every cosim module that ``module`` imports, wherever the import stands."""
+    package = module if path.name == "__init__.py" else module.rsplit(".", 1)[0]
+    found: set[str] = set()
+    for node in ast.walk(ast.parse(path.read_text(), str(path))):
+        if isinstance(node, ast.Import):
+            names = [alias.name for alias in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = package.split(".")
+                base = base[: len(base) - node.level + 1]
+                origin = ".".join(base + ([node.module] if node.module else []))
+            else:
+                origin = node.module or ""
+            # `from package import module` names a module; `from module import name` the module itself
+            names = [f"{origin}.{alias.name}" if f"{origin}.{alias.name}" in known else origin
+                     for alias in node.names]
+        else:
+            continue
+        for name in names:
+            while name and name not in known:
+                name = name.rpartition(".")[0]
+            if name and name != module:
+                found.add(name)
+    return found
+
+
+def graph() -> dict[str, set[str]]:
+    known = modules()
+    return {name: imports(name, path, set(known)) for name, path in known.items()}
+
+
+def test_every_import_points_down_the_layers() -> None:
+    upward = [f"{m} (layer {layer(m)}) imports {d} (layer {layer(d)})"
+              for m, deps in graph().items() for d in sorted(deps) if layer(d) > layer(m)]
+    assert not upward, "imports that point up:\n" + "\n".join(upward)
+
+
+def test_no_two_modules_import_each_other_even_indirectly() -> None:
+    edges = graph()
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    cycles: list[list[str]] = []
+
+    def visit(node: str) -> None:           # Tarjan's strongly connected components
+        index[node] = low[node] = len(index)
+        stack.append(node)
+        for nxt in edges[node]:
+            if nxt not in index:
+                visit(nxt)
+                low[node] = min(low[node], low[nxt])
+            elif nxt in stack:
+                low[node] = min(low[node], index[nxt])
+        if low[node] == index[node]:
+            component = []
+            while True:
+                top = stack.pop()
+                component.append(top)
+                if top == node:
+                    break
+            if len(component) > 1:
+                cycles.append(sorted(component))
+
+    for node in sorted(edges):
+        if node not in index:
+            visit(node)
+    assert not cycles, "modules that import each other: " + "; ".join(", ".join(c) for c in cycles)
+
+
+@pytest.mark.parametrize("source, expected", [
+    ("from cosim.xy import metrics\n", {"cosim.xy.metrics"}),
+    ("def f():\n    from cosim.studies.run import simulate\n", {"cosim.studies.run"}),
+    ("from typing import TYPE_CHECKING\nif TYPE_CHECKING:\n    from cosim.cli import main\n", {"cosim.cli"}),
+    ("from ..errors import CosimError\n", {"cosim.errors"}),
+])
+def test_the_walk_sees_plain_lazy_type_only_and_relative_imports(tmp_path: Path, source: str, expected) -> None:
+    path = tmp_path / "probe.py"
+    path.write_text(source)
+    known = set(modules())
+    assert imports("cosim.master.probe", path, known) == expected
+
+
+def test_a_module_outside_every_layer_is_an_error() -> None:
+    with pytest.raises(AssertionError, match="in no layer"):
+        layer("cosim_other.thing")

@@ -2,35 +2,14 @@
 from __future__ import annotations
 
 import textwrap
-from types import SimpleNamespace
 
 import numpy as np
-import pytest
 from conftest import SCENARIOS
 
-from cosim.errors import CosimError
-from cosim.master.parameters import check_parameters, check_value
+from cosim.master.parameters import check_parameters
 from cosim.scenario.loader import load_scenario, with_overrides
 from cosim.studies.run import simulate, simulate_monolithic
 from cosim.xy.system import build_system
-
-
-def _variable(**kw):
-    base = dict(name="v", type="Real", causality="parameter", variability="fixed", initial=None, min=None, max=None)
-    return SimpleNamespace(**{**base, **kw})
-
-
-def test_values_are_checked_for_type_and_declared_range():
-    check_value(_variable(min="0", max="1"), 0.5, "here")
-    with pytest.raises(CosimError, match=r"here: v = 2.0 is outside its declared range \[0, 1\]"):
-        check_value(_variable(min="0", max="1"), 2.0, "here")
-    with pytest.raises(CosimError, match="v is Integer; expected a whole number, found True"):
-        check_value(_variable(type="Integer"), True, "here")
-    with pytest.raises(CosimError, match="v is Boolean; expected true or false, found 1"):
-        check_value(_variable(type="Boolean"), 1, "here")
-    with pytest.raises(CosimError, match="only parameters and start values can be set"):
-        check_value(_variable(causality="local", variability="continuous", initial="calculated"), 1.0, "here")
-    check_value(_variable(causality="local", variability="continuous", initial="exact"), 1.0, "here")   # theta[i]
 
 
 def test_a_parameter_by_name_reaches_the_fmu_and_the_monolithic_model(fmu_dir, tmp_path):

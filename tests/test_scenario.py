@@ -241,3 +241,17 @@ def test_error_control_refusals_are_bad_input_with_nothing_written(fmu_dir, tmp_
                                "--fmu-dir", str(fmu_dir)], capture_output=True, text=True, timeout=300)
         assert proc.returncode == 2 and message in proc.stderr and "Traceback" not in proc.stderr, proc.stderr
         assert not out.exists()
+
+
+def test_instance_steps_must_be_whole_multiples_of_the_step(tmp_path):
+    path = tmp_path / "s.yaml"
+    path.write_text((SCENARIOS / "paper_circle.yaml").read_text() + "instance_steps: {controller_x: 3.0e-4}\n")
+    with pytest.raises(ScenarioError, match=r"instance_steps.controller_x: 0.0003 s is not a whole multiple"):
+        load_scenario(path)
+
+
+def test_step_control_settings_are_checked_in_the_file(tmp_path):
+    path = tmp_path / "s.yaml"
+    path.write_text((SCENARIOS / "paper_circle.yaml").read_text() + "step_control: {rtol: 1e-3, atol: 0, max_step: 1e-3}\n")
+    with pytest.raises(ScenarioError, match="step_control.atol: expected a number > 0"):
+        load_scenario(path)

@@ -1,56 +1,42 @@
-"""An execution owns the FMU instances of a system and the values they exchange.
+"""An execution owns the instances of a system and the values they exchange, as libcosim's does.
 
-It loads and instantiates every instance, applies parameters, runs FMI
+It opens and instantiates every instance (through an instance factory: FMUs
+by default, a mock in the master's unit tests), applies parameters, runs FMI
 initialization, and offers the primitives a stepping algorithm orders:
-``set_inputs`` (from the producers' output histories and the sources),
-``do_step`` and ``read_outputs``.  Time is integer ticks of the base step
-(``timebase.py``); each instance steps a whole number of ticks, its rate
-(multi-rate).  After every communication point the observers get the
-recorded values and the run is checked for divergence.
+``set_inputs`` (from the producers' output histories and the manipulators'
+changes), ``do_step`` and ``read_outputs``.  Time is integer ticks of the
+base step (``timebase.py``); each instance steps a whole number of ticks, its
+rate (multi-rate).
+
+One step (``step``), as libcosim's ``execution::impl::step()``: the
+manipulators act at the step boundary, the algorithm steps the instances,
+the observers are told the new communication point (and the run is checked
+for divergence).
 
 Between steps a program may read any variable (``get``), pin an input to a
 value or set a tunable parameter (``set``), and release a pinned input
 (``release``).  ``save``/``restore`` roll the whole execution back (FMU
-states and the master's histories), for error-controlled stepping.
+states, the master's histories, the manipulators' state), for
+error-controlled stepping.
 """
 from __future__ import annotations
 
 import math
-import shutil
-import tempfile
 from dataclasses import dataclass
-from pathlib import Path
-from typing import Sequence
+from typing import Any, Sequence
 
 import numpy as np
 
 from cosim.errors import CosimError, RunInterrupted, SimulationDiverged
 from cosim.master.algorithms.base import SteppingAlgorithm
-from cosim.master.fmi.instance import FmuArchive, FmuInstance, RealPort
-from cosim.master.history import OutputHistory, approximate
+from cosim.master.feeds import ConnectionFeed, InstanceInputs
+from cosim.master.fmi.loader import FmuLoader
+from cosim.master.history import OutputHistory
+from cosim.master.instances import Instance, InstanceFactory
+from cosim.master.manipulators import ConnectionPerturbations, Manipulator, PinnedInputs, SignalSources
 from cosim.master.observers import Observer
 from cosim.master.system import SystemSpec, VariableRef
 from cosim.master.timebase import TimeBase
-
-
-@dataclass
-class _Feed:
-    """Inputs of one consumer fed by one producer with one approximation order."""
-
-    producer: str
-    order: int
-    positions: np.ndarray       # into the consumer's input vector
-    columns: np.ndarray         # into the producer's output vector
-
-
-@dataclass
-class _InputPlan:
-    port: RealPort
-    feeds: list[_Feed]
-    source_positions: np.ndarray
-    sources: list               # Source objects, in the order of source_positions
-    pinned: dict[int, float]    # position -> value set through ``Execution.set``
-    perturbations: list         # (position, signal) added to a connection's value
 
 
 @dataclass
@@ -60,13 +46,17 @@ class Snapshot:
     tick: int
     fmu_states: dict
     histories: dict
+    manipulators: list
 
 
 class Execution:
     def __init__(self, system: SystemSpec, step_size: float, algorithm: SteppingAlgorithm,
                  start_time: float = 0.0, stop_time: float | None = None,
                  observers: Sequence[Observer] = (), record: Sequence[VariableRef] = (),
-                 divergence_limit: float = 1e6, exact_times: dict[int, float] | None = None) -> None:
+                 divergence_limit: float = 1e6, exact_times: dict[int, float] | None = None,
+                 manipulators: Sequence[Manipulator] = (), instance_factory: InstanceFactory | None = None) -> None:
+        """``manipulators`` act after the system's own (sources, perturbations) and before pinned inputs;
+        ``instance_factory`` makes the instances (default: ``FmuLoader``); the execution closes it."""
         self.timebase = TimeBase(float(step_size), float(start_time), dict(exact_times or {}))
         self.system = system
         self.stop_time = stop_time
@@ -76,9 +66,12 @@ class Execution:
         self.divergence_limit = divergence_limit
         self.tick = 0
         self._stop_reason: str | None = None
-        self.instances: dict[str, FmuInstance] = {}
-        self._archives: dict[Path, FmuArchive] = {}
-        self._workdir: Path | None = None
+        self.instances: dict[str, Instance] = {}
+        self._factory = instance_factory or FmuLoader()
+        self._pins = PinnedInputs()
+        self.manipulators: list[Manipulator] = [SignalSources(system.sources),
+                                                ConnectionPerturbations(system.connections),
+                                                *manipulators, self._pins]
         #: ticks per step of each instance
         self.rates = {spec.name: (1 if spec.step is None else self.timebase.ticks(spec.step, f"instance {spec.name!r}: step"))
                       for spec in system.instances}
@@ -112,14 +105,12 @@ class Execution:
     def initialize(self) -> None:
         if self.stop_time is not None:
             self._check_end(self.stop_time)
-        self._workdir = Path(tempfile.mkdtemp(prefix="cosim_"))
         for spec in self.system.instances:
-            key = Path(spec.fmu).resolve()
-            if key not in self._archives:
-                self._archives[key] = FmuArchive.open(key, self._workdir)
-            self.instances[spec.name] = FmuInstance(spec.name, self._archives[key])
+            self.instances[spec.name] = self._factory.open(spec)
         self._resolve()                          # names checked before the algorithm orders anything
         self.algorithm.bind(self)
+        for manipulator in self.manipulators:
+            manipulator.bind(self)
         for spec in self.system.instances:
             instance = self.instances[spec.name]
             instance.instantiate()
@@ -128,6 +119,8 @@ class Execution:
             instance.enter_initialization_mode()
         for name in self.instances:             # a first sample at t0 for every history
             self._histories[name].push(0, self._output_ports[name].read())
+        for manipulator in self.manipulators:
+            manipulator.initialize(self)
         for _ in range(len(self.instances)):     # settles chains of direct feedthrough
             self._exchange_all()
         for instance in self.instances.values():
@@ -136,13 +129,7 @@ class Execution:
         self.algorithm.initialize(self)
         self.communicate()
 
-    def instance_names(self) -> tuple[str, ...]:
-        return tuple(self.instances)
-
-    def model_description(self, name: str):
-        return self.instances[name].archive.model_description
-
-    def _instance(self, ref: VariableRef, role: str) -> FmuInstance:
+    def _instance(self, ref: VariableRef, role: str) -> Instance:
         try:
             return self.instances[ref.instance]
         except KeyError:
@@ -150,7 +137,7 @@ class Execution:
                              f"(instances: {', '.join(self.instances)})") from None
 
     def _check_causality(self, ref: VariableRef, expected: str, role: str) -> None:
-        variable = self._instance(ref, role).archive.variable(ref.variable, ref.instance)
+        variable = self._instance(ref, role).variable(ref.variable)
         if variable.causality != expected:
             raise CosimError(f"{role} {ref}: variable has causality {variable.causality!r}, expected {expected!r}")
 
@@ -167,34 +154,20 @@ class Execution:
 
         fed: dict[VariableRef, str] = {}
         inputs: dict[str, list[str]] = {name: [] for name in self.instances}
-        feeds: dict[str, list[tuple]] = {name: [] for name in self.instances}
+        #: consumer -> (producer, order) -> (input positions, output columns), in order of appearance
+        groups: dict[str, dict[tuple[str, int], tuple[list[int], list[int]]]] = {n: {} for n in self.instances}
         for c in self.system.connections:
-            self._register_feed(fed, inputs, feeds, c.target, f"connection from {c.source}",
-                                ("output", c.source.instance, outputs[c.source.instance].index(c.source.variable),
-                                 c.approximation, c.perturbation))
-        for s in self.system.sources:
-            self._register_feed(fed, inputs, feeds, s.target, f"source {s.name!r}", ("source", s))
-        self._inputs: dict[str, _InputPlan] = {}
-        for name in self.instances:
-            groups: dict[tuple[str, int], tuple[list[int], list[int]]] = {}
-            source_positions, sources, perturbations = [], [], []
-            for position, feed in enumerate(feeds[name]):
-                if feed[0] == "output":
-                    _, producer, column, order, perturbation = feed
-                    if perturbation is not None:
-                        perturbations.append((position, perturbation))
-                    group = groups.setdefault((producer, order), ([], []))
-                    group[0].append(position)
-                    group[1].append(column)
-                else:
-                    source_positions.append(position)
-                    sources.append(feed[1])
-            self._inputs[name] = _InputPlan(
-                port=self.instances[name].port(inputs[name]),
-                feeds=[_Feed(p, o, np.array(pos, dtype=int), np.array(col, dtype=int))
-                       for (p, o), (pos, col) in groups.items()],
-                source_positions=np.array(source_positions, dtype=int), sources=sources, pinned={},
-                perturbations=perturbations)
+            self._register_input(fed, inputs, c.target, f"connection from {c.source}", tunable_allowed=False)
+            group = groups[c.target.instance].setdefault((c.source.instance, c.approximation), ([], []))
+            group[0].append(len(inputs[c.target.instance]) - 1)
+            group[1].append(outputs[c.source.instance].index(c.source.variable))
+        for s in self.system.sources:        # a source may also drive a tunable parameter
+            self._register_input(fed, inputs, s.target, f"source {s.name!r}", tunable_allowed=True)
+        self._inputs = {name: InstanceInputs(
+            self.instances[name].port(inputs[name]),
+            [ConnectionFeed(producer, order, np.array(positions, dtype=int), np.array(columns, dtype=int))
+             for (producer, order), (positions, columns) in groups[name].items()])
+            for name in self.instances}
         self.source_names = [s.name for s in self.system.sources]
         self._record_ports = []
         for ref in self.record:
@@ -204,16 +177,16 @@ class Execution:
         for observer in self.observers:
             observer.start(self.columns)
 
-    def _register_feed(self, fed, inputs, feeds, target: VariableRef, what: str, feed) -> None:
-        variable = self._instance(target, f"{what} to").archive.variable(target.variable, target.instance)
+    def _register_input(self, fed: dict[VariableRef, str], inputs: dict[str, list[str]], target: VariableRef,
+                        what: str, tunable_allowed: bool) -> None:
+        variable = self._instance(target, f"{what} to").variable(target.variable)
         tunable = variable.causality == "parameter" and variable.variability == "tunable"
-        if feed[0] == "output" or not tunable:   # a source may also drive a tunable parameter
+        if not (tunable_allowed and tunable):
             self._check_causality(target, "input", f"{what} to")
         if target in fed:
             raise CosimError(f"input {target} has two sources: {fed[target]} and {what}")
         fed[target] = what
         inputs[target.instance].append(target.variable)
-        feeds[target.instance].append(feed)
 
     def _check_end(self, end_time: float) -> int:
         ticks = self.timebase.ticks(end_time - self.start_time, "end time minus start time")
@@ -223,28 +196,35 @@ class Execution:
                              f"({', '.join(f'{n} {h:g} s' for n, h in steps.items())})")
         return ticks
 
-    # -- primitives for the stepping algorithms ---------------------------------------------
+    # -- what algorithms and manipulators see (``AlgorithmHost``, ``ManipulatorHost``) --------
+    def instance_names(self) -> tuple[str, ...]:
+        return tuple(self.instances)
+
+    def model_description(self, name: str) -> Any:
+        return self.instances[name].model_description
+
+    def inputs(self, name: str) -> InstanceInputs:
+        return self._inputs[name]
+
+    def input_position(self, ref: VariableRef) -> int:
+        position = self._inputs[ref.instance].position(ref.variable)
+        if position is None:
+            raise CosimError(f"{ref} is not an input that the master feeds")
+        return position
+
+    def time_at(self, tick: int) -> float:
+        return self.timebase.time(tick)
+
+    def is_due(self, name: str, tick: int) -> bool:
+        return tick % self.rates[name] == 0
+
     def set_inputs(self, name: str, start_tick: int, step_ticks: int, latest_tick: int | None) -> None:
         """Feed ``name``'s inputs for its step ``[start_tick, start_tick + step_ticks]``.
 
         ``latest_tick``: the newest sample time a producer's value may come from
         (Jacobi: the step's start); None takes the newest computed (Gauss-Seidel).
         """
-        plan = self._inputs[name]
-        if not plan.port.names:
-            return
-        values = plan.port.values
-        for feed in plan.feeds:
-            values[feed.positions] = approximate(self._histories[feed.producer], feed.columns, feed.order,
-                                                 latest_tick, start_tick, step_ticks)
-        if plan.sources or plan.perturbations:
-            t = self.timebase.time(start_tick)
-            values[plan.source_positions] = [s.value(t) for s in plan.sources]
-            for position, signal in plan.perturbations:
-                values[position] += signal.value(t)
-        for position, value in plan.pinned.items():
-            values[position] = value
-        plan.port.flush()
+        self._inputs[name].fill(self._histories, latest_tick, start_tick, step_ticks)
 
     def do_step(self, name: str, start_tick: int, step_ticks: int) -> None:
         time, step = self.timebase.time(start_tick), step_ticks * self.step_size
@@ -265,6 +245,26 @@ class Execution:
     def newest_outputs(self) -> np.ndarray:
         """Every connected output's newest sample, in ``output_names`` order."""
         return np.concatenate([h.newest() for h in self._histories.values()])
+
+    # -- one step: manipulators, the algorithm, the observers -------------------------------
+    def step(self, ticks: int = 1) -> float:
+        """Take one step of ``ticks`` base ticks and tell the observers; returns the new time."""
+        self.advance(ticks)
+        self.communicate()
+        return self.time
+
+    def advance(self, ticks: int = 1) -> None:
+        """The manipulators act, then the algorithm advances every due instance by ``ticks``; no observer."""
+        if ticks != 1 and self.macro_ticks != 1:
+            raise CosimError(f"a step of {ticks} ticks with instances on their own steps: multi-rate runs "
+                             f"advance one base tick at a time")
+        for name in self.instances:
+            if self.is_due(name, self.tick):
+                self._inputs[name].clear()
+        for manipulator in self.manipulators:
+            manipulator.step(self, self.tick)
+        self.algorithm.step(self, self.tick, ticks)
+        self.tick += ticks
 
     def communicate(self) -> None:
         """Tell the observers the values at the present tick and check them for divergence."""
@@ -289,28 +289,31 @@ class Execution:
         """Pin an input to ``value`` (until ``release``), or set a parameter of the instance now."""
         ref = _ref(ref)
         instance = self._instance(ref, "variable")
-        plan = self._inputs[ref.instance]
-        if ref.variable in plan.port.names:
-            plan.pinned[plan.port.names.index(ref.variable)] = float(value)
+        position = self._inputs[ref.instance].position(ref.variable)
+        if position is not None:
+            self._pins.pin(ref.instance, position, value)
         else:
             instance.set_values({ref.variable: value})
 
     def release(self, ref: VariableRef | str) -> None:
         ref = _ref(ref)
-        plan = self._inputs[self._instance(ref, "variable").name]
-        if ref.variable not in plan.port.names or plan.port.names.index(ref.variable) not in plan.pinned:
+        position = self._inputs[self._instance(ref, "variable").name].position(ref.variable)
+        if position is None:
             raise CosimError(f"{ref} is not a pinned input")
-        del plan.pinned[plan.port.names.index(ref.variable)]
+        self._pins.release(ref.instance, position, str(ref))
 
     def save(self) -> Snapshot:
         return Snapshot(self.tick, {n: i.get_state() for n, i in self.instances.items()},
-                        {n: h.snapshot() for n, h in self._histories.items()})
+                        {n: h.snapshot() for n, h in self._histories.items()},
+                        [m.save() for m in self.manipulators])
 
     def restore(self, snapshot: Snapshot) -> None:
         for name, state in snapshot.fmu_states.items():
             self.instances[name].set_state(state)
         for name, history in snapshot.histories.items():
             self._histories[name].restore(history)
+        for manipulator, state in zip(self.manipulators, snapshot.manipulators):
+            manipulator.restore(state)
         self.tick = snapshot.tick
 
     def free(self, snapshot: Snapshot) -> None:
@@ -319,20 +322,6 @@ class Execution:
         snapshot.fmu_states.clear()
 
     # -- running ---------------------------------------------------------------------------
-    def advance(self, ticks: int = 1) -> None:
-        """Advance every instance by ``ticks`` (multi-rate: one tick, each instance when due); no observers."""
-        if ticks != 1 and self.macro_ticks != 1:
-            raise CosimError(f"a step of {ticks} ticks with instances on their own steps: multi-rate runs "
-                             f"advance one base tick at a time")
-        self.algorithm.step(self, self.tick, ticks)
-        self.tick += ticks
-
-    def step(self) -> float:
-        """Take one base step and communicate; returns the new time."""
-        self.advance(1)
-        self.communicate()
-        return self.time
-
     def run_until(self, end_time: float) -> None:
         """Step until ``end_time`` (a whole number of every instance's step from the start)."""
         end = self._check_end(end_time)
@@ -346,8 +335,7 @@ class Execution:
         for point in points:
             if self._stop_reason is not None:
                 raise RunInterrupted(f"{self._stop_reason} at t = {self.time:.6g} s")
-            self.advance(point - self.tick)
-            self.communicate()
+            self.step(point - self.tick)
 
     def request_stop(self, reason: str) -> None:
         """Ask ``run_until`` to stop before its next step (safe from a signal handler)."""
@@ -364,9 +352,7 @@ class Execution:
         for instance in self.instances.values():
             instance.close()
         self.instances.clear()
-        if self._workdir is not None:
-            shutil.rmtree(self._workdir, ignore_errors=True)
-            self._workdir = None
+        self._factory.close()
 
 
 def _ref(ref: VariableRef | str) -> VariableRef:

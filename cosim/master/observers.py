@@ -20,6 +20,14 @@ import pandas as pd
 
 
 class Observer(Protocol):
+    """Records what it needs of the run.  The execution calls, in this order:
+
+    1. ``start(columns)`` once, when the names are resolved (before any instance is instantiated);
+    2. ``observe(time, values)`` at the initial communication point and after every step, ``values``
+       in the order of ``columns`` (a view: copy what you keep);
+    3. ``finish()`` once, when the execution closes, whether the run completed or not.
+    """
+
     def start(self, columns: Sequence[str]) -> None: ...
 
     def observe(self, time: float, values: np.ndarray) -> None: ...

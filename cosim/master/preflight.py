@@ -9,9 +9,8 @@ save/step/restore/step round trip must reproduce the outputs exactly.
 """
 from __future__ import annotations
 
-import shutil
-import tempfile
 from pathlib import Path
+from typing import Callable
 
 from cosim.errors import CosimError
 from cosim.master.algorithms.dependencies import (
@@ -22,7 +21,8 @@ from cosim.master.algorithms.dependencies import (
 from cosim.master.algorithms.fixed_step import GaussSeidel, Jacobi
 from cosim.master.algorithms.step_control import check_rollback
 from cosim.master.execution import Execution
-from cosim.master.fmi.instance import FmuArchive
+from cosim.master.fmi.loader import FmuLoader
+from cosim.master.instances import InstanceFactory
 from cosim.master.history import APPROXIMATIONS
 from cosim.master.system import SystemSpec
 
@@ -31,24 +31,23 @@ CAPABILITIES = ("canHandleVariableCommunicationStepSize", "canGetAndSetFMUstate"
 _APPROXIMATION_NAMES = {order: name for name, order in APPROXIMATIONS.items()}
 
 
-def _rollback_verdict(system: SystemSpec, base_step: float) -> str:
+def _rollback_verdict(system: SystemSpec, base_step: float, factory: Callable[[], InstanceFactory]) -> str:
     try:
-        with Execution(system, base_step, Jacobi()) as execution:
+        with Execution(system, base_step, Jacobi(), instance_factory=factory()) as execution:
             check_rollback(execution)
     except CosimError as exc:
         return f"no: {exc}"
     return "yes (round trip reproduces every output exactly)"
 
 
-def preflight(system: SystemSpec, base_step: float, coupling: str, order: tuple[str, ...] | None = None) -> str:
-    workdir = Path(tempfile.mkdtemp(prefix="cosim_check_"))
+def preflight(system: SystemSpec, base_step: float, coupling: str, order: tuple[str, ...] | None = None,
+              instance_factory: Callable[[], InstanceFactory] = FmuLoader) -> str:
+    """The report; ``instance_factory`` makes a new factory for each look at the instances."""
+    factory = instance_factory()
     try:
-        archives = {}
-        for spec in system.instances:
-            archives.setdefault(Path(spec.fmu).resolve(), FmuArchive.open(Path(spec.fmu), workdir))
-        md = {spec.name: archives[Path(spec.fmu).resolve()].model_description for spec in system.instances}
+        md = {spec.name: factory.open(spec).model_description for spec in system.instances}
     finally:
-        shutil.rmtree(workdir, ignore_errors=True)
+        factory.close()
     dependencies = {name: declared_dependencies(m) for name, m in md.items()}
     steps = {spec.name: spec.step or base_step for spec in system.instances}
     lines = ["instances:"]
@@ -83,6 +82,6 @@ def preflight(system: SystemSpec, base_step: float, coupling: str, order: tuple[
                                              else f"yes, order {', '.join(gs_order)}"))
     ratios = {n: round(h / base_step) for n, h in steps.items()}
     lines.append(f"  multi-rate: {'yes, ratios ' + ', '.join(f'{n} {r}' for n, r in ratios.items()) if len(set(ratios.values())) > 1 else 'not used (one step for all)'}")
-    lines.append(f"  error-controlled steps: {_rollback_verdict(system, base_step)}")
+    lines.append(f"  error-controlled steps: {_rollback_verdict(system, base_step, instance_factory)}")
     lines.append(f"chosen: {coupling}")
     return "\n".join(lines)

@@ -87,7 +87,7 @@ def check_rollback(execution: "Execution") -> None:
     for flag, need in (("canGetAndSetFMUstate", "fmi2GetFMUstate/fmi2SetFMUstate"),
                        ("canHandleVariableCommunicationStepSize", "variable communication steps")):
         missing = [name for name, i in execution.instances.items()
-                   if not getattr(i.archive.model_description.coSimulation, flag)]
+                   if not getattr(i.model_description.coSimulation, flag)]
         if missing:
             raise CosimError(f"error-controlled steps need {need}; {', '.join(missing)} "
                              f"do(es) not declare {flag}")

@@ -165,8 +165,15 @@ class FmuInstance:
             raise FmuError(f"instance {self.name!r}: {exc}{self._recent_messages()}") from None
 
     # -- variables -------------------------------------------------------------------------
+    @property
+    def model_description(self):
+        return self.archive.model_description
+
+    def variable(self, name: str):
+        return self.archive.variable(name, self.name)
+
     def real_reference(self, name: str) -> int:
-        variable = self.archive.variable(name, self.name)
+        variable = self.variable(name)
         if variable.type != "Real":
             raise FmuError(f"instance {self.name!r}: variable {name!r} is {variable.type}, expected Real")
         return variable.valueReference
@@ -177,7 +184,7 @@ class FmuInstance:
     def set_values(self, values: dict[str, float | int]) -> None:
         """Set parameters or start values by name, each checked against the model description."""
         for name, value in values.items():
-            variable = self.archive.variable(name, self.name)
+            variable = self.variable(name)
             vr = [variable.valueReference]
             if variable.type == "Real":
                 self._checked(self.slave.setReal, vr, [float(value)])
@@ -189,7 +196,7 @@ class FmuInstance:
                 self._checked(self.slave.setString, vr, [str(value)])
 
     def get_value(self, name: str) -> float:
-        variable = self.archive.variable(name, self.name)
+        variable = self.variable(name)
         getter = {"Real": self.slave.getReal, "Integer": self.slave.getInteger,
                   "Boolean": self.slave.getBoolean}.get(variable.type)
         if getter is None:

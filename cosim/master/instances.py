@@ -1,0 +1,76 @@
+"""What an execution needs of an instance, and of whatever makes the instances.
+
+The execution talks to its instances through these protocols only, so the
+master's unit tests run on an in-process mock (``tests/master/mock_instance.py``)
+with no FMU built, and ``fmi.loader.FmuLoader`` is the real factory: FMUs
+through fmpy.  The lifecycle the execution drives, in this order:
+``instantiate``, ``set_values`` (parameters and start values), ``setup``,
+``enter_initialization_mode``, port reads and writes, ``exit_initialization_mode``;
+then per step port writes, ``do_step``, port reads; ``get_state``, ``set_state``
+and ``free_state`` for rollback; ``close`` once, whatever happened before.
+"""
+from __future__ import annotations
+
+from typing import Any, Mapping, Protocol, Sequence
+
+import numpy as np
+
+from cosim.master.system import InstanceSpec
+
+
+class Port(Protocol):
+    """A fixed list of Real variables of one instance, read or written in one call."""
+
+    names: tuple[str, ...]
+
+    @property
+    def values(self) -> np.ndarray:
+        """The buffer that ``flush`` sends; fill it in place."""
+
+    def read(self) -> np.ndarray:
+        """The current values (a view that the next read overwrites)."""
+
+    def flush(self) -> None: ...
+
+
+class Instance(Protocol):
+    name: str
+
+    @property
+    def model_description(self) -> Any:
+        """fmpy's ``ModelDescription``: variables, output dependencies, co-simulation capabilities."""
+
+    def variable(self, name: str) -> Any:
+        """The model variable called ``name``; an ``FmuError`` with the closest names if there is none."""
+
+    def port(self, names: Sequence[str]) -> Port: ...
+
+    def instantiate(self) -> None: ...
+
+    def set_values(self, values: Mapping[str, float | int | bool | str]) -> None: ...
+
+    def setup(self, start_time: float, stop_time: float | None) -> None: ...
+
+    def enter_initialization_mode(self) -> None: ...
+
+    def exit_initialization_mode(self) -> None: ...
+
+    def do_step(self, time: float, step: float) -> None: ...
+
+    def get_value(self, name: str) -> float: ...
+
+    def get_state(self) -> Any: ...
+
+    def set_state(self, state: Any) -> None: ...
+
+    def free_state(self, state: Any) -> None: ...
+
+    def close(self) -> None: ...
+
+
+class InstanceFactory(Protocol):
+    """Makes the instances of one execution; the execution closes it after closing them."""
+
+    def open(self, spec: InstanceSpec) -> Instance: ...
+
+    def close(self) -> None: ...

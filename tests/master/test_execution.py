@@ -1,0 +1,127 @@
+"""master/execution.py on mock instances: the lifecycle, time, the step-wise API, rollback, divergence."""
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from cosim.errors import CosimError, SimulationDiverged
+from cosim.master.algorithms.fixed_step import GaussSeidel, Jacobi
+from cosim.master.execution import Execution
+from cosim.master.observers import CsvStreamObserver, LastValueObserver, RecordingObserver
+from cosim.master.system import Connection, InstanceSpec, Source, SystemSpec, VariableRef
+from cosim.models.signals import Constant
+
+from .mock_instance import INTEGRATOR, MockFactory, mock_execution, oscillator
+
+
+def run(system, base, algorithm, duration, **options) -> pd.DataFrame:
+    recorder = RecordingObserver()
+    with mock_execution(system, base, algorithm, stop_time=duration, observers=[recorder], **options) as ex:
+        ex.run_until(duration)
+    return recorder.to_dataframe()
+
+
+def test_recorded_times_are_exact_tick_products():
+    frame = run(oscillator(), 1e-3, Jacobi(), 3.0)
+    assert np.array_equal(frame["time"].to_numpy(), np.arange(3001) * 1e-3)
+
+
+def test_the_lifecycle_runs_in_fmi_order_and_closing_closes_every_instance_and_the_factory():
+    factory = MockFactory([INTEGRATOR])
+    recorder = RecordingObserver()
+    with Execution(oscillator(), 0.1, Jacobi(), stop_time=1.0, observers=[recorder], instance_factory=factory) as ex:
+        ex.run_until(0.5)
+        p = factory.opened["p"]
+        assert p.calls == ["instantiate", "setup", "enter_initialization_mode", "exit_initialization_mode"]
+        assert [round(s.time, 12) for s in p.steps] == [0.0, 0.1, 0.2, 0.3, 0.4]
+    assert factory.closed and all(i.closed for i in factory.opened.values())
+    assert len(recorder.to_dataframe()) == 6
+
+
+def test_a_failure_in_initialization_closes_what_was_opened():
+    factory = MockFactory([INTEGRATOR])
+    system = SystemSpec(oscillator().instances, (Connection(VariableRef("p", "u"), VariableRef("v", "u")),), ())
+    with pytest.raises(CosimError, match=r"connection source p\.u: variable has causality 'input', expected 'output'"):
+        with Execution(system, 0.1, Jacobi(), instance_factory=factory):
+            pass
+    assert factory.closed
+
+
+@pytest.mark.parametrize("system, message", [
+    (SystemSpec(oscillator().instances, oscillator().connections,
+                (Source("extra", VariableRef("p", "u"), Constant(1.0)),)),
+     r"input p\.u has two sources: connection from v\.x and source 'extra'"),
+    (SystemSpec(oscillator().instances, (Connection(VariableRef("w", "x"), VariableRef("p", "u")),), ()),
+     r"no instance named 'w' \(instances: p, v\)"),
+    (SystemSpec(oscillator().instances, (Connection(VariableRef("v", "xx"), VariableRef("p", "u")),), ()),
+     r"has no variable 'xx'; did you mean x"),
+])
+def test_names_are_checked_before_anything_is_instantiated(system, message):
+    with pytest.raises(CosimError, match=message):
+        with mock_execution(system, 0.1, Jacobi()):
+            pass
+
+
+def test_a_non_integer_ratio_is_refused_with_the_instance_and_the_ratio():
+    with pytest.raises(CosimError, match=r"instance 'v': step 0.00025 s is not a whole number .*ratio 2\.5"):
+        mock_execution(oscillator(v_step=2.5e-4), 1e-4, Jacobi())
+
+
+def test_step_by_step_read_pin_release_and_observers(tmp_path: Path):
+    last, stream = LastValueObserver(), CsvStreamObserver(tmp_path / "stream.csv", flush_every=7)
+    with mock_execution(oscillator(), 0.01, Jacobi(), stop_time=1.0, observers=[last, stream]) as ex:
+        assert ex.step() == 0.01 and ex.time == 0.01
+        ex.run_until(0.1)
+        assert last.time == pytest.approx(0.1) and last.values["p.x"] == ex.get("p.x")
+        assert (tmp_path / "stream.csv.partial").exists() and not (tmp_path / "stream.csv").exists()
+        ex.set("p.u", 0.0)                      # pin p's input: p holds still
+        held = ex.get("p.x")
+        ex.run_until(0.2)
+        assert ex.get("p.x") == held and ex.get(VariableRef("p", "u")) == 0.0
+        ex.release("p.u")
+        ex.run_until(0.3)
+        assert ex.get("p.x") != held
+        with pytest.raises(CosimError, match="not a pinned input"):
+            ex.release("p.u")
+        with pytest.raises(CosimError, match="no variable 'q'"):
+            ex.get("p.q")
+        ex.set("p.gain", 0.0)                   # not an input: a parameter, set now
+        assert ex.get("p.gain") == 0.0
+    frame = pd.read_csv(tmp_path / "stream.csv")
+    assert len(frame) == 31 and frame["time"].iloc[-1] == pytest.approx(0.3)
+    assert frame["p.x"].iloc[-1] == last.values["p.x"]
+
+
+def test_restore_rolls_back_instances_histories_and_pins_exactly():
+    with mock_execution(oscillator(order=1), 0.01, GaussSeidel(), stop_time=1.0) as ex:
+        ex.run_until(0.2)
+        ex.set("v.u", 0.5)
+        snapshot = ex.save()
+        ex.run_until(0.4)
+        first = ex.newest_outputs().copy()
+        ex.release("v.u")
+        ex.restore(snapshot)
+        assert ex.time == pytest.approx(0.2)
+        ex.run_until(0.4)                        # the pin is back: the same values as the first time
+        assert np.array_equal(ex.newest_outputs(), first)
+        ex.free(snapshot)
+
+
+def test_divergence_stops_the_run_naming_the_time_and_the_signal():
+    system = SystemSpec(oscillator().instances, oscillator().connections, ())
+    with mock_execution(system, 0.5, Jacobi(), stop_time=100.0, divergence_limit=1.5) as ex:
+        with pytest.raises(SimulationDiverged, match=r"diverged at t = .*: [pv]\.x = .*1\.5"):
+            ex.run_until(100.0)
+
+
+def test_a_multi_rate_run_advances_one_tick_at_a_time():
+    with mock_execution(oscillator(v_step=0.02), 0.01, Jacobi(), stop_time=1.0) as ex:
+        with pytest.raises(CosimError, match="advance one base tick at a time"):
+            ex.advance(2)
+
+
+def test_a_variable_that_is_recorded_gets_a_column():
+    system = SystemSpec((InstanceSpec("p", Path("Integrator.fmu"), {"x_start": 2.0}),), (), ())
+    frame = run(system, 0.1, Jacobi(), 0.2, record=[VariableRef("p", "x")])
+    assert list(frame.columns) == ["time", "p.x"] and list(frame["p.x"]) == [2.0, 2.0, 2.0]

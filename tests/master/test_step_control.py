@@ -1,0 +1,53 @@
+"""master/algorithms/step_control.py on mock instances: error-controlled steps with rollback."""
+import dataclasses
+
+import pytest
+
+from cosim.errors import CosimError
+from cosim.master.algorithms.fixed_step import GaussSeidel, Jacobi
+from cosim.master.algorithms.step_control import StepControl, StepLog, check_rollback, run_error_controlled
+from cosim.master.observers import RecordingObserver
+
+from .mock_instance import GAIN, INTEGRATOR, mock_execution, oscillator, oscillator_error
+
+
+def test_the_error_controlled_oscillator_stays_within_its_tolerance():
+    recorder = RecordingObserver()
+    log = StepLog()
+    control = StepControl(rtol=1e-4, atol=1e-4, min_step=1e-4, max_step=0.1)
+    with mock_execution(oscillator(), control.tick, GaussSeidel(), stop_time=2.0, observers=[recorder]) as ex:
+        run_error_controlled(ex, control, 2.0, log)
+    frame = recorder.to_dataframe()
+    assert frame["time"].iloc[-1] == pytest.approx(2.0)
+    assert oscillator_error(frame) < 1e-2          # the tolerance is local: measured 6.6e-3 over 2 s
+    assert log.accepted == len(frame) - 1 and log.accepted < 2.0 / control.min_step / 100
+    tighter = RecordingObserver()
+    control = dataclasses.replace(control, rtol=1e-6, atol=1e-6)
+    with mock_execution(oscillator(), control.tick, GaussSeidel(), stop_time=2.0, observers=[tighter]) as ex:
+        run_error_controlled(ex, control, 2.0, StepLog())
+    assert oscillator_error(tighter.to_dataframe()) < oscillator_error(frame) / 10
+
+
+def test_error_control_refuses_instances_that_cannot_roll_back(monkeypatch):
+    with mock_execution(oscillator(), 0.01, Jacobi(), stop_time=1.0) as ex:
+        check_rollback(ex)                                   # the mock restores faithfully
+        monkeypatch.setattr(ex.instances["v"], "set_state", lambda state: None)
+        ex.advance(3)
+        with pytest.raises(CosimError, match="round trip does not reproduce v.x"):
+            check_rollback(ex)
+    stiff = dataclasses.replace(INTEGRATOR, can_roll_back=False)
+    with mock_execution(oscillator(), 0.01, Jacobi(), stop_time=1.0, models=[stiff, GAIN]) as ex:
+        with pytest.raises(CosimError, match="p, v do\\(es\\) not declare canGetAndSetFMUstate"):
+            check_rollback(ex)
+    with mock_execution(oscillator(v_step=0.02), 0.01, Jacobi(), stop_time=1.0) as ex:
+        with pytest.raises(CosimError, match="one communication step for all instances"):
+            check_rollback(ex)
+
+
+def test_step_control_settings_are_checked():
+    with pytest.raises(ValueError, match="max_step .* smaller than min_step"):
+        StepControl(rtol=1e-3, atol=1e-3, min_step=1e-3, max_step=1e-4)
+    with pytest.raises(ValueError, match="safety must be below 1"):
+        StepControl(rtol=1e-3, atol=1e-3, min_step=1e-4, max_step=1e-3, safety=1.0)
+    with pytest.raises(ValueError, match=r"initial_step 1 must lie in \[min_step, max_step\]"):
+        StepControl(rtol=1e-3, atol=1e-3, min_step=1e-4, max_step=1e-3, initial_step=1.0)

@@ -49,7 +49,8 @@ def fmu_path(model_name: str, fmu_dir: Path = DEFAULT_FMU_DIR) -> Path:
     return Path(fmu_dir) / f"{model_name}.fmu"
 
 
-def _stage(source: FmuSource, staging: Path) -> Path:
+def stage_slave(source: FmuSource, staging: Path) -> Path:
+    """Copy the slave and its helper package into ``staging``; returns the slave's script there."""
     slave = Path(source.directory) / source.slave_file
     if not slave.is_file():
         raise FmuError(f"slave source {slave} not found; cosim must be installed from a checkout "
@@ -71,7 +72,7 @@ def build_fmu(source: FmuSource, dest_dir: Path = DEFAULT_FMU_DIR) -> Path:
     with tempfile.TemporaryDirectory(prefix="cosim_build_") as tmp:
         staging = Path(tmp) / "src"
         staging.mkdir()
-        script = _stage(source, staging)
+        script = stage_slave(source, staging)
         raw = FmuBuilder.build_FMU(script, dest=Path(tmp) / "out", project_files=[script.parent / f"{script.stem}_lib"],
                                    canGetAndSetFMUstate=True, canSerializeFMUstate=True)
         target = fmu_path(source.model_name, dest_dir)

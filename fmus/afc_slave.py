@@ -13,11 +13,10 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
-from pythonfmu.enums import Fmi2Initial, Fmi2Status
-
 from afc_slave_lib import support
 from afc_slave_lib.models import adaptive_fuzzy, fuzzy
+from pythonfmu import Fmi2Causality, Fmi2Variability, Integer, Real
+from pythonfmu.enums import Fmi2Initial, Fmi2Status
 
 INPUTS = {
     "reference_position": "reference position y_m [rad]",
@@ -35,11 +34,13 @@ DESIGN = {
 }
 
 
-class AdaptiveFuzzyController(Fmi2Slave):
+class AdaptiveFuzzyController(support.SlaveBase):
     author = "cosim project"
     description = "Direct adaptive fuzzy controller (L.X. Wang), 6x6 rules, one axis"
 
     output_dependencies = {"i_q": list(INPUTS)}
+    state_attributes = ("values", "theta")
+    state_arrays = ("theta",)
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -108,8 +109,8 @@ class AdaptiveFuzzyController(Fmi2Slave):
             support.log(self, f"{self.instance_name}: cannot compute i_q: {exc}", Fmi2Status.error)
             return math.nan
 
-    def exit_initialization_mode(self):
-        support.check_setup(self, self._current_law)
+    def _setup(self) -> None:
+        self._current_law()
 
     def _advance(self, current_time: float, step_size: float) -> None:
         law = self._current_law()
@@ -118,19 +119,6 @@ class AdaptiveFuzzyController(Fmi2Slave):
         if not np.all(np.isfinite(self.theta)):
             raise FloatingPointError(f"theta became non-finite at t={current_time + step_size!r}")
 
-    def do_step(self, current_time, step_size):
-        return support.guarded_step(self, self._advance, current_time, step_size)
-
-    def to_xml(self, model_options=dict()):
-        return support.complete_model_structure(super().to_xml(model_options), self.output_dependencies)
-
-    def _get_fmu_state(self):
-        return support.capture_state({"values": self.values, "theta": self.theta})
-
-    def _set_fmu_state(self, state):
-        support.restore_state(self, state, arrays=("theta",))
+    def _restored(self) -> None:
         self.law = None
         self._xi_key = None
-
-    _fmu_state_to_bytes = staticmethod(support.state_to_bytes)
-    _fmu_state_from_bytes = staticmethod(support.state_from_bytes)

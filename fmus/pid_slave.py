@@ -7,21 +7,21 @@ from __future__ import annotations
 
 import math
 
-from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
-from pythonfmu.enums import Fmi2Initial, Fmi2Status
-
 from pid_slave_lib import support
 from pid_slave_lib.models import adaptive_fuzzy, pid
+from pythonfmu import Fmi2Causality, Fmi2Variability, Real
+from pythonfmu.enums import Fmi2Initial, Fmi2Status
 
 INPUTS = ("reference_position", "reference_velocity", "position", "velocity")
 GAINS = {"kp": "proportional gain [A/rad]", "ki": "integral gain [A/(rad s)]", "kd": "derivative gain [A s/rad]"}
 
 
-class PidController(Fmi2Slave):
+class PidController(support.SlaveBase):
     author = "cosim project"
     description = "PID position controller, one axis (the baseline for the adaptive fuzzy controller)"
 
     output_dependencies = {"i_q": list(INPUTS)}
+    state_attributes = ("values",)
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -66,8 +66,8 @@ class PidController(Fmi2Slave):
             support.log(self, f"{self.instance_name}: cannot compute i_q: {exc}", Fmi2Status.error)
             return math.nan
 
-    def exit_initialization_mode(self):
-        support.check_setup(self, self._gains)
+    def _setup(self) -> None:
+        self._gains()
 
     def _advance(self, current_time: float, step_size: float) -> None:
         self._gains()
@@ -75,18 +75,5 @@ class PidController(Fmi2Slave):
         if not math.isfinite(self.values["integral"]):
             raise FloatingPointError(f"the integral became non-finite at t={current_time + step_size!r}")
 
-    def do_step(self, current_time, step_size):
-        return support.guarded_step(self, self._advance, current_time, step_size)
-
-    def to_xml(self, model_options=dict()):
-        return support.complete_model_structure(super().to_xml(model_options), self.output_dependencies)
-
-    def _get_fmu_state(self):
-        return support.capture_state({"values": self.values})
-
-    def _set_fmu_state(self, state):
-        support.restore_state(self, state)
+    def _restored(self) -> None:
         self.params = None
-
-    _fmu_state_to_bytes = staticmethod(support.state_to_bytes)
-    _fmu_state_from_bytes = staticmethod(support.state_from_bytes)

@@ -1,8 +1,15 @@
-"""What every slave of this project needs to dodge pythonfmu 0.7.0's traps.
+"""What every slave of this project needs to dodge pythonfmu 0.7.0's traps, and the base class that applies it.
 
 ``cosim build-fmus`` bundles this file into each FMU as ``<slave>_lib.support``,
 so two FMUs never share a module name (pythonfmu issue #228: all Python FMUs
 in one process share one interpreter and ``sys.modules``).
+
+``SlaveBase`` holds all of the below, so a slave declares only its variables
+and its physics.  pythonfmu 0.7.0 (since PR #217, first in 0.6.4) takes as the
+model the class of the slave module whose MRO reaches ``Fmi2Slave`` deepest,
+at build time (``builder.get_model_class``) and when the FMU loads; abstract
+classes are skipped.  ``SlaveBase`` is abstract, so the slave's own class is
+the model (``tests/test_slave_base.py`` builds one).
 
 * ``guarded_step``: an exception escaping ``do_step`` becomes fmi2Fatal and
   leaves a dangling instance; here it is logged with its traceback and the
@@ -20,10 +27,12 @@ from __future__ import annotations
 
 import json
 import traceback
-from typing import Any, Callable, Iterable, Mapping
+from abc import abstractmethod
+from typing import Any, Callable, Iterable, Mapping, Sequence
 from xml.etree.ElementTree import Element, SubElement
 
 import numpy as np
+from pythonfmu import Fmi2Slave
 from pythonfmu.enums import Fmi2Status
 
 
@@ -130,3 +139,52 @@ def complete_model_structure(root: Element, output_dependencies: Mapping[str, It
         for i in initial:
             SubElement(node, "Unknown", {"index": str(i)})
     return root
+
+
+class SlaveBase(Fmi2Slave):
+    """A slave of this project: guarded steps, a complete model structure, its full state saved and serialized.
+
+    A subclass declares its variables in ``__init__`` and sets:
+
+    * ``output_dependencies``: each output -> the inputs it depends on directly ([]: a state);
+    * ``state_attributes``: the attributes that make up its state (``state_arrays``: those that are
+      numpy arrays), copied whole by fmi2GetFMUstate and fmi2SetFMUstate;
+    * ``_advance(current_time, step_size)``: one communication step with the inputs held; an
+      exception refuses the step (fmi2Discard, the traceback logged), never fmi2Fatal;
+    * optionally ``_setup()``: checks at fmi2ExitInitializationMode (a ValueError is logged as an
+      error and every later step refused), and ``_restored()``: drops what is derived from the
+      state after a restore (caches).
+    """
+
+    output_dependencies: Mapping[str, Sequence[str]] = {}
+    state_attributes: tuple[str, ...] = ()
+    state_arrays: tuple[str, ...] = ()
+
+    @abstractmethod
+    def _advance(self, current_time: float, step_size: float) -> None:
+        """One communication step with the inputs held."""
+
+    def _setup(self) -> None:
+        """Check the parameters before the first step; raise ValueError with the reason."""
+
+    def _restored(self) -> None:
+        """Forget what was derived from the state before a restore."""
+
+    def exit_initialization_mode(self):
+        check_setup(self, self._setup)
+
+    def do_step(self, current_time, step_size):
+        return guarded_step(self, self._advance, current_time, step_size)
+
+    def to_xml(self, model_options=dict()):
+        return complete_model_structure(super().to_xml(model_options), self.output_dependencies)
+
+    def _get_fmu_state(self):
+        return capture_state({name: getattr(self, name) for name in self.state_attributes})
+
+    def _set_fmu_state(self, state):
+        restore_state(self, state, self.state_arrays)
+        self._restored()
+
+    _fmu_state_to_bytes = staticmethod(state_to_bytes)
+    _fmu_state_from_bytes = staticmethod(state_from_bytes)

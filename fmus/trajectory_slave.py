@@ -13,9 +13,8 @@ initialization, at ``t + h`` after a step.  The signals are
 """
 from __future__ import annotations
 
-from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
+from pythonfmu import Fmi2Causality, Fmi2Variability, Integer, Real
 from pythonfmu.enums import Fmi2Initial
-
 from trajectory_slave_lib import support
 from trajectory_slave_lib.models import signals
 
@@ -42,11 +41,12 @@ def make_signal(kind: int, p: dict) -> signals.Signal:
     raise ValueError(f"kind must be 0 (constant), 1 (sine) or 2 (step), got {kind!r}")
 
 
-class TrajectoryGenerator(Fmi2Slave):
+class TrajectoryGenerator(support.SlaveBase):
     author = "cosim project"
     description = "References (position, velocity) and disturbances of the X-Y stage scenarios"
 
     output_dependencies = {name: [] for a in ("x", "y") for name in (f"{a}.position", f"{a}.velocity", f"{a}.disturbance")}
+    state_attributes = ("time", "values")
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -96,31 +96,15 @@ class TrajectoryGenerator(Fmi2Slave):
     def setup_experiment(self, start_time, stop_time=None, tolerance=None):
         self.time = float(start_time)
 
-    def _check(self) -> None:
+    def _setup(self) -> None:
         for channel in CHANNELS:
             try:
                 self._signal(channel)
             except ValueError as exc:
                 raise ValueError(f"{channel}.{exc}") from None
 
-    def exit_initialization_mode(self):
-        support.check_setup(self, self._check)
-
     def _advance(self, current_time: float, step_size: float) -> None:
         self.time = current_time + step_size
 
-    def do_step(self, current_time, step_size):
-        return support.guarded_step(self, self._advance, current_time, step_size)
-
-    def to_xml(self, model_options=dict()):
-        return support.complete_model_structure(super().to_xml(model_options), self.output_dependencies)
-
-    def _get_fmu_state(self):
-        return support.capture_state({"time": self.time, "values": self.values})
-
-    def _set_fmu_state(self, state):
-        support.restore_state(self, state)
+    def _restored(self) -> None:
         self.signals.clear()
-
-    _fmu_state_to_bytes = staticmethod(support.state_to_bytes)
-    _fmu_state_from_bytes = staticmethod(support.state_from_bytes)

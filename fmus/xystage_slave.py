@@ -10,9 +10,8 @@ from __future__ import annotations
 
 import math
 
-from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
+from pythonfmu import Fmi2Causality, Fmi2Variability, Integer, Real
 from pythonfmu.enums import Fmi2Initial
-
 from xystage_slave_lib import support
 from xystage_slave_lib.models import integrators, stage
 
@@ -27,12 +26,13 @@ DESCRIPTIONS = {
 }
 
 
-class XYStage(Fmi2Slave):
+class XYStage(support.SlaveBase):
     author = "cosim project"
     description = "X-Y linear stage with Stribeck friction (Adaptive Fuzzy Control for Linear Motion Stage, eq. 1-3)"
 
     #: Outputs are states: they depend on no input directly.
     output_dependencies = {f"{a}.{q}": [] for a in AXES for q in ("position", "velocity")}
+    state_attributes = ("values", "started")
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -92,8 +92,11 @@ class XYStage(Fmi2Slave):
             raise ValueError(f"max_internal_step must be > 0, got {self.values['max_internal_step']}")
         self.params_dirty = False
 
+    def _setup(self) -> None:
+        self._update_parameters()
+
     def exit_initialization_mode(self):
-        support.check_setup(self, self._update_parameters)
+        super().exit_initialization_mode()
         for axis in AXES:
             self.values[f"{axis}.position"] = self.values[f"{axis}.position_start"]
             self.values[f"{axis}.velocity"] = self.values[f"{axis}.velocity_start"]
@@ -114,18 +117,5 @@ class XYStage(Fmi2Slave):
                 raise FloatingPointError(f"{axis} axis state became non-finite at t={current_time + step_size!r}")
             values[f"{axis}.position"], values[f"{axis}.velocity"] = position, velocity
 
-    def do_step(self, current_time, step_size):
-        return support.guarded_step(self, self._advance, current_time, step_size)
-
-    def to_xml(self, model_options=dict()):
-        return support.complete_model_structure(super().to_xml(model_options), self.output_dependencies)
-
-    def _get_fmu_state(self):
-        return support.capture_state({"values": self.values, "started": self.started})
-
-    def _set_fmu_state(self, state):
-        support.restore_state(self, state)
+    def _restored(self) -> None:
         self.params_dirty = True
-
-    _fmu_state_to_bytes = staticmethod(support.state_to_bytes)
-    _fmu_state_from_bytes = staticmethod(support.state_from_bytes)

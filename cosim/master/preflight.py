@@ -22,8 +22,8 @@ from cosim.master.algorithms.fixed_step import GaussSeidel, Jacobi
 from cosim.master.algorithms.step_control import check_rollback
 from cosim.master.execution import Execution
 from cosim.master.fmi.loader import FmuLoader
-from cosim.master.instances import InstanceFactory
 from cosim.master.history import APPROXIMATIONS
+from cosim.master.instances import InstanceFactory
 from cosim.master.system import SystemSpec
 
 CAPABILITIES = ("canHandleVariableCommunicationStepSize", "canGetAndSetFMUstate", "canSerializeFMUstate",

@@ -3,15 +3,16 @@
 Two instances make the harmonic oscillator p' = v, v' = -p (gain 1 and -1),
 whose solution p = cos t, v = -sin t is the analytic reference for the
 master's couplings and input approximations.  Its output ``x`` is a state
-(no direct feedthrough), and it saves and restores its state for rollback.
+(no direct feedthrough).  ``SlaveBase`` saves and restores its state for rollback.
 """
 from integrator_slave_lib import support
-from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
+from pythonfmu import Fmi2Causality, Fmi2Variability, Real
 from pythonfmu.enums import Fmi2Initial
 
 
-class Integrator(Fmi2Slave):
+class Integrator(support.SlaveBase):
     output_dependencies = {"x": []}
+    state_attributes = ("gain", "x_start", "u", "x", "started")
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -32,23 +33,8 @@ class Integrator(Fmi2Slave):
             self.x = self.x_start
 
     def exit_initialization_mode(self):
+        super().exit_initialization_mode()
         self.started = True
 
     def _advance(self, current_time, step_size):
         self.x += self.gain * self.u * step_size
-
-    def do_step(self, current_time, step_size):
-        return support.guarded_step(self, self._advance, current_time, step_size)
-
-    def to_xml(self, model_options=dict()):
-        return support.complete_model_structure(super().to_xml(model_options), self.output_dependencies)
-
-    def _get_fmu_state(self):
-        return support.capture_state({"gain": self.gain, "x_start": self.x_start, "u": self.u, "x": self.x,
-                                      "started": self.started})
-
-    def _set_fmu_state(self, state):
-        support.restore_state(self, state)
-
-    _fmu_state_to_bytes = staticmethod(support.state_to_bytes)
-    _fmu_state_from_bytes = staticmethod(support.state_from_bytes)

@@ -17,7 +17,8 @@ from pathlib import Path
 
 from cosim.master.algorithms.step_control import StepControl
 from cosim.results import write_json
-from cosim.scenario.loader import load_scenario, with_overrides
+from cosim.scenario.loader import load_scenario
+from cosim.scenario.settings import with_overrides
 from cosim.studies.compare import differences
 from cosim.studies.run import simulate, simulate_monolithic
 

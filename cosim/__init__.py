@@ -43,10 +43,11 @@ _EXPORTS = {
     "InstanceFactory": "cosim.master.instances",
     "FmuLoader": "cosim.master.fmi.loader",
     # the scenario language
-    "Scenario": "cosim.scenario.loader",
+    "Scenario": "cosim.scenario.settings",
+    "XYSetup": "cosim.scenario.xy_setup",
     "load_scenario": "cosim.scenario.loader",
-    "load_cases": "cosim.scenario.loader",
-    "with_overrides": "cosim.scenario.loader",
+    "load_cases": "cosim.scenario.sweep",
+    "with_overrides": "cosim.scenario.settings",
     # the X-Y system
     "build_system": "cosim.xy.system",
     "eq21": "cosim.xy.metrics",

@@ -22,7 +22,7 @@ def _build_fmus(args: argparse.Namespace) -> int:
 
 
 def _overridden(args: argparse.Namespace, scenario, coupling: str | None = None):
-    from cosim.scenario.loader import with_overrides, with_stage_parameters
+    from cosim.scenario.settings import with_overrides, with_stage_parameters
 
     scenario = with_overrides(scenario, step=getattr(args, "step", None), coupling=coupling, duration=args.duration)
     if args.sgn_epsilon is not None:
@@ -69,7 +69,7 @@ def _run_one(args: argparse.Namespace, scenario, out: Path):
 
 
 def _run(args: argparse.Namespace) -> int:
-    from cosim.scenario.loader import load_cases
+    from cosim.scenario.sweep import load_cases
 
     cases = [_overridden(args, case, args.coupling) for case in load_cases(args.scenario)]   # all checked first
     suffix = "_monolithic" if args.monolithic else ""
@@ -129,7 +129,7 @@ def _choices(text: str, allowed: tuple[str, ...]) -> list[str]:
 
 
 def _couplings(text: str) -> list[str]:
-    from cosim.scenario.loader import COUPLINGS
+    from cosim.scenario.settings import COUPLINGS
 
     return _choices(text, COUPLINGS)
 

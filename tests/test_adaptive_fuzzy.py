@@ -2,12 +2,7 @@ import numpy as np
 import pytest
 from scipy.linalg import solve_continuous_lyapunov
 
-from cosim.models.adaptive_fuzzy import (
-    FUZZY_INPUTS_ERROR,
-    AdaptiveFuzzyLaw,
-    AdaptiveFuzzyParameters,
-    solve_lyapunov,
-)
+from cosim.models.adaptive_fuzzy import FUZZY_INPUTS_ERROR, AdaptiveFuzzyLaw, AdaptiveFuzzyParameters, solve_lyapunov
 
 
 def test_P_for_the_paper_gains_by_hand():

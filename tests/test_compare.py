@@ -11,14 +11,9 @@ import pandas as pd
 import pytest
 from conftest import SCENARIOS
 
-from cosim.scenario.loader import load_scenario, with_overrides
-from cosim.studies.compare import (
-    CaseResult,
-    compare,
-    differences,
-    observed_orders,
-    trusted_horizon,
-)
+from cosim.scenario.loader import load_scenario
+from cosim.scenario.settings import with_overrides
+from cosim.studies.compare import CaseResult, compare, differences, observed_orders, trusted_horizon
 from cosim.studies.compare_output import format_table, write_comparison
 from cosim.studies.stable_step import find_stable_step
 

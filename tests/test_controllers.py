@@ -10,7 +10,9 @@ from fmpy import simulate_fmu
 
 from cosim.fmu_build import fmu_path
 from cosim.models import pid
-from cosim.scenario.loader import load_cases, load_scenario, with_overrides
+from cosim.scenario.loader import load_scenario
+from cosim.scenario.settings import with_overrides
+from cosim.scenario.sweep import load_cases
 from cosim.studies.compare import compare
 
 PID_CIRCLE = """
@@ -73,4 +75,4 @@ def test_measurement_noise_reaches_the_controller_in_both(fmu_dir, tmp_path):
 def test_the_pid_baseline_sweep_names_one_case_per_controller():
     cases = load_cases(SCENARIOS / "pid_vs_fuzzy.yaml")
     assert [c.name for c in cases] == ["pid_vs_fuzzy[controller=adaptive_fuzzy]", "pid_vs_fuzzy[controller=pid]"]
-    assert [c.controller_kind for c in cases] == ["adaptive_fuzzy", "pid"]
+    assert [c.xy.controller_kind for c in cases] == ["adaptive_fuzzy", "pid"]

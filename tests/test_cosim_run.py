@@ -12,17 +12,19 @@ import pytest
 from conftest import SCENARIOS
 
 from cosim.errors import SimulationDiverged
-from cosim.scenario.loader import load_cases, load_scenario, with_overrides
+from cosim.scenario.loader import load_scenario
+from cosim.scenario.settings import with_overrides
+from cosim.scenario.sweep import load_cases
 from cosim.studies.run import simulate, write_results
 
 
 def with_custom_fmus_from(scenario, fmu_dir):
     """A scenario's own system with its FMUs taken from the session's fresh build (same file names)."""
-    if scenario.custom_system is None:
+    system = scenario.own_system
+    if system is None:
         return scenario
-    system = scenario.custom_system
     instances = tuple(dataclasses.replace(i, fmu=fmu_dir / i.fmu.name) for i in system.instances)
-    return dataclasses.replace(scenario, custom_system=dataclasses.replace(system, instances=instances))
+    return dataclasses.replace(scenario, setup=dataclasses.replace(system, instances=instances))
 
 
 def test_a_custom_system_runs_with_its_own_names_and_no_paper_metrics(fmu_dir, tmp_path):

@@ -22,7 +22,8 @@ from cosim.master.algorithms.step_control import StepControl
 from cosim.master.execution import Execution
 from cosim.master.observers import RecordingObserver
 from cosim.master.system import SystemSpec
-from cosim.scenario.loader import load_scenario, with_overrides
+from cosim.scenario.loader import load_scenario
+from cosim.scenario.settings import with_overrides
 from cosim.studies.compare import differences
 from cosim.studies.run import simulate, simulate_monolithic, write_results
 from cosim.xy.names import POSITIONS
@@ -58,7 +59,7 @@ def test_the_mock_integrator_and_the_integrator_fmu_agree_bit_for_bit(integrator
 def test_multi_rate_with_every_ratio_one_reproduces_single_rate_bit_for_bit(fmu_dir):
     base = with_overrides(load_scenario(SCENARIOS / "paper_circle.yaml"), duration=0.3)
     single = simulate(base, fmu_dir).results
-    ones = dataclasses.replace(base, instance_steps={"stage": 2e-4, "controller_x": 2e-4, "controller_y": 2e-4})
+    ones = base.with_xy(instance_steps={"stage": 2e-4, "controller_x": 2e-4, "controller_y": 2e-4})
     assert simulate(ones, fmu_dir).results.equals(single)
 
 
@@ -71,7 +72,7 @@ def test_linear_extrapolation_on_the_stage_loop_cuts_the_jacobi_error_against_th
     reference = simulate_monolithic(scenario).results
     error = {}
     for kind in ("zoh", "linear"):
-        run = simulate(dataclasses.replace(scenario, approximation={"default": kind}), fmu_dir)
+        run = simulate(scenario.with_xy(approximation={"default": kind}), fmu_dir)
         error[kind] = max(e[0] for e in differences(run.results, reference, POSITIONS).values())
     assert error["linear"] < error["zoh"] / 3
 

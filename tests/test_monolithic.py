@@ -12,16 +12,11 @@ from cosim.master.algorithms.events import regular_grid
 from cosim.master.system import SystemSpec
 from cosim.models import integrators
 from cosim.models.signals import Step
-from cosim.scenario.loader import load_scenario, with_overrides, with_stage_parameters
+from cosim.scenario.loader import load_scenario
+from cosim.scenario.settings import with_overrides, with_stage_parameters
 from cosim.studies.run import simulate, simulate_monolithic
 from cosim.xy import monolithic
-from cosim.xy.monolithic import (
-    STUCK,
-    ClosedLoopModel,
-    MonolithicError,
-    SolverSettings,
-    solve,
-)
+from cosim.xy.monolithic import STUCK, ClosedLoopModel, MonolithicError, SolverSettings, solve
 from cosim.xy.system import build_system
 
 POSITIONS = (0, 38)       # x and y position in the state vector: [x, x', theta[1..36]] per axis
@@ -87,7 +82,7 @@ def test_a_stuck_axis_holds_still_while_static_friction_can_hold_it():
 def test_a_step_in_a_source_ends_a_segment_and_acts_from_its_time(fmu_dir):
     """With the jump as a segment end the solver rejects no step at it: fewer evaluations, the same result."""
     scenario = _circle(0.6)
-    scenario = dataclasses.replace(scenario, disturbances={"x": Step(0.3, 10.0, -5.0), "y": scenario.disturbances["y"]})
+    scenario = scenario.with_xy(disturbances={"x": Step(0.3, 10.0, -5.0), "y": scenario.xy.disturbances["y"]})
     model = ClosedLoopModel.from_system(build_system(scenario))
     assert model.breakpoints_in(0.0, 0.6) == (0.3,)
     times = regular_grid(0.6, 1e-3)
@@ -156,8 +151,8 @@ def test_a_parameter_override_reaches_the_fmu_and_the_monolithic_model(fmu_dir, 
         changed = with_stage_parameters(base, {name: value})
     else:
         axis = instance[-1]
-        params = {**base.controller_parameters, axis: {**base.controller_parameters[axis], name: value}}
-        changed = dataclasses.replace(base, controller_parameters=params)
+        params = {**base.xy.controller_parameters, axis: {**base.xy.controller_parameters[axis], name: value}}
+        changed = base.with_xy(controller_parameters=params)
     cosim_effect = simulate(changed, fmu_dir).results[POSITION_COLUMNS].to_numpy() - cosim_before
     mono_effect = simulate_monolithic(changed).results[POSITION_COLUMNS].to_numpy() - mono_before
     size = np.max(np.abs(mono_effect))

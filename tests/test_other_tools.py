@@ -20,7 +20,8 @@ from cosim.interop.crosscheck import crosscheck, fmpy_parameter_set, load_tbb
 from cosim.interop.export import GENERATOR, standalone_system, write_osp, write_ssp
 from cosim.master.system import SystemSpec
 from cosim.models.signals import Sinusoid, Step
-from cosim.scenario.loader import load_scenario, with_overrides
+from cosim.scenario.loader import load_scenario
+from cosim.scenario.settings import with_overrides
 from cosim.xy.names import POSITIONS
 
 pytest.importorskip("libcosimpy", reason="make test installs libcosimpy (the 'tools' extra)")
@@ -121,7 +122,8 @@ def test_libcosim_ends_with_an_error_not_a_crash_when_a_controller_fails_mid_run
         import sys
         from cosim.interop.crosscheck import run_libcosim
         from cosim.errors import CosimError
-        from cosim.scenario.loader import load_scenario, with_overrides
+        from cosim.scenario.loader import load_scenario
+        from cosim.scenario.settings import with_overrides
         scenario = with_overrides(load_scenario({str(SCENARIOS / 'paper_circle.yaml')!r}), duration=0.4)
         try:
             run_libcosim({str(osp)!r}, scenario)
@@ -152,7 +154,7 @@ def test_export_refuses_what_the_generator_cannot_produce(fmu_dir, tmp_path):
         def derivative(self, t): return 1.0
         def breakpoints(self, start, end): return ()
 
-    odd = dataclasses.replace(load_scenario(SCENARIOS / "paper.yaml"), references={"x": Ramp(), "y": Ramp()})
+    odd = load_scenario(SCENARIOS / "paper.yaml").with_xy(references={"x": Ramp(), "y": Ramp()})
     with pytest.raises(CosimError, match="x.reference: a Ramp signal has no counterpart in the trajectory generator"):
         standalone_system(odd, fmu_dir)
 

@@ -7,7 +7,8 @@ import numpy as np
 from conftest import SCENARIOS
 
 from cosim.master.parameters import check_parameters
-from cosim.scenario.loader import load_scenario, with_overrides
+from cosim.scenario.loader import load_scenario
+from cosim.scenario.settings import with_overrides
 from cosim.studies.run import simulate, simulate_monolithic
 from cosim.xy.system import build_system
 

@@ -10,7 +10,8 @@ import pytest
 from conftest import SCENARIOS
 
 from cosim.errors import ScenarioError
-from cosim.scenario.loader import load_scenario, with_overrides
+from cosim.scenario.loader import load_scenario
+from cosim.scenario.settings import with_overrides
 
 MINIMAL = """
 duration: 1.0
@@ -30,41 +31,41 @@ def _write(tmp_path, text: str, name: str = "s.yaml"):
 def test_paper_scenario_states_the_papers_settings():
     s = load_scenario(SCENARIOS / "paper.yaml")
     assert (s.duration, s.step, s.coupling) == (10.0, 2e-4, "gauss-seidel")
-    ctrl = s.controller_parameters["x"]
+    ctrl = s.xy.controller_parameters["x"]
     assert (ctrl["k1"], ctrl["k2"], ctrl["r"], ctrl["q11"], ctrl["q22"], ctrl["fuzzy_inputs"]) == (1, 10, 50, 50, 50, 0)
     assert ctrl["theta[1]"] == ctrl["theta[36]"] == 0.0
-    assert s.stage_parameters["x.position_start"] == s.stage_parameters["y.position_start"] == 1.0
+    assert s.xy.stage_parameters["x.position_start"] == s.xy.stage_parameters["y.position_start"] == 1.0
     for axis in "xy":
-        assert s.references[axis].value(0.3) == pytest.approx(math.sin(0.3))
-        assert s.disturbances[axis].value(5.0) == 10.0
+        assert s.xy.references[axis].value(0.3) == pytest.approx(math.sin(0.3))
+        assert s.xy.disturbances[axis].value(5.0) == 10.0
 
 
 def test_circle_contour_gives_cos_and_sin_with_derivatives():
     s = load_scenario(SCENARIOS / "paper_circle.yaml")
     t = 0.7
-    assert s.references["x"].value(t) == pytest.approx(math.cos(t), abs=1e-15)
-    assert s.references["x"].derivative(t) == pytest.approx(-math.sin(t), abs=1e-15)
-    assert s.references["y"].value(t) == pytest.approx(math.sin(t), abs=1e-15)
-    assert s.references["y"].derivative(t) == pytest.approx(math.cos(t), abs=1e-15)
+    assert s.xy.references["x"].value(t) == pytest.approx(math.cos(t), abs=1e-15)
+    assert s.xy.references["x"].derivative(t) == pytest.approx(-math.sin(t), abs=1e-15)
+    assert s.xy.references["y"].value(t) == pytest.approx(math.sin(t), abs=1e-15)
+    assert s.xy.references["y"].derivative(t) == pytest.approx(math.cos(t), abs=1e-15)
 
 
 def test_variants_change_only_their_setting():
     base = load_scenario(SCENARIOS / "paper_circle.yaml")
     swapped = load_scenario(SCENARIOS / "paper_circle_gains_swapped.yaml")
     error = load_scenario(SCENARIOS / "paper_circle_error_inputs.yaml")
-    assert (swapped.controller_parameters["y"]["k1"], swapped.controller_parameters["y"]["k2"]) == (10, 1)
-    assert error.controller_parameters["x"]["fuzzy_inputs"] == 1
+    assert (swapped.xy.controller_parameters["y"]["k1"], swapped.xy.controller_parameters["y"]["k2"]) == (10, 1)
+    assert error.xy.controller_parameters["x"]["fuzzy_inputs"] == 1
     for variant in (swapped, error):
-        assert variant.stage_parameters == base.stage_parameters
+        assert variant.xy.stage_parameters == base.xy.stage_parameters
         assert (variant.step, variant.duration, variant.coupling) == (base.step, base.duration, base.coupling)
 
 
 def test_sine_cosine_with_all_parameters(tmp_path):
     s = load_scenario(_write(tmp_path, MINIMAL))
-    y = s.references["y"]
+    y = s.xy.references["y"]
     assert y.value(0.2) == pytest.approx(0.1 + 2 * math.cos(0.6 + 0.5))
     assert y.derivative(0.2) == pytest.approx(-6 * math.sin(0.6 + 0.5))
-    assert s.disturbances["x"].value(3.0) == 0.0
+    assert s.xy.disturbances["x"].value(3.0) == 0.0
 
 
 def test_axis_overrides_and_step_disturbance(tmp_path):
@@ -74,9 +75,9 @@ controller: {r: 40, x: {r: 30}}
 disturbances:
   y: {kind: step, time: 0.5, after: 10}
 """))
-    assert (s.stage_parameters["x.Fc"], s.stage_parameters["y.Fc"], s.stage_parameters["y.J"]) == (0.2, 0.3, 0.004)
-    assert (s.controller_parameters["x"]["r"], s.controller_parameters["y"]["r"]) == (30, 40)
-    assert (s.disturbances["y"].value(0.4999), s.disturbances["y"].value(0.5)) == (0.0, 10.0)
+    assert (s.xy.stage_parameters["x.Fc"], s.xy.stage_parameters["y.Fc"], s.xy.stage_parameters["y.J"]) == (0.2, 0.3, 0.004)
+    assert (s.xy.controller_parameters["x"]["r"], s.xy.controller_parameters["y"]["r"]) == (30, 40)
+    assert (s.xy.disturbances["y"].value(0.4999), s.xy.disturbances["y"].value(0.5)) == (0.0, 10.0)
 
 
 @pytest.mark.parametrize("text,key,expected", [
@@ -144,8 +145,8 @@ def test_master_settings_are_read_and_checked(tmp_path):
         approximation: {default: linear, stage.x.i_q: quadratic}
     """)
     scenario = load_scenario(_write(tmp_path, text))
-    assert scenario.instance_steps == {"controller_x": 2e-3, "controller_y": 2e-3}
-    assert scenario.approximation == {"default": "linear", "stage.x.i_q": "quadratic"}
+    assert scenario.xy.instance_steps == {"controller_x": 2e-3, "controller_y": 2e-3}
+    assert scenario.xy.approximation == {"default": "linear", "stage.x.i_q": "quadratic"}
     bad = _write(tmp_path, MINIMAL + "approximation: cubic\n", "bad.yaml")
     with pytest.raises(ScenarioError, match="approximation: expected one of zoh, linear, quadratic, found a string 'cubic'"):
         load_scenario(bad)
@@ -171,13 +172,13 @@ def test_cli_check_validates_and_prints_the_preflight_report(fmu_dir, tmp_path):
 
 
 def test_a_sweep_expands_into_named_cases_each_checked(tmp_path):
-    from cosim.scenario.loader import load_cases
+    from cosim.scenario.sweep import load_cases
 
     path = _write(tmp_path, MINIMAL + "sweep:\n  step: [1.0e-3, 5.0e-4]\n  controller.k1: [1, 10]\n")
     cases = load_cases(path)
     assert [c.name for c in cases] == ["s[step=0.001,controller.k1=1]", "s[step=0.001,controller.k1=10]",
                                        "s[step=0.0005,controller.k1=1]", "s[step=0.0005,controller.k1=10]"]
-    assert [(c.step, c.controller_parameters["x"]["k1"]) for c in cases] == [
+    assert [(c.step, c.xy.controller_parameters["x"]["k1"]) for c in cases] == [
         (1e-3, 1.0), (1e-3, 10.0), (5e-4, 1.0), (5e-4, 10.0)]
     with pytest.raises(ScenarioError, match="sweep: this file is a sweep of several cases"):
         load_scenario(path)
@@ -217,7 +218,7 @@ def test_a_sweep_is_checked_whole_before_any_case_runs_and_names_the_bad_case(fm
 
 
 def test_sweep_cases_that_print_alike_are_numbered_and_the_table_has_the_swept_values(tmp_path):
-    from cosim.scenario.loader import load_cases
+    from cosim.scenario.sweep import load_cases
     from cosim.studies.run import RunResult
     from cosim.studies.sweep import sweep_table
 
@@ -255,3 +256,26 @@ def test_step_control_settings_are_checked_in_the_file(tmp_path):
     path.write_text((SCENARIOS / "paper_circle.yaml").read_text() + "step_control: {rtol: 1e-3, atol: 0, max_step: 1e-3}\n")
     with pytest.raises(ScenarioError, match="step_control.atol: expected a number > 0"):
         load_scenario(path)
+
+
+def test_a_scenario_is_its_run_settings_and_either_the_x_y_setup_or_a_system_of_its_own():
+    from cosim.errors import CosimError
+    from cosim.master.system import SystemSpec
+    from cosim.scenario.xy_setup import XYSetup
+
+    built_in = load_scenario(SCENARIOS / "paper_circle.yaml")
+    assert isinstance(built_in.setup, XYSetup) and built_in.own_system is None and built_in.xy is built_in.setup
+    own = load_scenario(SCENARIOS / "custom_pid_system.yaml")
+    assert isinstance(own.setup, SystemSpec) and own.own_system is own.setup
+    with pytest.raises(CosimError, match="custom_pid_system.yaml: this needs the built-in X-Y system"):
+        own.xy
+
+
+def test_a_reader_names_the_file_and_the_sweep_case_it_reads_for(tmp_path):
+    from cosim.scenario.reader import Reader
+
+    reader = Reader(tmp_path / "s.yaml", {"a": {"b": "text"}}, "", case="step=0.1")
+    with pytest.raises(ScenarioError) as caught:
+        reader.child("a").number("b")
+    assert caught.value.file == f"{tmp_path / 's.yaml'} (sweep case step=0.1)" and caught.value.key == "a.b"
+    assert reader.child("a").path == tmp_path / "s.yaml" and reader.child("a").case == "step=0.1"

@@ -10,9 +10,9 @@ import pytest
 import yaml
 from conftest import REPO, SCENARIOS
 
-from cosim.scenario import loader as sc
-from cosim.scenario.loader import _UniqueKeyLoader
+from cosim.scenario import loader, signals
 from cosim.scenario.schema import scenario_schema
+from cosim.scenario.yaml_source import _UniqueKeyLoader
 
 SCHEMA = scenario_schema()
 VALIDATOR = jsonschema.Draft202012Validator(SCHEMA)
@@ -29,9 +29,9 @@ def test_the_schema_is_valid_and_printed_by_the_command_line():
 
 
 def test_the_schema_has_exactly_the_loaders_keys_and_signal_kinds():
-    assert set(SCHEMA["properties"]) == set(sc.TOP_KEYS) | {"sweep"}
+    assert set(SCHEMA["properties"]) == set(loader.TOP_KEYS) | {"sweep"}
     kinds = [variant["properties"]["kind"]["const"] for variant in SCHEMA["$defs"]["signal"]["oneOf"]]
-    assert kinds == list(sc.SIGNAL_KINDS)
+    assert kinds == list(signals.SIGNAL_KINDS)
 
 
 @pytest.mark.parametrize("path", sorted(SCENARIOS.glob("*.yaml")), ids=lambda p: p.stem)

@@ -1,7 +1,6 @@
 """Signal kinds: values, derivatives, breakpoints, reproducible noise; and the master landing on breakpoints."""
 from __future__ import annotations
 
-import dataclasses
 import textwrap
 
 import numpy as np
@@ -10,20 +9,9 @@ from conftest import SCENARIOS
 
 from cosim.errors import ScenarioError
 from cosim.master.algorithms.events import schedule
-from cosim.models.signals import (
-    Chirp,
-    Constant,
-    Noise,
-    Product,
-    Ramp,
-    Sinusoid,
-    Square,
-    Step,
-    Sum,
-    Table,
-    Triangle,
-)
-from cosim.scenario.loader import load_scenario, with_overrides
+from cosim.models.signals import Chirp, Constant, Noise, Product, Ramp, Sinusoid, Square, Step, Sum, Table, Triangle
+from cosim.scenario.loader import load_scenario
+from cosim.scenario.settings import with_overrides
 from cosim.studies.run import simulate, simulate_monolithic
 
 SMOOTH_SIGNALS = [
@@ -93,7 +81,7 @@ def test_every_signal_kind_is_read_from_a_scenario(tmp_path):
                                {kind: points, points: [[0, 0], [1, 1]]}]}
         y: {kind: table, file: traj.csv, column: y, interpolation: previous}
     """)
-    x, y = scenario.references["x"], scenario.references["y"]
+    x, y = scenario.xy.references["x"], scenario.xy.references["y"]
     assert isinstance(x, Sum) and [type(t).__name__ for t in x.terms] == ["Ramp", "Product", "Chirp", "Noise", "Table"]
     assert y.value(0.7) == 1.0 and y.value(1.0) == 2.0
 
@@ -101,7 +89,7 @@ def test_every_signal_kind_is_read_from_a_scenario(tmp_path):
 def test_a_jump_between_communication_points_is_landed_on_exactly(fmu_dir):
     """A disturbance step at 0.10003 s, communication step 2e-4 s: the master steps to 0.10003 s and on."""
     base = with_overrides(load_scenario(SCENARIOS / "paper_circle.yaml"), duration=0.2)
-    scenario = dataclasses.replace(base, disturbances={"x": Step(0.10003, 10.0, 0.0), "y": Constant(10.0)})
+    scenario = base.with_xy(disturbances={"x": Step(0.10003, 10.0, 0.0), "y": Constant(10.0)})
     plan = schedule(0.2, 2e-4, (0.10003,))
     assert plan.tick == pytest.approx(1e-5) and len(plan.points) == 1001
     run = simulate(scenario, fmu_dir).results
@@ -121,7 +109,7 @@ def test_a_jump_on_the_grid_keeps_the_grid_and_acts_at_its_own_time(fmu_dir, tmp
     assert plan.points is None and plan.exact == {50: 0.5, 25: 0.25}
     # 5 * 3e-4 is 0.0014999999999999998: without its own time the jump at 0.0015 would act a step late
     base = with_overrides(load_scenario(SCENARIOS / "paper_circle.yaml"), duration=0.003, step=3e-4)
-    scenario = dataclasses.replace(base, disturbances={"x": Step(0.0015, 0.0, 10.0), "y": Constant(10.0)})
+    scenario = base.with_xy(disturbances={"x": Step(0.0015, 0.0, 10.0), "y": Constant(10.0)})
     run = simulate(scenario, fmu_dir).results
     assert len(run) == 11 and run["time"].iloc[5] == 0.0015
     assert run["disturbance.x"].iloc[4] == 0.0 and run["disturbance.x"].iloc[5] == 10.0
@@ -148,12 +136,12 @@ def test_a_friction_parameter_can_follow_a_signal_in_the_fmu_and_the_monolithic_
     path = tmp_path / "friction.yaml"
     path.write_text(text)
     scenario = load_scenario(path)
-    assert scenario.stage_parameters["x.Kv"] == 0.02 and isinstance(scenario.stage_signals["x.Kv"], Step)
+    assert scenario.xy.stage_parameters["x.Kv"] == 0.02 and isinstance(scenario.xy.stage_signals["x.Kv"], Step)
     run = simulate(scenario, fmu_dir).results
     k = int(np.flatnonzero(run["time"].to_numpy() == 0.50003)[0])
     assert run["stage.x.Kv"].iloc[k - 1] == 0.02 and run["stage.x.Kv"].iloc[k] == 2.0
     mono = simulate_monolithic(scenario).results
-    constant = simulate_monolithic(dataclasses.replace(scenario, stage_signals={}), times=mono["time"].to_numpy()).results
+    constant = simulate_monolithic(scenario.with_xy(stage_signals={}), times=mono["time"].to_numpy()).results
     columns = ["stage.x.position", "stage.y.position"]
     assert np.max(np.abs(run[columns].to_numpy() - mono[columns].to_numpy())) < 5e-4      # measured 4.3e-4
     assert np.max(np.abs(mono[columns].to_numpy() - constant[columns].to_numpy())) > 5e-3  # the change acts

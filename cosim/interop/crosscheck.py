@@ -41,7 +41,7 @@ from cosim.master.algorithms.fixed_step import Jacobi
 from cosim.master.execution import Execution
 from cosim.master.observers import RecordingObserver
 from cosim.master.system import SystemSpec
-from cosim.scenario.loader import Scenario
+from cosim.scenario.settings import Scenario
 from cosim.xy.names import POSITIONS
 
 #: "agrees": positions within this [rad]; ``agrees_until`` is the last common time point before they part

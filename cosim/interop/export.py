@@ -28,7 +28,7 @@ from cosim.master.parameters import check_parameters
 from cosim.master.system import Connection, InstanceSpec, SystemSpec, VariableRef
 from cosim.models.signals import Constant, Signal, Sinusoid, Step
 from cosim.results import _umask, write_atomically
-from cosim.scenario.loader import Scenario
+from cosim.scenario.settings import Scenario
 from cosim.xy.system import build_system
 
 GENERATOR = "trajectory"
@@ -70,16 +70,17 @@ def _generator_output(source_name: str) -> tuple[str, str]:
 
 def standalone_system(scenario: Scenario, fmu_dir: Path | None = None) -> SystemSpec:
     """The scenario's system with the trajectory generator FMU in place of the master's sources."""
-    if scenario.custom_system is not None:
+    if scenario.own_system is not None:
         raise CosimError(f"{scenario.path}: export covers the built-in X-Y system; write an SSP or OSP file for "
                          f"your own system by hand for now")
-    if scenario.stage_signals or scenario.measurement_noise:
+    setup = scenario.xy
+    if setup.stage_signals or setup.measurement_noise:
         raise CosimError(f"{scenario.path}: the trajectory generator covers references and disturbances only; "
                          f"time-varying stage parameters and measurement noise cannot be exported yet")
-    if scenario.instance_steps or scenario.step_control:
+    if setup.instance_steps or scenario.step_control:
         raise CosimError(f"{scenario.path}: export covers fixed, single-rate stepping; remove instance_steps "
                          f"and step_control")
-    fmu_dir = Path(fmu_dir or scenario.fmu_dir or DEFAULT_FMU_DIR)
+    fmu_dir = Path(fmu_dir or setup.fmu_dir or DEFAULT_FMU_DIR)
     base = build_system(scenario, fmu_dir)
     parameters: dict[str, float | int] = {}
     connections = list(base.connections)

@@ -13,11 +13,7 @@ from pathlib import Path
 from typing import Callable
 
 from cosim.errors import CosimError
-from cosim.master.algorithms.dependencies import (
-    declared_dependencies,
-    find_algebraic_loop,
-    gauss_seidel_order,
-)
+from cosim.master.algorithms.dependencies import declared_dependencies, find_algebraic_loop, gauss_seidel_order
 from cosim.master.algorithms.fixed_step import GaussSeidel, Jacobi
 from cosim.master.algorithms.step_control import check_rollback
 from cosim.master.execution import Execution

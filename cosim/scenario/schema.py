@@ -1,7 +1,7 @@
 """The JSON Schema of scenario files, for editors that complete and check YAML (``cosim schema``).
 
-It is built from the key tables the loader checks against (``scenario.py``,
-``system_section.py``), so a key the loader takes is in the schema and a key
+It is built from the key tables the readers check against (``loader.py``, ``settings.py``,
+``signals.py``, ``xy_setup.py``, ``system_section.py``), so a key the loader takes is in the schema and a key
 it refuses is not.  The schema checks form: keys, types, required keys, the
 signal kinds.  The loader checks the rest: ranges, consistency, the FMUs.
 """
@@ -10,8 +10,9 @@ from __future__ import annotations
 from typing import Any
 
 from cosim.master.history import APPROXIMATIONS
-from cosim.scenario import loader as sc
+from cosim.scenario import loader, settings, signals
 from cosim.scenario import system_section as cs
+from cosim.scenario import xy_setup as xy
 
 NUMBER = {"type": "number"}
 TEXT = {"type": "string"}
@@ -38,33 +39,33 @@ def _object(properties: dict[str, Any], required: tuple[str, ...] = ()) -> dict:
 
 
 def _signal(kind: str) -> dict:
-    properties = {key: _SIGNAL_TYPES.get(key, NUMBER) for key in sc.SIGNAL_KEYS[kind]}
+    properties = {key: _SIGNAL_TYPES.get(key, NUMBER) for key in signals.SIGNAL_KEYS[kind]}
     properties["kind"] = {"const": kind}
     return _object(properties, ("kind",))
 
 
 def _stage() -> dict:
-    axis_value = {key: ({"oneOf": [NUMBER, SIGNAL]} if key in sc.TIME_VARYING else NUMBER)
-                  for key in sc.STAGE_AXIS_KEYS}
-    properties = {key: axis_value.get(key, NUMBER) for key in sc.STAGE_KEYS}
-    properties["integrator"] = {"enum": list(sc.INTEGRATORS)}
-    properties.update({axis: _object(axis_value) for axis in sc.AXES})
+    axis_value = {key: ({"oneOf": [NUMBER, SIGNAL]} if key in xy.TIME_VARYING else NUMBER)
+                  for key in xy.STAGE_AXIS_KEYS}
+    properties = {key: axis_value.get(key, NUMBER) for key in xy.STAGE_KEYS}
+    properties["integrator"] = {"enum": list(xy.INTEGRATORS)}
+    properties.update({axis: _object(axis_value) for axis in xy.AXES})
     return _object(properties)
 
 
 def _controller() -> dict:
     variants = []
-    for kind, (_, keys) in sc.CONTROLLER_KINDS.items():
+    for kind, (_, keys) in xy.CONTROLLER_KINDS.items():
         per_axis = {key: NUMBER for key in keys}
         if "fuzzy_inputs" in per_axis:
-            per_axis["fuzzy_inputs"] = {"enum": list(sc.FUZZY_INPUTS)}
-        properties = {"kind": {"const": kind}, **per_axis, **{axis: _object(per_axis) for axis in sc.AXES}}
+            per_axis["fuzzy_inputs"] = {"enum": list(xy.FUZZY_INPUTS)}
+        properties = {"kind": {"const": kind}, **per_axis, **{axis: _object(per_axis) for axis in xy.AXES}}
         variants.append(_object(properties, () if kind == "adaptive_fuzzy" else ("kind",)))
     return {"oneOf": variants}
 
 
 def _axes(required: bool) -> dict:
-    return _object({axis: SIGNAL for axis in sc.AXES}, sc.AXES if required else ())
+    return _object({axis: SIGNAL for axis in xy.AXES}, xy.AXES if required else ())
 
 
 def _system() -> dict:
@@ -85,17 +86,17 @@ def _system() -> dict:
 def _top() -> dict[str, dict]:
     return {
         "name": TEXT, "description": TEXT, "duration": NUMBER, "step": NUMBER,
-        "coupling": {"enum": list(sc.COUPLINGS)}, "order": NAMES, "stage": _stage(), "controller": _controller(),
+        "coupling": {"enum": list(settings.COUPLINGS)}, "order": NAMES, "stage": _stage(), "controller": _controller(),
         "references": _axes(True), "contour": _object(
             {key: ({"const": "circle"} if key == "kind" else
                    {"type": "array", "items": NUMBER, "minItems": 2, "maxItems": 2} if key == "centre" else NUMBER)
-             for key in sc.CONTOUR_KEYS}, ("kind", "radius")),
-        "disturbances": _axes(False), "metrics": _object({key: NUMBER for key in sc.METRICS_KEYS}),
+             for key in xy.CONTOUR_KEYS}, ("kind", "radius")),
+        "disturbances": _axes(False), "metrics": _object({key: NUMBER for key in settings.METRICS_KEYS}),
         "divergence_limit": NUMBER, "fmu_dir": TEXT, "record": NAMES,
         "instance_steps": {"type": "object", "additionalProperties": NUMBER},
         "approximation": {"oneOf": [{"enum": list(APPROXIMATIONS)},
                                     {"type": "object", "additionalProperties": {"enum": list(APPROXIMATIONS)}}]},
-        "step_control": _object({key: NUMBER for key in sc.STEP_CONTROL_KEYS}, ("rtol", "atol", "max_step")),
+        "step_control": _object({key: NUMBER for key in settings.STEP_CONTROL_KEYS}, ("rtol", "atol", "max_step")),
         "parameters": {"type": "object", "additionalProperties": {"type": "object", "additionalProperties": SCALAR}},
         "measurement_noise": _axes(False), "system": _system(),
     }
@@ -103,10 +104,10 @@ def _top() -> dict[str, dict]:
 
 def scenario_schema() -> dict:
     top = _top()
-    if set(top) != set(sc.TOP_KEYS):       # a key the loader takes must be in the schema, and no other
-        raise AssertionError(f"schema and loader differ: {sorted(set(top) ^ set(sc.TOP_KEYS))}")
+    if set(top) != set(loader.TOP_KEYS):       # a key the loader takes must be in the schema, and no other
+        raise AssertionError(f"schema and loader differ: {sorted(set(top) ^ set(loader.TOP_KEYS))}")
     top["sweep"] = {"type": "object", "additionalProperties": {"type": "array", "minItems": 1}, "minProperties": 1}
     schema = _object(top, ("duration", "step"))
     return {"$schema": "https://json-schema.org/draft/2020-12/schema",
             "title": "cosim scenario file", **schema,
-            "$defs": {"signal": {"oneOf": [_signal(kind) for kind in sc.SIGNAL_KINDS]}}}
+            "$defs": {"signal": {"oneOf": [_signal(kind) for kind in signals.SIGNAL_KINDS]}}}

@@ -20,17 +20,12 @@ before any instance steps: names, causality (an output feeds an input), type
 from __future__ import annotations
 
 import re
-from typing import Any, Callable
+from typing import Any
 
 from cosim.master.history import APPROXIMATIONS
-from cosim.master.system import (
-    Connection,
-    InstanceSpec,
-    Source,
-    SystemSpec,
-    VariableRef,
-)
-from cosim.scenario.files import scenario_file
+from cosim.master.system import Connection, InstanceSpec, Source, SystemSpec, VariableRef
+from cosim.scenario.reader import Reader, describe
+from cosim.scenario.signals import read_signal
 
 SYSTEM_KEYS = ("instances", "connections", "sources")
 INSTANCE_KEYS = ("name", "fmu", "parameters", "step")
@@ -40,13 +35,13 @@ _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 _ARROW = re.compile(r"^\s*([^\s]+)\s*->\s*([^\s]+)\s*$")
 
 
-def read_system(r, signal: Callable[[Any], Any], describe: Callable[[Any], str]) -> SystemSpec:
-    """The ``system`` section read with the scenario's reader ``r`` (``_Reader``) and its signal parser."""
+def read_system(r: Reader) -> SystemSpec:
+    """The ``system`` section that ``r`` reads."""
     r.check_keys(SYSTEM_KEYS)
-    base = scenario_file(r.file).parent
+    base = r.path.parent
     instances = []
-    for i, item in enumerate(_list(r, "instances", describe, required=True)):
-        sub = r.__class__(r.file, item, f"{r.key('instances')}[{i}]")
+    for i, item in enumerate(_list(r, "instances", required=True)):
+        sub = r.at(item, f"{r.key('instances')}[{i}]")
         sub.check_keys(INSTANCE_KEYS)
         name = sub.text("name")
         if not _NAME.match(name):
@@ -67,7 +62,7 @@ def read_system(r, signal: Callable[[Any], Any], describe: Callable[[Any], str])
         step = sub.number("step", positive=True) if sub.has("step") else None
         instances.append(InstanceSpec(name, path, dict(parameters.data), step))
     connections = []
-    for i, item in enumerate(_list(r, "connections", describe)):
+    for i, item in enumerate(_list(r, "connections")):
         key = f"{r.key('connections')}[{i}]"
         if isinstance(item, str):
             match = _ARROW.match(item)
@@ -75,34 +70,34 @@ def read_system(r, signal: Callable[[Any], Any], describe: Callable[[Any], str])
                 r.fail(f"expected 'instance.output -> instance.input', found {describe(item)}", f"connections[{i}]")
             source, target, approximation = match.group(1), match.group(2), "zoh"
         else:
-            sub = r.__class__(r.file, item, key)
+            sub = r.at(item, key)
             sub.check_keys(CONNECTION_KEYS)
             source, target = sub.text("from"), sub.text("to")
             approximation = sub.string("approximation", tuple(APPROXIMATIONS), "zoh")
-        connections.append(Connection(_ref(r, source, f"connections[{i}]", describe),
-                                      _ref(r, target, f"connections[{i}]", describe), APPROXIMATIONS[approximation]))
+        connections.append(Connection(_ref(r, source, f"connections[{i}]"),
+                                      _ref(r, target, f"connections[{i}]"), APPROXIMATIONS[approximation]))
     sources = []
-    for i, item in enumerate(_list(r, "sources", describe)):
-        sub = r.__class__(r.file, item, f"{r.key('sources')}[{i}]")
+    for i, item in enumerate(_list(r, "sources")):
+        sub = r.at(item, f"{r.key('sources')}[{i}]")
         sub.check_keys(SOURCE_KEYS)
-        target = _ref(sub, sub.text("target"), "target", describe)
+        target = _ref(sub, sub.text("target"), "target")
         derivative = sub.data.get("derivative", False)
         if not isinstance(derivative, bool):
             sub.fail(f"expected true or false, found {describe(derivative)}", "derivative")
         if not sub.has("signal"):
             sub.fail("required key is missing (expected a signal mapping with 'kind')", "signal")
-        sources.append(Source(sub.text("name", f"source.{target}"), target, signal(sub.child("signal")), derivative))
+        sources.append(Source(sub.text("name", f"source.{target}"), target, read_signal(sub.child("signal")), derivative))
     return SystemSpec(tuple(instances), tuple(connections), tuple(sources))
 
 
-def _list(r, key: str, describe, required: bool = False) -> list:
+def _list(r: Reader, key: str, required: bool = False) -> list:
     value = r.data.get(key, [] if not required else None)
     if not isinstance(value, list) or (required and not value):
         r.fail(f"expected a {'non-empty ' if required else ''}list, found {describe(value)}", key)
     return value
 
 
-def _ref(r, text: Any, key: str, describe) -> VariableRef:
+def _ref(r: Reader, text: Any, key: str) -> VariableRef:
     if not isinstance(text, str) or "." not in text:
         r.fail(f"expected 'instance.variable', found {describe(text)}", key)
     instance, variable = text.split(".", 1)

@@ -9,7 +9,6 @@ reading does to the numbers.  Every number on the page comes from this run.
 """
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
@@ -17,17 +16,9 @@ from typing import Callable
 from cosim.errors import CosimError, RunInterrupted
 from cosim.models.signals import Constant
 from cosim.results import write_atomically
-from cosim.scenario.loader import (
-    Scenario,
-    load_scenario,
-    with_overrides,
-    with_stage_parameters,
-)
-from cosim.studies.compare import (
-    CHECK_LOOSENING,
-    DEFAULT_TRUST_TOLERANCE,
-    solve_reference,
-)
+from cosim.scenario.loader import load_scenario
+from cosim.scenario.settings import Scenario, with_overrides, with_stage_parameters
+from cosim.studies.compare import CHECK_LOOSENING, DEFAULT_TRUST_TOLERANCE, solve_reference
 from cosim.studies.run import RunResult, simulate_monolithic, simulate_or_stop, write_results
 from cosim.xy import metrics, monolithic
 
@@ -64,7 +55,7 @@ VARIANTS = (
     Variant("smooth_sgn", "sgn(v) smoothed to tanh(v / 1e-3)", "smoothed",
             lambda s: with_stage_parameters(s, _both_axes({"sgn_epsilon": 1e-3}))),
     Variant("no_disturbance", "no disturbance (T_L = 0)", "T_L = 0",
-            lambda s: dataclasses.replace(s, disturbances={a: Constant(0.0) for a in s.disturbances})),
+            lambda s: s.with_xy(disturbances={a: Constant(0.0) for a in s.xy.disturbances})),
     Variant("fs_above_fc", "Fs and Fc exchanged (Fs = 0.15 > Fc = 0.09)", "exchanged",
             lambda s: with_stage_parameters(s, _both_axes({"Fs": 0.15, "Fc": 0.09}))),
 )

@@ -27,17 +27,13 @@ import pandas as pd
 from cosim.errors import CosimError, RunInterrupted
 from cosim.master.algorithms import events
 from cosim.master.algorithms.fixed_step import make_algorithm
-from cosim.master.algorithms.step_control import (
-    StepLog,
-    check_rollback,
-    run_error_controlled,
-)
+from cosim.master.algorithms.step_control import StepLog, check_rollback, run_error_controlled
 from cosim.master.execution import Execution
 from cosim.master.observers import RecordingObserver
 from cosim.master.parameters import check_parameters
 from cosim.master.system import VariableRef
 from cosim.results import write_csv, write_json
-from cosim.scenario.loader import Scenario
+from cosim.scenario.settings import Scenario
 from cosim.xy import metrics, monolithic, plots
 from cosim.xy.names import FIGURE_COLUMNS
 from cosim.xy.system import build_system
@@ -136,13 +132,20 @@ def simulate(scenario: Scenario, fmu_dir: Path | None = None) -> RunResult:
     wall = time.perf_counter() - started
     details = {"model": "co-simulation", "coupling": scenario.coupling,
                "order": list(scenario.order) if scenario.order else None,
-               "instance_steps": dict(scenario.instance_steps) or None,
-               "approximation": dict(scenario.approximation)}
+               **_exchange_settings(scenario)}
     if control:
         details["step_control"] = {**dataclasses.asdict(control), "accepted_steps": step_log.accepted,
                                    "rejected_steps": step_log.rejected}
     return RunResult(scenario, frame, _eq21(scenario, frame), status, reason, wall, error, details,
                      step_log.to_dataframe() if control else None)
+
+
+def _exchange_settings(scenario: Scenario) -> dict:
+    """run.json's instance steps and approximation (a system of its own sets them per instance and connection)."""
+    if scenario.own_system is not None:
+        return {"instance_steps": None, "approximation": {"default": "zoh"}}
+    return {"instance_steps": dict(scenario.xy.instance_steps) or None,
+            "approximation": dict(scenario.xy.approximation)}
 
 
 def simulate_or_stop(scenario: Scenario, fmu_dir: Path | None) -> RunResult:

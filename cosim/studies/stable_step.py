@@ -6,7 +6,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
-from cosim.scenario.loader import Scenario, with_overrides
+from cosim.scenario.settings import Scenario, with_overrides
 from cosim.studies.run import simulate_or_stop
 
 

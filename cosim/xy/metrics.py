@@ -11,7 +11,7 @@ import math
 import numpy as np
 import pandas as pd
 
-from cosim.scenario.loader import AXES
+from cosim.scenario.xy_setup import AXES
 from cosim.xy.names import position, reference
 
 #: Section 4 of the paper: (mean, standard deviation).

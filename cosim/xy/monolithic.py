@@ -36,7 +36,7 @@ from cosim.errors import CosimError
 from cosim.master.system import Source, SystemSpec, VariableRef
 from cosim.models import stage
 from cosim.models.signals import Signal
-from cosim.scenario.loader import AXES
+from cosim.scenario.xy_setup import AXES
 from cosim.xy.controller_models import ControllerModel, controller_model, refuse_unknown
 from cosim.xy.names import MEASURED, STAGE, controller_name, position
 

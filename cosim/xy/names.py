@@ -10,7 +10,7 @@ the plots, eq. 21 and the monolithic model read the columns by these names.
 """
 from __future__ import annotations
 
-from cosim.scenario.loader import AXES
+from cosim.scenario.xy_setup import AXES
 
 STAGE = "stage"
 #: the stage FMU's model name

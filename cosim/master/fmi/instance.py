@@ -70,11 +70,7 @@ class FmuInstance:
     # -- lifecycle -------------------------------------------------------------------------
     def instantiate(self) -> None:
         from fmpy.fmi1 import calloc, free
-        from fmpy.fmi2 import (
-            fmi2CallbackAllocateMemoryTYPE,
-            fmi2CallbackFreeMemoryTYPE,
-            fmi2CallbackFunctions,
-        )
+        from fmpy.fmi2 import fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions
         from fmpy.logging import addLoggerProxy
 
         callbacks = fmi2CallbackFunctions()

@@ -1,0 +1,97 @@
+"""Typed access to a scenario file's mappings, with errors that name the file, the sweep case and the key path."""
+from __future__ import annotations
+
+import difflib
+import math
+from pathlib import Path
+from typing import Any
+
+from cosim.errors import ScenarioError
+
+
+class Reader:
+    """One mapping of a scenario file: ``path`` is the file, ``case`` the sweep case it is read for (or None),
+    ``key_path`` where the mapping stands in the file (``references.x.terms[1]``)."""
+
+    def __init__(self, path: Path, data: Any, key_path: str = "", case: str | None = None) -> None:
+        self.path, self.key_path, self.case = Path(path), key_path, case
+        if not isinstance(data, dict):
+            self.fail(f"expected a mapping, found {describe(data)}")
+        self.data = data
+
+    @property
+    def file(self) -> str:
+        """The name errors give: the path, and for a sweep case its label."""
+        return str(self.path) if self.case is None else f"{self.path} (sweep case {self.case})"
+
+    def key(self, name: str) -> str:
+        return f"{self.key_path}.{name}" if self.key_path else name
+
+    def fail(self, message: str, name: str | None = None) -> None:
+        raise ScenarioError(self.file, self.key(name) if name else self.key_path, message)
+
+    def at(self, data: Any, key_path: str) -> "Reader":
+        """A reader of ``data``, standing at ``key_path`` in the same file."""
+        return Reader(self.path, data, key_path, self.case)
+
+    def child(self, name: str) -> "Reader":
+        return self.at(self.data.get(name, {}), self.key(name))
+
+    def check_keys(self, allowed: tuple[str, ...] | list[str]) -> None:
+        for k in self.data:
+            if not isinstance(k, str):
+                self.fail(f"keys must be strings, found {describe(k)}")
+            if k not in allowed:
+                close = difflib.get_close_matches(k, allowed, n=1)
+                hint = f"; did you mean {close[0]!r}?" if close else f"; valid keys: {', '.join(allowed)}"
+                self.fail(f"unknown key{hint}", k)
+
+    def has(self, name: str) -> bool:
+        return name in self.data
+
+    def number(self, name: str, default: float | None = None, *, positive: bool = False,
+               minimum: float | None = None) -> float:
+        if name not in self.data:
+            if default is None:
+                self.fail("required key is missing (expected a number)", name)
+            return default
+        value = self.data[name]
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            self.fail(f"expected a number, found {describe(value)}", name)
+        value = float(value)
+        if not math.isfinite(value):
+            self.fail(f"expected a finite number, found {value}", name)
+        if positive and value <= 0.0:
+            self.fail(f"expected a number > 0, found {value:g}", name)
+        if minimum is not None and value < minimum:
+            self.fail(f"expected a number >= {minimum:g}, found {value:g}", name)
+        return value
+
+    def string(self, name: str, choices: tuple[str, ...], default: str | None = None) -> str:
+        if name not in self.data:
+            if default is None:
+                self.fail(f"required key is missing (expected one of {', '.join(choices)})", name)
+            return default
+        value = self.data[name]
+        if value not in choices:
+            self.fail(f"expected one of {', '.join(choices)}, found {describe(value)}", name)
+        return value
+
+    def text(self, name: str, default: str = "") -> str:
+        value = self.data.get(name, default)
+        if not isinstance(value, str):
+            self.fail(f"expected a string, found {describe(value)}", name)
+        return value
+
+
+def describe(value: Any) -> str:
+    if value is None:
+        return "nothing (null)"
+    kind = {bool: "a boolean", int: "an integer", float: "a number", str: "a string",
+            list: "a list", dict: "a mapping"}.get(type(value), type(value).__name__)
+    text = repr(value)
+    return f"{kind} {text[:60] + '...' if len(text) > 60 else text}"
+
+
+def is_number(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)

@@ -1,0 +1,120 @@
+"""A scenario: the run's settings, and what it runs (the built-in X-Y setup or a system of its own).
+
+Also the checks a change of the settings must pass again (``with_overrides``,
+``with_stage_parameters``: the command line's ``--step``, ``--sgn-epsilon``, ...).
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from cosim.errors import CosimError, ScenarioError
+from cosim.master.algorithms.step_control import StepControl
+from cosim.master.system import SystemSpec
+from cosim.master.timebase import RESOLUTION, whole_ratio
+from cosim.models import stage
+from cosim.scenario.reader import Reader
+from cosim.scenario.xy_setup import AXES, XYSetup
+
+COUPLINGS = ("jacobi", "gauss-seidel")
+MAX_STEPS = 50_000_000
+STEP_CONTROL_KEYS = ("rtol", "atol", "min_step", "max_step", "initial_step", "safety")
+METRICS_KEYS = ("start",)
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """The run settings of a scenario file, and ``setup``: the built-in X-Y setup or the file's own system."""
+
+    path: Path
+    name: str
+    description: str
+    duration: float
+    step: float
+    coupling: str
+    order: tuple[str, ...] | None
+    metrics_start: float
+    divergence_limit: float
+    setup: XYSetup | SystemSpec
+    record: tuple[str, ...] = ()
+    step_control: StepControl | None = None
+    #: the sweep case's label (None: not a sweep case), and its swept key paths and values
+    case: str | None = None
+    case_values: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def own_system(self) -> SystemSpec | None:
+        """The file's own system (``system:``), or None for the built-in X-Y system."""
+        return self.setup if isinstance(self.setup, SystemSpec) else None
+
+    @property
+    def xy(self) -> XYSetup:
+        """The built-in X-Y setup; an error for a scenario with a system of its own."""
+        if not isinstance(self.setup, XYSetup):
+            raise CosimError(f"{self.path}: this needs the built-in X-Y system; the scenario has its own "
+                             f"(system:)")
+        return self.setup
+
+    def with_xy(self, **changes: Any) -> "Scenario":
+        """The scenario with settings of its X-Y setup replaced."""
+        return dataclasses.replace(self, setup=dataclasses.replace(self.xy, **changes))
+
+
+def read_step_control(r: Reader, step: float, duration: float, instance_steps: dict) -> StepControl:
+    """The error control settings, checked against the run they control."""
+    if instance_steps:
+        r.fail("error-controlled steps need one communication step for all instances; remove instance_steps "
+               "or step_control")
+    r.check_keys(STEP_CONTROL_KEYS)
+    values = {"rtol": r.number("rtol", positive=True), "atol": r.number("atol", positive=True),
+              "min_step": r.number("min_step", step, positive=True),
+              "max_step": r.number("max_step", positive=True),
+              "safety": r.number("safety", 0.9, positive=True)}
+    if r.has("initial_step"):
+        values["initial_step"] = r.number("initial_step", positive=True)
+    try:
+        control = StepControl(**values)
+    except ValueError as exc:
+        r.fail(str(exc))
+    if whole_ratio(duration, control.min_step) is None:
+        r.fail(f"the duration {duration:g} s must be a whole number of min_step {control.min_step:g} s")
+    return control
+
+
+def timing_problem(duration: float, step: float) -> tuple[str, str] | None:
+    """What is wrong with a duration and communication step, as (key, message), or None."""
+    if not (math.isfinite(step) and step > 0.0):
+        return "step", f"expected a finite number > 0, found {step!r}"
+    if step < RESOLUTION:
+        return "step", f"{step:g} s is below the time resolution of {RESOLUTION:g} s"
+    if step > duration:
+        return "step", f"the communication step {step:g} s is longer than the duration {duration:g} s"
+    steps = duration / step
+    if steps > MAX_STEPS:
+        return "step", f"duration / step = {steps:.3g} steps; at most {MAX_STEPS:.0e} are allowed"
+    if whole_ratio(duration, step) is None:
+        return "duration", f"the duration {duration:g} s must be a whole number of steps of {step:g} s"
+    return None
+
+
+def with_overrides(scenario: Scenario, **overrides: Any) -> Scenario:
+    """The scenario with top-level settings replaced (None: keep), checked like the file."""
+    changed = dataclasses.replace(scenario, **{k: v for k, v in overrides.items() if v is not None})
+    problem = timing_problem(changed.duration, changed.step)
+    if problem:
+        raise ScenarioError(f"{scenario.path} (with command-line overrides)", problem[0], problem[1])
+    return changed
+
+
+def with_stage_parameters(scenario: Scenario, values: dict[str, float]) -> Scenario:
+    """The scenario with stage FMU parameters (by FMI name, e.g. ``x.sgn_epsilon``) replaced."""
+    params = {**scenario.xy.stage_parameters, **values}
+    for axis in AXES:
+        try:
+            stage.axis_parameters(params, axis)
+        except ValueError as exc:
+            raise ScenarioError(f"{scenario.path} (with command-line overrides)", f"stage.{axis}", str(exc)) from None
+    return scenario.with_xy(stage_parameters=params)

@@ -1,0 +1,89 @@
+"""Sweeps: a file whose ``sweep`` maps dotted key paths to lists of values is every combination of them.
+
+Each case is the file with those values in place, checked like any scenario,
+and named ``<name>[key=value,...]`` (numbered when values print alike).
+"""
+from __future__ import annotations
+
+import copy
+import dataclasses
+import itertools
+import math
+from pathlib import Path
+from typing import Any
+
+from cosim.errors import ScenarioError
+from cosim.scenario.loader import TOP_KEYS, read_scenario
+from cosim.scenario.reader import Reader, describe
+from cosim.scenario.settings import Scenario
+from cosim.scenario.yaml_source import locate, read_yaml
+
+MAX_CASES = 10_000
+
+
+def load_cases(path: str | Path) -> list[Scenario]:
+    """The scenario, or the cases of its ``sweep``: every combination of the listed values.
+
+    ``sweep`` maps dotted key paths of the file (``step``, ``controller.k1``,
+    ``disturbances.x.value``) to lists of values.  Each case is the file with
+    those values in place, checked like any scenario, and named
+    ``<name>[key=value,...]``.
+    """
+    path = Path(path)
+    data, positions = read_yaml(path)
+    try:
+        return _cases(data, path)
+    except ScenarioError as exc:
+        raise locate(exc, positions) from None
+
+
+def _cases(data: Any, path: Path) -> list[Scenario]:
+    if not (isinstance(data, dict) and "sweep" in data):
+        return [read_scenario(data, path)]
+    sweep = Reader(path, data["sweep"], "sweep")
+    if not sweep.data:
+        sweep.fail("expected at least one 'key.path: [values]' entry")
+    keys, lists = [], []
+    for key, values in sweep.data.items():
+        if not isinstance(key, str) or key.split(".")[0] not in TOP_KEYS or key.split(".")[0] in ("sweep", "name"):
+            sweep.fail(f"expected a dotted key path of the scenario (such as step or controller.k1), found {describe(key)}")
+        if not isinstance(values, list) or not values:
+            sweep.fail(f"expected a non-empty list of values, found {describe(values)}", key)
+        keys.append(key)
+        lists.append(values)
+    count = math.prod(len(v) for v in lists)
+    if count > MAX_CASES:
+        sweep.fail(f"{count} cases; at most {MAX_CASES} are allowed")
+    base = {k: v for k, v in data.items() if k != "sweep"}
+    name = base.get("name", path.stem)
+    combinations = list(itertools.product(*lists))
+    labels = [",".join(f"{k}={_label(v)}" for k, v in zip(keys, combination)) for combination in combinations]
+    if len(set(labels)) < len(labels):                  # values that print alike: number the cases
+        labels = [f"{label},#{i + 1}" for i, label in enumerate(labels)]
+    cases = []
+    for combination, label in zip(combinations, labels):
+        document = copy.deepcopy(base)
+        for key, value in zip(keys, combination):
+            _put(document, key, value, str(path))
+        document["name"] = f"{name}[{label}]"
+        case = read_scenario(document, path, label)
+        cases.append(dataclasses.replace(case, case_values={k: _label(v) if isinstance(v, dict) else v
+                                                            for k, v in zip(keys, combination)}))
+    return cases
+
+
+def _label(value: Any) -> str:
+    if isinstance(value, dict):            # a whole section swept: name it by its kind
+        return str(value.get("kind", "mapping"))
+    return format(value, "g") if isinstance(value, float) else str(value)
+
+
+def _put(document: dict, key: str, value: Any, file: str) -> None:
+    parts = key.split(".")
+    node = document
+    for i, part in enumerate(parts[:-1]):
+        child = node.setdefault(part, {})
+        if not isinstance(child, dict):
+            raise ScenarioError(file, f"sweep.{key}", f"{'.'.join(parts[:i + 1])} is not a mapping in the file")
+        node = child
+    node[parts[-1]] = value

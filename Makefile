@@ -6,7 +6,7 @@ STAMP := $(VENV)/.installed
 FMUS := build/fmus/XYStage.fmu build/fmus/AdaptiveFuzzyController.fmu build/fmus/TrajectoryGenerator.fmu build/fmus/PidController.fmu
 SLAVE_SOURCES := $(wildcard fmus/*.py) $(wildcard cosim/models/*.py) cosim/fmu_build.py
 
-.PHONY: demo test report bench fmus clean
+.PHONY: demo test test-fast report bench fmus clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -30,6 +30,10 @@ bench: $(FMUS)
 
 test: $(FMUS)
 	$(BIN)/python -m pytest
+
+# the tests that take under 2 s each (under a minute in all): `make test` runs every one
+test-fast: $(FMUS)
+	$(BIN)/python -m pytest -m "not slow" -q
 
 clean:
 	rm -rf build results .pytest_cache

@@ -31,3 +31,27 @@ def stage_fmu(fmu_dir) -> Path:
 @pytest.fixture(scope="session")
 def controller_fmu(fmu_dir) -> Path:
     return fmu_path("AdaptiveFuzzyController", fmu_dir)
+
+
+#: a test that takes longer than this (call, set-up and tear-down) belongs in `make test` only: mark it slow
+SLOW_SECONDS = 2.0
+_unmarked_slow: list[tuple[str, float]] = []
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_protocol(item, nextitem):
+    import time
+
+    started = time.perf_counter()
+    yield
+    elapsed = time.perf_counter() - started
+    if elapsed > SLOW_SECONDS and item.get_closest_marker("slow") is None:
+        _unmarked_slow.append((item.nodeid, elapsed))
+
+
+def pytest_terminal_summary(terminalreporter):
+    """Name the tests that took over SLOW_SECONDS without the slow mark, so the fast loop stays fast."""
+    if _unmarked_slow:
+        terminalreporter.section("tests over 2 s without @pytest.mark.slow")
+        for nodeid, elapsed in sorted(_unmarked_slow, key=lambda item: -item[1]):
+            terminalreporter.line(f"{elapsed:6.2f} s  {nodeid}")

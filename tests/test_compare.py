@@ -21,6 +21,7 @@ POSITIONS = ("stage.x.position", "stage.y.position")
 PAPER_SCENARIOS = sorted(SCENARIOS.glob("paper*.yaml"))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("coupling", ["jacobi", "gauss-seidel"])
 def test_co_simulation_converges_to_the_monolithic_result_at_first_order(fmu_dir, coupling):
     """A zero-order hold on the exchanged values and the controller's explicit update of theta are both O(h).
@@ -43,6 +44,7 @@ def test_co_simulation_converges_to_the_monolithic_result_at_first_order(fmu_dir
     assert max(cases[-1].errors[s][0] for s in POSITIONS) < (6e-4 if coupling == "jacobi" else 1.5e-4)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("path", PAPER_SCENARIOS, ids=lambda p: p.stem)
 def test_each_shipped_scenario_at_its_default_step_stays_within_the_stated_bound(fmu_dir, path):
     """README, "Co-simulation against the monolithic reference": over 2 s, positions within 1e-3 rad
@@ -55,6 +57,7 @@ def test_each_shipped_scenario_at_its_default_step_stays_within_the_stated_bound
     assert max(abs(v) for v in case.metric_deltas.values()) < 1e-3
 
 
+@pytest.mark.slow
 def test_a_step_past_the_stable_limit_is_reported_as_diverged_with_its_time(fmu_dir, tmp_path):
     scenario = with_overrides(load_scenario(SCENARIOS / "paper_circle.yaml"), duration=1.0)
     comparison = compare(scenario, [1e-3, 2e-4], ["gauss-seidel"], fmu_dir)
@@ -82,6 +85,7 @@ def test_the_stable_step_bisection_brackets_the_limit(fmu_dir):
         assert round(scenario.duration / p.step) * p.step == pytest.approx(scenario.duration, rel=1e-12)
 
 
+@pytest.mark.slow
 def test_the_bisection_widens_when_no_bracket_is_given(fmu_dir):
     scenario = with_overrides(load_scenario(SCENARIOS / "paper_circle.yaml"), duration=1.0, coupling="jacobi")
     found = find_stable_step(scenario, fmu_dir, stable=1e-4, unstable=None, rel_tol=0.1)
@@ -123,6 +127,7 @@ def _cosim(*args: str, cwd) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "cosim", *args], capture_output=True, text=True, cwd=cwd, timeout=600)
 
 
+@pytest.mark.slow
 def test_cli_compare_prints_the_table_and_writes_csv_json_and_plot(fmu_dir, tmp_path):
     out = tmp_path / "cmp"
     done = _cosim("compare", str(SCENARIOS / "paper_circle.yaml"), "--duration", "0.4", "--steps", "4e-4,2e-4",
@@ -137,6 +142,7 @@ def test_cli_compare_prints_the_table_and_writes_csv_json_and_plot(fmu_dir, tmp_
     assert (out / "convergence.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
+@pytest.mark.slow
 def test_cli_run_monolithic_writes_the_same_files_and_columns_as_a_co_simulation(fmu_dir, tmp_path):
     args = [str(SCENARIOS / "paper_circle.yaml"), "--duration", "0.5", "--fmu-dir", str(fmu_dir)]
     mono = _cosim("run", *args, "--monolithic", "--out", str(tmp_path / "mono"), cwd=tmp_path)

@@ -42,6 +42,7 @@ def test_the_pid_fmu_runs_alone_and_integrates_the_error_exactly(fmu_dir):
     ("", 1.5e-3),                                                                         # measured 1.2e-3
     ("measurement_noise:\n  x: {kind: noise, std: 1.0e-3, sample_time: 1.0e-3, seed: 1}\n", 1.5e-3),
 ])
+@pytest.mark.slow
 def test_pid_co_simulation_converges_to_the_monolithic_model(fmu_dir, tmp_path, extra, bound):
     path = tmp_path / "pid.yaml"
     path.write_text(textwrap.dedent(PID_CIRCLE) + extra)
@@ -53,6 +54,7 @@ def test_pid_co_simulation_converges_to_the_monolithic_model(fmu_dir, tmp_path, 
         assert fine.errors[signal][0] < bound
 
 
+@pytest.mark.slow
 def test_measurement_noise_reaches_the_controller_in_both(fmu_dir, tmp_path):
     """The stage's response to the noise matches (correlation 0.9996 measured).  The command itself is compared
     less well: at each noise sample's edge the co-simulated controller still holds the previous sample for a step."""

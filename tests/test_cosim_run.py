@@ -15,7 +15,9 @@ from cosim.errors import SimulationDiverged
 from cosim.scenario.loader import load_scenario
 from cosim.scenario.settings import with_overrides
 from cosim.scenario.sweep import load_cases
-from cosim.studies.run import simulate, write_results
+from cosim.studies.compare import differences
+from cosim.studies.run import simulate, simulate_monolithic, write_results
+from cosim.xy.names import POSITIONS
 
 
 def with_custom_fmus_from(scenario, fmu_dir):
@@ -41,11 +43,25 @@ def test_a_custom_system_runs_with_its_own_names_and_no_paper_metrics(fmu_dir, t
     assert written == {"timeseries.csv", "run.json"}
 
 
+@pytest.mark.parametrize("coupling, low, high", [("jacobi", 1.5e-3, 2.6e-3), ("gauss-seidel", 2e-4, 5.2e-4)])
+def test_paper_circle_runs_0_2_s_through_the_fmus_within_its_coupling_error(fmu_dir, coupling, low, high):
+    """The fast loop's end-to-end run.  Against the monolithic model over 0.2 s, measured: Jacobi 2.08e-3 rad
+    (one step of delay on every connection), Gauss-Seidel 4.2e-4; the bounds are 1.25x those, and Jacobi's
+    floor says the coupling still is Jacobi."""
+    scenario = with_overrides(load_scenario(SCENARIOS / "paper_circle.yaml"), duration=0.2, coupling=coupling)
+    run = simulate(scenario, fmu_dir)
+    assert run.status == "complete" and np.array_equal(run.results["time"].to_numpy(), np.arange(1001) * 2e-4)
+    reference = simulate_monolithic(scenario).results
+    error = max(e[0] for e in differences(run.results, reference, POSITIONS).values())
+    assert low < error < high
+
+
 @pytest.fixture(scope="module")
 def circle_run(fmu_dir):
     return simulate(load_scenario(SCENARIOS / "paper_circle.yaml"), fmu_dir)
 
 
+@pytest.mark.slow
 def test_paper_circle_runs_end_to_end_and_tracks(circle_run):
     r = circle_run
     assert r.status == "complete" and len(r.results) == 50_001
@@ -62,11 +78,13 @@ def test_paper_circle_runs_end_to_end_and_tracks(circle_run):
     assert m["contour"]["mean"] >= max(m["x"]["mean"], m["y"]["mean"])   # E = hypot(e_x, e_y)
 
 
+@pytest.mark.slow
 def test_time_is_exact_multiples_of_the_step(circle_run):
     t = circle_run.results["time"].to_numpy()
     assert np.array_equal(t, np.arange(len(t)) * 2e-4)
 
 
+@pytest.mark.slow
 def test_every_connected_signal_and_source_is_recorded(circle_run):
     assert list(circle_run.results.columns) == [
         "time", "stage.x.position", "stage.x.velocity", "stage.y.position", "stage.y.velocity",
@@ -77,6 +95,7 @@ def test_every_connected_signal_and_source_is_recorded(circle_run):
     assert r["reference.y.velocity"].to_numpy() == pytest.approx(np.cos(r["time"].to_numpy()), abs=1e-12)
 
 
+@pytest.mark.slow
 def test_jacobi_and_gauss_seidel_agree_to_first_order(fmu_dir):
     base = with_overrides(load_scenario(SCENARIOS / "paper_circle.yaml"), duration=1.0)
     diffs = []
@@ -145,6 +164,7 @@ def test_every_shipped_scenario_runs(fmu_dir, path):
     assert np.isfinite(r.results.to_numpy()).all()
 
 
+@pytest.mark.slow
 def test_an_interrupted_run_keeps_its_results_marked_partial(fmu_dir, tmp_path):
     import signal
     import time

@@ -64,6 +64,7 @@ def test_multi_rate_with_every_ratio_one_reproduces_single_rate_bit_for_bit(fmu_
 
 
 # -- input approximation ---------------------------------------------------------------------------
+@pytest.mark.slow
 def test_linear_extrapolation_on_the_stage_loop_cuts_the_jacobi_error_against_the_monolithic_model(fmu_dir):
     """On the X-Y loop the controller integrates theta on held inputs and feeds through, so the order stays 1;
     linear extrapolation still cuts Jacobi's position error about 3.5 times (measured 1.01e-3 -> 2.89e-4)."""
@@ -98,6 +99,7 @@ def test_a_tunable_parameter_can_be_changed_between_steps(fmu_dir):
 
 # -- error-controlled steps ------------------------------------------------------------------------
 
+@pytest.mark.slow
 def test_error_control_meets_its_tolerance_with_fewer_steps_than_a_fixed_step(fmu_dir, tmp_path):
     """paper_circle, 2 s: rtol = atol = 1e-3 gives 1.5e-4 rad against the monolithic model in about
     3300 steps; fixed steps need 5e-5 s (40 000 steps) for the same (1e-4 s gives 2.6e-4)."""

@@ -40,6 +40,7 @@ def _fixed_step_rk4(model: ClosedLoopModel, duration: float, h: float) -> np.nda
     return np.array(y)
 
 
+@pytest.mark.slow
 def test_smooth_friction_agrees_with_fixed_step_rk4():
     """RK4 at 1e-5 s is within 1e-9 here (its error falls 15x from 2e-5 s); DOP853 at rtol 1e-10 within 1e-13."""
     model = ClosedLoopModel.from_system(build_system(_circle(0.15, **{"x.sgn_epsilon": 1e-2, "y.sgn_epsilon": 1e-2})))
@@ -79,6 +80,7 @@ def test_a_stuck_axis_holds_still_while_static_friction_can_hold_it():
     assert monolithic._mode_at_rest(-1.0, 1.0) == STUCK
 
 
+@pytest.mark.slow
 def test_a_step_in_a_source_ends_a_segment_and_acts_from_its_time(fmu_dir):
     """With the jump as a segment end the solver rejects no step at it: fewer evaluations, the same result."""
     scenario = _circle(0.6)

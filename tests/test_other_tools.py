@@ -93,6 +93,7 @@ def test_the_osp_file_names_the_step_the_values_and_the_connections(exported):
                                                      "TrajectoryGenerator.fmu", "XYStage.fmu"]
 
 
+@pytest.mark.slow
 def test_libcosim_ecos_and_fmpy_ssp_agree_with_this_master(exported):
     """Same FMUs, same Jacobi semantics: round-off apart.  FMPy starts every input at 0.0, so it is
     compared with our master started the same way; that start itself moves the result by about 1.6e-3."""
@@ -159,6 +160,7 @@ def test_export_refuses_what_the_generator_cannot_produce(fmu_dir, tmp_path):
         standalone_system(odd, fmu_dir)
 
 
+@pytest.mark.slow
 def test_cli_export_and_crosscheck(fmu_dir, tmp_path):
     args = [str(SCENARIOS / "paper_circle.yaml"), "--duration", "0.2", "--fmu-dir", str(fmu_dir)]
     done = subprocess.run([sys.executable, "-m", "cosim", "export", *args, "--ssp", str(tmp_path / "s.ssp"),

@@ -111,6 +111,7 @@ EXIT_HOST = textwrap.dedent("""
 """)
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(shutil.which("valgrind") is None, reason="needs valgrind to see the use after free")
 def test_exit_time_double_release_is_reproduced_and_avoided(stage_fmu, tmp_path):
     """pythonfmu 0.7.0 frees its interpreter state twice at process exit; cosim resets it first.

@@ -12,6 +12,9 @@ from conftest import SCENARIOS
 from cosim.studies.report import VARIANTS, write_report
 from cosim.xy.metrics import PAPER
 
+#: every test here reads the page of one report run (about 8 s)
+pytestmark = pytest.mark.slow
+
 PAPER_SCENARIOS = sorted(p.stem for p in SCENARIOS.glob("paper*.yaml"))
 
 

@@ -121,6 +121,7 @@ def test_a_missing_table_is_named(tmp_path):
         _scenario(tmp_path, "x: {kind: table, file: missing.csv, column: x}\ny: {kind: constant, value: 0}")
 
 
+@pytest.mark.slow
 def test_a_friction_parameter_can_follow_a_signal_in_the_fmu_and_the_monolithic_model(fmu_dir, tmp_path):
     text = textwrap.dedent("""
         duration: 1.0

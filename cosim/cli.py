@@ -155,12 +155,16 @@ def _check(args: argparse.Namespace) -> int:
     from cosim.xy.system import build_system
 
     scenario = _scenario(args)
-    system = build_system(scenario, Path(args.fmu_dir) if args.fmu_dir else None)
-    check_parameters(system)
-    base = scenario.step_control.tick if scenario.step_control else scenario.step
+    try:
+        system = build_system(scenario, Path(args.fmu_dir) if args.fmu_dir else None)
+        check_parameters(system)
+        base = scenario.step_control.tick if scenario.step_control else scenario.step
+        report = preflight(system, base, scenario.coupling, scenario.order, scenario.recorded_variables)
+    except CosimError as exc:
+        raise exc if str(scenario.path) in str(exc) else type(exc)(f"{scenario.path}: {exc}") from None
     print(f"{args.scenario}: valid; {scenario.duration:g} s, step {scenario.step:g} s, {scenario.coupling}"
           + (", error-controlled" if scenario.step_control else ""))
-    print(preflight(system, base, scenario.coupling, scenario.order))
+    print(report)
     return 0
 
 

@@ -1,8 +1,8 @@
 """Every bad scenario in tests/bad_scenarios/ is refused with its message, exit code 2, no traceback, no files.
 
 Each file's first line is ``# expect: <text>``: a part of the one-line message the
-command line must print.  The files run through ``cosim run`` (in this process:
-``cli.main``, the function the ``cosim`` command calls).
+command line must print.  The files run through ``cosim run`` and ``cosim check`` (in this
+process: ``cli.main``, the function the ``cosim`` command calls).
 """
 from __future__ import annotations
 
@@ -43,6 +43,18 @@ def test_a_bad_scenario_is_refused_with_its_message(path, fmu_dir, tmp_path, cap
     assert _expected(path) in err, err
     assert err.startswith("error: ") and "Traceback" not in err and len(err.strip().splitlines()) == 1
     assert not out.exists()
+
+
+@pytest.mark.parametrize("path", BAD, ids=lambda p: p.stem)
+def test_cosim_check_refuses_a_bad_scenario_with_its_message_too(path, fmu_dir, capsys):
+    args = ["check", str(path), "--duration", "0.01"]
+    if "fmu_dir" not in path.read_text(errors="replace"):
+        args += ["--fmu-dir", str(fmu_dir)]
+    code = cli.main(args)
+    captured = capsys.readouterr()
+    assert code == 2, captured
+    assert _expected(path) in captured.err and captured.err.startswith("error: ") and "Traceback" not in captured.err
+    assert captured.out == ""                   # nothing called valid
 
 
 VALID = (SCENARIOS / "paper.yaml").read_text()

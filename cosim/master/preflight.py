@@ -10,41 +10,48 @@ save/step/restore/step round trip must reproduce the outputs exactly.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Callable
+from typing import Callable, Sequence
 
 from cosim.errors import CosimError
-from cosim.master.algorithms.dependencies import declared_dependencies, find_algebraic_loop, gauss_seidel_order
+from cosim.master.algorithms.dependencies import declared_dependencies, find_algebraic_loop
 from cosim.master.algorithms.fixed_step import GaussSeidel, Jacobi
 from cosim.master.algorithms.step_control import check_rollback
 from cosim.master.execution import Execution
 from cosim.master.fmi.loader import FmuLoader
 from cosim.master.history import APPROXIMATIONS
 from cosim.master.instances import InstanceFactory
-from cosim.master.system import SystemSpec
+from cosim.master.system import SystemSpec, VariableRef
 
 CAPABILITIES = ("canHandleVariableCommunicationStepSize", "canGetAndSetFMUstate", "canSerializeFMUstate",
                 "providesDirectionalDerivative", "canInterpolateInputs", "maxOutputDerivativeOrder")
 _APPROXIMATION_NAMES = {order: name for name, order in APPROXIMATIONS.items()}
 
 
-def _rollback_verdict(system: SystemSpec, base_step: float, factory: Callable[[], InstanceFactory]) -> str:
+def _rollback_verdict(execution: Execution) -> str:
     try:
-        with Execution(system, base_step, Jacobi(), instance_factory=factory()) as execution:
-            check_rollback(execution)
+        check_rollback(execution)
     except CosimError as exc:
         return f"no: {exc}"
     return "yes (round trip reproduces every output exactly)"
 
 
 def preflight(system: SystemSpec, base_step: float, coupling: str, order: tuple[str, ...] | None = None,
-              instance_factory: Callable[[], InstanceFactory] = FmuLoader) -> str:
-    """The report; ``instance_factory`` makes a new factory for each look at the instances."""
-    factory = instance_factory()
-    try:
-        md = {spec.name: factory.open(spec).model_description for spec in system.instances}
-    finally:
-        factory.close()
-    dependencies = {name: declared_dependencies(m) for name, m in md.items()}
+              record: Sequence[VariableRef] = (), instance_factory: Callable[[], InstanceFactory] = FmuLoader) -> str:
+    """The report, from the instances initialized as a run would (names, causality and values checked so);
+    a requested Gauss-Seidel order that does not fit the instances is an error, as in a run."""
+    with Execution(system, base_step, Jacobi(), record=record, instance_factory=instance_factory()) as execution:
+        md = {name: execution.model_description(name) for name in execution.instance_names()}
+        dependencies = {name: declared_dependencies(m) for name, m in md.items()}
+        loop = find_algebraic_loop(system.connections, dependencies)
+        if loop is None:
+            gauss_seidel = GaussSeidel(order)
+            gauss_seidel.bind(execution)
+        rollback = _rollback_verdict(execution)
+    return _report(system, base_step, coupling, md, dependencies, loop, None if loop else gauss_seidel.order, rollback)
+
+
+def _report(system: SystemSpec, base_step: float, coupling: str, md: dict, dependencies: dict,
+            loop: list[str] | None, gs_order: tuple[str, ...] | None, rollback: str) -> str:
     steps = {spec.name: spec.step or base_step for spec in system.instances}
     lines = ["instances:"]
     for spec in system.instances:
@@ -55,9 +62,6 @@ def preflight(system: SystemSpec, base_step: float, coupling: str, order: tuple[
         lines.append("    " + ", ".join(f"{c} {getattr(cs, c)}" for c in CAPABILITIES))
         for output, inputs in dependencies[spec.name].items():
             lines.append(f"    output {output} depends directly on: {', '.join(inputs) or 'no input (a state)'}")
-    loop = find_algebraic_loop(system.connections, dependencies)
-    gs_order = None if loop else (tuple(order) if order else
-                                  gauss_seidel_order(system.instance_names(), system.connections, dependencies))
     lines.append("connections (approximation; delay it adds under each coupling):")
     for c in system.connections:
         producer = c.source.instance
@@ -78,6 +82,6 @@ def preflight(system: SystemSpec, base_step: float, coupling: str, order: tuple[
                                              else f"yes, order {', '.join(gs_order)}"))
     ratios = {n: round(h / base_step) for n, h in steps.items()}
     lines.append(f"  multi-rate: {'yes, ratios ' + ', '.join(f'{n} {r}' for n, r in ratios.items()) if len(set(ratios.values())) > 1 else 'not used (one step for all)'}")
-    lines.append(f"  error-controlled steps: {_rollback_verdict(system, base_step, instance_factory)}")
+    lines.append(f"  error-controlled steps: {rollback}")
     lines.append(f"chosen: {coupling}")
     return "\n".join(lines)

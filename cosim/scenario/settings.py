@@ -13,7 +13,7 @@ from typing import Any
 
 from cosim.errors import CosimError, ScenarioError
 from cosim.master.algorithms.step_control import StepControl
-from cosim.master.system import SystemSpec
+from cosim.master.system import SystemSpec, VariableRef
 from cosim.master.timebase import RESOLUTION, whole_ratio
 from cosim.models import stage
 from cosim.scenario.reader import Reader
@@ -44,6 +44,11 @@ class Scenario:
     #: the sweep case's label (None: not a sweep case), and its swept key paths and values
     case: str | None = None
     case_values: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def recorded_variables(self) -> tuple[VariableRef, ...]:
+        """``record:`` as references (the loader checked each is 'instance.variable')."""
+        return tuple(VariableRef(*name.split(".", 1)) for name in self.record)
 
     @property
     def own_system(self) -> SystemSpec | None:

@@ -31,7 +31,6 @@ from cosim.master.algorithms.step_control import StepLog, check_rollback, run_er
 from cosim.master.execution import Execution
 from cosim.master.observers import RecordingObserver
 from cosim.master.parameters import check_parameters
-from cosim.master.system import VariableRef
 from cosim.results import write_csv, write_json
 from cosim.scenario.settings import Scenario
 from cosim.xy import metrics, monolithic, plots
@@ -99,7 +98,7 @@ def simulate(scenario: Scenario, fmu_dir: Path | None = None) -> RunResult:
                          f"their own steps the jumps must lie on the base step's grid")
     base_step = control.tick if control else (split.tick if split is not None else scenario.step)
     recorder = RecordingObserver(initial_rows=int(scenario.duration / scenario.step) + 2)
-    record = tuple(VariableRef(*name.split(".", 1)) for name in scenario.record)
+    record = scenario.recorded_variables
     step_log = StepLog()
     started = time.perf_counter()
     status, reason, error = "complete", None, None

@@ -236,3 +236,17 @@ def test_build_refuses_a_non_real_variable_without_variability():
                                   '</fmiModelDescription>')
     with pytest.raises(FmuError, match="'n' of type Integer needs an explicit variability"):
         _check_variabilities(root, "Probe.fmu")
+
+
+def test_the_loader_extracts_each_fmu_once_and_removes_its_folder_when_closed(stage_fmu, controller_fmu):
+    from cosim.master.fmi.loader import FmuLoader
+    from cosim.master.system import InstanceSpec
+
+    loader = FmuLoader()
+    x, y = (loader.open(InstanceSpec(name, controller_fmu)) for name in ("controller_x", "controller_y"))
+    stage_instance = loader.open(InstanceSpec("stage", stage_fmu))
+    assert x.archive is y.archive and stage_instance.archive is not x.archive
+    workdir = x.archive.unzip_dir.parent
+    assert sorted(p.name.split("_")[0] for p in workdir.iterdir()) == ["AdaptiveFuzzyController", "XYStage"]
+    loader.close()
+    assert not workdir.exists()

@@ -130,3 +130,16 @@ def test_the_walk_sees_plain_lazy_type_only_and_relative_imports(tmp_path: Path,
 def test_a_module_outside_every_layer_is_an_error() -> None:
     with pytest.raises(AssertionError, match="in no layer"):
         layer("cosim_other.thing")
+
+
+def test_the_readme_architecture_table_lists_every_module_once() -> None:
+    import re
+
+    text = (PACKAGE.parent / "README.md").read_text()
+    section = text[text.index("## Architecture"):text.index("\n## ", text.index("## Architecture") + 1)]
+    listed = [m.group(1) for m in re.finditer(r"^\| `([\w/]+\.py)` \|", section, flags=re.M)]
+    tree = sorted(str(p.relative_to(PACKAGE)) for p in PACKAGE.rglob("*.py")
+                  if p.name != "__init__.py" or p.parent == PACKAGE)
+    assert sorted(listed) == tree, {"not in the README": sorted(set(tree) - set(listed)),
+                                    "not in the tree": sorted(set(listed) - set(tree)),
+                                    "twice": sorted({m for m in listed if listed.count(m) > 1})}

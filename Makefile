@@ -6,7 +6,7 @@ STAMP := $(VENV)/.installed
 FMUS := build/fmus/XYStage.fmu build/fmus/AdaptiveFuzzyController.fmu build/fmus/TrajectoryGenerator.fmu build/fmus/PidController.fmu
 SLAVE_SOURCES := $(wildcard fmus/*.py) $(wildcard cosim/models/*.py) cosim/fmu_build.py
 
-.PHONY: demo test test-fast report bench fmus clean
+.PHONY: demo test test-fast mutants report bench fmus clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -21,6 +21,10 @@ fmus: $(FMUS)
 
 demo: $(FMUS)
 	$(BIN)/cosim run scenarios/paper_circle.yaml --out results/paper_circle
+
+# planted bugs that the suite must catch (about 2 minutes): tests/mutants.py
+mutants: $(FMUS)
+	$(BIN)/python tests/mutants.py
 
 report: $(FMUS)
 	$(BIN)/cosim report --out results/report

@@ -177,7 +177,9 @@ def test_a_repeated_step_runs_once(fmu_dir):
     scenario = with_overrides(load_scenario(SCENARIOS / "paper_circle.yaml"), duration=0.2)
     comparison = compare(scenario, [2e-4, 0.0002, 4e-4], ["gauss-seidel"], fmu_dir)
     assert [c.step for c in comparison.cases] == [4e-4, 2e-4]
-    assert 0.5 < comparison.cases[1].order["stage.x.position"] < 1.5
+    # first order: measured 0.92 between 4e-4 and 2e-4 s over 0.2 s (the finer step's order dips as the
+    # horizon nears: see "Bursting" in the README)
+    assert 0.87 < comparison.cases[1].order["stage.x.position"] < 0.97
 
 
 def test_an_interrupted_run_stops_the_study_instead_of_counting_as_unstable(fmu_dir, monkeypatch):

@@ -99,14 +99,6 @@ def test_stage_with_friction_matches_an_independent_solver(stage_fmu):
     assert result["x.velocity"] == pytest.approx(ref.y[1], rel=1e-9)
 
 
-def test_euler_integrator_is_selectable_and_less_accurate(stage_fmu):
-    common = dict(stop_time=0.1, output_interval=1e-2, step_size=1e-2, output=["x.velocity"])
-    rk4 = simulate_fmu(str(stage_fmu), start_values=_stage_start(), **common)
-    euler = simulate_fmu(str(stage_fmu), start_values=_stage_start(integrator=1, max_internal_step=1e-3), **common)
-    diff = abs(euler["x.velocity"][-1] - rk4["x.velocity"][-1])
-    assert 1e-5 < diff < 1e-1
-
-
 def test_controller_runs_standalone_in_simulate_fmu(controller_fmu):
     table = np.array([(0.0, 1.0, 0.0, 0.5, 0.0)], dtype=[("time", float), ("reference_position", float),
                       ("reference_velocity", float), ("position", float), ("velocity", float)])

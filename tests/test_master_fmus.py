@@ -110,14 +110,15 @@ def test_error_control_meets_its_tolerance_with_fewer_steps_than_a_fixed_step(fm
     log = run.step_log
     reference = simulate_monolithic(scenario, times=run.results["time"].to_numpy()).results
     error = max(e[0] for e in differences(run.results, reference, POSITIONS).values())
-    assert error < 3e-4                              # measured 1.5e-4; the tolerance asked is local, 1e-3
+    assert error < 1.53e-4 * 1.1                     # measured 1.53e-4 (10 % margin); the tolerance asked is local
     fixed = simulate(with_overrides(scenario, step=1e-4), fmu_dir)
     fixed_error = max(e[0] for e in differences(fixed.results, simulate_monolithic(with_overrides(scenario, step=1e-4)).results,
                                                 POSITIONS).values())
     assert error < fixed_error                       # 1e-4 s is not enough: the equal-error step is smaller
     accepted = int(log["accepted"].sum())
     assert accepted == len(run.results) - 1 and accepted < (len(fixed.results) - 1) / 4
-    assert (~log["accepted"]).sum() > 0              # some steps were rejected and rolled back
+    assert 15 <= (~log["accepted"]).sum() <= 30      # measured 23 rejected and rolled back
+    assert (log.loc[log["accepted"] & ~log["at_min_step"], "error"] <= 1.0).all()
     assert log["step"].min() >= 2.5e-5 and log["step"].max() <= 6.4e-4
     times = run.results["time"].to_numpy()
     assert np.allclose(np.diff(times), log.loc[log["accepted"], "step"].to_numpy(), rtol=0, atol=1e-15)
@@ -147,3 +148,15 @@ def test_a_refused_error_control_is_a_set_up_error_not_a_partial_run(fmu_dir, mo
                                    step_control=StepControl(rtol=1e-3, atol=1e-3, min_step=2.5e-5, max_step=6.4e-4))
     with pytest.raises(CosimError, match=r"paper_circle.yaml: error-controlled steps refused"):
         simulate(scenario, fmu_dir)
+
+
+@pytest.mark.slow
+def test_the_readme_multi_rate_claims(fmu_dir):
+    """README, "Multi-rate steps": circle_multirate.yaml (stage at 1e-4 s, controllers at 4e-4 s, Gauss-Seidel)
+    gives the contour eq. 21 of the single-rate run (0.5833 against 0.5832); under Jacobi it diverges
+    (measured at t = 0.5104 s)."""
+    scenario = load_scenario(SCENARIOS / "circle_multirate.yaml")
+    run = simulate(scenario, fmu_dir)
+    assert run.status == "complete" and f"{run.metrics['contour']['mean']:.4f}" == "0.5833"
+    jacobi = simulate(with_overrides(scenario, coupling="jacobi"), fmu_dir)
+    assert jacobi.status == "partial" and "diverged at t = 0.5104 s" in jacobi.reason

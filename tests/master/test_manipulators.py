@@ -90,3 +90,23 @@ def test_a_manipulator_of_ones_own_acts_at_every_step_boundary_before_the_algori
         steps = ex._factory.opened["a"].steps
     assert doubler.boundaries == [0, 0, 1, 2, 3, 4]
     assert all(s.inputs["u"] == 2.0 * SINE.value(s.time) for s in steps)
+
+
+@pytest.mark.parametrize("algorithm", [Jacobi, GaussSeidel])
+def test_a_jump_between_communication_points_is_fed_from_its_own_time_on(algorithm):
+    """A step at 0.10003 s with a 2e-4 s step: the step that holds it is split there, and each do_step is fed
+    the source's value at its own start (the old value up to 0.10003 s, the new one from then on)."""
+    from cosim.master.algorithms.events import breakpoints, schedule
+
+    jump = Step(0.10003, 1.0, -2.0)
+    system = SystemSpec((InstanceSpec("a", FMU),), (), (Source("load", VariableRef("a", "u"), jump),))
+    split = schedule(0.2, 2e-4, breakpoints(system, 0.2))
+    with mock_execution(system, split.tick, algorithm(), stop_time=0.2, exact_times=split.exact) as ex:
+        ex.run_points(split.points)
+        steps = ex._factory.opened["a"].steps
+    starts = [s.time for s in steps]
+    assert 0.10003 in starts and len(steps) == 1001
+    assert all(s.inputs["u"] == jump.value(s.time) for s in steps)
+    k = starts.index(0.10003)
+    assert steps[k - 1].inputs["u"] == 1.0 and steps[k].inputs["u"] == -2.0
+    assert steps[k - 1].step == pytest.approx(3e-5) and steps[k].step == pytest.approx(1.7e-4)

@@ -11,6 +11,19 @@ from cosim.master.observers import RecordingObserver
 from .mock_instance import GAIN, INTEGRATOR, mock_execution, oscillator, oscillator_error
 
 
+def step_doubling_estimate(p: float, v: float, h: float, rtol: float, atol: float) -> float:
+    """The error estimate of one step of ``h`` from (p, v), computed here by hand: Gauss-Seidel on the split
+    oscillator steps p first (p += h v), then v with p's new value (v -= h p); one step of h against two of
+    h/2, each difference scaled by atol + rtol max(|big|, |small|), the largest taken."""
+    def gauss_seidel(p, v, h):
+        p = p + h * v
+        return p, v - h * p
+
+    big = gauss_seidel(p, v, h)
+    small = gauss_seidel(*gauss_seidel(p, v, h / 2), h / 2)
+    return max(abs(s - b) / (atol + rtol * max(abs(s), abs(b))) for s, b in zip(small, big))
+
+
 def test_the_error_controlled_oscillator_stays_within_its_tolerance():
     recorder = RecordingObserver()
     log = StepLog()
@@ -18,8 +31,16 @@ def test_the_error_controlled_oscillator_stays_within_its_tolerance():
     with mock_execution(oscillator(), control.tick, GaussSeidel(), stop_time=2.0, observers=[recorder]) as ex:
         run_error_controlled(ex, control, 2.0, log)
     frame = recorder.to_dataframe()
+    steps = log.to_dataframe()
     assert frame["time"].iloc[-1] == pytest.approx(2.0)
-    assert oscillator_error(frame) < 1e-2          # the tolerance is local: measured 6.6e-3 over 2 s
+    # the estimate the log holds is the step-doubling difference, at each of the first accepted steps
+    for k in range(3):
+        row, start = steps.iloc[k], frame.iloc[k]
+        assert row["error"] == pytest.approx(step_doubling_estimate(start["p.x"], start["v.x"], row["step"],
+                                                                    1e-4, 1e-4), rel=1e-9)
+    assert (steps.loc[steps["accepted"] & ~steps["at_min_step"], "error"] <= 1.0).all()
+    # the tolerance is local: the global error over 2 s is 6.625e-3 (measured); 5 % margin
+    assert oscillator_error(frame) < 6.625e-3 * 1.05
     assert log.accepted == len(frame) - 1 and log.accepted < 2.0 / control.min_step / 100
     tighter = RecordingObserver()
     control = dataclasses.replace(control, rtol=1e-6, atol=1e-6)

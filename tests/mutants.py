@@ -1,0 +1,129 @@
+"""Planted bugs, and whether the suite catches each (``make mutants``; not part of ``make test``).
+
+Each mutant replaces one piece of code (it must occur exactly once) in a copy of
+the working tree, and runs the tests that should catch it there; the FMUs are
+built from the copy's sources by the tests' own session fixture.  A mutant is
+killed when a test fails.  The list holds the bugs that a mutation audit once
+found uncaught: none of them may survive.  Prints a table, writes
+``results/mutants.json`` and exits 1 if any mutant survives.
+
+    python tests/mutants.py [NAME ...]      # all, or the named mutants
+"""
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+@dataclass(frozen=True)
+class Mutant:
+    name: str
+    file: str
+    old: str
+    new: str
+    tests: tuple[str, ...]
+
+
+MUTANTS = (
+    Mutant("eq21-contour-as-sum", "cosim/xy/metrics.py", '"contour": _index(np.hypot(ex, ey))',
+           '"contour": _index(np.abs(ex) + np.abs(ey))', ("tests/test_metrics.py",)),
+    Mutant("eq21-std-as-variance", "cosim/xy/metrics.py", '"std": float(np.sqrt(np.mean((errors - np.mean(errors)) ** 2)))',
+           '"std": float(np.mean((errors - np.mean(errors)) ** 2))', ("tests/test_metrics.py",)),
+    Mutant("eq21-sample-divisor", "cosim/xy/metrics.py", '"std": float(np.sqrt(np.mean((errors - np.mean(errors)) ** 2)))',
+           '"std": float(np.std(errors, ddof=1))', ("tests/test_metrics.py",)),
+    Mutant("error-norm-mean", "cosim/master/algorithms/step_control.py",
+           "error = float(np.max(np.abs(small - big) / scale)) if small.size else 0.0",
+           "error = float(np.mean(np.abs(small - big) / scale)) if small.size else 0.0",
+           ("tests/master/test_step_control.py",)),
+    Mutant("accept-up-to-2", "cosim/master/algorithms/step_control.py", "if error <= 1.0 or ticks == low:",
+           "if error <= 2.0 or ticks == low:",
+           ("tests/test_master_fmus.py::test_error_control_meets_its_tolerance_with_fewer_steps_than_a_fixed_step",)),
+    Mutant("sources-at-step-end", "cosim/master/manipulators.py", "t = host.time_at(tick)",
+           "t = host.time_at(tick + 1)", ("tests/master/test_manipulators.py",)),
+    Mutant("friction-times-J", "cosim/models/stage.py",
+           "- load_torque - friction_torque(v, p, direction)) / p.J",
+           "- load_torque - p.J * friction_torque(v, p, direction)) / p.J", ("tests/test_physics_by_hand.py",)),
+    Mutant("pid-kd-on-position-error", "cosim/models/pid.py", "p.kd * error[1]", "p.kd * error[0]",
+           ("tests/test_physics_by_hand.py",)),
+    Mutant("tunable-parameter-ignored", "fmus/xystage_slave.py",
+           "        elif name in self.parameter_names:\n            self.params_dirty = True",
+           "        elif name in self.parameter_names:\n            pass", ("tests/test_physics_by_hand.py",)),
+    Mutant("rk4-wrong-weights", "cosim/models/integrators.py", "h / 6.0 * (b + 2.0 * c + 2.0 * d + e)",
+           "h / 6.0 * (b + 3.0 * c + 1.0 * d + e)", ("tests/test_physics_by_hand.py",)),
+    Mutant("adaptive-law-first-column-of-P", "cosim/models/adaptive_fuzzy.py", "self.p_n = self.P[:, -1].copy()",
+           "self.p_n = self.P[:, 0].copy()", ("tests/test_physics_by_hand.py",)),
+)
+
+
+def tracked_copy(into: Path) -> Path:
+    """The working tree's files that git does not ignore (uncommitted ones included), copied into ``into``."""
+    files = subprocess.run(["git", "ls-files", "-z", "--cached", "--others", "--exclude-standard"], cwd=REPO,
+                           capture_output=True, check=True).stdout
+    for name in filter(None, files.decode().split("\0")):
+        target = into / name
+        target.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy2(REPO / name, target)
+    return into
+
+
+def run_tests(tree: Path, tests: tuple[str, ...]) -> tuple[bool, str, float]:
+    """(passed, the first failing test or error line, seconds)."""
+    started = time.perf_counter()
+    env = {**os.environ, "PYTHONPATH": str(tree)}
+    done = subprocess.run([sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", *tests],
+                          cwd=tree, env=env, capture_output=True, text=True)
+    lines = (done.stdout + done.stderr).splitlines()
+    first = next((line for line in lines if line.startswith(("FAILED", "ERROR"))), lines[-1] if lines else "")
+    return done.returncode == 0, first, time.perf_counter() - started
+
+
+def main(names: list[str]) -> int:
+    chosen = [m for m in MUTANTS if not names or m.name in names]
+    unknown = set(names) - {m.name for m in MUTANTS}
+    if unknown:
+        print(f"unknown mutants: {', '.join(sorted(unknown))}; known: {', '.join(m.name for m in MUTANTS)}")
+        return 2
+    rows = []
+    with tempfile.TemporaryDirectory(prefix="cosim_mutants_") as tmp:
+        pristine = tracked_copy(Path(tmp) / "pristine")
+        tests = tuple(sorted({t for m in chosen for t in m.tests}))
+        ok, first, seconds = run_tests(pristine, tests)
+        if not ok:
+            print(f"the unmutated tree fails its tests ({first}); fix that first")
+            return 2
+        print(f"unmutated: the {len(tests)} test selections pass ({seconds:.0f} s)")
+        for mutant in chosen:
+            tree = Path(tmp) / mutant.name
+            shutil.copytree(pristine, tree)
+            path = tree / mutant.file
+            text = path.read_text()
+            if text.count(mutant.old) != 1:
+                print(f"{mutant.name}: the code to mutate occurs {text.count(mutant.old)} times in {mutant.file}")
+                return 2
+            path.write_text(text.replace(mutant.old, mutant.new))
+            passed, first, seconds = run_tests(tree, mutant.tests)
+            rows.append({"mutant": mutant.name, "file": mutant.file, "killed": not passed, "by": first,
+                         "seconds": round(seconds, 1)})
+            print(f"{mutant.name:34} {'killed' if not passed else 'SURVIVED':9} {seconds:6.1f} s  {first[:90]}",
+                  flush=True)
+            shutil.rmtree(tree)
+    out = REPO / "results" / "mutants.json"
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(rows, indent=2) + "\n")
+    survivors = [r["mutant"] for r in rows if not r["killed"]]
+    print(f"{len(rows) - len(survivors)} of {len(rows)} mutants killed" +
+          (f"; survived: {', '.join(survivors)}" if survivors else "") + f"; wrote {out}")
+    return 1 if survivors else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))

@@ -26,6 +26,9 @@ def _overridden(args: argparse.Namespace, scenario, coupling: str | None = None)
 
     scenario = with_overrides(scenario, step=getattr(args, "step", None), coupling=coupling, duration=args.duration)
     if args.sgn_epsilon is not None:
+        if scenario.own_system is not None:
+            raise CosimError(f"{scenario.path}: --sgn-epsilon sets the built-in stage's friction; this scenario has "
+                             f"a system of its own: set x.sgn_epsilon among its instance's parameters")
         scenario = with_stage_parameters(scenario, {f"{a}.sgn_epsilon": args.sgn_epsilon for a in ("x", "y")})
     return scenario
 

@@ -8,8 +8,9 @@ in one process share one interpreter and ``sys.modules``).
 and its physics.  pythonfmu 0.7.0 (since PR #217, first in 0.6.4) takes as the
 model the class of the slave module whose MRO reaches ``Fmi2Slave`` deepest,
 at build time (``builder.get_model_class``) and when the FMU loads; abstract
-classes are skipped.  ``SlaveBase`` is abstract, so the slave's own class is
-the model (``tests/test_slave_base.py`` builds one).
+classes are skipped.  The slaves reach the base as ``support.SlaveBase`` (not a
+member of their module), and it is abstract besides, so the slave's own class
+is the model (``tests/test_slave_base.py`` checks pythonfmu's choice).
 
 * ``guarded_step``: an exception escaping ``do_step`` becomes fmi2Fatal and
   leaves a dangling instance; here it is logged with its traceback and the

@@ -61,6 +61,18 @@ MUTANTS = (
            "h / 6.0 * (b + 3.0 * c + 1.0 * d + e)", ("tests/test_physics_by_hand.py",)),
     Mutant("adaptive-law-first-column-of-P", "cosim/models/adaptive_fuzzy.py", "self.p_n = self.P[:, -1].copy()",
            "self.p_n = self.P[:, 0].copy()", ("tests/test_physics_by_hand.py",)),
+    # the master's own units, on mock instances
+    Mutant("no-initial-settling", "cosim/master/execution.py", "for _ in range(len(self.instances)):",
+           "for _ in range(0):", ("tests/master",)),
+    Mutant("parameters-after-initialization-mode", "cosim/master/execution.py",
+           "            instance.set_values(spec.parameters)\n            instance.setup(self.start_time, self.stop_time)\n"
+           "            instance.enter_initialization_mode()",
+           "            instance.setup(self.start_time, self.stop_time)\n            instance.enter_initialization_mode()\n"
+           "            instance.set_values(spec.parameters)", ("tests/master",)),
+    Mutant("saved-states-never-freed", "cosim/master/execution.py", "self.instances[name].free_state(state)", "pass",
+           ("tests/master",)),
+    Mutant("sources-evaluated-at-every-tick", "cosim/master/manipulators.py", "if host.is_due(instance, tick):",
+           "if True:", ("tests/master",)),
 )
 
 
@@ -113,7 +125,7 @@ def main(names: list[str]) -> int:
             passed, first, seconds = run_tests(tree, mutant.tests)
             rows.append({"mutant": mutant.name, "file": mutant.file, "killed": not passed, "by": first,
                          "seconds": round(seconds, 1)})
-            print(f"{mutant.name:34} {'killed' if not passed else 'SURVIVED':9} {seconds:6.1f} s  {first[:90]}",
+            print(f"{mutant.name:38} {'killed' if not passed else 'SURVIVED':9} {seconds:6.1f} s  {first[:90]}",
                   flush=True)
             shutil.rmtree(tree)
     out = REPO / "results" / "mutants.json"

@@ -81,6 +81,7 @@ def test_any_yaml_document_gives_a_scenario_or_a_scenario_error(document, tmp_pa
     _loads_or_refuses(path)
 
 
+@pytest.mark.slow
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(data=st.data())
 def test_a_valid_scenario_with_one_value_changed_gives_a_scenario_or_a_scenario_error(data, tmp_path):

@@ -135,6 +135,7 @@ def test_gauss_seidel_order_is_checked(fmu_dir):
         simulate(with_overrides(s, duration=0.01), fmu_dir)
 
 
+@pytest.mark.slow
 def test_cli_run_writes_results_and_prints_the_paper_table(fmu_dir, tmp_path):
     proc = subprocess.run([sys.executable, "-m", "cosim", "run", str(SCENARIOS / "paper_circle.yaml"),
                            "--duration", "0.5", "--fmu-dir", str(fmu_dir), "--out", str(tmp_path)],

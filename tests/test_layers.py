@@ -82,6 +82,37 @@ def test_every_import_points_down_the_layers() -> None:
     assert not upward, "imports that point up:\n" + "\n".join(upward)
 
 
+def test_the_models_import_only_each_other_since_every_fmu_bundles_a_copy_of_them() -> None:
+    outside = [f"{m} imports {d}" for m, deps in graph().items() if m.startswith("cosim.models")
+               for d in sorted(deps) if not d.startswith("cosim.models")]
+    assert not outside, outside
+
+
+#: inside the master, lowest first: the FMI layer and the names; what fills inputs; the execution; what drives it
+MASTER_LAYERS: tuple[tuple[str, ...], ...] = (
+    ("cosim.master.system", "cosim.master.timebase", "cosim.master.fmi", "cosim.master.instances",
+     "cosim.master.history", "cosim.master.observers", "cosim.master.parameters",
+     "cosim.master.algorithms.dependencies", "cosim.master.algorithms.events"),
+    ("cosim.master.feeds", "cosim.master.manipulators", "cosim.master.algorithms.base",
+     "cosim.master.algorithms.fixed_step"),
+    ("cosim.master.execution",),
+    ("cosim.master.algorithms.step_control", "cosim.master.preflight", "cosim.master", "cosim.master.algorithms"),
+)
+
+
+def test_inside_the_master_imports_point_down_too() -> None:
+    def sublayer(module: str) -> int:
+        matches = [(i, len(p)) for i, prefixes in enumerate(MASTER_LAYERS) for p in prefixes
+                   if module == p or module.startswith(p + ".")]
+        assert matches, f"{module} is in no layer of the master: add it to MASTER_LAYERS"
+        return max(matches, key=lambda m: m[1])[0]
+
+    edges = {m: d for m, d in graph().items() if m.startswith("cosim.master")}
+    upward = [f"{m} imports {d}" for m, deps in edges.items() for d in sorted(deps)
+              if d.startswith("cosim.master") and sublayer(d) > sublayer(m)]
+    assert not upward, upward
+
+
 def test_no_two_modules_import_each_other_even_indirectly() -> None:
     edges = graph()
     index: dict[str, int] = {}

@@ -152,6 +152,7 @@ def test_master_settings_are_read_and_checked(tmp_path):
         load_scenario(bad)
 
 
+@pytest.mark.slow
 def test_cli_check_validates_and_prints_the_preflight_report(fmu_dir, tmp_path):
     proc = subprocess.run([sys.executable, "-m", "cosim", "check", str(SCENARIOS / "paper_circle.yaml"),
                            "--fmu-dir", str(fmu_dir)], capture_output=True, text=True, timeout=120)
@@ -192,6 +193,7 @@ def test_a_sweep_expands_into_named_cases_each_checked(tmp_path):
             load_cases(_write(tmp_path, MINIMAL + text + "\n", "bad2.yaml"))
 
 
+@pytest.mark.slow
 def test_cli_runs_a_sweep_and_writes_one_table(fmu_dir, tmp_path):
     import pandas as pd
 
@@ -230,6 +232,7 @@ def test_sweep_cases_that_print_alike_are_numbered_and_the_table_has_the_swept_v
     assert list(table["disturbances.x"]) == ["constant", "constant"] and list(table["case"]) == [c.name for c in cases]
 
 
+@pytest.mark.slow
 def test_error_control_refusals_are_bad_input_with_nothing_written(fmu_dir, tmp_path):
     for extra, message in (
             ("instance_steps: {controller_x: 2.0e-3}\nstep_control: {rtol: 1e-3, atol: 1e-3, max_step: 1e-3}\n",
@@ -279,3 +282,11 @@ def test_a_reader_names_the_file_and_the_sweep_case_it_reads_for(tmp_path):
         reader.child("a").number("b")
     assert caught.value.file == f"{tmp_path / 's.yaml'} (sweep case step=0.1)" and caught.value.key == "a.b"
     assert reader.child("a").path == tmp_path / "s.yaml" and reader.child("a").case == "step=0.1"
+
+
+def test_sgn_epsilon_on_a_scenario_with_its_own_system_is_refused_not_ignored(capsys):
+    from cosim import cli
+
+    code = cli.main(["check", str(SCENARIOS / "custom_pid_system.yaml"), "--sgn-epsilon", "1e-3"])
+    err = capsys.readouterr().err
+    assert code == 2 and "--sgn-epsilon sets the built-in stage's friction" in err and "Traceback" not in err

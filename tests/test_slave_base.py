@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import inspect
 import sys
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -17,7 +16,7 @@ import pytest
 from conftest import REPO
 from fmpy import read_model_description, simulate_fmu
 
-from cosim.fmu_build import FmuSource, build_fmu, stage_slave
+from cosim.fmu_build import FMU_SOURCES, FmuSource, build_fmu, stage_slave
 from cosim.master.fmi.archive import FmuArchive
 from cosim.master.fmi.instance import FmuInstance
 
@@ -29,20 +28,35 @@ def derived_fmu(tmp_path_factory) -> Path:
     return build_fmu(SOURCE, tmp_path_factory.mktemp("derived"))
 
 
-def test_pythonfmu_takes_the_derived_class_as_the_model_not_the_abstract_base(tmp_path, monkeypatch):
+def model_class(source: FmuSource, staging: Path, extra: str = ""):
+    """pythonfmu's own choice of model class in the staged slave module (``extra`` appended to it)."""
     from pythonfmu.builder import get_model_class
 
-    staging = tmp_path / "src"
     staging.mkdir()
-    script = stage_slave(SOURCE, staging)
-    monkeypatch.syspath_prepend(str(staging))
+    script = stage_slave(source, staging)
+    if extra:
+        script.write_text(script.read_text() + extra)
+    sys.path.insert(0, str(staging))
     try:
-        model = get_model_class(script)
-        base = sys.modules["integrator_slave_lib.support"].SlaveBase
+        return get_model_class(script), sys.modules[f"{script.stem}_lib.support"].SlaveBase
     finally:
-        for name in [m for m in sys.modules if m.split(".")[0] in ("integrator_slave", "integrator_slave_lib")]:
+        sys.path.remove(str(staging))
+        for name in [m for m in sys.modules if m.split(".")[0] in (script.stem, f"{script.stem}_lib")]:
             del sys.modules[name]
-    assert model.__name__ == "Integrator" and issubclass(model, base) and inspect.isabstract(base)
+
+
+@pytest.mark.parametrize("source", [SOURCE, *FMU_SOURCES], ids=lambda s: s.model_name)
+def test_pythonfmu_takes_each_slave_s_own_class_as_the_model(tmp_path, source):
+    model, base = model_class(source, tmp_path / "src")
+    assert model.__name__ == source.model_name and issubclass(model, base) and model is not base
+
+
+def test_the_abstract_base_is_not_the_model_even_when_the_slave_module_names_it(tmp_path):
+    """The slaves reach the base as ``support.SlaveBase``, so it is no member of their module; if one imports
+    it by name, pythonfmu still takes the derived class: it is deeper, and abstract classes are skipped."""
+    extra = "\nfrom integrator_slave_lib.support import SlaveBase  # noqa: E402,F401\n"
+    model, base = model_class(SOURCE, tmp_path / "src", extra)
+    assert model.__name__ == "Integrator" and inspect.isabstract(base)
 
 
 def test_the_base_writes_the_model_structure_and_the_state_capabilities(derived_fmu):
@@ -61,8 +75,15 @@ def test_the_derived_slave_steps_through_the_base_in_another_host(derived_fmu):
     assert result["x"][-1] == pytest.approx(1.0 + 3.0 * 2.0 * 0.5, rel=1e-12)
 
 
-def test_the_base_saves_restores_and_serializes_the_whole_state(derived_fmu):
-    instance = FmuInstance("i", FmuArchive.open(derived_fmu, Path(tempfile.mkdtemp())))
+def test_the_base_saves_restores_and_serializes_the_whole_state(derived_fmu, tmp_path):
+    instance = FmuInstance("i", FmuArchive.open(derived_fmu, tmp_path))
+    try:
+        _save_restore_serialize(instance)
+    finally:
+        instance.close()
+
+
+def _save_restore_serialize(instance: FmuInstance) -> None:
     instance.instantiate()
     instance.set_values({"gain": 2.0, "x_start": 0.5})
     instance.setup(0.0, None)
@@ -82,10 +103,3 @@ def test_the_base_saves_restores_and_serializes_the_whole_state(derived_fmu):
     instance.set_state(instance.slave.deSerializeFMUstate(serialized))
     assert instance.get_value("x") == 1.0 and instance.get_value("gain") == 2.0
     instance.free_state(state)
-    instance.close()
-
-
-def test_every_project_slave_derives_from_the_base():
-    for path in sorted((REPO / "fmus").glob("*_slave.py")):
-        text = path.read_text()
-        assert "(support.SlaveBase):" in text and "Fmi2Slave)" not in text, path.name

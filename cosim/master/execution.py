@@ -207,6 +207,7 @@ class Execution:
         return self._inputs[name]
 
     def input_position(self, ref: VariableRef) -> int:
+        self._instance(ref, "manipulated input")
         position = self._inputs[ref.instance].position(ref.variable)
         if position is None:
             raise CosimError(f"{ref} is not an input that the master feeds")

@@ -21,7 +21,6 @@ from cosim.scenario.yaml_source import locate, read_yaml
 TOP_KEYS = ("name", "description", "duration", "step", "coupling", "order", "stage", "controller", "references",
             "contour", "disturbances", "metrics", "divergence_limit", "fmu_dir", "record", "instance_steps",
             "approximation", "step_control", "parameters", "measurement_noise", "system")
-#: the built-in system's sections, which a scenario with its own ``system`` does not have
 
 
 def load_scenario(path: str | Path) -> Scenario:
@@ -57,6 +56,8 @@ def read_scenario(data: Any, path: Path, case: str | None = None) -> Scenario:
     fmu_dir = r.data.get("fmu_dir")
     if fmu_dir is not None and not isinstance(fmu_dir, str):
         r.fail(f"expected a path (string), found {describe(fmu_dir)}", "fmu_dir")
+    name, description = r.text("name", path.stem), r.text("description")
+    coupling = r.string("coupling", COUPLINGS, "gauss-seidel")
     if r.has("system"):
         for key in SECTIONS:
             if r.has(key):
@@ -68,10 +69,9 @@ def read_scenario(data: Any, path: Path, case: str | None = None) -> Scenario:
         setup = read_xy_setup(r, step, (path.parent / fmu_dir) if fmu_dir else None)
         own_steps = r.data.get("instance_steps") or {}
     return Scenario(
-        path=path, name=r.text("name", path.stem), description=r.text("description"), duration=duration, step=step,
-        coupling=r.string("coupling", COUPLINGS, "gauss-seidel"), order=tuple(order) if order else None,
+        path=path, name=name, description=description, duration=duration, step=step, coupling=coupling,
+        order=tuple(order) if order else None,
         metrics_start=metrics.number("start", 0.0, minimum=0.0),
         divergence_limit=r.number("divergence_limit", 1e6, positive=True), setup=setup, record=tuple(record),
         step_control=read_step_control(r.child("step_control"), step, duration, own_steps)
-        if r.has("step_control") else None,
-        case=case)
+        if r.has("step_control") else None)

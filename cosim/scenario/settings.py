@@ -41,8 +41,7 @@ class Scenario:
     setup: XYSetup | SystemSpec
     record: tuple[str, ...] = ()
     step_control: StepControl | None = None
-    #: the sweep case's label (None: not a sweep case), and its swept key paths and values
-    case: str | None = None
+    #: a sweep case's swept key paths and values
     case_values: dict[str, Any] = field(default_factory=dict)
 
     @property

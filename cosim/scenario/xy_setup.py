@@ -89,8 +89,6 @@ def _axis_blocks(r: Reader, keys: tuple[str, ...]) -> dict[str, dict[str, Any]]:
 
 
 #: Stage parameters a scenario may vary along a signal ("all the parameters in (2) are time-varying").
-
-
 TIME_VARYING = ("Kt", "J", "B", "Fc", "Fs", "vs", "Kv")
 
 
@@ -122,8 +120,6 @@ def _stage_parameters(r: Reader, signals: dict[str, Signal]) -> dict[str, float 
 
 
 #: controller kind -> (its FMU's model name, its keys in the ``controller`` section)
-
-
 CONTROLLER_KINDS = {
     "adaptive_fuzzy": ("AdaptiveFuzzyController", CONTROLLER_KEYS),
     "pid": ("PidController", ("kp", "ki", "kd", "integral_start")),

@@ -82,6 +82,3 @@ def read_yaml(path: Path) -> tuple[Any, Positions]:
         where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark else ""
         problem = getattr(exc, "problem", None) or str(exc)
         raise ScenarioError(str(path), "", f"{where}invalid YAML: {problem}") from None
-
-
-#: The keys each signal kind takes (``kind`` included): the readers and the JSON Schema use them.

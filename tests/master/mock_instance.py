@@ -95,7 +95,9 @@ class MockInstance:
         self.values: dict[str, float] = {**model.parameters, **{i: 0.0 for i in model.inputs},
                                          **{o: 0.0 for o in model.outputs}}
         self.steps: list[StepRecord] = []
+        #: the lifecycle calls in order; ``set_values`` of parameters is listed with their names
         self.calls: list[str] = []
+        self.live_states = 0
         self.closed = False
 
     @property
@@ -117,6 +119,9 @@ class MockInstance:
         self.calls.append("instantiate")
 
     def set_values(self, values: Mapping[str, float]) -> None:
+        parameters = [n for n in values if self.variable(n).causality == "parameter"]
+        if parameters:
+            self.calls.append("set_values " + ", ".join(parameters))
         for name, value in values.items():
             self.variable(name)
             self.values[name] = float(value)
@@ -133,6 +138,8 @@ class MockInstance:
         self.calls.append("exit_initialization_mode")
 
     def do_step(self, time: float, step: float) -> None:
+        if "exit_initialization_mode" not in self.calls:
+            raise FmuError(f"instance {self.name!r}: fmi2DoStep before initialization ended")
         self.steps.append(StepRecord(time, step, {i: self.values[i] for i in self.model.inputs}))
         self.model.advance(self.values, time, step)
 
@@ -143,13 +150,14 @@ class MockInstance:
         return self.values[name]
 
     def get_state(self) -> dict:
+        self.live_states += 1
         return {"values": dict(self.values), "steps": len(self.steps)}
 
     def set_state(self, state: dict) -> None:
         self.values = dict(state["values"])
 
     def free_state(self, state: dict) -> None:
-        pass
+        self.live_states -= 1
 
     def close(self) -> None:
         self.closed = True

@@ -33,10 +33,24 @@ def test_the_lifecycle_runs_in_fmi_order_and_closing_closes_every_instance_and_t
     with Execution(oscillator(), 0.1, Jacobi(), stop_time=1.0, observers=[recorder], instance_factory=factory) as ex:
         ex.run_until(0.5)
         p = factory.opened["p"]
-        assert p.calls == ["instantiate", "setup", "enter_initialization_mode", "exit_initialization_mode"]
+        assert p.calls == ["instantiate", "set_values gain, x_start", "setup", "enter_initialization_mode",
+                           "exit_initialization_mode"]
         assert [round(s.time, 12) for s in p.steps] == [0.0, 0.1, 0.2, 0.3, 0.4]
     assert factory.closed and all(i.closed for i in factory.opened.values())
     assert len(recorder.to_dataframe()) == 6
+
+
+def test_initialization_settles_a_chain_of_direct_feedthrough_before_the_first_point():
+    """source 2 -> a.u; a.y -> b.u; b.y -> c.u, each y = 3 u: the first recorded point is already settled
+    (a chain of n instances takes n exchanges), and the first step is fed the settled values."""
+    gain = Path("Gain.fmu")
+    system = SystemSpec((InstanceSpec("c", gain, {"k": 3.0}), InstanceSpec("b", gain, {"k": 3.0}),
+                         InstanceSpec("a", gain, {"k": 3.0})),
+                        (Connection(VariableRef("a", "y"), VariableRef("b", "u")),
+                         Connection(VariableRef("b", "y"), VariableRef("c", "u"))),
+                        (Source("two", VariableRef("a", "u"), Constant(2.0)),))
+    frame = run(system, 0.1, Jacobi(), 0.1, record=[VariableRef("c", "y")])
+    assert list(frame[["a.y", "b.y", "c.y"]].iloc[0]) == [6.0, 18.0, 54.0]
 
 
 def test_a_failure_in_initialization_closes_what_was_opened():
@@ -105,7 +119,9 @@ def test_restore_rolls_back_instances_histories_and_pins_exactly():
         assert ex.time == pytest.approx(0.2)
         ex.run_until(0.4)                        # the pin is back: the same values as the first time
         assert np.array_equal(ex.newest_outputs(), first)
+        assert all(i.live_states == 1 for i in ex.instances.values())
         ex.free(snapshot)
+        assert all(i.live_states == 0 for i in ex.instances.values())
 
 
 def test_divergence_stops_the_run_naming_the_time_and_the_signal():

@@ -44,20 +44,21 @@ def test_measurement_noise_is_added_to_what_the_connection_feeds():
 
 def test_a_pin_replaces_the_source_until_released_and_rolls_back_with_the_execution():
     with mock_execution(sourced(), 1e-2, Jacobi(), stop_time=1.0) as ex:
+        steps = ex._factory.opened["a"].steps
         ex.run_until(0.1)
         ex.set("a.u", 7.0)
         ex.run_until(0.2)
         saved = ex.save()
         ex.release("a.u")
         ex.run_until(0.3)
+        released = [(s.time, s.inputs["u"]) for s in steps[20:30]]
         ex.restore(saved)                        # the pin is back
         ex.run_until(0.4)
-        steps = ex._factory.opened["a"].steps
-    by_time = {}
-    for s in steps:                              # the last value fed at each time (the restored run wins)
-        by_time[round(s.time, 9)] = s.inputs["u"]
-    assert by_time[0.05] == SINE.value(steps[5].time)
-    assert all(by_time[round(t * 1e-2, 9)] == 7.0 for t in range(10, 40))
+    fed = [s.inputs["u"] for s in steps]
+    assert fed[:10] == [SINE.value(s.time) for s in steps[:10]]
+    assert fed[10:20] == [7.0] * 10
+    assert [u for _, u in released] == [SINE.value(t) for t, _ in released]      # released: the source again
+    assert fed[30:] == [7.0] * 20                                                   # restored: pinned again
 
 
 def test_a_manipulator_of_ones_own_acts_at_every_step_boundary_before_the_algorithm():
@@ -110,3 +111,27 @@ def test_a_jump_between_communication_points_is_fed_from_its_own_time_on(algorit
     k = starts.index(0.10003)
     assert steps[k - 1].inputs["u"] == 1.0 and steps[k].inputs["u"] == -2.0
     assert steps[k - 1].step == pytest.approx(3e-5) and steps[k].step == pytest.approx(1.7e-4)
+
+
+def test_a_source_of_a_slow_instance_is_evaluated_once_per_step_of_it():
+    """Multi-rate: the instance steps every 3 ticks, so the source manipulator evaluates it then only
+    (20 steps in 0.6 s), not at every tick; the recorded column is evaluated at each of the 60 points."""
+    calls = []
+
+    class Counting:
+        def value(self, t):
+            calls.append(t)
+            return 1.0
+
+        def derivative(self, t):
+            return 0.0
+
+        def breakpoints(self, start, end):
+            return ()
+
+    system = SystemSpec((InstanceSpec("a", FMU, {}, 3e-2),), (), (Source("drive", VariableRef("a", "u"), Counting()),))
+    with mock_execution(system, 1e-2, Jacobi(), stop_time=0.6) as ex:
+        recorded = len(calls)
+        ex.run_until(0.6)
+    communication_points = 60
+    assert len(calls) - recorded == 20 + communication_points

@@ -44,6 +44,3 @@ class FmuArchive:
             close = difflib.get_close_matches(name, self.variables, n=3)
             hint = f"; did you mean {', '.join(close)}?" if close else ""
             raise FmuError(f"instance {instance!r} ({self.path.name}) has no variable {name!r}{hint}") from None
-
-    def remove(self) -> None:
-        shutil.rmtree(self.unzip_dir, ignore_errors=True)

@@ -38,10 +38,6 @@ class RealPort:
         """The buffer that ``flush`` sends; fill it in place."""
         return self._buffer
 
-    def write(self, values: np.ndarray) -> None:
-        self._buffer[:] = values
-        self.flush()
-
     def flush(self) -> None:
         if self._n:
             self.instance.call("fmi2SetReal", self._vr, self._n, self._ptr)

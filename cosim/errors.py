@@ -1,6 +1,9 @@
 """Errors a user can act on; the CLI prints them without a traceback (exit 2)."""
 from __future__ import annotations
 
+import difflib
+from typing import Iterable
+
 
 class CosimError(Exception):
     """Base class of every error that the CLI reports as a message."""
@@ -39,3 +42,9 @@ class RunInterrupted(CosimError):
     """The user interrupted the run (SIGINT); the results so far are kept."""
 
     exit_code = 130
+
+
+def close_matches(name: str, names: Iterable[str]) -> str:
+    """``"; did you mean a, b?"`` with the names closest to ``name``, or nothing when none is close."""
+    close = difflib.get_close_matches(name, list(names), n=3)
+    return f"; did you mean {', '.join(close)}?" if close else ""

@@ -10,11 +10,10 @@ Each value an instance gets is checked before anything is instantiated:
 """
 from __future__ import annotations
 
-import difflib
 import math
 from pathlib import Path
 
-from cosim.errors import CosimError
+from cosim.errors import CosimError, close_matches
 from cosim.master.system import SystemSpec
 
 
@@ -68,8 +67,6 @@ def check_parameters(system: SystemSpec) -> dict[str, object]:
         for name, value in spec.parameters.items():
             where = f"instance {spec.name!r} ({path.name})"
             if name not in variables:
-                close = difflib.get_close_matches(name, variables, n=3)
-                hint = f"; did you mean {', '.join(close)}?" if close else ""
-                raise CosimError(f"{where}: no variable {name!r}{hint}")
+                raise CosimError(f"{where}: no variable {name!r}{close_matches(name, variables)}")
             check_value(variables[name], value, where)
     return {spec.name: descriptions[Path(spec.fmu)] for spec in system.instances}

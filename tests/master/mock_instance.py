@@ -10,7 +10,6 @@ the inputs it held, so a test can assert what the master fed it.
 from __future__ import annotations
 
 import copy
-import difflib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Mapping, Sequence
@@ -18,7 +17,7 @@ from typing import Callable, Mapping, Sequence
 import numpy as np
 from fmpy.model_description import CoSimulation, ModelDescription, ScalarVariable, Unknown
 
-from cosim.errors import FmuError
+from cosim.errors import FmuError, close_matches
 from cosim.master.system import Connection, InstanceSpec, SystemSpec, VariableRef
 
 #: (values by name, time, step) -> None: advance the values in place over one step
@@ -108,9 +107,8 @@ class MockInstance:
         try:
             return self._variables[name]
         except KeyError:
-            close = difflib.get_close_matches(name, self._variables, n=3)
-            hint = f"; did you mean {', '.join(close)}?" if close else ""
-            raise FmuError(f"instance {self.name!r} ({self.model.name}) has no variable {name!r}{hint}") from None
+            raise FmuError(f"instance {self.name!r} ({self.model.name}) has no variable "
+                           f"{name!r}{close_matches(name, self._variables)}") from None
 
     def port(self, names: Sequence[str]) -> MockPort:
         return MockPort(self, names)

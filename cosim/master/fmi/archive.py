@@ -1,12 +1,11 @@
 """An FMI 2.0 co-simulation FMU read and extracted once, shared by all its instances."""
 from __future__ import annotations
 
-import difflib
 import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from cosim.errors import FmuError
+from cosim.errors import FmuError, close_matches
 
 
 @dataclass
@@ -40,6 +39,5 @@ class FmuArchive:
         try:
             return self.variables[name]
         except KeyError:
-            close = difflib.get_close_matches(name, self.variables, n=3)
-            hint = f"; did you mean {', '.join(close)}?" if close else ""
-            raise FmuError(f"instance {instance!r} ({self.path.name}) has no variable {name!r}{hint}") from None
+            raise FmuError(f"instance {instance!r} ({self.path.name}) has no variable "
+                           f"{name!r}{close_matches(name, self.variables)}") from None

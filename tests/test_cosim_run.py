@@ -56,6 +56,15 @@ def test_paper_circle_runs_0_2_s_through_the_fmus_within_its_coupling_error(fmu_
     assert low < error < high
 
 
+def test_recording_a_connected_output_again_gives_one_column_not_a_traceback(fmu_dir, tmp_path):
+    path = tmp_path / "s.yaml"
+    path.write_text((SCENARIOS / "paper_circle.yaml").read_text() + 'record: [stage.x.position, "controller_x.theta[1]"]\n')
+    run = simulate(with_overrides(load_scenario(path), duration=0.01), fmu_dir)
+    assert run.status == "complete" and run.results.columns.is_unique
+    assert list(run.results.columns).count("stage.x.position") == 1 and "controller_x.theta[1]" in run.results
+    assert run.metrics is not None and {p.name for p in write_results(run, tmp_path / "out")} >= {"timeseries.csv"}
+
+
 @pytest.fixture(scope="module")
 def circle_run(fmu_dir):
     return simulate(load_scenario(SCENARIOS / "paper_circle.yaml"), fmu_dir)

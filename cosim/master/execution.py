@@ -169,11 +169,13 @@ class Execution:
              for (producer, order), (positions, columns) in groups[name].items()])
             for name in self.instances}
         self.source_names = [s.name for s in self.system.sources]
+        self.columns = self.output_names + self.source_names
         self._record_ports = []
         for ref in self.record:
             self._instance(ref, "recorded variable")
-            self._record_ports.append(self.instances[ref.instance].port([ref.variable]))
-        self.columns = self.output_names + self.source_names + [str(r) for r in self.record]
+            if str(ref) not in self.columns:         # a connected output or a repeat is recorded once
+                self._record_ports.append(self.instances[ref.instance].port([ref.variable]))
+                self.columns.append(str(ref))
         for observer in self.observers:
             observer.start(self.columns)
 

@@ -141,3 +141,9 @@ def test_a_variable_that_is_recorded_gets_a_column():
     system = SystemSpec((InstanceSpec("p", Path("Integrator.fmu"), {"x_start": 2.0}),), (), ())
     frame = run(system, 0.1, Jacobi(), 0.2, record=[VariableRef("p", "x")])
     assert list(frame.columns) == ["time", "p.x"] and list(frame["p.x"]) == [2.0, 2.0, 2.0]
+
+
+def test_a_recorded_variable_that_is_already_a_column_is_recorded_once():
+    frame = run(oscillator(), 0.1, Jacobi(), 0.2, record=[VariableRef("p", "x"), VariableRef("p", "u"),
+                                                          VariableRef("p", "u")])
+    assert list(frame.columns) == ["time", "p.x", "v.x", "p.u"]

@@ -158,6 +158,7 @@ def test_cli_run_writes_results_and_prints_the_paper_table(fmu_dir, tmp_path):
     assert metrics["status"] == "complete" and set(metrics["eq21"]) >= {"x", "y", "contour"}
 
 
+@pytest.mark.slow
 def test_cli_exit_code_3_for_a_diverged_run(fmu_dir, tmp_path):
     proc = subprocess.run([sys.executable, "-m", "cosim", "run", str(SCENARIOS / "paper_circle.yaml"),
                            "--duration", "4", "--step", "1e-3", "--fmu-dir", str(fmu_dir), "--out", str(tmp_path)],

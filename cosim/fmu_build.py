@@ -27,7 +27,8 @@ REPO_DIR = PACKAGE_DIR.parent
 SLAVE_DIR = REPO_DIR / "fmus"
 DEFAULT_FMU_DIR = REPO_DIR / "build" / "fmus"
 _GUID_NAMESPACE = uuid.UUID("5b7f3f59-2c1e-4c84-9a07-8f3e0d7b6a11")
-_ZIP_DATE = (1980, 1, 1, 0, 0, 0)
+#: every archive entry's date, so that two builds give the same bytes
+ZIP_DATE = (1980, 1, 1, 0, 0, 0)
 
 
 @dataclass(frozen=True)
@@ -98,6 +99,14 @@ def _check_variabilities(root: ElementTree.Element, name: str) -> None:
             raise FmuError(f"{name}: variable {sv.get('name')!r} of type {sv[0].tag} needs an explicit variability")
 
 
+def write_entry(archive: zipfile.ZipFile, name: str, data: bytes) -> None:
+    """One compressed entry with a fixed date and mode: the archive's bytes depend on the contents only."""
+    info = zipfile.ZipInfo(name, date_time=ZIP_DATE)
+    info.compress_type = zipfile.ZIP_DEFLATED
+    info.external_attr = 0o644 << 16
+    archive.writestr(info, data)
+
+
 def _write_reproducible(raw: Path, target: Path) -> None:
     with zipfile.ZipFile(raw) as zin:
         entries = {info.filename: zin.read(info) for info in zin.infolist() if not info.is_dir()}
@@ -116,10 +125,7 @@ def _write_reproducible(raw: Path, target: Path) -> None:
     buffer = io.BytesIO()
     with zipfile.ZipFile(buffer, "w") as zout:
         for name in sorted(entries):
-            info = zipfile.ZipInfo(name, date_time=_ZIP_DATE)
-            info.compress_type = zipfile.ZIP_DEFLATED
-            info.external_attr = 0o644 << 16
-            zout.writestr(info, entries[name])
+            write_entry(zout, name, entries[name])
     tmp = target.with_suffix(".fmu.tmp")
     tmp.write_bytes(buffer.getvalue())
     tmp.replace(target)

@@ -64,6 +64,27 @@ def test_the_standalone_system_replaces_every_source_by_the_generator(exported):
     assert params["x.reference.phase"] == pytest.approx(math.pi / 2) and params["x.disturbance.value"] == 10.0
 
 
+def test_the_ssp_is_byte_reproducible_whatever_the_fmus_file_dates(exported, tmp_path):
+    import os
+    import shutil
+    from pathlib import Path
+
+    scenario, system, ssp, _ = exported
+    with zipfile.ZipFile(ssp) as z:
+        assert {info.date_time for info in z.infolist()} == {(1980, 1, 1, 0, 0, 0)}
+    moved = tmp_path / "fmus"
+    moved.mkdir()
+    for spec in system.instances:
+        copy = moved / Path(spec.fmu).name
+        if not copy.exists():
+            shutil.copy(spec.fmu, copy)
+            os.utime(copy, (1.0e9, 1.0e9))                      # other file dates than the build's
+    elsewhere = dataclasses.replace(system, instances=tuple(dataclasses.replace(i, fmu=moved / Path(i.fmu).name)
+                                                            for i in system.instances))
+    again = write_ssp(elsewhere, scenario, tmp_path / "again.ssp")
+    assert again.read_bytes() == ssp.read_bytes()
+
+
 def test_the_ssp_validates_and_holds_the_system(exported):
     scenario, system, ssp, _ = exported
     ssd = read_ssd(str(ssp), validate=True)                     # FMPy's SSP schema

@@ -16,6 +16,7 @@ the FMUs: base step, initial values and connections.
 """
 from __future__ import annotations
 
+import io
 import shutil
 import tempfile
 import zipfile
@@ -23,7 +24,7 @@ from pathlib import Path
 from xml.etree import ElementTree as ET
 
 from cosim.errors import CosimError
-from cosim.fmu_build import DEFAULT_FMU_DIR, fmu_path
+from cosim.fmu_build import DEFAULT_FMU_DIR, fmu_path, write_entry
 from cosim.master.parameters import check_parameters
 from cosim.master.system import Connection, InstanceSpec, SystemSpec, VariableRef
 from cosim.models.signals import Constant, Signal, Sinusoid, Step
@@ -138,11 +139,12 @@ def write_ssp(system: SystemSpec, scenario: Scenario, path: Path) -> Path:
     document = ssd_document(system, scenario, md)
 
     def write(tmp: Path) -> None:
-        with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
-            with z.open("SystemStructure.ssd", "w") as f:
-                document.write(f, encoding="utf-8", xml_declaration=True)
+        with zipfile.ZipFile(tmp, "w") as z:
+            ssd = io.BytesIO()
+            document.write(ssd, encoding="utf-8", xml_declaration=True)
+            write_entry(z, "SystemStructure.ssd", ssd.getvalue())
             for fmu in sorted({Path(s.fmu) for s in system.instances}):
-                z.write(fmu, f"resources/{fmu.name}")
+                write_entry(z, f"resources/{fmu.name}", fmu.read_bytes())
         try:
             read_ssd(str(tmp), validate=True)
         except Exception as exc:  # fmpy raises a plain Exception with the schema's messages

@@ -183,7 +183,10 @@ class Execution:
                         what: str, tunable_allowed: bool) -> None:
         variable = self._instance(target, f"{what} to").variable(target.variable)
         tunable = variable.causality == "parameter" and variable.variability == "tunable"
-        if not (tunable_allowed and tunable):
+        if tunable_allowed and not tunable and variable.causality != "input":
+            raise CosimError(f"{what} to {target}: variable has causality {variable.causality!r} and variability "
+                             f"{variable.variability!r}; a source feeds an input or a tunable parameter")
+        if not tunable_allowed:
             self._check_causality(target, "input", f"{what} to")
         if target in fed:
             raise CosimError(f"input {target} has two sources: {fed[target]} and {what}")

@@ -33,6 +33,8 @@ class MockModel:
     advance: Advance
     #: outputs computed from the inputs on every read (direct feedthrough): output -> f(values)
     feedthrough: Mapping[str, Callable[[dict[str, float]], float]] = field(default_factory=dict)
+    #: parameters that are fixed (the others are tunable)
+    fixed: Sequence[str] = ()
     #: parameter -> the output whose initial value it sets (``x_start`` -> ``x``)
     start_of: Mapping[str, str] = field(default_factory=dict)
     can_roll_back: bool = True
@@ -41,7 +43,8 @@ class MockModel:
         variables, index = [], {}
         for name in self.parameters:
             variables.append(ScalarVariable(name, len(variables), type="Real", causality="parameter",
-                                            variability="tunable", initial="exact", start=str(self.parameters[name])))
+                                            variability="fixed" if name in self.fixed else "tunable",
+                                            initial="exact", start=str(self.parameters[name])))
         for name in self.inputs:
             variables.append(ScalarVariable(name, len(variables), type="Real", causality="input",
                                             variability="continuous", start="0.0"))
@@ -186,7 +189,7 @@ def _integrate(values: dict[str, float], time: float, step: float) -> None:
 
 #: ``x' = gain * u``, integrated exactly for the held input; ``x`` is a state (no feedthrough)
 INTEGRATOR = MockModel("Integrator", inputs=("u",), outputs={"x": ()}, parameters={"gain": 1.0, "x_start": 0.0},
-                       advance=_integrate, start_of={"x_start": "x"})
+                       advance=_integrate, start_of={"x_start": "x"}, fixed=("x_start",))
 #: ``y = k u``: direct feedthrough, no state
 GAIN = MockModel("Gain", inputs=("u",), outputs={"y": ("u",)}, parameters={"k": 1.0},
                  advance=lambda values, t, h: None, feedthrough={"y": lambda v: v["k"] * v["u"]})

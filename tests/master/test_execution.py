@@ -70,6 +70,13 @@ def test_a_failure_in_initialization_closes_what_was_opened():
      r"no instance named 'w' \(instances: p, v\)"),
     (SystemSpec(oscillator().instances, (Connection(VariableRef("v", "xx"), VariableRef("p", "u")),), ()),
      r"has no variable 'xx'; did you mean x"),
+    (SystemSpec(oscillator().instances, oscillator().connections,
+                (Source("start", VariableRef("p", "x_start"), Constant(1.0)),)),
+     r"source 'start' to p\.x_start: variable has causality 'parameter' and variability 'fixed'; a source feeds "
+     r"an input or a tunable parameter"),
+    (SystemSpec(oscillator().instances, oscillator().connections,
+                (Source("out", VariableRef("p", "x"), Constant(1.0)),)),
+     r"source 'out' to p\.x: variable has causality 'output'"),
 ])
 def test_names_are_checked_before_anything_is_instantiated(system, message):
     with pytest.raises(CosimError, match=message):

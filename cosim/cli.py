@@ -153,22 +153,49 @@ def _compare(args: argparse.Namespace) -> int:
 
 
 def _check(args: argparse.Namespace) -> int:
+    from cosim.scenario.sweep import load_cases
+
+    cases = [_overridden(args, case) for case in load_cases(args.scenario)]
+    reports = [(case, _preflight(args, case)) for case in cases]          # every case checked before any print
+    for case, report in reports:
+        label = f"{args.scenario}" + (f" ({case.name})" if len(cases) > 1 or "[" in case.name else "")
+        print(f"{label}: valid; {case.duration:g} s, step {case.step:g} s, {case.coupling}"
+              + (", error-controlled" if case.step_control else ""))
+        print(report)
+    return 0
+
+
+def _preflight(args: argparse.Namespace, scenario) -> str:
+    """The preflight report of one scenario; its errors name the file (and the sweep case)."""
     from cosim.master.parameters import check_parameters
     from cosim.master.preflight import preflight
     from cosim.xy.system import build_system
 
-    scenario = _scenario(args)
+    where = f"{scenario.path}" + (f" ({scenario.name})" if scenario.case_values else "")
     try:
         system = build_system(scenario, Path(args.fmu_dir) if args.fmu_dir else None)
         check_parameters(system)
         base = scenario.step_control.tick if scenario.step_control else scenario.step
-        report = preflight(system, base, scenario.coupling, scenario.order, scenario.recorded_variables)
+        return preflight(system, base, scenario.coupling, scenario.order, scenario.recorded_variables)
     except CosimError as exc:
-        raise exc if str(scenario.path) in str(exc) else type(exc)(f"{scenario.path}: {exc}") from None
-    print(f"{args.scenario}: valid; {scenario.duration:g} s, step {scenario.step:g} s, {scenario.coupling}"
-          + (", error-controlled" if scenario.step_control else ""))
-    print(report)
-    return 0
+        raise exc if str(scenario.path) in str(exc) else type(exc)(f"{where}: {exc}") from None
+
+
+def _one_case(args: argparse.Namespace):
+    """The scenario, or the sweep case that ``--case`` names (its full name or what stands in its brackets)."""
+    from cosim.scenario.sweep import load_cases
+
+    cases = load_cases(args.scenario)
+    names = [case.name for case in cases]
+    if args.case is None and len(cases) == 1 and not cases[0].case_values:
+        return _overridden(args, cases[0])
+    if args.case is None:
+        raise CosimError(f"{args.scenario} is a sweep of {len(cases)} cases; give --case NAME, one of: "
+                         + ", ".join(names))
+    chosen = [case for case in cases if args.case in (case.name, case.name.partition("[")[2].rstrip("]"))]
+    if not chosen:
+        raise CosimError(f"{args.scenario}: no case {args.case!r}; the cases are: {', '.join(names)}")
+    return _overridden(args, chosen[0])
 
 
 def _export(args: argparse.Namespace) -> int:
@@ -176,7 +203,7 @@ def _export(args: argparse.Namespace) -> int:
 
     if not (args.ssp or args.osp):
         raise CosimError("nothing to export: give --ssp FILE.ssp and/or --osp DIR")
-    scenario = _scenario(args)
+    scenario = _one_case(args)
     system = standalone_system(scenario, Path(args.fmu_dir) if args.fmu_dir else None)
     if args.ssp:
         print(f"wrote {write_ssp(system, scenario, Path(args.ssp))} (validated against FMPy's SSP schema)")
@@ -315,6 +342,8 @@ def make_parser() -> argparse.ArgumentParser:
     _add_model_options(export, DEFAULT_FMU_DIR)
     export.add_argument("--ssp", help="SSP package to write (FILE.ssp)")
     export.add_argument("--osp", help="folder to write OspSystemStructure.xml and the FMUs into")
+    export.add_argument("--case", help="the sweep case to export, by its name (as cosim run names its folder) or "
+                                       "what stands in its brackets")
     export.set_defaults(func=_export)
 
     cross = sub.add_parser(

@@ -4,6 +4,7 @@ from __future__ import annotations
 import textwrap
 
 import numpy as np
+import pytest
 from conftest import SCENARIOS
 
 from cosim.master.parameters import check_parameters
@@ -13,6 +14,7 @@ from cosim.studies.run import simulate, simulate_monolithic
 from cosim.xy.system import build_system
 
 
+@pytest.mark.slow
 def test_a_parameter_by_name_reaches_the_fmu_and_the_monolithic_model(fmu_dir, tmp_path):
     path = tmp_path / "s.yaml"
     path.write_text((SCENARIOS / "paper_circle.yaml").read_text() + textwrap.dedent("""

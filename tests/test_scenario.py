@@ -290,3 +290,32 @@ def test_sgn_epsilon_on_a_scenario_with_its_own_system_is_refused_not_ignored(ca
     code = cli.main(["check", str(SCENARIOS / "custom_pid_system.yaml"), "--sgn-epsilon", "1e-3"])
     err = capsys.readouterr().err
     assert code == 2 and "--sgn-epsilon sets the built-in stage's friction" in err and "Traceback" not in err
+
+
+def test_cosim_check_checks_every_case_of_a_sweep_file(fmu_dir, capsys):
+    from cosim import cli
+
+    code = cli.main(["check", str(SCENARIOS / "pid_vs_fuzzy.yaml"), "--fmu-dir", str(fmu_dir), "--duration", "0.01"])
+    out = capsys.readouterr().out
+    valid = [line for line in out.splitlines() if ": valid;" in line]
+    assert code == 0 and len(valid) == 2
+    assert "(pid_vs_fuzzy[controller=adaptive_fuzzy])" in valid[0] and "(pid_vs_fuzzy[controller=pid])" in valid[1]
+    assert "PidController.fmu" in out and "AdaptiveFuzzyController.fmu" in out
+
+
+def test_cosim_export_exports_one_case_of_a_sweep_file_by_name(fmu_dir, tmp_path, capsys):
+    from cosim import cli
+
+    base = ["export", str(SCENARIOS / "sweep_gains.yaml"), "--fmu-dir", str(fmu_dir), "--ssp", str(tmp_path / "s.ssp")]
+    assert cli.main(base) == 2
+    err = capsys.readouterr().err
+    assert "is a sweep of 8 cases; give --case NAME, one of: sweep_gains[controller.k1=1," in err
+    assert cli.main([*base, "--case", "nothing"]) == 2 and "no case 'nothing'" in capsys.readouterr().err
+    assert cli.main([*base, "--case", "controller.k1=10,controller.k2=1,disturbances.x.value=10"]) == 0
+    assert (tmp_path / "s.ssp").is_file()
+
+
+def test_a_sweep_file_loaded_as_one_scenario_says_which_commands_take_it(tmp_path):
+    with pytest.raises(ScenarioError, match=r"sweep of several cases: `cosim run` runs them all, `cosim check` "
+                                            r"checks each, `cosim export --case NAME` exports one"):
+        load_scenario(SCENARIOS / "sweep_gains.yaml")

@@ -29,8 +29,9 @@ def load_scenario(path: str | Path) -> Scenario:
     data, positions = read_yaml(path)
     try:
         if isinstance(data, dict) and "sweep" in data:
-            raise ScenarioError(str(path), "sweep", "this file is a sweep of several cases; load it with "
-                                                    "load_cases (`cosim run` does)")
+            raise ScenarioError(str(path), "sweep", "this file is a sweep of several cases: `cosim run` runs them "
+                                                    "all, `cosim check` checks each, `cosim export --case NAME` "
+                                                    "exports one")
         return read_scenario(data, path)
     except ScenarioError as exc:
         raise locate(exc, positions) from None

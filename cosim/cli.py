@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import signal
 import sys
 from pathlib import Path
 
@@ -11,6 +12,7 @@ from cosim.errors import CosimError, RunInterrupted
 
 EXIT_PARTIAL = 3
 EXIT_INTERRUPTED = 130
+EXIT_TERMINATED = 143
 
 
 def _build_fmus(args: argparse.Namespace) -> int:
@@ -45,54 +47,80 @@ def _solver(args: argparse.Namespace):
     return SolverSettings(args.method, args.rtol, args.atol)
 
 
-def _run_one(args: argparse.Namespace, scenario, out: Path):
-    from cosim.studies.run import simulate, simulate_monolithic, write_results
+def _run_one(args: argparse.Namespace, scenario, work: Path, stops):
+    """Run one scenario (a supervised worker, or the monolithic model here) and write its files into ``work``."""
+    from cosim.studies.run import simulate_monolithic, write_results
+    from cosim.studies.supervisor import run_supervised
     from cosim.xy.metrics import summary_table
 
     if args.monolithic:
-        result = simulate_monolithic(scenario, _solver(args))
+        result = simulate_monolithic(scenario, _solver(args), stops=stops)
         how = f"monolithic, {args.method} rtol {args.rtol:g} atol {args.atol:g}"
     else:
-        result = simulate(scenario, Path(args.fmu_dir) if args.fmu_dir else None)
+        timeout = scenario.step_timeout if args.step_timeout is None else args.step_timeout
+        result = run_supervised(scenario, Path(args.fmu_dir) if args.fmu_dir else None, work, stops, timeout,
+                                args.fmi_log)
         control = result.details.get("step_control")
         how = (f"error-controlled steps (rtol {control['rtol']:g}, atol {control['atol']:g}: "
                f"{control['accepted_steps']} accepted, {control['rejected_steps']} rejected), {scenario.coupling}"
                if control else f"step {scenario.step:g} s, {scenario.coupling}")
-    written = write_results(result, out)
+    written = write_results(result, work)
+    if (work / "fmu.log").exists():
+        written.append(work / "fmu.log")
     print(f"{scenario.name}: {scenario.duration:g} s, {how}, {len(result.results)} points, "
           f"{result.wall_time:.1f} s wall time")
     if result.metrics is not None:
         print("eq. 21 tracking error (this run vs. the paper):")
         print(summary_table(result.metrics))
-    for path in written:
-        print(f"wrote {path}")
-    if result.status != "complete":
-        print(f"error: run is PARTIAL: {result.reason}", file=sys.stderr)
-    return result
+    return result, written
 
 
 def _run(args: argparse.Namespace) -> int:
     from cosim.scenario.sweep import load_cases
+    from cosim.studies.run_folder import RunFolder, check_target
+    from cosim.studies.stop_signals import StopSignals
 
     cases = [_overridden(args, case, args.coupling) for case in load_cases(args.scenario)]   # all checked first
     suffix = "_monolithic" if args.monolithic else ""
-    if len(cases) == 1 and "[" not in cases[0].name:
-        out = Path(args.out) if args.out else Path("results") / (cases[0].name + suffix)
-        results = [_run_one(args, cases[0], out)]
-    else:
-        from cosim.studies.sweep import check_cases, write_sweep_table
+    single = len(cases) == 1 and "[" not in cases[0].name
+    out = Path(args.out) if args.out else Path("results") / ((cases[0].name if single else
+                                                               Path(args.scenario).stem) + suffix)
+    check_target(out, args.overwrite)
+    if not single:
+        from cosim.studies.sweep import check_cases
 
         check_cases(cases, Path(args.fmu_dir) if args.fmu_dir else None, args.monolithic)
-        base = Path(args.out) if args.out else Path("results") / (Path(args.scenario).stem + suffix)
-        results = []
+    results, written = [], []
+    with StopSignals() as stops, RunFolder(out, args.overwrite) as folder:
         for case in cases:
-            results.append(_run_one(args, case, base / case.name.replace("/", "_")))
-            if isinstance(results[-1].error, RunInterrupted):
+            if stops.received is not None:
                 break                                  # the cases not run are not in the table
-        print(f"wrote {write_sweep_table(results, base)}")
+            work = folder.work if single else folder.work / case.name.replace("/", "_")
+            work.mkdir(exist_ok=True)
+            try:
+                result, files = _run_one(args, case, work, stops)
+            except RunInterrupted:
+                if single or not results:
+                    raise
+                break
+            results.append(result)
+            written += files
+        if not single:
+            from cosim.studies.sweep import write_study_record, write_sweep_table
+
+            written += [write_sweep_table(results, folder.work), write_study_record(results, args.scenario,
+                                                                                    folder.work)]
+        folder.commit()
+        for path in written:
+            print(f"wrote {folder.path(path)}")
     for result in results:
-        if isinstance(result.error, RunInterrupted):
-            return EXIT_INTERRUPTED
+        if result.status != "complete":
+            print(f"error: {'' if single else result.scenario.name + ': '}run is PARTIAL: {result.reason}",
+                  file=sys.stderr)
+    if stops.received is not None:
+        if all(r.status == "complete" for r in results):
+            print(f"{stops.reason} while the results were written; they were written in full", file=sys.stderr)
+        return stops.exit_code
     return EXIT_PARTIAL if any(r.status != "complete" for r in results) else 0
 
 
@@ -113,6 +141,16 @@ def _positive(text: str) -> float:
         value = float("nan")
     if not value > 0.0 or value == float("inf"):
         raise argparse.ArgumentTypeError(f"expected a finite number > 0, got {text!r}")
+    return value
+
+
+def _non_negative(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = float("nan")
+    if not value >= 0.0 or value == float("inf"):
+        raise argparse.ArgumentTypeError(f"expected a finite number >= 0, got {text!r}")
     return value
 
 
@@ -281,8 +319,9 @@ def make_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="cosim",
         description="Co-simulate an X-Y linear stage under adaptive fuzzy control as FMI 2.0 FMUs.",
-        epilog="Exit codes: 0 success, 2 bad input (scenario, parameter, FMU), 3 partial run "
-               "(diverged or failed; files written and marked partial), 130 interrupted.")
+        epilog="Exit codes: 0 success, 2 bad input (scenario, parameter, FMU, output folder), 3 partial run "
+               "(diverged, failed, crashed or hung; files written and marked partial), 130 interrupted (SIGINT), "
+               "143 stopped (SIGTERM).")
     parser.add_argument("-v", "--verbose", action="store_true", help="log FMU messages and progress")
     parser.add_argument("--version", action="version", version=f"cosim {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
@@ -296,7 +335,15 @@ def make_parser() -> argparse.ArgumentParser:
                          description="Run SCENARIO.yaml; write timeseries.csv, metrics.json, contour.png, "
                                      "axes.png and run.json, and print eq. 21 beside the paper's values.")
     _add_model_options(run, DEFAULT_FMU_DIR)
-    run.add_argument("--out", help="output folder (default: results/<scenario name>[_monolithic])")
+    run.add_argument("--out", help="output folder (default: results/<scenario name>[_monolithic]); it is replaced "
+                                   "as a whole, and refused if it holds anything but an earlier run")
+    run.add_argument("--overwrite", action="store_true",
+                     help="replace --out even if it holds files that are not a cosim run")
+    run.add_argument("--fmi-log", action="store_true",
+                     help="fmu.log records every FMI call with its arguments and status, besides the FMUs' messages")
+    run.add_argument("--step-timeout", type=_non_negative, metavar="SECONDS",
+                     help="wall-clock limit of one FMI call; past it the run ends partial (default: the "
+                          "scenario's step_timeout, else 60; 0: none)")
     run.add_argument("--step", type=float, help="override the communication step [s] (the output step "
                                                 "of a monolithic run)")
     run.add_argument("--coupling", choices=("jacobi", "gauss-seidel"), help="override the coupling")
@@ -377,18 +424,30 @@ def make_parser() -> argparse.ArgumentParser:
     return parser
 
 
+class _Terminated(BaseException):
+    """SIGTERM outside a supervised run: ends the command like SIGINT does."""
+
+
+def _terminate(signum, frame) -> None:
+    raise _Terminated
+
+
 def main(argv: list[str] | None = None) -> int:
-    args = make_parser().parse_args(argv)
-    logging.basicConfig(level=logging.DEBUG if args.verbose else logging.ERROR,
-                        format="%(levelname)s %(name)s: %(message)s")
     try:
+        signal.signal(signal.SIGTERM, _terminate)
+        args = make_parser().parse_args(argv)
+        logging.basicConfig(level=logging.DEBUG if args.verbose else logging.ERROR,
+                            format="%(levelname)s %(name)s: %(message)s")
         return args.func(args)
     except CosimError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return exc.exit_code
     except KeyboardInterrupt:
-        print("interrupted", file=sys.stderr)
+        print("interrupted (SIGINT)", file=sys.stderr)
         return EXIT_INTERRUPTED
+    except _Terminated:
+        print("stopped (SIGTERM)", file=sys.stderr)
+        return EXIT_TERMINATED
 
 
 if __name__ == "__main__":

@@ -39,9 +39,19 @@ class SimulationDiverged(CosimError):
 
 
 class RunInterrupted(CosimError):
-    """The user interrupted the run (SIGINT); the results so far are kept."""
+    """The run was stopped by SIGINT (exit 130) or SIGTERM (exit 143); the results so far are kept."""
 
     exit_code = 130
+
+    def __init__(self, message: str, exit_code: int = 130) -> None:
+        super().__init__(message)
+        self.exit_code = exit_code
+
+
+class RunCrashed(CosimError):
+    """The worker that ran the co-simulation died or hung; the rows it recorded are kept."""
+
+    exit_code = 3
 
 
 def close_matches(name: str, names: Iterable[str]) -> str:

@@ -55,3 +55,11 @@ def pytest_terminal_summary(terminalreporter):
         terminalreporter.section("tests over 2 s without @pytest.mark.slow")
         for nodeid, elapsed in sorted(_unmarked_slow, key=lambda item: -item[1]):
             terminalreporter.line(f"{elapsed:6.2f} s  {nodeid}")
+
+
+@pytest.fixture(scope="session")
+def faulty_fmu(tmp_path_factory) -> Path:
+    """``tests/slaves/faulty_slave.py``: fails on cue (its ``fault`` parameter), for the supervised worker's tests."""
+    from cosim.fmu_build import FmuSource
+
+    return build_fmu(FmuSource("Faulty", "faulty_slave.py", REPO / "tests" / "slaves"), tmp_path_factory.mktemp("faulty"))

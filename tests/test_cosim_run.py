@@ -187,7 +187,7 @@ def test_an_interrupted_run_keeps_its_results_marked_partial(fmu_dir, tmp_path):
     proc.send_signal(signal.SIGINT)
     out, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, err
-    assert "Traceback" not in err and "interrupted by the user at t =" in err
+    assert "Traceback" not in err and "interrupted by the user (SIGINT) at t =" in err
     run = json.loads((tmp_path / "run.json").read_text())
     assert run["status"] == "partial" and "interrupted" in run["reason"]
     rows = pd.read_csv(tmp_path / "timeseries.csv")

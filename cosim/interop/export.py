@@ -28,7 +28,7 @@ from cosim.fmu_build import DEFAULT_FMU_DIR, fmu_path, write_entry
 from cosim.master.parameters import check_parameters
 from cosim.master.system import Connection, InstanceSpec, SystemSpec, VariableRef
 from cosim.models.signals import Constant, Signal, Sinusoid, Step
-from cosim.results import _umask, write_atomically
+from cosim.results import umask, write_atomically
 from cosim.scenario.settings import Scenario
 from cosim.xy.system import build_system
 
@@ -190,7 +190,7 @@ def write_osp(system: SystemSpec, scenario: Scenario, out_dir: Path) -> Path:
                                                  xml_declaration=True)
         if out_dir.exists():
             shutil.rmtree(out_dir)
-        staging.chmod(0o777 & ~_umask())       # mkdtemp makes it 0700
+        staging.chmod(0o777 & ~umask())       # mkdtemp makes it 0700
         staging.rename(out_dir)
     finally:
         shutil.rmtree(staging, ignore_errors=True)

@@ -35,6 +35,13 @@ class Observer(Protocol):
     def finish(self) -> None: ...
 
 
+class Recorder(Observer, Protocol):
+    """An observer that keeps every row; ``rows``: how many it has."""
+
+    @property
+    def rows(self) -> int: ...
+
+
 class RecordingObserver:
     """Keeps every communication point in memory; ``to_dataframe`` indexes by time."""
 
@@ -59,6 +66,10 @@ class RecordingObserver:
 
     def finish(self) -> None:
         pass
+
+    @property
+    def rows(self) -> int:
+        return self._count
 
     def to_dataframe(self) -> pd.DataFrame:
         frame = pd.DataFrame(self._rows[: self._count].copy(), columns=list(self.columns))

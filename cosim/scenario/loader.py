@@ -13,14 +13,21 @@ from typing import Any
 
 from cosim.errors import ScenarioError
 from cosim.scenario.reader import Reader, describe
-from cosim.scenario.settings import COUPLINGS, METRICS_KEYS, Scenario, read_step_control, timing_problem
+from cosim.scenario.settings import (
+    COUPLINGS,
+    DEFAULT_STEP_TIMEOUT,
+    METRICS_KEYS,
+    Scenario,
+    read_step_control,
+    timing_problem,
+)
 from cosim.scenario.system_section import read_system
 from cosim.scenario.xy_setup import SECTIONS, read_xy_setup
 from cosim.scenario.yaml_source import locate, read_yaml
 
 TOP_KEYS = ("name", "description", "duration", "step", "coupling", "order", "stage", "controller", "references",
             "contour", "disturbances", "metrics", "divergence_limit", "fmu_dir", "record", "instance_steps",
-            "approximation", "step_control", "parameters", "measurement_noise", "system")
+            "approximation", "step_control", "parameters", "measurement_noise", "system", "step_timeout")
 
 
 def load_scenario(path: str | Path) -> Scenario:
@@ -74,5 +81,6 @@ def read_scenario(data: Any, path: Path, case: str | None = None) -> Scenario:
         order=tuple(order) if order else None,
         metrics_start=metrics.number("start", 0.0, minimum=0.0),
         divergence_limit=r.number("divergence_limit", 1e6, positive=True), setup=setup, record=tuple(record),
+        step_timeout=r.number("step_timeout", DEFAULT_STEP_TIMEOUT, minimum=0.0),
         step_control=read_step_control(r.child("step_control"), step, duration, own_steps)
         if r.has("step_control") else None)

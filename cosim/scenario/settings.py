@@ -23,6 +23,8 @@ COUPLINGS = ("jacobi", "gauss-seidel")
 MAX_STEPS = 50_000_000
 STEP_CONTROL_KEYS = ("rtol", "atol", "min_step", "max_step", "initial_step", "safety")
 METRICS_KEYS = ("start",)
+#: the wall-clock limit [s] of one FMI call in a supervised run (0: none)
+DEFAULT_STEP_TIMEOUT = 60.0
 
 
 @dataclass(frozen=True)
@@ -43,6 +45,8 @@ class Scenario:
     step_control: StepControl | None = None
     #: a sweep case's swept key paths and values
     case_values: dict[str, Any] = field(default_factory=dict)
+    #: the wall-clock limit [s] of one FMI call when the run is supervised (0: none)
+    step_timeout: float = DEFAULT_STEP_TIMEOUT
 
     @property
     def recorded_variables(self) -> tuple[VariableRef, ...]:

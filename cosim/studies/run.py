@@ -19,7 +19,7 @@ import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable, Iterator
+from typing import Iterator
 
 import numpy as np
 import pandas as pd
@@ -29,10 +29,12 @@ from cosim.master.algorithms import events
 from cosim.master.algorithms.fixed_step import make_algorithm
 from cosim.master.algorithms.step_control import StepLog, check_rollback, run_error_controlled
 from cosim.master.execution import Execution
-from cosim.master.observers import RecordingObserver
+from cosim.master.fmi.loader import FmuLoader
+from cosim.master.observers import Recorder, RecordingObserver
 from cosim.master.parameters import check_parameters
 from cosim.results import write_csv, write_json
 from cosim.scenario.settings import Scenario
+from cosim.studies.stop_signals import StopSignals
 from cosim.xy import metrics, monolithic, plots
 from cosim.xy.names import FIGURE_COLUMNS
 from cosim.xy.system import build_system
@@ -53,8 +55,29 @@ class RunResult:
     step_log: pd.DataFrame | None = None
 
 
+class StopRequests:
+    """Requests to stop a run at its next step boundary, from a signal handler, before or during the run.
+
+    A request made before the execution exists is passed on as soon as it does.
+    """
+
+    def __init__(self) -> None:
+        self.reason: str | None = None
+        self._execution: Execution | None = None
+
+    def request(self, reason: str) -> None:
+        self.reason = self.reason or reason
+        if self._execution is not None:
+            self._execution.request_stop(self.reason)
+
+    def attach(self, execution: Execution | None) -> None:
+        self._execution = execution
+        if execution is not None and self.reason is not None:
+            execution.request_stop(self.reason)
+
+
 @contextlib.contextmanager
-def _stop_on_interrupt(request_stop: Callable[[str], None]) -> Iterator[None]:
+def _stop_on_interrupt(stop: StopRequests) -> Iterator[None]:
     """Turn SIGINT into a stop request that the run checks at a safe point.
 
     A KeyboardInterrupt raised inside a Python FMU's code would escape into
@@ -63,7 +86,7 @@ def _stop_on_interrupt(request_stop: Callable[[str], None]) -> Iterator[None]:
     if threading.current_thread() is not threading.main_thread():
         yield
         return
-    previous = signal.signal(signal.SIGINT, lambda signum, frame: request_stop("interrupted by the user"))
+    previous = signal.signal(signal.SIGINT, lambda signum, frame: stop.request("interrupted by the user"))
     try:
         yield
     finally:
@@ -81,8 +104,46 @@ class _Refused(Exception):
         self.error = error
 
 
+@dataclass
+class Outcome:
+    """How a co-simulation ended, apart from its recorded rows (which the recorder holds)."""
+
+    status: str                 # "complete" or "partial"
+    reason: str | None
+    error: CosimError | None
+    wall_time: float
+    details: dict
+    step_log: pd.DataFrame | None
+    #: per instance: FMI calls, their total and slowest wall time, and when the slowest was
+    fmi_calls: dict
+
+
+def expected_rows(scenario: Scenario) -> int:
+    """The communication points of a fixed-step run (an error-controlled run's recorder grows past it)."""
+    return int(scenario.duration / scenario.step) + 2
+
+
 def simulate(scenario: Scenario, fmu_dir: Path | None = None) -> RunResult:
-    """Co-simulate; never raises for a failed run: the result says partial and why."""
+    """Co-simulate in this process; never raises for a failed run: the result says partial and why.
+
+    SIGINT stops the run at the next step boundary (partial results).
+    """
+    recorder = RecordingObserver(initial_rows=expected_rows(scenario))
+    stop = StopRequests()
+    with _stop_on_interrupt(stop):
+        outcome = cosimulate(scenario, fmu_dir, recorder, FmuLoader(), stop)
+    return result_of(scenario, outcome, recorder.to_dataframe())
+
+
+def result_of(scenario: Scenario, outcome: Outcome, frame: pd.DataFrame) -> RunResult:
+    details = {**outcome.details, "fmi_calls": outcome.fmi_calls}
+    return RunResult(scenario, frame, _eq21(scenario, frame), outcome.status, outcome.reason, outcome.wall_time,
+                     outcome.error, details, outcome.step_log)
+
+
+def cosimulate(scenario: Scenario, fmu_dir: Path | None, recorder: Recorder, loader: FmuLoader,
+               stop: StopRequests) -> Outcome:
+    """Run the co-simulation, recording into ``recorder``; set-up errors raise, a failed run is an outcome."""
     system = build_system(scenario, fmu_dir)
     try:
         check_parameters(system)
@@ -97,17 +158,17 @@ def simulate(scenario: Scenario, fmu_dir: Path | None = None) -> RunResult:
                          f"{', '.join(f'{t:g}' for t in list(split.exact.values())[:3])} s); with instances on "
                          f"their own steps the jumps must lie on the base step's grid")
     base_step = control.tick if control else (split.tick if split is not None else scenario.step)
-    recorder = RecordingObserver(initial_rows=int(scenario.duration / scenario.step) + 2)
     record = scenario.recorded_variables
     step_log = StepLog()
     started = time.perf_counter()
     status, reason, error = "complete", None, None
+    execution = Execution(system, base_step, make_algorithm(scenario.coupling, scenario.order),
+                          stop_time=scenario.duration, observers=[recorder], record=record,
+                          divergence_limit=scenario.divergence_limit,
+                          exact_times=split.exact if split is not None else None, instance_factory=loader)
     try:
-        with Execution(system, base_step, make_algorithm(scenario.coupling, scenario.order),
-                       stop_time=scenario.duration, observers=[recorder], record=record,
-                       divergence_limit=scenario.divergence_limit,
-                       exact_times=split.exact if split is not None else None) as execution, \
-                _stop_on_interrupt(execution.request_stop):
+        stop.attach(execution)
+        with execution:
             if control:
                 try:
                     check_rollback(execution)
@@ -123,20 +184,25 @@ def simulate(scenario: Scenario, fmu_dir: Path | None = None) -> RunResult:
         raise type(refused.error)(f"{scenario.path}: {refused.error}") from None
     except CosimError as exc:
         status, reason, error = "partial", str(exc), exc
-    frame = recorder.to_dataframe()
-    if frame.empty and error is not None:         # nothing was computed: a set-up error, reported as such
+    finally:
+        stop.attach(None)
+    if recorder.rows == 0 and error is not None:    # nothing was computed: a set-up error
         if str(scenario.path) in str(error):
             raise error
         raise type(error)(f"{scenario.path}: {error}") from None
     wall = time.perf_counter() - started
-    details = {"model": "co-simulation", "coupling": scenario.coupling,
-               "order": list(scenario.order) if scenario.order else None,
-               **_exchange_settings(scenario)}
+    details = run_details(scenario)
     if control:
         details["step_control"] = {**dataclasses.asdict(control), "accepted_steps": step_log.accepted,
                                    "rejected_steps": step_log.rejected}
-    return RunResult(scenario, frame, _eq21(scenario, frame), status, reason, wall, error, details,
-                     step_log.to_dataframe() if control else None)
+    calls = {name: instance.statistics.as_dict() for name, instance in loader.instances.items()}
+    return Outcome(status, reason, error, wall, details, step_log.to_dataframe() if control else None, calls)
+
+
+def run_details(scenario: Scenario) -> dict:
+    """How a co-simulation of ``scenario`` is computed, for run.json."""
+    return {"model": "co-simulation", "coupling": scenario.coupling,
+            "order": list(scenario.order) if scenario.order else None, **_exchange_settings(scenario)}
 
 
 def _exchange_settings(scenario: Scenario) -> dict:
@@ -156,26 +222,32 @@ def simulate_or_stop(scenario: Scenario, fmu_dir: Path | None) -> RunResult:
 
 
 def simulate_monolithic(scenario: Scenario, settings: monolithic.SolverSettings = monolithic.SolverSettings(),
-                        times: np.ndarray | None = None) -> RunResult:
+                        times: np.ndarray | None = None, stops: StopSignals | None = None) -> RunResult:
     """The monolithic reference at the scenario's communication points (or at ``times``).
 
-    Never raises for a failed or interrupted solve: the result says partial and why.
+    Never raises for a failed or interrupted solve: the result says partial and why.  SIGINT stops
+    it, unless ``stops`` is given: then the signals that it notes do (and give the exit code).
     """
     model = monolithic.ClosedLoopModel.from_system(build_system(scenario))
     record = tuple(scenario.record)
     for name in record:
         model.signal(name)          # refuses a name the model cannot compute, before solving
-    stop: list[str] = []
+    stop = StopRequests()
     started = time.perf_counter()
-    with _stop_on_interrupt(stop.append):
+    with _stop_on_interrupt(stop) if stops is None else contextlib.nullcontext():
         grid = events.communication_times(model.system, scenario.duration, scenario.step) if times is None else times
-        solution = monolithic.solve(model, grid, settings, should_stop=lambda: bool(stop))
+        solution = monolithic.solve(model, grid, settings, should_stop=lambda: (
+            stop.reason if stops is None else stops.received) is not None)
     frame = monolithic.to_dataframe(model, solution, record)
     wall = time.perf_counter() - started
     status, reason, error = "complete", None, None
     if not solution.complete:
         status, reason = "partial", solution.reason
-        error = RunInterrupted(reason) if stop else monolithic.MonolithicError(reason)
+        if stops is not None and stops.received is not None:
+            reason = f"{stops.reason}, {reason}"
+            error = RunInterrupted(reason, stops.exit_code)
+        else:
+            error = RunInterrupted(reason) if stop.reason is not None else monolithic.MonolithicError(reason)
     details = {"model": "monolithic", "solver": {"method": settings.method, "rtol": settings.rtol,
                                                  "atol": settings.atol,
                                                  "max_step": None if math.isinf(settings.max_step) else settings.max_step},

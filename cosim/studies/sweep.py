@@ -49,3 +49,16 @@ def check_cases(cases, fmu_dir: Path | None, monolithic: bool) -> None:
 
 def write_sweep_table(results: Sequence[RunResult], out_dir: Path) -> Path:
     return write_csv(Path(out_dir) / "sweep.csv", sweep_table(results))
+
+
+def write_study_record(results: Sequence[RunResult], scenario_file: str | Path, out_dir: Path) -> Path:
+    """The study's own run.json: its cases and how each ended (the folder is one run, replaced as a whole)."""
+    from cosim.results import write_json
+
+    partial = [r for r in results if r.status != "complete"]
+    return write_json(Path(out_dir) / "run.json", {
+        "status": "partial" if partial else "complete",
+        "reason": f"{len(partial)} of {len(results)} cases partial" if partial else None,
+        "kind": "sweep", "scenario": str(scenario_file),
+        "cases": [{"name": r.scenario.name, "folder": r.scenario.name.replace("/", "_"), "status": r.status,
+                   "reason": r.reason} for r in results]})

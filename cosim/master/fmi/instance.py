@@ -3,19 +3,24 @@
 ``FmuInstance`` owns one ``fmpy.fmi2.FMU2Slave`` and hands out ``RealPort``
 objects (``port.py``) that read or write a fixed set of Real variables with
 preallocated ctypes buffers, so the per-step cost is one FMI call per port.
-The FMU's files come from an ``FmuArchive`` (``archive.py``).
+The FMU's files come from an ``FmuArchive`` (``archive.py``).  Every FMI call
+is announced in a ``Heartbeat`` and timed into the instance's
+``CallStatistics`` (``heartbeat.py``).
 """
 from __future__ import annotations
 
 import ctypes
 import itertools
 import logging
+import time
 import weakref
 from typing import Sequence
 
 from cosim.errors import FmuError
 from cosim.master.fmi import pythonfmu_exit
 from cosim.master.fmi.archive import FmuArchive
+from cosim.master.fmi.fmu_log import FmuLog
+from cosim.master.fmi.heartbeat import FUNCTIONS, CallStatistics, Heartbeat
 from cosim.master.fmi.port import RealPort
 
 log = logging.getLogger(__name__)
@@ -50,10 +55,19 @@ def _dispatching_logger():
     return _LOGGER
 
 
+def _condensed(text: str) -> str:
+    """A message of more than two lines as its first and last line (fmu.log keeps it whole)."""
+    lines = [line for line in text.strip().split("\n") if line.strip()]
+    return text.strip() if len(lines) <= 2 else f"{lines[0]} ... {lines[-1].strip()}"
+
+
 class FmuInstance:
     """One instance of an FMU in an execution."""
 
-    def __init__(self, name: str, archive: FmuArchive) -> None:
+    def __init__(self, name: str, archive: FmuArchive, heartbeat: Heartbeat | None = None,
+                 fmu_log: FmuLog | None = None) -> None:
+        """``heartbeat``: where the calls are announced (a private one if none is given);
+        ``fmu_log``: where the instance's messages (and, if it says so, its calls) are saved."""
         from fmpy.fmi2 import FMU2Slave
 
         self._log_key = next(_LOG_KEYS)
@@ -61,9 +75,17 @@ class FmuInstance:
         self.name = name
         self.archive = archive
         self.messages: list[tuple[str, str, str]] = []
+        self.statistics = CallStatistics()
+        self._heartbeat = heartbeat if heartbeat is not None else Heartbeat()
+        number = self._heartbeat.register(name)
+        self._codes = {function: self._heartbeat.code(number, function) for function in FUNCTIONS}
+        self._heartbeat.call = self._codes["loading"]
         md = archive.model_description
+        self._fmu_log = fmu_log
+        call_logger = (lambda text: fmu_log.call(name, text)) if fmu_log is not None and fmu_log.calls else None
         self.slave = FMU2Slave(guid=md.guid, unzipDirectory=str(archive.unzip_dir),
-                               modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
+                               modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name,
+                               fmiCallLogger=call_logger)
         self._instantiated = False
         self.fatal = False
 
@@ -82,6 +104,7 @@ class FmuInstance:
         # other fmpy user (simulate_fmu, say) may have left a temporary one that is freed by now.
         addLoggerProxy(ctypes.byref(callbacks))
         pythonfmu_exit.remember(self.slave.dll._name)
+        self._heartbeat.call = self._codes["fmi2Instantiate"]
         try:
             self.slave.instantiate(callbacks=callbacks, loggingOn=True)
         except Exception as exc:
@@ -91,41 +114,46 @@ class FmuInstance:
     def _log(self, status: int, category: bytes | None, message: bytes | None) -> None:
         text = (message or b"").decode("utf-8", "replace")
         label = _STATUS[status] if 0 <= status < len(_STATUS) else str(status)
-        self.messages.append((label, (category or b"").decode("utf-8", "replace"), text))
+        category_text = (category or b"").decode("utf-8", "replace")
+        self.messages.append((label, category_text, text))
+        if self._fmu_log is not None:
+            self._fmu_log.message(self.name, label, category_text, text)
         log.log(logging.WARNING if status >= 1 else logging.DEBUG, "[%s] %s: %s", label, self.name, text)
 
     def _recent_messages(self, count: int = 3) -> str:
+        """The newest warnings and errors, for an error message; a long one (a traceback) by its ends."""
         relevant = [m for m in self.messages if m[0] != "ok"][-count:]
-        return "".join(f"\n  [{label}] {text}" for label, _, text in relevant)
+        return "".join(f"\n  [{label}] {_condensed(text)}" for label, _, text in relevant)
 
     def call(self, function: str, *args) -> None:
         """Call an FMI function of this instance; a failing status becomes an FmuError."""
-        self._checked(getattr(self.slave, function), self.slave.component, *args)
+        self._checked(function, getattr(self.slave, function), self.slave.component, *args)
 
     def setup(self, start_time: float, stop_time: float | None) -> None:
-        self._checked(self.slave.setupExperiment, startTime=start_time, stopTime=stop_time)
+        self._checked("fmi2SetupExperiment", self.slave.setupExperiment, startTime=start_time, stopTime=stop_time)
 
     def enter_initialization_mode(self) -> None:
-        self._checked(self.slave.enterInitializationMode)
+        self._checked("fmi2EnterInitializationMode", self.slave.enterInitializationMode)
 
     def exit_initialization_mode(self) -> None:
-        self._checked(self.slave.exitInitializationMode)
+        self._checked("fmi2ExitInitializationMode", self.slave.exitInitializationMode)
         errors = [text for label, _, text in self.messages if label in ("error", "fatal")]
         if errors:
             raise FmuError(f"instance {self.name!r} reported errors during initialization:\n  "
                            + "\n  ".join(errors))
 
     def do_step(self, time: float, step: float) -> None:
+        self._heartbeat.time = time
         self.call("fmi2DoStep", time, step, 1)
 
     def get_state(self):
-        return self._checked(self.slave.getFMUstate)
+        return self._checked("fmi2GetFMUstate", self.slave.getFMUstate)
 
     def set_state(self, state) -> None:
-        self._checked(self.slave.setFMUstate, state)
+        self._checked("fmi2SetFMUstate", self.slave.setFMUstate, state)
 
     def free_state(self, state) -> None:
-        self._checked(self.slave.freeFMUstate, state)
+        self._checked("fmi2FreeFMUstate", self.slave.freeFMUstate, state)
 
     def close(self) -> None:
         """Terminate and free; safe to call after a failure.
@@ -141,17 +169,23 @@ class FmuInstance:
             log.warning("instance %s returned fmi2Fatal; it is not terminated or freed", self.name)
             return
         try:
+            self._heartbeat.call = self._codes["fmi2Terminate"]
             self.slave.terminate()
         except Exception as exc:  # a failed instance may refuse to terminate
             log.debug("instance %s: terminate failed: %s", self.name, exc)
         try:
+            self._heartbeat.call = self._codes["fmi2FreeInstance"]
             self.slave.freeInstance()
         except Exception as exc:
             log.debug("instance %s: freeInstance failed: %s", self.name, exc)
 
-    def _checked(self, method, *args, **kwargs):
+    def _checked(self, function: str, method, *args, **kwargs):
+        """Announce, time and call ``function`` (through fmpy's ``method``); a failing status is an FmuError."""
         from fmpy.fmi1 import FMICallException
 
+        heartbeat = self._heartbeat
+        heartbeat.call = self._codes[function]
+        started = time.perf_counter()
         try:
             return method(*args, **kwargs)
         except FMICallException as exc:
@@ -159,6 +193,8 @@ class FmuInstance:
             raise FmuError(f"instance {self.name!r}: {exc}{self._recent_messages()}") from None
         except Exception as exc:
             raise FmuError(f"instance {self.name!r}: {exc}{self._recent_messages()}") from None
+        finally:
+            self.statistics.add(function, time.perf_counter() - started, heartbeat.time)
 
     # -- variables -------------------------------------------------------------------------
     @property
@@ -183,13 +219,13 @@ class FmuInstance:
             variable = self.variable(name)
             vr = [variable.valueReference]
             if variable.type == "Real":
-                self._checked(self.slave.setReal, vr, [float(value)])
+                self._checked("fmi2SetReal", self.slave.setReal, vr, [float(value)])
             elif variable.type in ("Integer", "Enumeration"):
-                self._checked(self.slave.setInteger, vr, [int(value)])
+                self._checked("fmi2SetInteger", self.slave.setInteger, vr, [int(value)])
             elif variable.type == "Boolean":
-                self._checked(self.slave.setBoolean, vr, [bool(value)])
+                self._checked("fmi2SetBoolean", self.slave.setBoolean, vr, [bool(value)])
             else:
-                self._checked(self.slave.setString, vr, [str(value)])
+                self._checked("fmi2SetString", self.slave.setString, vr, [str(value)])
 
     def get_value(self, name: str) -> float:
         variable = self.variable(name)
@@ -197,4 +233,4 @@ class FmuInstance:
                   "Boolean": self.slave.getBoolean}.get(variable.type)
         if getter is None:
             raise FmuError(f"instance {self.name!r}: cannot read {variable.type} variable {name!r} as a number")
-        return float(self._checked(getter, [variable.valueReference])[0])
+        return float(self._checked(f"fmi2Get{variable.type}", getter, [variable.valueReference])[0])

@@ -6,16 +6,26 @@ import tempfile
 from pathlib import Path
 
 from cosim.master.fmi.archive import FmuArchive
+from cosim.master.fmi.fmu_log import FmuLog
+from cosim.master.fmi.heartbeat import Heartbeat
 from cosim.master.fmi.instance import FmuInstance
 from cosim.master.system import InstanceSpec
 
 
 class FmuLoader:
-    """Opens ``FmuInstance`` objects; every FMU is extracted into one temporary folder that ``close`` removes."""
+    """Opens ``FmuInstance`` objects; every FMU is extracted into one temporary folder that ``close`` removes.
 
-    def __init__(self) -> None:
+    ``heartbeat``: where the instances announce their calls (a supervised worker's shared one);
+    ``fmu_log``: where their messages are saved (``fmu.log``).
+    """
+
+    def __init__(self, heartbeat: Heartbeat | None = None, fmu_log: FmuLog | None = None) -> None:
+        self.fmu_log = fmu_log
         self._workdir: Path | None = None
         self._archives: dict[Path, FmuArchive] = {}
+        self.heartbeat = heartbeat if heartbeat is not None else Heartbeat()
+        #: every instance opened, by name (kept after ``close``: their call statistics)
+        self.instances: dict[str, FmuInstance] = {}
 
     def open(self, spec: InstanceSpec) -> FmuInstance:
         if self._workdir is None:
@@ -23,7 +33,9 @@ class FmuLoader:
         key = Path(spec.fmu).resolve()
         if key not in self._archives:
             self._archives[key] = FmuArchive.open(key, self._workdir)
-        return FmuInstance(spec.name, self._archives[key])
+        instance = FmuInstance(spec.name, self._archives[key], self.heartbeat, self.fmu_log)
+        self.instances[spec.name] = instance
+        return instance
 
     def close(self) -> None:
         self._archives.clear()

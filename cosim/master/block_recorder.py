@@ -1,0 +1,146 @@
+"""A run's communication points in a preallocated binary file: nothing computed is lost, memory stays flat.
+
+``BlockRecorder`` is an observer that writes each row (time, then the values)
+into a file it reserves at the start (``posix_fallocate``, so a full disk is
+found before the first step), through a memory-mapped window of
+``WINDOW_ROWS`` rows that moves along the file.  The row count in the header
+is updated with every row, and the pages belong to the kernel's page cache:
+whatever kills the process, another process reads every row written so far
+(``RecordedBlock``).  Peak memory is one window, whatever the duration.
+
+Layout: a header page (magic, column count, row count, data offset, the
+column names as JSON), then rows of ``1 + columns`` float64 values.
+"""
+from __future__ import annotations
+
+import json
+import mmap
+import os
+import struct
+from pathlib import Path
+from typing import Iterator, Sequence
+
+import numpy as np
+import pandas as pd
+
+from cosim.errors import CosimError
+
+MAGIC = b"COSIMBK1"
+_HEADER = struct.Struct("<8sqqqq")         # magic, columns, rows, data offset, names length
+_ROWS_AT = 16                               # byte offset of the row count
+WINDOW_ROWS = 4096
+
+
+class ResultsNotWritten(CosimError):
+    """The results file could not be written (a full disk, a file size limit): the run ends partial."""
+
+    exit_code = 3
+
+
+def _page_multiple(size: int) -> int:
+    return -(-size // mmap.PAGESIZE) * mmap.PAGESIZE
+
+
+class BlockRecorder:
+    """An observer that writes every communication point to ``path`` (see the module's docstring)."""
+
+    def __init__(self, path: Path, expected_rows: int = WINDOW_ROWS) -> None:
+        self.path = Path(path)
+        self.expected_rows = max(1, int(expected_rows))
+        self.columns: tuple[str, ...] = ()
+        self._fd: int | None = None
+        self._count = 0
+
+    # -- observer ----------------------------------------------------------------------
+    def start(self, columns: Sequence[str]) -> None:
+        self.columns = tuple(columns)
+        names = json.dumps(list(self.columns)).encode("utf-8")
+        self._width = 1 + len(self.columns)
+        self._offset = _page_multiple(_HEADER.size + len(names))
+        self._fd = os.open(self.path, os.O_RDWR | os.O_CREAT | os.O_TRUNC, 0o644)
+        self._reserve(self.expected_rows)
+        os.pwrite(self._fd, _HEADER.pack(MAGIC, len(self.columns), 0, self._offset, len(names)) + names, 0)
+        self._header = mmap.mmap(self._fd, mmap.PAGESIZE)
+        self._rows_word = np.frombuffer(self._header, dtype="<i8", count=1, offset=_ROWS_AT)
+        self._window_start = 0
+        self._map_window()
+
+    def observe(self, time: float, values: np.ndarray) -> None:
+        index = self._count - self._window_start
+        if index == WINDOW_ROWS:
+            self._window_start += WINDOW_ROWS
+            self._map_window()
+            index = 0
+        row = self._window_rows[index]
+        row[0] = time
+        row[1:] = values
+        self._count += 1
+        self._rows_word[0] = self._count
+
+    def finish(self) -> None:
+        if self._fd is None:
+            return
+        self._release_window()
+        del self._rows_word
+        self._header.close()
+        os.ftruncate(self._fd, self._offset + self._count * self._width * 8)   # the unused reserve goes
+        os.close(self._fd)
+        self._fd = None
+
+    @property
+    def rows(self) -> int:
+        return self._count
+
+    # -- the file ----------------------------------------------------------------------
+    def _reserve(self, rows: int) -> None:
+        size = self._offset + _page_multiple(rows * self._width * 8)
+        try:
+            os.posix_fallocate(self._fd, 0, size)
+        except OSError as exc:
+            raise ResultsNotWritten(f"cannot reserve {size / 2**20:.1f} MiB for the results in {self.path.parent}: "
+                                    f"{exc.strerror}") from None
+
+    def _map_window(self) -> None:
+        if hasattr(self, "_window"):
+            self._release_window()
+        start = self._offset + self._window_start * self._width * 8
+        length = WINDOW_ROWS * self._width * 8          # a multiple of the page size: 4096 rows of 8 bytes
+        if self._window_start + WINDOW_ROWS > self.expected_rows:
+            self._reserve(self._window_start + WINDOW_ROWS)
+        self._window = mmap.mmap(self._fd, length, offset=start)
+        self._window_rows = np.frombuffer(self._window, dtype="<f8").reshape(WINDOW_ROWS, self._width)
+
+    def _release_window(self) -> None:
+        del self._window_rows
+        self._window.close()
+        del self._window
+
+
+class RecordedBlock:
+    """Reads a block that a ``BlockRecorder`` wrote (or is writing, or was writing when its process died)."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = Path(path)
+        with open(self.path, "rb") as file:
+            header = file.read(_HEADER.size)
+            if len(header) < _HEADER.size:
+                raise CosimError(f"{self.path}: not a results block (too short)")
+            magic, columns, rows, self._offset, names_length = _HEADER.unpack(header)
+            if magic != MAGIC:
+                raise CosimError(f"{self.path}: not a results block")
+            self.columns: tuple[str, ...] = tuple(json.loads(file.read(names_length)))
+        self._width = 1 + columns
+        complete_rows = max(0, (self.path.stat().st_size - self._offset) // (self._width * 8))
+        self.rows = min(rows, complete_rows)
+
+    def chunks(self, rows: int = 65536) -> Iterator[pd.DataFrame]:
+        """The rows in frames of at most ``rows`` (time first), read one at a time: memory stays bounded."""
+        for first in range(0, self.rows, rows):
+            count = min(rows, self.rows - first)
+            data = np.fromfile(self.path, dtype="<f8", count=count * self._width,
+                               offset=self._offset + first * self._width * 8).reshape(count, self._width)
+            yield pd.DataFrame(data, columns=["time", *self.columns])
+
+    def to_dataframe(self) -> pd.DataFrame:
+        frames = list(self.chunks())
+        return pd.concat(frames, ignore_index=True) if frames else pd.DataFrame(columns=["time", *self.columns])

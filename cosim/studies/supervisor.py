@@ -1,0 +1,150 @@
+"""The parent side of a supervised run: fork the worker, watch it, and say how it ended.
+
+The worker (``worker.py``) is forked after the scenario is loaded and before
+any FMU is, so a crash, an ``os._exit`` or a hang inside an FMU ends the
+worker and never this process.  While it runs, the supervisor waits on the
+worker's pidfd and looks at the shared heartbeat every ``POLL`` seconds:
+
+- a call that has not returned after ``step_timeout`` seconds: the worker is
+  killed and the run is partial, naming the instance, the call and the time;
+- SIGINT or SIGTERM (``StopSignals``): passed on as a request to stop at the
+  next step boundary; a worker that has not stopped ``KILL_AFTER`` seconds
+  later is killed.
+
+Whatever the end, the rows recorded so far are read back from the worker's
+block file: a dead worker's run is partial with the reason, for example
+``instance faulty crashed (SIGSEGV) in fmi2DoStep at t = 0.05 s``.
+"""
+from __future__ import annotations
+
+import os
+import select
+import shutil
+import signal
+import sys
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from cosim.errors import CosimError, RunCrashed, RunInterrupted
+from cosim.master.block_recorder import RecordedBlock
+from cosim.master.fmi.heartbeat import CallSite, Heartbeat
+from cosim.scenario.settings import Scenario
+from cosim.studies.run import Outcome, RunResult, result_of, run_details
+from cosim.studies.stop_signals import StopSignals
+from cosim.studies.worker import WorkerFiles, read_message, rebuilt, run_worker
+
+POLL = 0.05
+KILL_AFTER = 5.0
+#: SIGINT and SIGTERM become these requests to the worker (it ignores the first two)
+_REQUESTS = {signal.SIGINT: signal.SIGUSR1, signal.SIGTERM: signal.SIGUSR2}
+
+
+@dataclass
+class _Ending:
+    """How the worker process ended."""
+
+    status: int                  # as os.waitpid gives it
+    wall_time: float
+    killed: str | None           # why the supervisor killed it, if it did
+    site: CallSite | None        # the newest FMI call
+
+
+def run_supervised(scenario: Scenario, fmu_dir: Path | None, workdir: Path, stops: StopSignals,
+                   step_timeout: float = 60.0, log_calls: bool = False) -> RunResult:
+    """Co-simulate ``scenario`` in a worker process, in ``workdir``: its fmu.log stays there, the rest goes.
+
+    Set-up errors raise as in-process; a worker that dies or hangs gives a partial result
+    (``RunCrashed``), or raises it when nothing was recorded.
+    """
+    files = WorkerFiles(workdir / ".timeseries.block", workdir / ".outcome.pickle", workdir / "fmu.log",
+                        Path(tempfile.mkdtemp(prefix="cosim_worker_")), log_calls)
+    heartbeat = Heartbeat.shared()
+    try:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        pid = os.fork()
+        if pid == 0:
+            run_worker(scenario, fmu_dir, files, heartbeat)
+        ending = _watch(pid, heartbeat, stops, step_timeout)
+        return _result(scenario, ending, files, stops)
+    finally:
+        shutil.rmtree(files.scratch, ignore_errors=True)
+        files.block.unlink(missing_ok=True)
+        files.outcome.unlink(missing_ok=True)
+
+
+def _watch(pid: int, heartbeat: Heartbeat, stops: StopSignals, step_timeout: float) -> _Ending:
+    started = time.monotonic()
+    pidfd = os.pidfd_open(pid)
+    try:
+        beat, changed, requested, killed = (heartbeat.call, heartbeat.time), time.monotonic(), False, None
+        while not select.select([pidfd], [], [], POLL)[0]:
+            now = time.monotonic()
+            if stops.received is not None and not requested:
+                os.kill(pid, _REQUESTS[stops.received])
+                requested = True
+            if killed is None and stops.at is not None and now - stops.at > KILL_AFTER:
+                killed = f"did not stop within {KILL_AFTER:g} s and was killed"
+                _kill(pid)
+            if (heartbeat.call, heartbeat.time) != beat:
+                beat, changed = (heartbeat.call, heartbeat.time), now
+            elif killed is None and step_timeout > 0 and heartbeat.call > 0 and now - changed > step_timeout:
+                killed = f"did not return within {step_timeout:g} s (step_timeout)"
+                _kill(pid)
+    finally:
+        os.close(pidfd)
+    _, status = os.waitpid(pid, 0)
+    return _Ending(status, time.monotonic() - started, killed, heartbeat.where())
+
+
+def _kill(pid: int) -> None:
+    try:
+        os.killpg(pid, signal.SIGKILL)      # the worker leads its own group: an FMU's children go too
+    except ProcessLookupError:
+        pass
+
+
+def _result(scenario: Scenario, ending: _Ending, files: WorkerFiles, stops: StopSignals) -> RunResult:
+    message = read_message(files.outcome) if os.WIFEXITED(ending.status) else None
+    if message is not None and "raised" in message:
+        raise rebuilt(message["raised"])
+    frame = RecordedBlock(files.block).to_dataframe() if files.block.exists() else None
+    if message is not None and "outcome" in message:
+        outcome: Outcome = message["outcome"]
+        outcome.error = rebuilt(message["error"], stops.exit_code)
+        return _kept(scenario, outcome, frame, stops)
+    reason = _death(ending, message)
+    error: CosimError = (RunInterrupted(f"{stops.reason}; {reason}", stops.exit_code)
+                         if stops.received is not None else RunCrashed(reason))
+    outcome = Outcome("partial", str(error), error, ending.wall_time, run_details(scenario), None, {})
+    return _kept(scenario, outcome, frame, stops)
+
+
+def _kept(scenario: Scenario, outcome: Outcome, frame, stops: StopSignals) -> RunResult:
+    """The result; an error instead when nothing is worth writing (no row, or interrupted before a step)."""
+    rows = 0 if frame is None else len(frame)
+    if isinstance(outcome.error, RunInterrupted) and rows <= 1:
+        raise RunInterrupted(f"{stops.reason} before the first step: nothing was written", stops.exit_code)
+    if outcome.error is not None and rows == 0:
+        error = RunCrashed(f"{outcome.error}; nothing was written")
+        error.exit_code = outcome.error.exit_code
+        raise error
+    return result_of(scenario, outcome, frame)
+
+
+def _death(ending: _Ending, message: dict | None) -> str:
+    """Why the worker ended without an outcome, naming the call it was in."""
+    status = ending.status
+    if ending.killed is not None:
+        what = ending.killed
+    elif os.WIFSIGNALED(status):
+        what = f"crashed ({signal.Signals(os.WTERMSIG(status)).name})"
+    elif message is not None and "failed" in message:
+        what = f"was running when the worker failed ({message['failed']})"
+    else:
+        what = f"ended the worker process (exit code {os.WEXITSTATUS(status)})"
+    if ending.site is None:
+        return f"the worker {what} before any FMU call"
+    return ending.site.describe(what)

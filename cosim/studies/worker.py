@@ -1,0 +1,109 @@
+"""The child side of a supervised run: the co-simulation in a forked process.
+
+``supervisor.py`` forks it after the scenario is loaded and before any FMU
+is, so nothing is imported twice.  The worker leaves the terminal's process
+group and ignores SIGINT and SIGTERM: a KeyboardInterrupt raised inside a
+Python FMU's ``do_step`` would escape pythonfmu's guard and become
+fmi2Fatal.  The supervisor asks it to stop with SIGUSR1 (for SIGINT) or
+SIGUSR2 (for SIGTERM), which it does at the next step boundary.
+
+It records into a ``BlockRecorder`` (every row survives the worker), announces
+every FMI call in the shared ``Heartbeat``, extracts the FMUs under a
+temporary folder that the supervisor removes, and ends by writing its
+``Outcome`` to a file and leaving with ``os._exit``.
+"""
+from __future__ import annotations
+
+import dataclasses
+import os
+import pickle
+import signal
+import sys
+import tempfile
+import traceback
+from pathlib import Path
+from typing import NoReturn
+
+from cosim.errors import CosimError, RunInterrupted
+from cosim.master.block_recorder import BlockRecorder
+from cosim.master.fmi.fmu_log import FmuLog
+from cosim.master.fmi.heartbeat import Heartbeat
+from cosim.master.fmi.loader import FmuLoader
+from cosim.scenario.settings import Scenario
+from cosim.studies.run import StopRequests, cosimulate, expected_rows
+
+#: the signals the supervisor sends to ask for a stop, and the reason each gives
+STOP_REASONS = {signal.SIGUSR1: "interrupted by the user (SIGINT)", signal.SIGUSR2: "stopped by SIGTERM"}
+
+
+@dataclasses.dataclass(frozen=True)
+class WorkerFiles:
+    """Where a worker writes: its rows, its outcome, the FMUs' messages, and the folder it extracts the FMUs into."""
+
+    block: Path
+    outcome: Path
+    fmu_log: Path
+    scratch: Path
+    #: fmu.log records every FMI call too (``--fmi-log``)
+    log_calls: bool = False
+
+
+def run_worker(scenario: Scenario, fmu_dir: Path | None, files: WorkerFiles, heartbeat: Heartbeat) -> NoReturn:
+    """Run the co-simulation and leave the process; never returns."""
+    code = 0
+    try:
+        os.setpgid(0, 0)
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+        stop = StopRequests()
+        for signum, reason in STOP_REASONS.items():
+            signal.signal(signum, lambda _signum, _frame, reason=reason: stop.request(reason))
+        tempfile.tempdir = str(files.scratch)
+        recorder = BlockRecorder(files.block, expected_rows(scenario))
+        fmu_log = FmuLog(files.fmu_log, heartbeat, files.log_calls)
+        try:
+            outcome = cosimulate(scenario, fmu_dir, recorder, FmuLoader(heartbeat, fmu_log), stop)
+            message = {"outcome": dataclasses.replace(outcome, error=None), "error": portable(outcome.error)}
+        except CosimError as exc:
+            message = {"raised": portable(exc)}
+        fmu_log.close()
+        _write(files.outcome, message)
+    except BaseException as exc:           # a bug of ours: the supervisor reports it, with the rows so far
+        traceback.print_exc()
+        code = 1
+        _write(files.outcome, {"failed": f"{type(exc).__name__}: {exc}"})
+    finally:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
+
+
+def portable(error: CosimError | None) -> tuple[str, str, int] | None:
+    """An error as plain data (CosimError subclasses need not be picklable)."""
+    return None if error is None else (type(error).__name__, str(error), error.exit_code)
+
+
+def rebuilt(error: tuple[str, str, int] | None, interrupt_exit_code: int = 130) -> CosimError | None:
+    """The error the worker reported, as one the command line reports with the same exit code."""
+    if error is None:
+        return None
+    kind, message, exit_code = error
+    if kind == RunInterrupted.__name__:
+        return RunInterrupted(message, interrupt_exit_code)
+    rebuilt_error = CosimError(message)
+    rebuilt_error.exit_code = exit_code
+    return rebuilt_error
+
+
+def _write(path: Path, message: dict) -> None:
+    partial = path.with_name(path.name + ".tmp")
+    partial.write_bytes(pickle.dumps(message))
+    os.replace(partial, path)
+
+
+def read_message(path: Path) -> dict | None:
+    """What the worker wrote at its end, or None if it died before."""
+    try:
+        return pickle.loads(path.read_bytes())
+    except (OSError, pickle.UnpicklingError, EOFError):
+        return None

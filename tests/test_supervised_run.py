@@ -1,0 +1,195 @@
+"""`cosim run` survives its FMUs: each fault of the faulty FMU, run under the supervised worker.
+
+Each test runs the command line as a user does and checks the exit code, the
+one-line message, the files and their status, and that no temporary folder
+is left behind.
+"""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from cosim.master.block_recorder import BlockRecorder, RecordedBlock
+
+
+def faulty_scenario(tmp_path: Path, fmu: Path, fault: str, fault_time: float = 0.05, seconds: float = 1.0,
+                    duration: float = 0.2, extra: str = "") -> Path:
+    path = tmp_path / f"faulty_{fault}.yaml"
+    path.write_text(f"name: faulty\nduration: {duration}\nstep: 0.01\n{extra}system:\n  instances:\n"
+                    f"    - {{name: faulty_x, fmu: {fmu}, parameters: {{fault: {fault}, fault_time: {fault_time}, "
+                    f"fault_seconds: {seconds}}}}}\nrecord: [faulty_x.x]\n")
+    return path
+
+
+def cosim(*args: str, tmpdir: Path, **kwargs) -> subprocess.CompletedProcess:
+    """`cosim ...` with its own TMPDIR, so the test sees every temporary folder it leaves."""
+    env = {**os.environ, "TMPDIR": str(tmpdir)}
+    return subprocess.run([sys.executable, "-m", "cosim", *args], capture_output=True, text=True, env=env,
+                          timeout=120, **kwargs)
+
+
+@pytest.fixture
+def tmpdir_(tmp_path) -> Path:
+    folder = tmp_path / "tmp"
+    folder.mkdir()
+    return folder
+
+
+def run_json(out: Path) -> dict:
+    return json.loads((out / "run.json").read_text())
+
+
+# fault -> exit code, the reason in run.json, rows recorded (t = 0 .. 0.05 s: 6 rows; the NaN row is the 7th)
+FAULTS = {
+    "segfault": (3, "instance faulty_x crashed (SIGSEGV) in fmi2DoStep at t = 0.05 s", 6),
+    "abort": (3, "instance faulty_x crashed (SIGABRT) in fmi2DoStep at t = 0.05 s", 6),
+    "exit": (3, "instance faulty_x ended the worker process (exit code 7) in fmi2DoStep at t = 0.05 s", 6),
+    "raise": (3, "at t = 0.05 s (step 0.01 s): instance 'faulty_x': fmi2DoStep failed with status 4 (fatal)", 6),
+    "discard": (3, "at t = 0.05 s (step 0.01 s): instance 'faulty_x': fmi2DoStep failed with status 2 (discard)", 6),
+    "nan": (3, "simulation diverged at t = 0.06 s: faulty_x.x = nan", 7),
+}
+
+
+@pytest.mark.parametrize("fault", FAULTS)
+def test_a_failing_fmu_ends_the_run_partial_with_the_instance_call_and_time_named(faulty_fmu, tmp_path, tmpdir_,
+                                                                                   fault):
+    code, reason, rows = FAULTS[fault]
+    out = tmp_path / "out"
+    done = cosim("run", str(faulty_scenario(tmp_path, faulty_fmu, fault)), "--out", str(out), tmpdir=tmpdir_)
+    assert done.returncode == code, done.stderr
+    assert f"error: run is PARTIAL: {reason}" in done.stderr
+    assert "Traceback" not in done.stderr
+    record = run_json(out)
+    assert record["status"] == "partial" and record["reason"].startswith(reason)
+    frame = pd.read_csv(out / "timeseries.csv")
+    assert len(frame) == rows == record["steps_recorded"]
+    assert frame["time"].iloc[5] == pytest.approx(0.05) and frame["faulty_x.x"].iloc[5] == pytest.approx(0.05)
+    logged = ["fmu.log"] if fault in ("raise", "discard") else []        # only an FMU that said something
+    assert sorted(p.name for p in out.iterdir()) == [*logged, "run.json", "timeseries.csv"]
+    assert list(tmpdir_.iterdir()) == []                      # the worker's FMU folders are gone
+
+
+def test_fmu_log_keeps_the_fmus_own_words_and_with_fmi_log_every_call(faulty_fmu, tmp_path, tmpdir_):
+    out = tmp_path / "out"
+    done = cosim("run", str(faulty_scenario(tmp_path, faulty_fmu, "discard")), "--out", str(out), "--fmi-log",
+                 tmpdir=tmpdir_)
+    assert done.returncode == 3
+    # the error message shows the FMU's traceback by its ends; fmu.log keeps all of it, at the step's time
+    assert ("[error] faulty_x: do_step(t=0.05, h=0.01) failed: ... ValueError: the fault 'discard' at fault_time "
+            "0.05 s") in done.stderr
+    log = (out / "fmu.log").read_text().splitlines()
+    error = next(k for k, line in enumerate(log) if "[error]" in line)
+    assert log[error].split()[:3] == ["0.05", "faulty_x", "[error]"]
+    assert any("Traceback (most recent call last):" in line for line in log[error:])
+    calls = [line for line in log if "[call]" in line]
+    steps = [line for line in calls if "fmi2DoStep(" in line]
+    assert len(steps) == 6 and all(line.endswith("-> OK") for line in steps[:5])    # 0 .. 0.04 s
+    assert "currentCommunicationPoint=0.05," in steps[5] and steps[5].endswith("-> DISCARD")
+    assert 'fmi2SetString(' in calls[1] and "value=[b'discard']" in calls[1]
+    plain = tmp_path / "plain"
+    cosim("run", str(faulty_scenario(tmp_path, faulty_fmu, "discard")), "--out", str(plain), tmpdir=tmpdir_)
+    assert "[call]" not in (plain / "fmu.log").read_text() and "[error]" in (plain / "fmu.log").read_text()
+
+
+def test_a_healthy_run_records_every_instances_fmi_calls(faulty_fmu, tmp_path, tmpdir_):
+    out = tmp_path / "out"
+    done = cosim("run", str(faulty_scenario(tmp_path, faulty_fmu, "sleep", seconds=0.5)), "--out", str(out),
+                 tmpdir=tmpdir_)
+    assert done.returncode == 0, done.stderr
+    calls = run_json(out)["fmi_calls"]["faulty_x"]
+    # the slow step is found: 0.5 s in fmi2DoStep at 0.05 s; per step one fmi2DoStep and one fmi2GetReal
+    assert calls["slowest_call"] == "fmi2DoStep" and calls["slowest_at_s"] == 0.05
+    assert 0.5 <= calls["slowest_s"] < 0.9 and calls["slowest_s"] <= calls["total_s"] < calls["slowest_s"] + 0.3
+    assert 2 * 20 <= calls["calls"] <= 2 * 20 + 10
+    assert pd.read_csv(out / "timeseries.csv")["faulty_x.x"].iloc[-1] == pytest.approx(0.2)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("where", ["command line", "scenario"])
+def test_a_hung_fmu_is_stopped_after_the_step_timeout(faulty_fmu, tmp_path, tmpdir_, where):
+    extra = "step_timeout: 1\n" if where == "scenario" else ""
+    options = ("--step-timeout", "1") if where == "command line" else ()
+    out = tmp_path / "out"
+    started = time.monotonic()
+    done = cosim("run", str(faulty_scenario(tmp_path, faulty_fmu, "hang", extra=extra)), "--out", str(out),
+                 *options, tmpdir=tmpdir_)
+    assert time.monotonic() - started < 10
+    assert done.returncode == 3, done.stderr
+    reason = "instance faulty_x did not return within 1 s (step_timeout) in fmi2DoStep at t = 0.05 s"
+    assert f"error: run is PARTIAL: {reason}" in done.stderr
+    assert run_json(out)["reason"] == reason and len(pd.read_csv(out / "timeseries.csv")) == 6
+    assert list(tmpdir_.iterdir()) == []
+
+
+def start(args: list[str], tmpdir: Path) -> subprocess.Popen:
+    env = {**os.environ, "TMPDIR": str(tmpdir)}
+    return subprocess.Popen([sys.executable, "-m", "cosim", *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, env=env)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("signum, code, reason", [(signal.SIGINT, 130, "interrupted by the user (SIGINT)"),
+                                                  (signal.SIGTERM, 143, "stopped by SIGTERM")])
+def test_a_signal_stops_a_hung_run_within_five_seconds_keeping_its_rows(faulty_fmu, tmp_path, tmpdir_, signum,
+                                                                        code, reason):
+    out = tmp_path / "out"
+    process = start(["run", str(faulty_scenario(tmp_path, faulty_fmu, "hang")), "--out", str(out)], tmpdir_)
+    deadline = time.monotonic() + 30
+    while not list(out.parent.glob(".out.new-*/.timeseries.block")) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    time.sleep(0.5)                                  # in the hung step by now
+    process.send_signal(signum)
+    sent = time.monotonic()
+    _, stderr = process.communicate(timeout=30)
+    assert 4.5 < time.monotonic() - sent < 8         # asked to stop, killed after 5 s
+    assert process.returncode == code, stderr
+    expected = f"{reason}; instance faulty_x did not stop within 5 s and was killed in fmi2DoStep at t = 0.05 s"
+    assert f"error: run is PARTIAL: {expected}" in stderr and "Traceback" not in stderr
+    assert run_json(out)["reason"] == expected and len(pd.read_csv(out / "timeseries.csv")) == 6
+    assert list(tmpdir_.iterdir()) == []
+
+
+def test_a_signal_stops_a_running_co_simulation_at_a_step_boundary(faulty_fmu, tmp_path, tmpdir_):
+    """A run of 100 s of 10 ms steps, each 10 ms of wall time (the fault 'sleep' once, then quick steps)."""
+    out = tmp_path / "out"
+    scenario = faulty_scenario(tmp_path, faulty_fmu, "sleep", fault_time=0.1, seconds=0.8, duration=1000)
+    process = start(["run", str(scenario), "--out", str(out)], tmpdir_)
+    deadline = time.monotonic() + 30
+    while not list(out.parent.glob(".out.new-*/.timeseries.block")) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    time.sleep(0.3)                                   # inside the slow step at 0.1 s
+    process.send_signal(signal.SIGINT)
+    _, stderr = process.communicate(timeout=30)
+    assert process.returncode == 130, stderr
+    record = run_json(out)
+    assert record["status"] == "partial" and record["reason"].startswith("interrupted by the user (SIGINT) at t = ")
+    frame = pd.read_csv(out / "timeseries.csv")
+    assert len(frame) > 11 and frame["time"].iloc[-1] < 1000      # the slow step finished: stopped after it
+    assert frame["faulty_x.x"].iloc[-1] == pytest.approx(frame["time"].iloc[-1])
+    assert list(tmpdir_.iterdir()) == []
+
+
+def test_a_block_keeps_every_row_written_before_its_writer_died(tmp_path):
+    path = tmp_path / "rows.block"
+    pid = os.fork()
+    if pid == 0:                                      # a writer that dies without finishing
+        recorder = BlockRecorder(path, expected_rows=10)
+        recorder.start(["a", "b"])
+        for k in range(10_000):                       # past the reserve and across windows
+            recorder.observe(k * 0.5, [k, -k])
+        os.kill(os.getpid(), signal.SIGKILL)
+    os.waitpid(pid, 0)
+    block = RecordedBlock(path)
+    frame = block.to_dataframe()
+    assert block.columns == ("a", "b") and len(frame) == 10_000
+    assert (frame["a"].to_numpy() == np.arange(10_000)).all() and (frame["time"] == frame["a"] * 0.5).all()
+    assert (frame["b"] == -frame["a"]).all()

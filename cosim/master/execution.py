@@ -92,17 +92,22 @@ class Execution:
 
     # -- set-up ----------------------------------------------------------------------------
     def __enter__(self) -> "Execution":
-        try:
-            self.initialize()
-        except BaseException:
-            self.close()
-            raise
+        self.initialize()
         return self
 
     def __exit__(self, *exc) -> None:
         self.close()
 
     def initialize(self) -> None:
+        """Open, instantiate and initialize every instance; on any failure everything is closed again
+        (instances freed, temporary folders removed) before the error goes on."""
+        try:
+            self._initialize()
+        except BaseException:
+            self.close()
+            raise
+
+    def _initialize(self) -> None:
         if self.stop_time is not None:
             self._check_end(self.stop_time)
         for spec in self.system.instances:

@@ -14,6 +14,7 @@ import math
 from pathlib import Path
 
 from cosim.errors import CosimError, close_matches
+from cosim.master.fmi.archive import read_description
 from cosim.master.system import SystemSpec
 
 
@@ -51,18 +52,11 @@ def check_value(variable, value, where: str) -> None:
 
 def check_parameters(system: SystemSpec) -> dict[str, object]:
     """Every instance's values against its FMU, before anything runs; returns each instance's modelDescription."""
-    from fmpy import read_model_description
-
     descriptions: dict[Path, object] = {}
     for spec in system.instances:
         path = Path(spec.fmu)
-        if not path.is_file():
-            raise CosimError(f"FMU not found: {path} (run `cosim build-fmus` to build the project's FMUs)")
         if path not in descriptions:
-            try:
-                descriptions[path] = read_model_description(str(path))
-            except Exception as exc:  # fmpy raises plain Exceptions for invalid files
-                raise CosimError(f"{path}: not a valid FMU: {exc}") from None
+            descriptions[path] = read_description(path, validate=False)
         variables = {v.name: v for v in descriptions[path].modelVariables}
         for name, value in spec.parameters.items():
             where = f"instance {spec.name!r} ({path.name})"

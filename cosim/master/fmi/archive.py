@@ -1,11 +1,83 @@
-"""An FMI 2.0 co-simulation FMU read and extracted once, shared by all its instances."""
+"""An FMI 2.0 co-simulation FMU read and extracted once, shared by all its instances.
+
+Everything that can be wrong with the file is found here, before any FMI
+call, and said as an ``FmuError`` naming the file: not a zip, an unsafe or
+oversized archive (``zip_safety.py``), no or invalid ``modelDescription.xml``,
+another FMI version, no co-simulation, no binary for this platform.
+"""
 from __future__ import annotations
 
+import shutil
 import tempfile
+import xml.etree.ElementTree as ElementTree
+import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from cosim.errors import FmuError, close_matches
+from cosim.master.fmi import zip_safety
+from cosim.master.fmi.zip_safety import DEFAULT_MAX_UNPACKED_BYTES
+
+_DESCRIPTION = "modelDescription.xml"
+
+
+def read_description(path: Path, validate: bool = True, max_unpacked_bytes: int | None = None):
+    """fmpy's ``ModelDescription`` of an FMI 2.0 co-simulation FMU, from an archive whose members are safe
+    (and, given a limit, whose unpacked size is within it: checked before the XML is parsed)."""
+    from fmpy import read_model_description
+
+    path = Path(path)
+    if not path.is_file():
+        raise FmuError(f"FMU not found: {path} (run `cosim build-fmus` to build the project's FMUs)")
+    with zip_safety.open_zip(path) as archive:
+        zip_safety.check_members(path, archive)
+        if max_unpacked_bytes is not None:
+            zip_safety.check_size(path, archive, max_unpacked_bytes)
+        version = _fmi_version(path, archive)
+    if version != "2.0":
+        raise FmuError(f"{path}: expected FMI 2.0, found " + (f"FMI {version}" if version else "no fmiVersion"))
+    try:
+        md = read_model_description(str(path), validate=validate)
+    except Exception as exc:  # fmpy raises plain Exceptions for invalid files
+        raise FmuError(f"{path}: not a valid FMU: {exc}") from None
+    if md.coSimulation is None:
+        raise FmuError(f"{path}: expected an FMI 2.0 co-simulation FMU, found model exchange only")
+    return md
+
+
+def _fmi_version(path: Path, archive: zipfile.ZipFile) -> str | None:
+    """The root element's ``fmiVersion``, read before fmpy validates against that version's schema."""
+    try:
+        with archive.open(_DESCRIPTION) as xml:
+            _, root = next(ElementTree.iterparse(xml, events=("start",)))
+    except KeyError:
+        raise FmuError(f"{path}: not a valid FMU: no {_DESCRIPTION} at the top of the archive") from None
+    except (ElementTree.ParseError, StopIteration) as exc:
+        raise FmuError(f"{path}: not a valid FMU: {_DESCRIPTION} is not XML: {exc}") from None
+    except (zipfile.BadZipFile, EOFError, OSError) as exc:
+        raise FmuError(f"{path}: not a valid FMU: {_DESCRIPTION} cannot be read: {exc}") from None
+    return root.get("fmiVersion")
+
+
+def binary_member(md) -> str:
+    """The archive member fmpy loads on this platform: ``binaries/linux64/<modelIdentifier>.so`` here."""
+    from fmpy import platform, sharedLibraryExtension
+
+    return f"binaries/{platform}/{md.coSimulation.modelIdentifier}{sharedLibraryExtension}"
+
+
+def _check_binary(path: Path, names: list[str], md) -> str:
+    expected = binary_member(md)
+    if expected in names:
+        return expected
+    found: dict[str, list[str]] = {}
+    for name in names:
+        parts = name.split("/")
+        if len(parts) == 3 and parts[0] == "binaries" and parts[2]:
+            found.setdefault(parts[1], []).append(parts[2])
+    has = ("; the FMU has binaries for " + ", ".join(f"{p} ({', '.join(files)})" for p, files in found.items())
+           if found else "; the FMU has no binaries")
+    raise FmuError(f"{path}: no binary for this platform: expected {expected}{has}")
 
 
 @dataclass
@@ -15,25 +87,24 @@ class FmuArchive:
     path: Path
     model_description: object
     unzip_dir: Path
+    binary: str                                  # the shared library's member name
     variables: dict = field(default_factory=dict)
 
     @classmethod
-    def open(cls, path: Path, extract_to: Path) -> "FmuArchive":
-        from fmpy import extract, read_model_description
-
+    def open(cls, path: Path, extract_to: Path,
+             max_unpacked_bytes: int = DEFAULT_MAX_UNPACKED_BYTES) -> "FmuArchive":
+        """Check and extract ``path`` into a new folder under ``extract_to`` (removed again if anything fails)."""
         path = Path(path)
-        if not path.is_file():
-            raise FmuError(f"FMU not found: {path} (run `cosim build-fmus` to build the project's FMUs)")
-        try:
-            md = read_model_description(str(path), validate=True)
-        except Exception as exc:  # fmpy raises plain Exceptions for invalid files
-            raise FmuError(f"{path}: not a valid FMU: {exc}") from None
-        if md.fmiVersion != "2.0" or md.coSimulation is None:
-            raise FmuError(f"{path}: expected an FMI 2.0 co-simulation FMU, "
-                           f"found FMI {md.fmiVersion} without co-simulation" if md.coSimulation is None
-                           else f"{path}: expected FMI 2.0, found FMI {md.fmiVersion}")
-        unzip_dir = Path(extract(str(path), unzipdir=tempfile.mkdtemp(prefix=path.stem + "_", dir=extract_to)))
-        return cls(path, md, unzip_dir, {v.name: v for v in md.modelVariables})
+        md = read_description(path, max_unpacked_bytes=max_unpacked_bytes)
+        with zip_safety.open_zip(path) as archive:
+            binary = _check_binary(path, archive.namelist(), md)
+            unzip_dir = Path(tempfile.mkdtemp(prefix=path.stem + "_", dir=extract_to))
+            try:
+                zip_safety.extract(path, archive, unzip_dir, max_unpacked_bytes)
+            except BaseException:
+                shutil.rmtree(unzip_dir, ignore_errors=True)
+                raise
+        return cls(path, md, unzip_dir, binary, {v.name: v for v in md.modelVariables})
 
     def variable(self, name: str, instance: str):
         try:

@@ -10,6 +10,7 @@ from __future__ import annotations
 import ctypes
 import itertools
 import logging
+import os
 import weakref
 from typing import Sequence
 
@@ -62,8 +63,15 @@ class FmuInstance:
         self.archive = archive
         self.messages: list[tuple[str, str, str]] = []
         md = archive.model_description
-        self.slave = FMU2Slave(guid=md.guid, unzipDirectory=str(archive.unzip_dir),
-                               modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
+        cwd = os.getcwd()
+        try:
+            self.slave = FMU2Slave(guid=md.guid, unzipDirectory=str(archive.unzip_dir),
+                                   modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
+        except Exception as exc:  # fmpy wraps dlopen's OSError and a missing symbol's AttributeError
+            reason = str(exc.__context__ or exc).replace(str(archive.unzip_dir / archive.binary), "").lstrip(": ")
+            raise FmuError(f"{archive.path}: cannot load its binary {archive.binary}: {reason}") from None
+        finally:
+            os.chdir(cwd)                        # fmpy changes into the binary's folder and stays there on failure
         self._instantiated = False
         self.fatal = False
 

@@ -5,6 +5,7 @@ import dataclasses
 import math
 import subprocess
 import sys
+import tempfile
 import textwrap
 import zipfile
 from xml.etree import ElementTree as ET
@@ -115,11 +116,17 @@ def test_the_osp_file_names_the_step_the_values_and_the_connections(exported):
 
 
 @pytest.mark.slow
-def test_libcosim_ecos_and_fmpy_ssp_agree_with_this_master(exported):
+def test_libcosim_ecos_and_fmpy_ssp_agree_with_this_master(exported, tmp_path, monkeypatch):
     """Same FMUs, same Jacobi semantics: round-off apart.  FMPy starts every input at 0.0, so it is
-    compared with our master started the same way; that start itself moves the result by about 1.6e-3."""
+    compared with our master started the same way; that start itself moves the result by about 1.6e-3.
+    No tool leaves a folder in the temp dir (Ecos leaves ecos_ssp_* of its own accord)."""
     scenario, system, ssp, osp = exported
+    private = tmp_path / "tmp"
+    private.mkdir()
+    monkeypatch.setenv("TMPDIR", str(private))
+    monkeypatch.setattr(tempfile, "tempdir", str(private))
     table = crosscheck(system, scenario, ssp, osp).set_index("tool")
+    assert list(private.iterdir()) == []
     steps = round(scenario.duration / scenario.step)
     for tool in ("libcosim", "ecos", "fmpy-ssp"):
         row = table.loc[tool]

@@ -24,14 +24,24 @@ The closed loop bursts (see ``compare.py``): past about 8.4 s on
 ``paper_circle`` it amplifies round-off by orders of magnitude, so tools that
 agree to 1e-15 before part by 1e-2 after.  ``agrees_until`` says up to when
 the positions agree within ``AGREEMENT``.
+
+libcosim and Ecos unpack what they load into folders of the temp dir
+(``libcosim_*``, ``ecos_ssp_*``) and Ecos never removes its own; both take
+the temp dir from ``TMPDIR``, FMPy and our loader from ``tempfile``.  So the
+tools run with the temp dir set to a folder of ours, removed afterwards
+whatever happens.
 """
 from __future__ import annotations
 
+import contextlib
 import math
+import os
+import shutil
+import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
+from typing import Callable, Iterator
 
 import numpy as np
 import pandas as pd
@@ -192,11 +202,35 @@ def agreement(run: ToolRun, reference: ToolRun, step: float) -> dict:
             "wall_time_s": run.wall_time, "note": run.note}
 
 
+@contextlib.contextmanager
+def private_temp_dir() -> Iterator[Path]:
+    """For the duration, the process's temp dir (``TMPDIR`` and ``tempfile``'s) is a new folder; then it is removed."""
+    folder = tempfile.mkdtemp(prefix="cosim_crosscheck_")
+    saved_environ, saved_tempdir = os.environ.get("TMPDIR"), tempfile.tempdir
+    os.environ["TMPDIR"] = tempfile.tempdir = folder
+    try:
+        yield Path(folder)
+    finally:
+        if saved_environ is None:
+            os.environ.pop("TMPDIR", None)
+        else:
+            os.environ["TMPDIR"] = saved_environ
+        tempfile.tempdir = saved_tempdir
+        shutil.rmtree(folder, ignore_errors=True)
+
+
 def crosscheck(system: SystemSpec, scenario: Scenario, ssp: Path, osp_dir: Path, tools=TOOLS,
                log: Callable[[str], None] = lambda _: None) -> pd.DataFrame:
+    """Every tool's run against ours, one row each; the tools' temporary folders are removed afterwards."""
     unknown = [t for t in tools if t not in TOOLS]
     if unknown:
         raise CosimError(f"unknown tool(s) {', '.join(unknown)}; expected some of {', '.join(TOOLS)}")
+    with private_temp_dir():
+        return _run_tools(system, scenario, ssp, osp_dir, tools, log)
+
+
+def _run_tools(system: SystemSpec, scenario: Scenario, ssp: Path, osp_dir: Path, tools,
+               log: Callable[[str], None]) -> pd.DataFrame:
     log("cosim (this master) ...")
     ours = run_master(system, scenario)
     rows = [agreement(ours, ours, scenario.step)]

@@ -29,7 +29,7 @@ class FmuLoader:
         try:
             key = Path(spec.fmu).resolve()
             if key not in self._archives:
-                self._archives[key] = FmuArchive.open(key, self._workdir, self.max_unpacked_bytes)
+                self._archives[key] = FmuArchive.open(Path(spec.fmu), self._workdir, self.max_unpacked_bytes)
             return FmuInstance(spec.name, self._archives[key])
         except BaseException:
             if not self._archives:

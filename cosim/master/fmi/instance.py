@@ -12,6 +12,7 @@ from __future__ import annotations
 import ctypes
 import itertools
 import logging
+import os
 import time
 import weakref
 from typing import Sequence
@@ -83,9 +84,16 @@ class FmuInstance:
         md = archive.model_description
         self._fmu_log = fmu_log
         call_logger = (lambda text: fmu_log.call(name, text)) if fmu_log is not None and fmu_log.calls else None
-        self.slave = FMU2Slave(guid=md.guid, unzipDirectory=str(archive.unzip_dir),
-                               modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name,
-                               fmiCallLogger=call_logger)
+        cwd = os.getcwd()
+        try:
+            self.slave = FMU2Slave(guid=md.guid, unzipDirectory=str(archive.unzip_dir),
+                                   modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name,
+                                   fmiCallLogger=call_logger)
+        except Exception as exc:  # fmpy wraps dlopen's OSError and a missing symbol's AttributeError
+            reason = str(exc.__context__ or exc).replace(str(archive.unzip_dir / archive.binary), "").lstrip(": ")
+            raise FmuError(f"{archive.path}: cannot load its binary {archive.binary}: {reason}") from None
+        finally:
+            os.chdir(cwd)                        # fmpy changes into the binary's folder and stays there on failure
         self._instantiated = False
         self.fatal = False
 

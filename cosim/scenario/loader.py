@@ -16,7 +16,7 @@ from cosim.scenario.reader import Reader, describe
 from cosim.scenario.settings import COUPLINGS, METRICS_KEYS, Scenario, read_step_control, timing_problem
 from cosim.scenario.system_section import read_system
 from cosim.scenario.xy_setup import SECTIONS, read_xy_setup
-from cosim.scenario.yaml_source import locate, read_yaml
+from cosim.scenario.yaml_source import locate, parse_yaml, read_text
 
 TOP_KEYS = ("name", "description", "duration", "step", "coupling", "order", "stage", "controller", "references",
             "contour", "disturbances", "metrics", "divergence_limit", "fmu_dir", "record", "instance_steps",
@@ -26,19 +26,21 @@ TOP_KEYS = ("name", "description", "duration", "step", "coupling", "order", "sta
 def load_scenario(path: str | Path) -> Scenario:
     """One scenario; a file with a ``sweep`` is refused here (``cosim.scenario.sweep.load_cases`` expands it)."""
     path = Path(path)
-    data, positions = read_yaml(path)
+    text = read_text(path)
+    data, positions = parse_yaml(text, path)
     try:
         if isinstance(data, dict) and "sweep" in data:
             raise ScenarioError(str(path), "sweep", "this file is a sweep of several cases: `cosim run` runs them "
                                                     "all, `cosim check` checks each, `cosim export --case NAME` "
                                                     "exports one")
-        return read_scenario(data, path)
+        return read_scenario(data, path, source=text)
     except ScenarioError as exc:
         raise locate(exc, positions) from None
 
 
-def read_scenario(data: Any, path: Path, case: str | None = None) -> Scenario:
-    """The scenario in ``data`` (read from ``path``); ``case`` labels a sweep case in every error."""
+def read_scenario(data: Any, path: Path, case: str | None = None, source: str | None = None) -> Scenario:
+    """The scenario in ``data`` (read from ``path``, whose text is ``source``); ``case`` labels a sweep case in
+    every error."""
     r = Reader(path, data, "", case)
     r.check_keys(list(TOP_KEYS))
     duration = r.number("duration", positive=True)
@@ -75,4 +77,5 @@ def read_scenario(data: Any, path: Path, case: str | None = None) -> Scenario:
         metrics_start=metrics.number("start", 0.0, minimum=0.0),
         divergence_limit=r.number("divergence_limit", 1e6, positive=True), setup=setup, record=tuple(record),
         step_control=read_step_control(r.child("step_control"), step, duration, own_steps)
-        if r.has("step_control") else None)
+        if r.has("step_control") else None,
+        source=source)

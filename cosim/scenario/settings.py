@@ -43,6 +43,9 @@ class Scenario:
     step_control: StepControl | None = None
     #: a sweep case's swept key paths and values
     case_values: dict[str, Any] = field(default_factory=dict)
+    #: the scenario file's text as it was read: the run manifest records it, and ``cosim rerun`` rebuilds the
+    #: scenario from it even when the file has changed since
+    source: str | None = field(default=None, repr=False, compare=False)
 
     @property
     def recorded_variables(self) -> tuple[VariableRef, ...]:

@@ -16,7 +16,7 @@ from cosim.errors import ScenarioError
 from cosim.scenario.loader import TOP_KEYS, read_scenario
 from cosim.scenario.reader import Reader, describe
 from cosim.scenario.settings import Scenario
-from cosim.scenario.yaml_source import locate, read_yaml
+from cosim.scenario.yaml_source import locate, parse_yaml, read_text
 
 MAX_CASES = 10_000
 
@@ -30,16 +30,23 @@ def load_cases(path: str | Path) -> list[Scenario]:
     ``<name>[key=value,...]``.
     """
     path = Path(path)
-    data, positions = read_yaml(path)
+    return cases_from_text(read_text(path), path)
+
+
+def cases_from_text(text: str, path: Path) -> list[Scenario]:
+    """``load_cases`` of the file ``path`` had it the text ``text``: relative paths in it (tables, FMUs,
+    ``fmu_dir``) are taken from ``path``'s folder.  ``cosim rerun`` rebuilds a run's scenario from the text that
+    its manifest recorded."""
+    data, positions = parse_yaml(text, path)
     try:
-        return _cases(data, path)
+        return _cases(data, path, text)
     except ScenarioError as exc:
         raise locate(exc, positions) from None
 
 
-def _cases(data: Any, path: Path) -> list[Scenario]:
+def _cases(data: Any, path: Path, text: str) -> list[Scenario]:
     if not (isinstance(data, dict) and "sweep" in data):
-        return [read_scenario(data, path)]
+        return [read_scenario(data, path, source=text)]
     sweep = Reader(path, data["sweep"], "sweep")
     if not sweep.data:
         sweep.fail("expected at least one 'key.path: [values]' entry")
@@ -66,7 +73,7 @@ def _cases(data: Any, path: Path) -> list[Scenario]:
         for key, value in zip(keys, combination):
             _put(document, key, value, str(path))
         document["name"] = f"{name}[{label}]"
-        case = read_scenario(document, path, label)
+        case = read_scenario(document, path, label, source=text)
         cases.append(dataclasses.replace(case, case_values={k: _label(v) if isinstance(v, dict) else v
                                                             for k, v in zip(keys, combination)}))
     return cases

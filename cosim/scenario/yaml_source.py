@@ -67,13 +67,18 @@ def locate(error: ScenarioError, positions: Positions) -> ScenarioError:
     return error
 
 
-def read_yaml(path: Path) -> tuple[Any, Positions]:
+def read_text(path: Path) -> str:
+    """The file's text; a missing or unreadable file is a ScenarioError naming it."""
     try:
-        text = path.read_text(encoding="utf-8")
+        return path.read_text(encoding="utf-8")
     except FileNotFoundError:
         raise ScenarioError(str(path), "", "file not found") from None
     except (OSError, UnicodeDecodeError) as exc:
         raise ScenarioError(str(path), "", f"cannot read the file: {exc}") from None
+
+
+def parse_yaml(text: str, path: Path) -> tuple[Any, Positions]:
+    """The YAML ``text`` of the file ``path`` (named in errors): its data and every key's position."""
     try:
         data = yaml.load(text, Loader=_UniqueKeyLoader)
         return data, _positions(yaml.compose(text, Loader=_UniqueKeyLoader))

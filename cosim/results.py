@@ -42,4 +42,9 @@ def write_json(path: Path, data: Any) -> Path:
 
 
 def write_csv(path: Path, frame: pd.DataFrame) -> Path:
-    return write_atomically(path, lambda p: frame.to_csv(p, index=False, float_format="%.17g"))
+    """Numbers with 17 significant digits; NaN as ``nan``, so a computed NaN is not an empty cell (pandas reads
+    both back as NaN); a missing text (a complete run's reason) stays empty."""
+    text = [c for c in frame.columns if not pd.api.types.is_numeric_dtype(frame[c])]
+    if text:
+        frame = frame.assign(**{c: frame[c].astype(object).where(frame[c].notna(), "") for c in text})
+    return write_atomically(path, lambda p: frame.to_csv(p, index=False, float_format="%.17g", na_rep="nan"))

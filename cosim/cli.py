@@ -64,6 +64,8 @@ def _run_one(args: argparse.Namespace, scenario, out: Path):
     if result.metrics is not None:
         print("eq. 21 tracking error (this run vs. the paper):")
         print(summary_table(result.metrics))
+    elif result.metrics_note:
+        print(f"eq. 21 tracking error: none, {result.metrics_note}")
     for path in written:
         print(f"wrote {path}")
     if result.status != "complete":

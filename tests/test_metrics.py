@@ -7,7 +7,7 @@ import pandas as pd
 import pytest
 from conftest import REPO, SCENARIOS
 
-from cosim.xy.metrics import eq21
+from cosim.xy.metrics import eq21, no_eq21_reason
 
 
 def frame(ex, ey):
@@ -32,6 +32,30 @@ def test_eq21_takes_absolute_errors_and_only_the_points_from_start():
     assert m["points"]["n"] == 3
     assert m["x"]["mean"] == pytest.approx(4 / 3) and m["x"]["std"] == pytest.approx((2 / 9) ** 0.5)
     assert m["contour"]["mean"] == pytest.approx((2 * 2 ** 0.5 + 2) / 3)
+
+
+def test_no_eq21_says_why_only_when_metrics_start_is_past_the_last_point():
+    points = frame([1.0, 2.0, 3.0], [0.0, 0.0, 0.0])                   # t = 0, 0.1, 0.2
+    assert no_eq21_reason(points, 0.2) is None
+    assert no_eq21_reason(points, 0.5) == ("no recorded points at or after metrics.start = 0.5 s (the run ends "
+                                           "at 0.2 s)")
+    assert no_eq21_reason(points.drop(columns="stage.y.position"), 0.5) is None     # not the built-in system
+
+
+def test_a_metrics_start_past_the_end_is_said_on_screen_and_in_metrics_json(tmp_path, capsys):
+    import json
+
+    from cosim.cli import main
+
+    scenario = tmp_path / "late.yaml"
+    scenario.write_text((SCENARIOS / "paper_circle.yaml").read_text() + "metrics: {start: 0.5}\n")
+    assert main(["run", str(scenario), "--duration", "0.02", "--monolithic", "--out",
+                 str(tmp_path / "out")]) == 0
+    note = "no recorded points at or after metrics.start = 0.5 s (the run ends at 0.02 s)"
+    assert f"eq. 21 tracking error: none, {note}\n" in capsys.readouterr().out
+    written = json.loads((tmp_path / "out" / "metrics.json").read_text())
+    assert written == {"status": "complete", "reason": None, "eq21": None, "note": note,
+                       "paper": {"x": [0.0488, 0.0647], "y": [0.053, 0.1347], "contour": [0.079, 0.119]}}
 
 
 def readme_results() -> dict[str, dict[str, tuple[float, float]]]:

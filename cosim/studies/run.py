@@ -52,6 +52,11 @@ class RunResult:
     #: error-controlled runs: every accepted and rejected step (time, step, error, accepted)
     step_log: pd.DataFrame | None = None
 
+    @property
+    def metrics_note(self) -> str | None:
+        """Why a run of the built-in system has no eq. 21 (no points at or after metrics.start), else None."""
+        return None if self.metrics is not None else metrics.no_eq21_reason(self.results, self.scenario.metrics_start)
+
 
 @contextlib.contextmanager
 def _stop_on_interrupt(request_stop: Callable[[str], None]) -> Iterator[None]:
@@ -190,8 +195,9 @@ def write_results(result: RunResult, out_dir: Path) -> list[Path]:
     if result.step_log is not None:
         written.append(write_csv(out_dir / "steps.csv", result.step_log))
     status = {"status": result.status, "reason": result.reason}
-    if result.metrics is not None:
-        written.append(write_json(out_dir / "metrics.json", {**status, "eq21": result.metrics,
+    if result.metrics is not None or result.metrics_note:
+        note = {"note": result.metrics_note} if result.metrics_note else {}
+        written.append(write_json(out_dir / "metrics.json", {**status, "eq21": result.metrics, **note,
                                                               "paper": metrics.PAPER}))
     if len(result.results) > 1 and set(FIGURE_COLUMNS) <= set(result.results.columns):
         written.append(plots.contour_plot(result.results, out_dir / "contour.png", s.name))

@@ -49,6 +49,17 @@ def eq21_or_none(results: pd.DataFrame, start: float = 0.0, end: float = math.in
         return None
 
 
+def no_eq21_reason(results: pd.DataFrame, start: float) -> str | None:
+    """Why the built-in system's run has no eq. 21: no recorded point at or after ``start``; None when it has
+    points there, or when it is not the built-in system (no reference and position columns)."""
+    if results.empty or not {reference(a) for a in AXES} | {position(a) for a in AXES} <= set(results.columns):
+        return None
+    end = float(results["time"].iloc[-1])
+    if end >= start:
+        return None
+    return f"no recorded points at or after metrics.start = {start:g} s (the run ends at {end:g} s)"
+
+
 def summary_table(metrics: dict[str, dict[str, float]]) -> str:
     """The eq. 21 metrics beside the paper's, as fixed-width text."""
     lines = [f"{'':10} {'mean':>9} {'paper':>9} {'std':>9} {'paper':>9}"]

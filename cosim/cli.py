@@ -46,9 +46,11 @@ def _solver(args: argparse.Namespace):
 
 
 def _run_one(args: argparse.Namespace, scenario, out: Path):
+    from cosim.studies.manifest import run_manifest, utc_now
     from cosim.studies.run import simulate, simulate_monolithic, write_results
     from cosim.xy.metrics import summary_table
 
+    started = utc_now()                                          # for the run manifest
     if args.monolithic:
         result = simulate_monolithic(scenario, _solver(args))
         how = f"monolithic, {args.method} rtol {args.rtol:g} atol {args.atol:g}"
@@ -58,6 +60,7 @@ def _run_one(args: argparse.Namespace, scenario, out: Path):
         how = (f"error-controlled steps (rtol {control['rtol']:g}, atol {control['atol']:g}: "
                f"{control['accepted_steps']} accepted, {control['rejected_steps']} rejected), {scenario.coupling}"
                if control else f"step {scenario.step:g} s, {scenario.coupling}")
+    result.manifest = run_manifest(scenario, args, started, result.status)
     written = write_results(result, out)
     print(f"{scenario.name}: {scenario.duration:g} s, {how}, {len(result.results)} points, "
           f"{result.wall_time:.1f} s wall time")
@@ -96,6 +99,31 @@ def _run(args: argparse.Namespace) -> int:
         if isinstance(result.error, RunInterrupted):
             return EXIT_INTERRUPTED
     return EXIT_PARTIAL if any(r.status != "complete" for r in results) else 0
+
+
+def _rerun(args: argparse.Namespace) -> int:
+    """Repeat a run from its manifest with ``_run_one``, as ``cosim run`` ran it; 0 if its results are the same."""
+    from cosim.studies.rerun import RecordedRun, clear_previous, first_difference
+
+    recorded = RecordedRun.read(Path(args.run_dir))
+    out = recorded.rerun_folder
+    run_args = make_parser().parse_args(["run", str(recorded.scenario_file), "--out", str(out)])
+    vars(run_args).update(recorded.options)
+    case = recorded.case([_overridden(run_args, c, run_args.coupling) for c in recorded.cases()])
+    recorded.check_fmus(case, Path(run_args.fmu_dir) if run_args.fmu_dir else None)
+    for note in (recorded.scenario_note(), recorded.resolution_note(case)):
+        if note:
+            print(note, file=sys.stderr)
+    clear_previous(out)
+    result = _run_one(run_args, case, out)
+    if isinstance(result.error, RunInterrupted):
+        return EXIT_INTERRUPTED
+    compared, difference = first_difference(recorded.folder, out)
+    if difference:
+        print(f"rerun of {recorded.folder} in {out}: NOT identical: {difference}")
+        return 1
+    print(f"rerun of {recorded.folder} in {out}: byte-identical ({', '.join(compared)})")
+    return 0
 
 
 def _steps(text: str) -> list[float]:
@@ -284,7 +312,8 @@ def make_parser() -> argparse.ArgumentParser:
         prog="cosim",
         description="Co-simulate an X-Y linear stage under adaptive fuzzy control as FMI 2.0 FMUs.",
         epilog="Exit codes: 0 success, 2 bad input (scenario, parameter, FMU), 3 partial run "
-               "(diverged or failed; files written and marked partial), 130 interrupted.")
+               "(diverged or failed; files written and marked partial), 130 interrupted; cosim rerun: 1 the "
+               "results differ from the run's.")
     parser.add_argument("-v", "--verbose", action="store_true", help="log FMU messages and progress")
     parser.add_argument("--version", action="version", version=f"cosim {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
@@ -306,6 +335,16 @@ def make_parser() -> argparse.ArgumentParser:
                      help="solve the closed loop as one ODE instead of co-simulating the FMUs; same files")
     _add_solver_options(run)
     run.set_defaults(func=_run)
+
+    rerun = sub.add_parser(
+        "rerun", help="repeat a run from the manifest in its run.json; say whether the results are the same",
+        description="Repeat the run in RUN_DIR (a cosim run's folder, or one case's folder of a sweep) from the "
+                    "manifest in its run.json: the recorded scenario text, options and FMUs, the same way cosim "
+                    "run ran it, into RUN_DIR.rerun. Refuses (exit 2) if an FMU's SHA-256 has changed. Exit 0 if "
+                    "timeseries.csv, steps.csv and metrics.json are byte-identical to the run's, 1 if not (the "
+                    "first difference is named).")
+    rerun.add_argument("run_dir", help="the folder of the run to repeat")
+    rerun.set_defaults(func=_rerun)
 
     cmp = sub.add_parser(
         "compare", help="cross-check co-simulation against the monolithic reference",

@@ -51,6 +51,8 @@ class RunResult:
     details: dict = field(default_factory=dict)
     #: error-controlled runs: every accepted and rejected step (time, step, error, accepted)
     step_log: pd.DataFrame | None = None
+    #: what the run depended on (``cosim.studies.manifest``), written into run.json as "manifest"
+    manifest: dict | None = None
 
     @property
     def metrics_note(self) -> str | None:
@@ -204,5 +206,6 @@ def write_results(result: RunResult, out_dir: Path) -> list[Path]:
         written.append(plots.axes_plot(result.results, out_dir / "axes.png", s.name))
     written.append(write_json(out_dir / "run.json", {
         **status, "scenario": str(s.path), "name": s.name, "duration": s.duration, "step": s.step,
-        **result.details, "steps_recorded": len(result.results), "wall_time_s": round(result.wall_time, 3)}))
+        **result.details, "steps_recorded": len(result.results), "wall_time_s": round(result.wall_time, 3),
+        **({"manifest": result.manifest} if result.manifest else {})}))
     return written

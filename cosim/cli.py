@@ -49,10 +49,12 @@ def _solver(args: argparse.Namespace):
 
 def _run_one(args: argparse.Namespace, scenario, work: Path, stops):
     """Run one scenario (a supervised worker, or the monolithic model here) and write its files into ``work``."""
+    from cosim.studies.manifest import run_manifest, utc_now
     from cosim.studies.run import simulate_monolithic, write_results
     from cosim.studies.supervisor import run_supervised
     from cosim.xy.metrics import summary_table
 
+    started = utc_now()                                          # for the run manifest
     if args.monolithic:
         result = simulate_monolithic(scenario, _solver(args), stops=stops)
         how = f"monolithic, {args.method} rtol {args.rtol:g} atol {args.atol:g}"
@@ -64,6 +66,7 @@ def _run_one(args: argparse.Namespace, scenario, work: Path, stops):
         how = (f"error-controlled steps (rtol {control['rtol']:g}, atol {control['atol']:g}: "
                f"{control['accepted_steps']} accepted, {control['rejected_steps']} rejected), {scenario.coupling}"
                if control else f"step {scenario.step:g} s, {scenario.coupling}")
+    result.manifest = run_manifest(scenario, args, started, result.status)
     written = write_results(result, work)
     if (work / "fmu.log").exists():
         written.append(work / "fmu.log")
@@ -72,13 +75,14 @@ def _run_one(args: argparse.Namespace, scenario, work: Path, stops):
     if result.metrics is not None:
         print("eq. 21 tracking error (this run vs. the paper):")
         print(summary_table(result.metrics))
+    elif result.metrics_note:
+        print(f"eq. 21 tracking error: none, {result.metrics_note}")
     return result, written
 
 
 def _run(args: argparse.Namespace) -> int:
     from cosim.scenario.sweep import load_cases
-    from cosim.studies.run_folder import RunFolder, check_target
-    from cosim.studies.stop_signals import StopSignals
+    from cosim.studies.run_folder import check_target
 
     cases = [_overridden(args, case, args.coupling) for case in load_cases(args.scenario)]   # all checked first
     suffix = "_monolithic" if args.monolithic else ""
@@ -90,6 +94,14 @@ def _run(args: argparse.Namespace) -> int:
         from cosim.studies.sweep import check_cases
 
         check_cases(cases, Path(args.fmu_dir) if args.fmu_dir else None, args.monolithic)
+    return _run_into(args, cases, out, single)[1]
+
+
+def _run_into(args: argparse.Namespace, cases, out: Path, single: bool):
+    """Run the cases into ``out`` (replaced as a whole at the end); the results and the exit code."""
+    from cosim.studies.run_folder import RunFolder
+    from cosim.studies.stop_signals import StopSignals
+
     results, written = [], []
     with StopSignals() as stops, RunFolder(out, args.overwrite) as folder:
         for case in cases:
@@ -120,8 +132,32 @@ def _run(args: argparse.Namespace) -> int:
     if stops.received is not None:
         if all(r.status == "complete" for r in results):
             print(f"{stops.reason} while the results were written; they were written in full", file=sys.stderr)
-        return stops.exit_code
-    return EXIT_PARTIAL if any(r.status != "complete" for r in results) else 0
+        return results, stops.exit_code
+    return results, EXIT_PARTIAL if any(r.status != "complete" for r in results) else 0
+
+
+def _rerun(args: argparse.Namespace) -> int:
+    """Repeat a run from its manifest with ``_run_one``, as ``cosim run`` ran it; 0 if its results are the same."""
+    from cosim.studies.rerun import RecordedRun, first_difference
+
+    recorded = RecordedRun.read(Path(args.run_dir))
+    out = recorded.rerun_folder
+    run_args = make_parser().parse_args(["run", str(recorded.scenario_file), "--out", str(out)])
+    vars(run_args).update(recorded.options)
+    case = recorded.case([_overridden(run_args, c, run_args.coupling) for c in recorded.cases()])
+    recorded.check_fmus(case, Path(run_args.fmu_dir) if run_args.fmu_dir else None)
+    for note in (recorded.scenario_note(), recorded.resolution_note(case)):
+        if note:
+            print(note, file=sys.stderr)
+    results, code = _run_into(run_args, [case], out, single=True)
+    if code in (EXIT_INTERRUPTED, EXIT_TERMINATED):
+        return code
+    compared, difference = first_difference(recorded.folder, out)
+    if difference:
+        print(f"rerun of {recorded.folder} in {out}: NOT identical: {difference}")
+        return 1
+    print(f"rerun of {recorded.folder} in {out}: byte-identical ({', '.join(compared)})")
+    return 0
 
 
 def _steps(text: str) -> list[float]:
@@ -321,7 +357,7 @@ def make_parser() -> argparse.ArgumentParser:
         description="Co-simulate an X-Y linear stage under adaptive fuzzy control as FMI 2.0 FMUs.",
         epilog="Exit codes: 0 success, 2 bad input (scenario, parameter, FMU, output folder), 3 partial run "
                "(diverged, failed, crashed or hung; files written and marked partial), 130 interrupted (SIGINT), "
-               "143 stopped (SIGTERM).")
+               "143 stopped (SIGTERM); cosim rerun: 1 the results differ from the run's.")
     parser.add_argument("-v", "--verbose", action="store_true", help="log FMU messages and progress")
     parser.add_argument("--version", action="version", version=f"cosim {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
@@ -351,6 +387,16 @@ def make_parser() -> argparse.ArgumentParser:
                      help="solve the closed loop as one ODE instead of co-simulating the FMUs; same files")
     _add_solver_options(run)
     run.set_defaults(func=_run)
+
+    rerun = sub.add_parser(
+        "rerun", help="repeat a run from the manifest in its run.json; say whether the results are the same",
+        description="Repeat the run in RUN_DIR (a cosim run's folder, or one case's folder of a sweep) from the "
+                    "manifest in its run.json: the recorded scenario text, options and FMUs, the same way cosim "
+                    "run ran it, into RUN_DIR.rerun. Refuses (exit 2) if an FMU's SHA-256 has changed. Exit 0 if "
+                    "timeseries.csv, steps.csv and metrics.json are byte-identical to the run's, 1 if not (the "
+                    "first difference is named).")
+    rerun.add_argument("run_dir", help="the folder of the run to repeat")
+    rerun.set_defaults(func=_rerun)
 
     cmp = sub.add_parser(
         "compare", help="cross-check co-simulation against the monolithic reference",

@@ -47,6 +47,9 @@ class Scenario:
     case_values: dict[str, Any] = field(default_factory=dict)
     #: the wall-clock limit [s] of one FMI call when the run is supervised (0: none)
     step_timeout: float = DEFAULT_STEP_TIMEOUT
+    #: the scenario file's text as it was read: the run manifest records it, and ``cosim rerun`` rebuilds the
+    #: scenario from it even when the file has changed since
+    source: str | None = field(default=None, repr=False, compare=False)
 
     @property
     def recorded_variables(self) -> tuple[VariableRef, ...]:

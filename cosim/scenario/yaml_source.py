@@ -15,11 +15,12 @@ import yaml
 from cosim.errors import ScenarioError
 
 
-class _UniqueKeyLoader(yaml.SafeLoader):
-    """Safe loading that refuses duplicate keys."""
+class _UniqueKeyLoader(getattr(yaml, "CSafeLoader", yaml.SafeLoader)):
+    """Safe loading that refuses duplicate keys; libyaml's parser when PyYAML has it (a file of 200,000 points
+    is read in seconds, not minutes)."""
 
 
-def _construct_mapping(loader: yaml.SafeLoader, node: yaml.MappingNode, deep: bool = False) -> dict:
+def _construct_mapping(loader: _UniqueKeyLoader, node: yaml.MappingNode, deep: bool = False) -> dict:
     seen: set = set()
     for key_node, _ in node.value:
         key = loader.construct_object(key_node, deep=deep)
@@ -27,7 +28,7 @@ def _construct_mapping(loader: yaml.SafeLoader, node: yaml.MappingNode, deep: bo
             raise yaml.constructor.ConstructorError(
                 None, None, f"duplicate key {key!r}", key_node.start_mark)
         seen.add(key)
-    return yaml.SafeLoader.construct_mapping(loader, node, deep)
+    return yaml.constructor.SafeConstructor.construct_mapping(loader, node, deep)
 
 
 _UniqueKeyLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_mapping)
@@ -42,7 +43,11 @@ Positions = dict[str, tuple[int, int]]
 
 
 def _positions(node: yaml.Node | None, path: str = "", into: Positions | None = None) -> Positions:
-    """Key path (``references.x.terms[1].kind``) -> (line, column) of its key in the file, 1-based."""
+    """Key path (``references.x.terms[1].kind``) -> (line, column) of its key in the file, 1-based.
+
+    Inside a list, only mappings are entered: no error names an element of a list in a list (a point's time),
+    and a file of 200,000 points would pay for 400,000 positions.
+    """
     into = {} if into is None else into
     if isinstance(node, yaml.MappingNode):
         for key_node, value_node in node.value:
@@ -53,7 +58,8 @@ def _positions(node: yaml.Node | None, path: str = "", into: Positions | None = 
         for i, item in enumerate(node.value):
             key = f"{path}[{i}]"
             into[key] = (item.start_mark.line + 1, item.start_mark.column + 1)
-            _positions(item, key, into)
+            if isinstance(item, yaml.MappingNode):
+                _positions(item, key, into)
     return into
 
 
@@ -74,11 +80,14 @@ def read_yaml(path: Path) -> tuple[Any, Positions]:
         raise ScenarioError(str(path), "", "file not found") from None
     except (OSError, UnicodeDecodeError) as exc:
         raise ScenarioError(str(path), "", f"cannot read the file: {exc}") from None
+    loader = _UniqueKeyLoader(text)
     try:
-        data = yaml.load(text, Loader=_UniqueKeyLoader)
-        return data, _positions(yaml.compose(text, Loader=_UniqueKeyLoader))
+        node = loader.get_single_node()             # parsed once: the data and every key's position come from it
+        return (loader.construct_document(node) if node is not None else None), _positions(node)
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark else ""
         problem = getattr(exc, "problem", None) or str(exc)
         raise ScenarioError(str(path), "", f"{where}invalid YAML: {problem}") from None
+    finally:
+        loader.dispose()

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from decimal import Decimal
 from fractions import Fraction
 from typing import Sequence
 
@@ -53,8 +54,79 @@ def breakpoints(system: SystemSpec, duration: float) -> tuple[float, ...]:
     return tuple(sorted({t for signal in signals for t in signal.breakpoints(0.0, duration)}))
 
 
-def _rational(x: float) -> Fraction:
-    return Fraction(x).limit_denominator(DENOMINATOR)
+Rational = tuple[int, int]
+
+
+def rational(x: float) -> Rational:
+    """``x`` as (numerator, denominator): the decimal it is written as (``repr``) if that has a denominator up to
+    DENOMINATOR, else the nearest fraction with one.
+
+    A time is the decimal a person wrote: 9.79996913 is 979996913/10**8, not the fraction nearest its binary
+    float (that one has a denominator of its own, and thousands of such times together need a tick no run can
+    hold).
+    """
+    numerator, denominator = Decimal(repr(x)).as_integer_ratio()
+    if denominator > DENOMINATOR:
+        nearest = Fraction(x).limit_denominator(DENOMINATOR)
+        numerator, denominator = nearest.numerator, nearest.denominator
+    return numerator, denominator
+
+
+class TickFinder:
+    """The largest tick that holds a run's step and every off-grid event given to ``add``, kept as they come.
+
+    The tick is ``g / d`` in integers; an event costs a gcd (and an lcm when its denominator is new), and
+    ``add`` refuses the events as soon as the run would last more than MAX_TICKS ticks: it never builds the
+    huge numbers thousands of unrelated denominators make.
+    """
+
+    def __init__(self, duration: float, step: float) -> None:
+        self.duration, self.step = duration, step
+        self._duration, self._step = rational(duration), rational(step)
+        self._g, self._d = self._step
+
+    def grid_tick(self, event: Rational) -> int | None:
+        """The event's number of steps from the start, or None if it is off the grid of the step."""
+        (n, d), (hn, hd) = event, self._step
+        whole, rest = divmod(n * hd, d * hn)
+        return None if rest else whole
+
+    def add(self, off_grid: Sequence[tuple[float, Rational]]) -> None:
+        """Make the tick hold the events of ``off_grid`` (each with its rational), or a CosimError naming them."""
+        g, d = self._g, self._d
+        dn, dd = self._duration
+        for _, (n, e_d) in off_grid:
+            if d % e_d:
+                common = d // math.gcd(d, e_d) * e_d
+                g, d = g * (common // d), common
+            g = math.gcd(g, n * (d // e_d))
+            if dn * d > MAX_TICKS * dd * g:           # duration / tick > MAX_TICKS
+                self._refuse(off_grid)
+        reduce = math.gcd(g, d)
+        self._g, self._d = g // reduce, d // reduce
+
+    def end(self, last_added: Sequence[tuple[float, Rational]]) -> int:
+        """The duration in ticks; the events ``last_added`` are named if it is not a whole number."""
+        whole, rest = divmod(self._duration[0] * self._d, self._duration[1] * self._g)
+        if rest:
+            self._refuse(last_added)
+        return whole
+
+    @property
+    def tick(self) -> float:
+        return float(Fraction(self._g, self._d))
+
+    @property
+    def per_step(self) -> int:
+        return self.tick_of(self._step)
+
+    def tick_of(self, event: Rational) -> int:
+        """An event's tick (one the tick holds)."""
+        return event[0] * self._d // (event[1] * self._g)
+
+    def _refuse(self, events: Sequence[tuple[float, Rational]]) -> None:
+        raise CosimError(f"the breakpoints {', '.join(f'{e:g}' for e, _ in events[:5])} s and the step "
+                         f"{self.step:g} s need a time base finer than the duration allows")
 
 
 def schedule(duration: float, step: float, events: Sequence[float]) -> Schedule | None:
@@ -62,27 +134,24 @@ def schedule(duration: float, step: float, events: Sequence[float]) -> Schedule 
 
     An event on the grid of ``step`` keeps the grid, with the event's own float
     as the time at its tick: ``5 * 3e-4`` is 0.0014999999999999998, and a
-    jump at 0.0015 must act there.  Events off the grid split steps.
+    jump at 0.0015 must act there.  Events off the grid split steps.  The cost
+    is O(n log n) in the events plus the steps: the grid and the events' ticks
+    are merged, and nothing is made per tick.
     """
     if not events:
         return None
-    h = _rational(step)
-    on_grid = {int(_rational(e) / h): e for e in events if (_rational(e) / h).denominator == 1}
-    off_grid = [e for e in events if (_rational(e) / h).denominator != 1]
+    finder = TickFinder(duration, step)
+    rationals = [rational(e) for e in events]
+    grid_ticks = [finder.grid_tick(r) for r in rationals]
+    off_grid = [(e, r) for e, r, n in zip(events, rationals, grid_ticks) if n is None]
     if not off_grid:
-        return Schedule(step, None, on_grid, duration)
-    values = [h, *(_rational(e) for e in off_grid)]
-    denominator = math.lcm(*(v.denominator for v in values))
-    g = math.gcd(*(v.numerator * (denominator // v.denominator) for v in values))
-    tick = Fraction(g, denominator)
-    end = _rational(duration) / tick
-    if end.denominator != 1 or end > MAX_TICKS:
-        raise CosimError(f"the breakpoints {', '.join(f'{e:g}' for e in off_grid[:5])} s and the step {step:g} s "
-                         f"need a time base finer than the duration allows")
-    per_step = int(h / tick)
-    event_ticks = {int(_rational(e) / tick): e for e in events}
-    points = sorted(set(range(per_step, int(end) + 1, per_step)) | set(event_ticks))
-    return Schedule(float(tick), tuple(points), event_ticks, duration)
+        return Schedule(step, None, {n: e for e, n in zip(events, grid_ticks)}, duration)
+    finder.add(off_grid)
+    end = finder.end(off_grid)
+    event_ticks = {finder.tick_of(r): e for e, r in zip(events, rationals)}
+    grid = np.arange(finder.per_step, end + 1, finder.per_step, dtype=np.int64)
+    points = np.union1d(grid, np.fromiter(event_ticks, dtype=np.int64, count=len(event_ticks)))
+    return Schedule(finder.tick, tuple(points.tolist()), event_ticks, duration)
 
 
 def regular_grid(duration: float, step: float) -> np.ndarray:

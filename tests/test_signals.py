@@ -149,3 +149,16 @@ def test_a_friction_parameter_can_follow_a_signal_in_the_fmu_and_the_monolithic_
     path.write_text(text.replace("Kv: {kind: step", "sgn_epsilon: {kind: step"))
     with pytest.raises(ScenarioError, match="stage.x.sgn_epsilon: only Kt, J, B, Fc, Fs, vs, Kv can follow a signal"):
         load_scenario(path)
+
+
+@pytest.mark.parametrize("signal", [
+    Square(1.0, 0.0137, 0.3, delay=0.004), Triangle(1.0, 0.021, delay=-0.005), Noise(1.0, 0.0013, 3),
+    Table(tuple(0.01 * k for k in range(-5, 300)), tuple(range(305))), Step(0.5, 0, 1), Ramp(1.0, 1.5),
+    Sum((Step(0.3, 0, 1), Square(1.0, 0.05))), Product((Constant(2.0), Triangle(1.0, 0.1)))],
+    ids=lambda s: type(s).__name__)
+def test_a_breakpoint_count_is_the_number_of_breakpoints_without_listing_them(signal):
+    for start, end in ((0.0, 1.0), (0.25, 2.0), (1.0, 1.0)):
+        listed = len(signal.breakpoints(start, end))
+        assert abs(signal.breakpoint_count(start, end) - listed) <= 2, (start, end)   # at most one at either end
+    assert Table((0.0, 0.5, 2.0), (0.0, 1.0, 1.0)).breakpoint_count(0.0, 1.0) == 1
+    assert Square(1.0, 1e-6).breakpoint_count(0.0, 10.0) == pytest.approx(2e7, abs=2)      # counted, not listed

@@ -7,6 +7,9 @@ reference step is a setpoint change.  ``breakpoints(start, end)`` lists the
 times in ``(start, end)`` where a signal or its derivative jumps.  A
 variable-step solver (the monolithic model) stops there instead of stepping
 across, and the master lands a communication point on each one.
+``breakpoint_count(start, end)`` says how many there are without listing them
+(at most one more at either end), so the scenario loader can refuse a run of
+too many before any is made.
 """
 from __future__ import annotations
 
@@ -25,6 +28,9 @@ class Signal(Protocol):
 
     def breakpoints(self, start: float, end: float) -> tuple[float, ...]: ...
 
+    #: every kind here has it; the master does not need it (a signal of your own may leave it out)
+    def breakpoint_count(self, start: float, end: float) -> int: ...
+
 
 def _inside(times, start: float, end: float) -> tuple[float, ...]:
     return tuple(t for t in times if start < t < end)
@@ -32,13 +38,23 @@ def _inside(times, start: float, end: float) -> tuple[float, ...]:
 
 def _periodic(first: float, period: float, offsets: Sequence[float], start: float, end: float) -> tuple[float, ...]:
     """``first + k period + offset`` for every integer k and offset, inside ``(start, end)``."""
-    k0 = math.floor((start - first) / period) - 1
+    k = math.floor((start - first) / period) - 1
     times = []
-    k = k0
     while first + k * period <= end:
-        times += [first + k * period + o for o in offsets]
+        times += [t for t in (first + k * period + o for o in offsets) if start < t < end]
         k += 1
-    return _inside(sorted(times), start, end)
+    return tuple(sorted(times))
+
+
+def _periodic_count(first: float, period: float, offsets: Sequence[float], start: float, end: float) -> int:
+    """How many times ``_periodic`` gives, to within one per offset, without listing them (2**62 per offset if
+    more: a count no run can take)."""
+    count = 0
+    for o in offsets:
+        low, high = (start - first - o) / period, (end - first - o) / period
+        count += (max(0, math.ceil(high) - math.floor(low) - 1) if max(abs(low), abs(high)) < 2.0 ** 62
+                  else 2 ** 62)
+    return count
 
 
 @dataclass(frozen=True)
@@ -53,6 +69,9 @@ class Constant:
 
     def breakpoints(self, start: float, end: float) -> tuple[float, ...]:
         return ()
+
+    def breakpoint_count(self, start: float, end: float) -> int:
+        return 0
 
 
 @dataclass(frozen=True)
@@ -72,6 +91,9 @@ class Step:
     def breakpoints(self, start: float, end: float) -> tuple[float, ...]:
         return _inside((self.time,), start, end)
 
+    def breakpoint_count(self, start: float, end: float) -> int:
+        return len(self.breakpoints(start, end))
+
 
 @dataclass(frozen=True)
 class Ramp:
@@ -89,6 +111,9 @@ class Ramp:
 
     def breakpoints(self, start: float, end: float) -> tuple[float, ...]:
         return _inside((self.start_time,), start, end)
+
+    def breakpoint_count(self, start: float, end: float) -> int:
+        return len(self.breakpoints(start, end))
 
 
 @dataclass(frozen=True)
@@ -112,6 +137,9 @@ class Sinusoid:
     def breakpoints(self, start: float, end: float) -> tuple[float, ...]:
         return ()
 
+    def breakpoint_count(self, start: float, end: float) -> int:
+        return 0
+
 
 @dataclass(frozen=True)
 class Square:
@@ -134,6 +162,9 @@ class Square:
 
     def breakpoints(self, start: float, end: float) -> tuple[float, ...]:
         return _periodic(self.delay, self.period, (0.0, self.duty * self.period), start, end)
+
+    def breakpoint_count(self, start: float, end: float) -> int:
+        return _periodic_count(self.delay, self.period, (0.0, self.duty * self.period), start, end)
 
 
 @dataclass(frozen=True)
@@ -159,6 +190,9 @@ class Triangle:
 
     def breakpoints(self, start: float, end: float) -> tuple[float, ...]:
         return _periodic(self.delay, self.period, (0.0, 0.5 * self.period), start, end)
+
+    def breakpoint_count(self, start: float, end: float) -> int:
+        return _periodic_count(self.delay, self.period, (0.0, 0.5 * self.period), start, end)
 
 
 @dataclass(frozen=True)
@@ -193,6 +227,9 @@ class Chirp:
 
     def breakpoints(self, start: float, end: float) -> tuple[float, ...]:
         return ()
+
+    def breakpoint_count(self, start: float, end: float) -> int:
+        return 0
 
 
 @dataclass(frozen=True)
@@ -240,6 +277,9 @@ class Table:
     def breakpoints(self, start: float, end: float) -> tuple[float, ...]:
         return _inside(self.times, start, end)
 
+    def breakpoint_count(self, start: float, end: float) -> int:
+        return max(0, bisect.bisect_left(self.times, end) - bisect.bisect_right(self.times, start))
+
 
 @dataclass(frozen=True)
 class Noise:
@@ -272,6 +312,9 @@ class Noise:
     def breakpoints(self, start: float, end: float) -> tuple[float, ...]:
         return _periodic(0.0, self.sample_time, (0.0,), start, end)
 
+    def breakpoint_count(self, start: float, end: float) -> int:
+        return _periodic_count(0.0, self.sample_time, (0.0,), start, end)
+
 
 @dataclass(frozen=True)
 class Sum:
@@ -285,6 +328,9 @@ class Sum:
 
     def breakpoints(self, start: float, end: float) -> tuple[float, ...]:
         return tuple(sorted({b for s in self.terms for b in s.breakpoints(start, end)}))
+
+    def breakpoint_count(self, start: float, end: float) -> int:
+        return sum(s.breakpoint_count(start, end) for s in self.terms)
 
 
 @dataclass(frozen=True)
@@ -300,6 +346,9 @@ class Product:
 
     def breakpoints(self, start: float, end: float) -> tuple[float, ...]:
         return tuple(sorted({b for s in self.factors for b in s.breakpoints(start, end)}))
+
+    def breakpoint_count(self, start: float, end: float) -> int:
+        return sum(s.breakpoint_count(start, end) for s in self.factors)
 
 
 def cosine(amplitude: float, angular_frequency: float, phase: float = 0.0, offset: float = 0.0) -> Sinusoid:

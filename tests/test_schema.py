@@ -41,7 +41,16 @@ def test_every_shipped_scenario_meets_the_schema(path):
 
 @pytest.mark.parametrize("name", ["15_unknown_top_key", "16_unknown_stage_key", "17_unknown_signal_kind",
                                   "08_step_is_text", "06_missing_duration", "21_boolean_as_number",
-                                  "45_points_not_pairs", "59_connection_syntax", "54_parameter_not_a_scalar"])
+                                  "45_points_not_pairs", "59_connection_syntax", "54_parameter_not_a_scalar",
+                                  "68_limits_unknown_key", "69_limits_not_positive", "70_limits_bytes_not_whole",
+                                  "71_limits_not_a_number"])
 def test_malformed_files_fail_the_schema_too(name):
     document = _document(REPO / "tests" / "bad_scenarios" / f"{name}.yaml")
     assert not VALIDATOR.is_valid(document)
+
+
+def test_a_limits_section_meets_the_schema():
+    document = _document(SCENARIOS / "paper.yaml")
+    document["limits"] = {"internal_steps": 2e7, "noise_samples": 1e8, "breakpoints": 5e6,
+                          "fmu_unpacked_bytes": 1073741824}
+    VALIDATOR.validate(document)

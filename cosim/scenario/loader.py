@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from cosim.errors import ScenarioError
+from cosim.scenario.limits import read_limits
 from cosim.scenario.reader import Reader, describe
 from cosim.scenario.settings import COUPLINGS, METRICS_KEYS, Scenario, read_step_control, timing_problem
 from cosim.scenario.system_section import read_system
@@ -20,7 +21,7 @@ from cosim.scenario.yaml_source import locate, read_yaml
 
 TOP_KEYS = ("name", "description", "duration", "step", "coupling", "order", "stage", "controller", "references",
             "contour", "disturbances", "metrics", "divergence_limit", "fmu_dir", "record", "instance_steps",
-            "approximation", "step_control", "parameters", "measurement_noise", "system")
+            "approximation", "step_control", "parameters", "measurement_noise", "system", "limits")
 
 
 def load_scenario(path: str | Path) -> Scenario:
@@ -69,10 +70,15 @@ def read_scenario(data: Any, path: Path, case: str | None = None) -> Scenario:
     else:
         setup = read_xy_setup(r, step, (path.parent / fmu_dir) if fmu_dir else None)
         own_steps = r.data.get("instance_steps") or {}
-    return Scenario(
+    scenario = Scenario(
         path=path, name=name, description=description, duration=duration, step=step, coupling=coupling,
         order=tuple(order) if order else None,
         metrics_start=metrics.number("start", 0.0, minimum=0.0),
         divergence_limit=r.number("divergence_limit", 1e6, positive=True), setup=setup, record=tuple(record),
         step_control=read_step_control(r.child("step_control"), step, duration, own_steps)
-        if r.has("step_control") else None)
+        if r.has("step_control") else None,
+        limits=read_limits(r.child("limits")))
+    problem = scenario.work_problem()
+    if problem:
+        r.fail(problem[1], problem[0])
+    return scenario

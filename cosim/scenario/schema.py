@@ -1,6 +1,6 @@
 """The JSON Schema of scenario files, for editors that complete and check YAML (``cosim schema``).
 
-It is built from the key tables the readers check against (``loader.py``, ``settings.py``,
+It is built from the key tables the readers check against (``loader.py``, ``settings.py``, ``limits.py``,
 ``signals.py``, ``xy_setup.py``, ``system_section.py``), so a key the loader takes is in the schema and a key
 it refuses is not.  The schema checks form: keys, types, required keys, the
 signal kinds.  The loader checks the rest: ranges, consistency, the FMUs.
@@ -10,7 +10,7 @@ from __future__ import annotations
 from typing import Any
 
 from cosim.master.history import APPROXIMATIONS
-from cosim.scenario import loader, settings, signals
+from cosim.scenario import limits, loader, settings, signals
 from cosim.scenario import system_section as cs
 from cosim.scenario import xy_setup as xy
 
@@ -99,6 +99,8 @@ def _top() -> dict[str, dict]:
         "step_control": _object({key: NUMBER for key in settings.STEP_CONTROL_KEYS}, ("rtol", "atol", "max_step")),
         "parameters": {"type": "object", "additionalProperties": {"type": "object", "additionalProperties": SCALAR}},
         "measurement_noise": _axes(False), "system": _system(),
+        "limits": _object({key: {"type": "integer", "minimum": 1} if key == "fmu_unpacked_bytes"
+                           else {"type": "number", "exclusiveMinimum": 0} for key in limits.LIMIT_KEYS}),
     }
 
 

@@ -16,6 +16,7 @@ from cosim.master.algorithms.step_control import StepControl
 from cosim.master.system import SystemSpec, VariableRef
 from cosim.master.timebase import RESOLUTION, whole_ratio
 from cosim.models import stage
+from cosim.scenario.limits import Limits, work_problem
 from cosim.scenario.reader import Reader
 from cosim.scenario.xy_setup import AXES, XYSetup
 
@@ -41,6 +42,7 @@ class Scenario:
     setup: XYSetup | SystemSpec
     record: tuple[str, ...] = ()
     step_control: StepControl | None = None
+    limits: Limits = Limits()
     #: a sweep case's swept key paths and values
     case_values: dict[str, Any] = field(default_factory=dict)
 
@@ -61,6 +63,10 @@ class Scenario:
             raise CosimError(f"{self.path}: this needs the built-in X-Y system; the scenario has its own "
                              f"(system:)")
         return self.setup
+
+    def work_problem(self) -> tuple[str, str] | None:
+        """What in the scenario asks for more work than its limits allow, as (key, message), or None."""
+        return work_problem(self.setup, self.duration, self.step, self.step_control is None, self.limits)
 
     def with_xy(self, **changes: Any) -> "Scenario":
         """The scenario with settings of its X-Y setup replaced."""
@@ -107,7 +113,7 @@ def timing_problem(duration: float, step: float) -> tuple[str, str] | None:
 def with_overrides(scenario: Scenario, **overrides: Any) -> Scenario:
     """The scenario with top-level settings replaced (None: keep), checked like the file."""
     changed = dataclasses.replace(scenario, **{k: v for k, v in overrides.items() if v is not None})
-    problem = timing_problem(changed.duration, changed.step)
+    problem = timing_problem(changed.duration, changed.step) or changed.work_problem()
     if problem:
         raise ScenarioError(f"{scenario.path} (with command-line overrides)", problem[0], problem[1])
     return changed

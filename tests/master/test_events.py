@@ -34,3 +34,51 @@ def test_breakpoints_come_from_the_sources_inside_the_run():
 def test_a_time_base_finer_than_the_duration_allows_is_refused():
     with pytest.raises(CosimError, match="need a time base finer than the duration allows"):
         schedule(1e10, 0.1, [3e-9])
+
+
+def _brute_force(duration, step, events):
+    """The schedule by definition: the tick is the largest that holds the step and the off-grid events (each the
+    decimal it is written as), and every tick is looked at."""
+    from decimal import Decimal
+    from fractions import Fraction
+    from math import gcd, lcm
+
+    exact = {e: Fraction(*Decimal(repr(e)).as_integer_ratio()) for e in events}
+    h = Fraction(*Decimal(repr(step)).as_integer_ratio())
+    off = [e for e in events if (exact[e] / h).denominator != 1]
+    values = [h, *(exact[e] for e in off)]
+    denominator = lcm(*(v.denominator for v in values))
+    tick = Fraction(gcd(*(v.numerator * denominator // v.denominator for v in values)), denominator)
+    ticks = {int(exact[e] / tick): e for e in events}
+    per_step, end = int(h / tick), int(Fraction(*Decimal(repr(duration)).as_integer_ratio()) / tick)
+    return tick == h, tick, tuple(k for k in range(1, end + 1) if k % per_step == 0 or k in ticks), ticks
+
+
+@pytest.mark.parametrize("seed", range(40))
+def test_the_schedule_is_the_brute_force_one(seed):
+    import random
+
+    rng = random.Random(seed)
+    step = rng.choice([1e-4, 2e-4, 3e-4, 1e-3, 0.25, 0.1])
+    duration = round(step * rng.randint(1, 60), 9)
+    events = sorted({round(rng.uniform(0, duration), rng.randint(2, 6)) for _ in range(rng.randint(1, 8))}
+                    | {round(step * rng.randint(1, 60), 9)})
+    events = [e for e in events if 0 < e < duration]
+    split = schedule(duration, step, events)
+    if not events:
+        assert split is None
+        return
+    on_grid, tick, points, ticks = _brute_force(duration, step, events)
+    if on_grid:
+        assert split.points is None and split.tick == step and split.exact == ticks
+        return
+    assert split.tick == float(tick) and split.points == points and split.exact == ticks
+    assert list(split.times()) == [0.0, *(ticks.get(p, p * float(tick)) for p in points)]
+
+
+def test_a_time_is_the_decimal_it_is_written_as():
+    from cosim.master.algorithms.events import rational
+
+    assert rational(9.79996913) == (979996913, 10 ** 8)       # the nearest fraction to its float is 14 digits long
+    assert rational(2e-4) == (1, 5000) and rational(1 / 3) == (1, 3) and rational(0.1 + 0.2) == (3, 10)
+    assert rational(5e-10) == (1, 10 ** 9)                     # below the resolution: the nearest with 10**9

@@ -136,7 +136,8 @@ CASES: dict[str, tuple[Callable[[Path, dict], Path], str]] = {
     "symlink_member": (lambda p, m: write_fmu(p, m, (symlink("resources/link"),)),
                        "bad.fmu: refused: member 'resources/link' is a symbolic link"),
     "declares_2_GiB": (lambda p, m: _declaring(p, m, "resources/zeros.bin", 2048 * MiB),
-                       "bad.fmu: refused: it unpacks to 2048.7 MiB, over the limit of 1024.0 MiB (max_unpacked_bytes)"),
+                       "bad.fmu: refused: it unpacks to 2048.7 MiB, over the limit of 1024.0 MiB "
+                       "(a scenario's limits.fmu_unpacked_bytes raises it)"),
 }
 
 
@@ -209,7 +210,7 @@ def test_a_real_zip_bomb_is_refused_before_anything_is_extracted(members, tmp_pa
     with pytest.raises(FmuError) as refused:
         loader.open(InstanceSpec("p", bomb))
     assert str(refused.value) == (f"{bomb}: refused: it unpacks to 64.7 MiB, over the limit of 16.0 MiB "
-                                  "(max_unpacked_bytes)")
+                                  "(a scenario's limits.fmu_unpacked_bytes raises it)")
     assert list(private_tmp.iterdir()) == []             # the loader's folder went with the failure
     assert FmuLoader(max_unpacked_bytes=128 * MiB).open(InstanceSpec("p", bomb)).archive.unzip_dir.is_dir()
 
@@ -243,7 +244,7 @@ def test_extraction_stops_once_it_has_written_more_than_the_limit(members, tmp_p
     target = tmp_path / "out"
     target.mkdir()
     with zipfile.ZipFile(fmu) as archive, pytest.raises(FmuError, match=r"big.fmu: refused: it unpacks to more "
-                                                                         r"than 2.0 MiB \(max_unpacked_bytes\)"):
+                                                                         r"than 2.0 MiB \(limits.fmu_unpacked_bytes\)"):
         zip_safety.extract(fmu, archive, target, 2 * MiB)
     written = sum(p.stat().st_size for p in target.rglob("*") if p.is_file())
     assert written <= 2 * MiB

@@ -193,3 +193,15 @@ def test_a_block_keeps_every_row_written_before_its_writer_died(tmp_path):
     assert block.columns == ("a", "b") and len(frame) == 10_000
     assert (frame["a"].to_numpy() == np.arange(10_000)).all() and (frame["time"] == frame["a"] * 0.5).all()
     assert (frame["b"] == -frame["a"]).all()
+
+
+def test_the_scenarios_unpacked_size_limit_reaches_the_fmu_loader(faulty_fmu, tmp_path, tmpdir_):
+    size = sum(i.file_size for i in __import__("zipfile").ZipFile(faulty_fmu).infolist())
+    out = tmp_path / "out"
+    small = faulty_scenario(tmp_path, faulty_fmu, "none", extra=f"limits: {{fmu_unpacked_bytes: {size - 1}}}\n")
+    done = cosim("run", str(small), "--out", str(out), tmpdir=tmpdir_)
+    assert done.returncode == 2 and "Traceback" not in done.stderr
+    assert f"{faulty_fmu}: refused: it unpacks to " in done.stderr and "limits.fmu_unpacked_bytes" in done.stderr
+    assert not out.exists() and list(tmpdir_.iterdir()) == []
+    enough = faulty_scenario(tmp_path, faulty_fmu, "none", extra=f"limits: {{fmu_unpacked_bytes: {size}}}\n")
+    assert cosim("run", str(enough), "--out", str(out), tmpdir=tmpdir_).returncode == 0

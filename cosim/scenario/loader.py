@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from cosim.errors import ScenarioError
+from cosim.scenario.limits import read_limits
 from cosim.scenario.reader import Reader, describe
 from cosim.scenario.settings import (
     COUPLINGS,
@@ -27,7 +28,8 @@ from cosim.scenario.yaml_source import locate, parse_yaml, read_text
 
 TOP_KEYS = ("name", "description", "duration", "step", "coupling", "order", "stage", "controller", "references",
             "contour", "disturbances", "metrics", "divergence_limit", "fmu_dir", "record", "instance_steps",
-            "approximation", "step_control", "parameters", "measurement_noise", "system", "step_timeout")
+            "approximation", "step_control", "parameters", "measurement_noise", "system", "step_timeout",
+            "limits")
 
 
 def load_scenario(path: str | Path) -> Scenario:
@@ -78,7 +80,7 @@ def read_scenario(data: Any, path: Path, case: str | None = None, source: str | 
     else:
         setup = read_xy_setup(r, step, (path.parent / fmu_dir) if fmu_dir else None)
         own_steps = r.data.get("instance_steps") or {}
-    return Scenario(
+    scenario = Scenario(
         path=path, name=name, description=description, duration=duration, step=step, coupling=coupling,
         order=tuple(order) if order else None,
         metrics_start=metrics.number("start", 0.0, minimum=0.0),
@@ -86,4 +88,8 @@ def read_scenario(data: Any, path: Path, case: str | None = None, source: str | 
         step_timeout=r.number("step_timeout", DEFAULT_STEP_TIMEOUT, minimum=0.0),
         step_control=read_step_control(r.child("step_control"), step, duration, own_steps)
         if r.has("step_control") else None,
-        source=source)
+        source=source, limits=read_limits(r.child("limits")))
+    problem = scenario.work_problem()
+    if problem:
+        r.fail(problem[1], problem[0])
+    return scenario

@@ -138,7 +138,8 @@ def simulate(scenario: Scenario, fmu_dir: Path | None = None) -> RunResult:
     recorder = RecordingObserver(initial_rows=expected_rows(scenario))
     stop = StopRequests()
     with _stop_on_interrupt(stop):
-        outcome = cosimulate(scenario, fmu_dir, recorder, FmuLoader(), stop)
+        outcome = cosimulate(scenario, fmu_dir, recorder, FmuLoader(max_unpacked_bytes=scenario.limits.fmu_unpacked_bytes),
+                             stop)
     return result_of(scenario, outcome, recorder.to_dataframe())
 
 

@@ -62,7 +62,8 @@ def run_worker(scenario: Scenario, fmu_dir: Path | None, files: WorkerFiles, hea
         recorder = BlockRecorder(files.block, expected_rows(scenario))
         fmu_log = FmuLog(files.fmu_log, heartbeat, files.log_calls)
         try:
-            outcome = cosimulate(scenario, fmu_dir, recorder, FmuLoader(heartbeat, fmu_log), stop)
+            loader = FmuLoader(heartbeat, fmu_log, scenario.limits.fmu_unpacked_bytes)
+            outcome = cosimulate(scenario, fmu_dir, recorder, loader, stop)
             message = {"outcome": dataclasses.replace(outcome, error=None), "error": portable(outcome.error)}
         except CosimError as exc:
             message = {"raised": portable(exc)}

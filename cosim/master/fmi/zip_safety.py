@@ -61,7 +61,7 @@ def check_size(fmu: Path, archive: zipfile.ZipFile, limit: int) -> None:
     total = sum(info.file_size for info in archive.infolist())
     if total > limit:
         raise FmuError(f"{fmu}: refused: it unpacks to {format_bytes(total)}, over the limit of "
-                       f"{format_bytes(limit)} (max_unpacked_bytes)")
+                       f"{format_bytes(limit)} (a scenario's limits.fmu_unpacked_bytes raises it)")
 
 
 def extract(fmu: Path, archive: zipfile.ZipFile, target: Path, limit: int) -> None:
@@ -83,7 +83,7 @@ def extract(fmu: Path, archive: zipfile.ZipFile, target: Path, limit: int) -> No
                     written += len(chunk)
                     if written > limit:
                         raise FmuError(f"{fmu}: refused: it unpacks to more than {format_bytes(limit)} "
-                                       f"(max_unpacked_bytes), more than its members declare")
+                                       f"(limits.fmu_unpacked_bytes), more than its members declare")
                     sink.write(chunk)
         except (zipfile.BadZipFile, zlib.error, EOFError, NotImplementedError) as exc:
             raise FmuError(f"{fmu}: not a valid FMU: member {info.filename!r} cannot be read: {exc}") from None

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import os
 import signal
 import sys
 from pathlib import Path
@@ -51,7 +52,7 @@ def _run_one(args: argparse.Namespace, scenario, work: Path, stops):
     """Run one scenario (a supervised worker, or the monolithic model here) and write its files into ``work``."""
     from cosim.studies.manifest import run_manifest, utc_now
     from cosim.studies.run import simulate_monolithic, write_results
-    from cosim.studies.supervisor import run_supervised
+    from cosim.studies.supervisor import BLOCK_NAME, run_supervised
     from cosim.xy.metrics import summary_table
 
     started = utc_now()                                          # for the run manifest
@@ -68,9 +69,10 @@ def _run_one(args: argparse.Namespace, scenario, work: Path, stops):
                if control else f"step {scenario.step:g} s, {scenario.coupling}")
     result.manifest = run_manifest(scenario, args, started, result.status)
     written = write_results(result, work)
+    (work / BLOCK_NAME).unlink(missing_ok=True)          # the supervised run's rows, now in the files
     if (work / "fmu.log").exists():
         written.append(work / "fmu.log")
-    print(f"{scenario.name}: {scenario.duration:g} s, {how}, {len(result.results)} points, "
+    print(f"{scenario.name}: {scenario.duration:g} s, {how}, {result.series.rows} points, "
           f"{result.wall_time:.1f} s wall time")
     if result.metrics is not None:
         print("eq. 21 tracking error (this run vs. the paper):")
@@ -494,6 +496,9 @@ def main(argv: list[str] | None = None) -> int:
     except _Terminated:
         print("stopped (SIGTERM)", file=sys.stderr)
         return EXIT_TERMINATED
+    except BrokenPipeError:                      # `cosim ... | head`: the reader left; say nothing more
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 1
 
 
 if __name__ == "__main__":

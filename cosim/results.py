@@ -11,7 +11,7 @@ import json
 import os
 import tempfile
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, Iterable
 
 import pandas as pd
 
@@ -45,7 +45,42 @@ def write_json(path: Path, data: Any) -> Path:
 def write_csv(path: Path, frame: pd.DataFrame) -> Path:
     """Numbers with 17 significant digits; NaN as ``nan``, so a computed NaN is not an empty cell (pandas reads
     both back as NaN); a missing text (a complete run's reason) stays empty."""
+    return write_csv_chunks(path, [frame])
+
+
+def _csv_ready(frame: pd.DataFrame) -> pd.DataFrame:
     text = [c for c in frame.columns if not pd.api.types.is_numeric_dtype(frame[c])]
     if text:
         frame = frame.assign(**{c: frame[c].astype(object).where(frame[c].notna(), "") for c in text})
-    return write_atomically(path, lambda p: frame.to_csv(p, index=False, float_format="%.17g", na_rep="nan"))
+    return frame
+
+
+def write_csv_chunks(path: Path, chunks: Iterable[pd.DataFrame]) -> Path:
+    """``write_csv`` of the rows of ``chunks`` (frames with the same columns), one chunk in memory at a time:
+    the file is byte for byte the one ``write_csv`` writes of them all."""
+    def write(p: Path) -> None:
+        with open(p, "w", newline="", encoding="utf-8") as file:
+            for k, chunk in enumerate(chunks):
+                _csv_ready(chunk).to_csv(file, index=False, header=k == 0, float_format="%.17g", na_rep="nan")
+
+    return write_atomically(path, write)
+
+
+def write_parquet_chunks(path: Path, chunks: Iterable[pd.DataFrame]) -> Path:
+    """The rows as Parquet (pyarrow), one row group per chunk: a time series of any length in bounded memory."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    def write(p: Path) -> None:
+        writer = None
+        try:
+            for chunk in chunks:
+                table = pa.Table.from_pandas(chunk, preserve_index=False)
+                if writer is None:
+                    writer = pq.ParquetWriter(p, table.schema)
+                writer.write_table(table)
+        finally:
+            if writer is not None:
+                writer.close()
+
+    return write_atomically(path, write)

@@ -40,7 +40,7 @@ def test_a_custom_system_runs_with_its_own_names_and_no_paper_metrics(fmu_dir, t
     assert error[frame["time"] > 0.5].max() < 0.01          # the PID tracks the sine
     assert frame["plant.y.position"].abs().max() < 1e-12     # Y is held at 0, no load
     written = {p.name for p in write_results(result, tmp_path)}
-    assert written == {"timeseries.csv", "run.json"}
+    assert written == {"timeseries.csv", "timeseries.parquet", "run.json"}
 
 
 @pytest.mark.parametrize("coupling, low, high", [("jacobi", 1.5e-3, 2.6e-3), ("gauss-seidel", 2e-4, 5.2e-4)])

@@ -74,7 +74,7 @@ def test_a_failing_fmu_ends_the_run_partial_with_the_instance_call_and_time_name
     assert len(frame) == rows == record["steps_recorded"]
     assert frame["time"].iloc[5] == pytest.approx(0.05) and frame["faulty_x.x"].iloc[5] == pytest.approx(0.05)
     logged = ["fmu.log"] if fault in ("raise", "discard") else []        # only an FMU that said something
-    assert sorted(p.name for p in out.iterdir()) == [*logged, "run.json", "timeseries.csv"]
+    assert sorted(p.name for p in out.iterdir()) == [*logged, "run.json", "timeseries.csv", "timeseries.parquet"]
     assert list(tmpdir_.iterdir()) == []                      # the worker's FMU folders are gone
 
 
@@ -190,7 +190,7 @@ def test_a_block_keeps_every_row_written_before_its_writer_died(tmp_path):
     os.waitpid(pid, 0)
     block = RecordedBlock(path)
     frame = block.to_dataframe()
-    assert block.columns == ("a", "b") and len(frame) == 10_000
+    assert block.columns == ("time", "a", "b") and len(frame) == 10_000 == block.rows
     assert (frame["a"].to_numpy() == np.arange(10_000)).all() and (frame["time"] == frame["a"] * 0.5).all()
     assert (frame["b"] == -frame["a"]).all()
 

@@ -24,6 +24,7 @@ import numpy as np
 import pandas as pd
 
 from cosim.errors import CosimError
+from cosim.master.series import CHUNK_ROWS
 
 MAGIC = b"COSIMBK1"
 _HEADER = struct.Struct("<8sqqqq")         # magic, columns, rows, data offset, names length
@@ -117,7 +118,10 @@ class BlockRecorder:
 
 
 class RecordedBlock:
-    """Reads a block that a ``BlockRecorder`` wrote (or is writing, or was writing when its process died)."""
+    """Reads a block that a ``BlockRecorder`` wrote (or is writing, or was writing when its process died).
+
+    A ``TimeSeries`` (``series.py``): its rows are read a chunk at a time.
+    """
 
     def __init__(self, path: Path) -> None:
         self.path = Path(path)
@@ -128,19 +132,18 @@ class RecordedBlock:
             magic, columns, rows, self._offset, names_length = _HEADER.unpack(header)
             if magic != MAGIC:
                 raise CosimError(f"{self.path}: not a results block")
-            self.columns: tuple[str, ...] = tuple(json.loads(file.read(names_length)))
+            self.columns: tuple[str, ...] = ("time", *json.loads(file.read(names_length)))
         self._width = 1 + columns
         complete_rows = max(0, (self.path.stat().st_size - self._offset) // (self._width * 8))
         self.rows = min(rows, complete_rows)
 
-    def chunks(self, rows: int = 65536) -> Iterator[pd.DataFrame]:
-        """The rows in frames of at most ``rows`` (time first), read one at a time: memory stays bounded."""
+    def chunks(self, rows: int = CHUNK_ROWS) -> Iterator[pd.DataFrame]:
         for first in range(0, self.rows, rows):
             count = min(rows, self.rows - first)
             data = np.fromfile(self.path, dtype="<f8", count=count * self._width,
                                offset=self._offset + first * self._width * 8).reshape(count, self._width)
-            yield pd.DataFrame(data, columns=["time", *self.columns])
+            yield pd.DataFrame(data, columns=list(self.columns), index=pd.RangeIndex(first, first + count))
 
     def to_dataframe(self) -> pd.DataFrame:
         frames = list(self.chunks())
-        return pd.concat(frames, ignore_index=True) if frames else pd.DataFrame(columns=["time", *self.columns])
+        return pd.concat(frames) if frames else pd.DataFrame(columns=list(self.columns))

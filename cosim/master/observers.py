@@ -6,11 +6,12 @@ They are plug-ins of an execution: ``start`` gets the column names once,
 everything in memory for a DataFrame, ``CsvStreamObserver`` writes rows to a
 file as they come (long runs, other processes reading along), and
 ``LastValueObserver`` keeps only the newest values (a notebook driving an
-execution step by step).
+execution step by step).  ``OutputInterval`` thins what a recorder gets.
 """
 from __future__ import annotations
 
 import csv
+import math
 import os
 from pathlib import Path
 from typing import Protocol, Sequence
@@ -75,6 +76,34 @@ class RecordingObserver:
         frame = pd.DataFrame(self._rows[: self._count].copy(), columns=list(self.columns))
         frame.insert(0, "time", self._times[: self._count].copy())
         return frame
+
+
+class OutputInterval:
+    """Passes on to ``recorder`` only the first communication point at or after each multiple of ``interval``
+    from ``start`` (``output_interval``): a long run at a fine step records what is needed, and the execution
+    still checks every step for divergence."""
+
+    def __init__(self, recorder: Recorder, interval: float, start: float = 0.0) -> None:
+        self.recorder = recorder
+        self.interval = interval
+        self._start = start
+        self._next = start
+        self._slack = 1e-9 * interval
+
+    def start(self, columns: Sequence[str]) -> None:
+        self.recorder.start(columns)
+
+    def observe(self, time: float, values: np.ndarray) -> None:
+        if time >= self._next - self._slack:
+            self.recorder.observe(time, values)
+            self._next = self._start + (math.floor((time - self._start + self._slack) / self.interval) + 1) * self.interval
+
+    def finish(self) -> None:
+        self.recorder.finish()
+
+    @property
+    def rows(self) -> int:
+        return self.recorder.rows
 
 
 class CsvStreamObserver:

@@ -19,6 +19,7 @@ from cosim.scenario.settings import (
     DEFAULT_STEP_TIMEOUT,
     METRICS_KEYS,
     Scenario,
+    output_interval_problem,
     read_step_control,
     timing_problem,
 )
@@ -29,7 +30,7 @@ from cosim.scenario.yaml_source import locate, parse_yaml, read_text
 TOP_KEYS = ("name", "description", "duration", "step", "coupling", "order", "stage", "controller", "references",
             "contour", "disturbances", "metrics", "divergence_limit", "fmu_dir", "record", "instance_steps",
             "approximation", "step_control", "parameters", "measurement_noise", "system", "step_timeout",
-            "limits")
+            "limits", "output_interval")
 
 
 def load_scenario(path: str | Path) -> Scenario:
@@ -68,6 +69,9 @@ def read_scenario(data: Any, path: Path, case: str | None = None, source: str | 
     fmu_dir = r.data.get("fmu_dir")
     if fmu_dir is not None and not isinstance(fmu_dir, str):
         r.fail(f"expected a path (string), found {describe(fmu_dir)}", "fmu_dir")
+    output_interval = r.number("output_interval", positive=True) if r.has("output_interval") else None
+    if output_interval is not None and output_interval_problem(output_interval, duration, step):
+        r.fail(output_interval_problem(output_interval, duration, step), "output_interval")
     name, description = r.text("name", path.stem), r.text("description")
     coupling = r.string("coupling", COUPLINGS, "gauss-seidel")
     if r.has("system"):
@@ -85,7 +89,7 @@ def read_scenario(data: Any, path: Path, case: str | None = None, source: str | 
         order=tuple(order) if order else None,
         metrics_start=metrics.number("start", 0.0, minimum=0.0),
         divergence_limit=r.number("divergence_limit", 1e6, positive=True), setup=setup, record=tuple(record),
-        step_timeout=r.number("step_timeout", DEFAULT_STEP_TIMEOUT, minimum=0.0),
+        step_timeout=r.number("step_timeout", DEFAULT_STEP_TIMEOUT, minimum=0.0), output_interval=output_interval,
         step_control=read_step_control(r.child("step_control"), step, duration, own_steps)
         if r.has("step_control") else None,
         source=source, limits=read_limits(r.child("limits")))

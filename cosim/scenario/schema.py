@@ -92,7 +92,7 @@ def _top() -> dict[str, dict]:
                    {"type": "array", "items": NUMBER, "minItems": 2, "maxItems": 2} if key == "centre" else NUMBER)
              for key in xy.CONTOUR_KEYS}, ("kind", "radius")),
         "disturbances": _axes(False), "metrics": _object({key: NUMBER for key in settings.METRICS_KEYS}),
-        "divergence_limit": NUMBER, "step_timeout": NUMBER, "fmu_dir": TEXT, "record": NAMES,
+        "divergence_limit": NUMBER, "step_timeout": NUMBER, "output_interval": NUMBER, "fmu_dir": TEXT, "record": NAMES,
         "instance_steps": {"type": "object", "additionalProperties": NUMBER},
         "approximation": {"oneOf": [{"enum": list(APPROXIMATIONS)},
                                     {"type": "object", "additionalProperties": {"enum": list(APPROXIMATIONS)}}]},

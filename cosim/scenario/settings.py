@@ -49,6 +49,8 @@ class Scenario:
     case_values: dict[str, Any] = field(default_factory=dict)
     #: the wall-clock limit [s] of one FMI call when the run is supervised (0: none)
     step_timeout: float = DEFAULT_STEP_TIMEOUT
+    #: record only the first communication point at or after each multiple of this [s] (None: every one)
+    output_interval: float | None = None
     #: the scenario file's text as it was read: the run manifest records it, and ``cosim rerun`` rebuilds the
     #: scenario from it even when the file has changed since
     source: str | None = field(default=None, repr=False, compare=False)
@@ -117,10 +119,26 @@ def timing_problem(duration: float, step: float) -> tuple[str, str] | None:
     return None
 
 
+def output_interval_problem(interval: float, duration: float, step: float) -> str | None:
+    """What is wrong with an ``output_interval`` for this duration and step, or None."""
+    if interval < step or whole_ratio(interval, step) is None:
+        return f"expected a whole number of communication steps ({step:g} s), found {interval:g} s"
+    if whole_ratio(duration, interval) is None:
+        return f"the duration {duration:g} s must be a whole number of output intervals of {interval:g} s"
+    return None
+
+
+def _output_problem(scenario: Scenario) -> tuple[str, str] | None:
+    if scenario.output_interval is None:
+        return None
+    message = output_interval_problem(scenario.output_interval, scenario.duration, scenario.step)
+    return ("output_interval", message) if message else None
+
+
 def with_overrides(scenario: Scenario, **overrides: Any) -> Scenario:
     """The scenario with top-level settings replaced (None: keep), checked like the file."""
     changed = dataclasses.replace(scenario, **{k: v for k, v in overrides.items() if v is not None})
-    problem = timing_problem(changed.duration, changed.step) or changed.work_problem()
+    problem = timing_problem(changed.duration, changed.step) or _output_problem(changed) or changed.work_problem()
     if problem:
         raise ScenarioError(f"{scenario.path} (with command-line overrides)", problem[0], problem[1])
     return changed

@@ -30,9 +30,10 @@ from cosim.master.algorithms.fixed_step import make_algorithm
 from cosim.master.algorithms.step_control import StepLog, check_rollback, run_error_controlled
 from cosim.master.execution import Execution
 from cosim.master.fmi.loader import FmuLoader
-from cosim.master.observers import Recorder, RecordingObserver
+from cosim.master.observers import OutputInterval, Recorder, RecordingObserver
 from cosim.master.parameters import check_parameters
-from cosim.results import write_csv, write_json
+from cosim.master.series import FrameSeries, TimeSeries, every_kth
+from cosim.results import write_csv, write_csv_chunks, write_json, write_parquet_chunks
 from cosim.scenario.settings import Scenario
 from cosim.studies.stop_signals import StopSignals
 from cosim.xy import metrics, monolithic, plots
@@ -42,8 +43,11 @@ from cosim.xy.system import build_system
 
 @dataclass
 class RunResult:
+    """A run's outcome and its recorded rows: ``series`` (a DataFrame in-process, a worker's block file from a
+    supervised run, read a chunk at a time); ``results`` is every row as one DataFrame."""
+
     scenario: Scenario
-    results: pd.DataFrame
+    series: TimeSeries
     metrics: dict | None
     status: str                 # "complete" or "partial"
     reason: str | None
@@ -56,10 +60,18 @@ class RunResult:
     #: what the run depended on (``cosim.studies.manifest``), written into run.json as "manifest"
     manifest: dict | None = None
 
+    def __post_init__(self) -> None:
+        if self.series is None or isinstance(self.series, pd.DataFrame):
+            self.series = FrameSeries(pd.DataFrame() if self.series is None else self.series)
+
+    @property
+    def results(self) -> pd.DataFrame:
+        return self.series.to_dataframe()
+
     @property
     def metrics_note(self) -> str | None:
         """Why a run of the built-in system has no eq. 21 (no points at or after metrics.start), else None."""
-        return None if self.metrics is not None else metrics.no_eq21_reason(self.results, self.scenario.metrics_start)
+        return None if self.metrics is not None else metrics.no_eq21_reason(self.series, self.scenario.metrics_start)
 
 
 class StopRequests:
@@ -100,8 +112,8 @@ def _stop_on_interrupt(stop: StopRequests) -> Iterator[None]:
         signal.signal(signal.SIGINT, previous)
 
 
-def _eq21(scenario: Scenario, frame: pd.DataFrame) -> dict | None:
-    return metrics.eq21_or_none(frame, scenario.metrics_start)
+def _eq21(scenario: Scenario, series: TimeSeries | pd.DataFrame) -> dict | None:
+    return metrics.eq21_or_none(series, scenario.metrics_start)
 
 
 class _Refused(Exception):
@@ -126,8 +138,12 @@ class Outcome:
 
 
 def expected_rows(scenario: Scenario) -> int:
-    """The communication points of a fixed-step run (an error-controlled run's recorder grows past it)."""
-    return int(scenario.duration / scenario.step) + 2
+    """The recorded points of a fixed-step run (an error-controlled run's recorder grows past it)."""
+    return int(scenario.duration / (scenario.output_interval or scenario.step)) + 2
+
+
+def _thinned(scenario: Scenario, recorder: Recorder) -> Recorder:
+    return recorder if scenario.output_interval is None else OutputInterval(recorder, scenario.output_interval)
 
 
 def simulate(scenario: Scenario, fmu_dir: Path | None = None) -> RunResult:
@@ -143,9 +159,9 @@ def simulate(scenario: Scenario, fmu_dir: Path | None = None) -> RunResult:
     return result_of(scenario, outcome, recorder.to_dataframe())
 
 
-def result_of(scenario: Scenario, outcome: Outcome, frame: pd.DataFrame) -> RunResult:
+def result_of(scenario: Scenario, outcome: Outcome, series: TimeSeries | pd.DataFrame) -> RunResult:
     details = {**outcome.details, "fmi_calls": outcome.fmi_calls}
-    return RunResult(scenario, frame, _eq21(scenario, frame), outcome.status, outcome.reason, outcome.wall_time,
+    return RunResult(scenario, series, _eq21(scenario, series), outcome.status, outcome.reason, outcome.wall_time,
                      outcome.error, details, outcome.step_log)
 
 
@@ -170,6 +186,7 @@ def cosimulate(scenario: Scenario, fmu_dir: Path | None, recorder: Recorder, loa
     step_log = StepLog()
     started = time.perf_counter()
     status, reason, error = "complete", None, None
+    recorder = _thinned(scenario, recorder)
     execution = Execution(system, base_step, make_algorithm(scenario.coupling, scenario.order),
                           stop_time=scenario.duration, observers=[recorder], record=record,
                           divergence_limit=scenario.divergence_limit,
@@ -247,6 +264,8 @@ def simulate_monolithic(scenario: Scenario, settings: monolithic.SolverSettings 
         solution = monolithic.solve(model, grid, settings, should_stop=lambda: (
             stop.reason if stops is None else stops.received) is not None)
     frame = monolithic.to_dataframe(model, solution, record)
+    if scenario.output_interval is not None and times is None:
+        frame = _thinned_frame(scenario, frame)
     wall = time.perf_counter() - started
     status, reason, error = "complete", None, None
     if not solution.complete:
@@ -263,10 +282,30 @@ def simulate_monolithic(scenario: Scenario, settings: monolithic.SolverSettings 
     return RunResult(scenario, frame, _eq21(scenario, frame), status, reason, wall, error, details)
 
 
+def _thinned_frame(scenario: Scenario, frame: pd.DataFrame) -> pd.DataFrame:
+    """The monolithic run's rows that a co-simulation with the same ``output_interval`` records."""
+    kept = RecordingObserver(len(frame))
+    thinned = _thinned(scenario, kept)
+    thinned.start(frame.columns[1:])
+    for row in frame.itertuples(index=False):
+        thinned.observe(row[0], np.asarray(row[1:]))
+    return kept.to_dataframe()
+
+
+#: a figure draws at most this many points (every k-th of a longer run; the time series files hold all)
+PLOT_POINTS = 50_001
+
+
 def write_results(result: RunResult, out_dir: Path) -> list[Path]:
-    s = result.scenario
+    """The run's files; the time series is read a chunk at a time, so memory does not grow with the run."""
+    s, series = result.scenario, result.series
     out_dir = Path(out_dir)
-    written = [write_csv(out_dir / "timeseries.csv", result.results)]
+
+    def chunks():
+        return series.chunks() if series.rows else iter([pd.DataFrame(columns=list(series.columns))])
+
+    written = [write_csv_chunks(out_dir / "timeseries.csv", chunks()),
+               write_parquet_chunks(out_dir / "timeseries.parquet", chunks())]
     if result.step_log is not None:
         written.append(write_csv(out_dir / "steps.csv", result.step_log))
     status = {"status": result.status, "reason": result.reason}
@@ -274,11 +313,12 @@ def write_results(result: RunResult, out_dir: Path) -> list[Path]:
         note = {"note": result.metrics_note} if result.metrics_note else {}
         written.append(write_json(out_dir / "metrics.json", {**status, "eq21": result.metrics, **note,
                                                               "paper": metrics.PAPER}))
-    if len(result.results) > 1 and set(FIGURE_COLUMNS) <= set(result.results.columns):
-        written.append(plots.contour_plot(result.results, out_dir / "contour.png", s.name))
-        written.append(plots.axes_plot(result.results, out_dir / "axes.png", s.name))
+    if series.rows > 1 and set(FIGURE_COLUMNS) <= set(series.columns):
+        frame = every_kth(series, PLOT_POINTS)
+        written.append(plots.contour_plot(frame, out_dir / "contour.png", s.name))
+        written.append(plots.axes_plot(frame, out_dir / "axes.png", s.name))
     written.append(write_json(out_dir / "run.json", {
         **status, "scenario": str(s.path), "name": s.name, "duration": s.duration, "step": s.step,
-        **result.details, "steps_recorded": len(result.results), "wall_time_s": round(result.wall_time, 3),
+        **result.details, "steps_recorded": series.rows, "wall_time_s": round(result.wall_time, 3),
         **({"manifest": result.manifest} if result.manifest else {})}))
     return written

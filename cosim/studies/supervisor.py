@@ -36,6 +36,7 @@ from cosim.studies.stop_signals import StopSignals
 from cosim.studies.worker import WorkerFiles, read_message, rebuilt, run_worker
 
 POLL = 0.05
+BLOCK_NAME = ".timeseries.block"
 KILL_AFTER = 5.0
 #: SIGINT and SIGTERM become these requests to the worker (it ignores the first two)
 _REQUESTS = {signal.SIGINT: signal.SIGUSR1, signal.SIGTERM: signal.SIGUSR2}
@@ -53,12 +54,13 @@ class _Ending:
 
 def run_supervised(scenario: Scenario, fmu_dir: Path | None, workdir: Path, stops: StopSignals,
                    step_timeout: float = 60.0, log_calls: bool = False) -> RunResult:
-    """Co-simulate ``scenario`` in a worker process, in ``workdir``: its fmu.log stays there, the rest goes.
+    """Co-simulate ``scenario`` in a worker process, in ``workdir``: its fmu.log stays there, and so does the
+    block of rows (``BLOCK_NAME``) that the result reads until the caller has written the files and removes it.
 
     Set-up errors raise as in-process; a worker that dies or hangs gives a partial result
     (``RunCrashed``), or raises it when nothing was recorded.
     """
-    files = WorkerFiles(workdir / ".timeseries.block", workdir / ".outcome.pickle", workdir / "fmu.log",
+    files = WorkerFiles(workdir / BLOCK_NAME, workdir / ".outcome.pickle", workdir / "fmu.log",
                         Path(tempfile.mkdtemp(prefix="cosim_worker_")), log_calls)
     heartbeat = Heartbeat.shared()
     try:
@@ -69,9 +71,11 @@ def run_supervised(scenario: Scenario, fmu_dir: Path | None, workdir: Path, stop
             run_worker(scenario, fmu_dir, files, heartbeat)
         ending = _watch(pid, heartbeat, stops, step_timeout)
         return _result(scenario, ending, files, stops)
+    except BaseException:
+        files.block.unlink(missing_ok=True)
+        raise
     finally:
         shutil.rmtree(files.scratch, ignore_errors=True)
-        files.block.unlink(missing_ok=True)
         files.outcome.unlink(missing_ok=True)
 
 
@@ -110,28 +114,28 @@ def _result(scenario: Scenario, ending: _Ending, files: WorkerFiles, stops: Stop
     message = read_message(files.outcome) if os.WIFEXITED(ending.status) else None
     if message is not None and "raised" in message:
         raise rebuilt(message["raised"])
-    frame = RecordedBlock(files.block).to_dataframe() if files.block.exists() else None
+    rows = RecordedBlock(files.block) if files.block.exists() else None
     if message is not None and "outcome" in message:
         outcome: Outcome = message["outcome"]
         outcome.error = rebuilt(message["error"], stops.exit_code)
-        return _kept(scenario, outcome, frame, stops)
+        return _kept(scenario, outcome, rows, stops)
     reason = _death(ending, message)
     error: CosimError = (RunInterrupted(f"{stops.reason}; {reason}", stops.exit_code)
                          if stops.received is not None else RunCrashed(reason))
     outcome = Outcome("partial", str(error), error, ending.wall_time, run_details(scenario), None, {})
-    return _kept(scenario, outcome, frame, stops)
+    return _kept(scenario, outcome, rows, stops)
 
 
-def _kept(scenario: Scenario, outcome: Outcome, frame, stops: StopSignals) -> RunResult:
+def _kept(scenario: Scenario, outcome: Outcome, block: RecordedBlock | None, stops: StopSignals) -> RunResult:
     """The result; an error instead when nothing is worth writing (no row, or interrupted before a step)."""
-    rows = 0 if frame is None else len(frame)
+    rows = 0 if block is None else block.rows
     if isinstance(outcome.error, RunInterrupted) and rows <= 1:
         raise RunInterrupted(f"{stops.reason} before the first step: nothing was written", stops.exit_code)
     if outcome.error is not None and rows == 0:
         error = RunCrashed(f"{outcome.error}; nothing was written")
         error.exit_code = outcome.error.exit_code
         raise error
-    return result_of(scenario, outcome, frame)
+    return result_of(scenario, outcome, block)
 
 
 def _death(ending: _Ending, message: dict | None) -> str:

@@ -11,6 +11,7 @@ import math
 import numpy as np
 import pandas as pd
 
+from cosim.master.series import FrameSeries, TimeSeries
 from cosim.scenario.xy_setup import AXES
 from cosim.xy.names import position, reference
 
@@ -25,36 +26,74 @@ def tracking_errors(results: pd.DataFrame) -> pd.DataFrame:
                          **{axis: results[reference(axis)] - results[position(axis)] for axis in AXES}})
 
 
-def _index(errors: np.ndarray) -> dict[str, float]:
-    return {"mean": float(np.mean(errors)), "std": float(np.sqrt(np.mean((errors - np.mean(errors)) ** 2)))}
+class _Moments:
+    """Count, mean and sum of squared deviations of a stream of chunks, merged as Chan et al. do.
+
+    Each chunk's own moments come from numpy (two passes over the chunk), so a run of one chunk gives
+    exactly numpy's mean and standard deviation; the merge keeps the deviations accurate for any length.
+    """
+
+    def __init__(self) -> None:
+        self.n, self.mean, self.m2 = 0, 0.0, 0.0
+
+    def add(self, values: np.ndarray) -> None:
+        n, mean = len(values), float(np.mean(values))
+        m2 = float(np.sum((values - mean) ** 2))
+        total = self.n + n
+        delta = mean - self.mean
+        self.mean += delta * n / total
+        self.m2 += m2 + delta * delta * self.n * n / total
+        self.n = total
+
+    def index(self) -> dict[str, float]:
+        return {"mean": self.mean, "std": math.sqrt(self.m2 / self.n)}
 
 
-def eq21(results: pd.DataFrame, start: float = 0.0) -> dict[str, dict[str, float]]:
-    """Mean and standard deviation of the tracking error per axis and of the contour error."""
-    errors = tracking_errors(results)
-    errors = errors[errors["time"] >= start]
-    if errors.empty:
+def _series(results: pd.DataFrame | TimeSeries) -> TimeSeries:
+    return FrameSeries(results) if isinstance(results, pd.DataFrame) else results
+
+
+def eq21(results: pd.DataFrame | TimeSeries, start: float = 0.0, end: float = math.inf) -> dict[str, dict[str, float]]:
+    """Mean and standard deviation (divisor n) of the tracking error per axis and of the contour error.
+
+    Read a chunk at a time: a run of any length takes the memory of one chunk.
+    """
+    moments = {key: _Moments() for key in INDEXES}
+    first = last = None
+    for chunk in _series(results).chunks():
+        errors = tracking_errors(chunk)
+        errors = errors[(errors["time"] >= start) & (errors["time"] <= end)]
+        if errors.empty:
+            continue
+        ex, ey = errors["x"].to_numpy(), errors["y"].to_numpy()
+        moments["x"].add(np.abs(ex))
+        moments["y"].add(np.abs(ey))
+        moments["contour"].add(np.hypot(ex, ey))
+        first = float(errors["time"].iloc[0]) if first is None else first
+        last = float(errors["time"].iloc[-1])
+    if first is None:
         raise ValueError(f"no recorded points at or after t = {start}")
-    ex, ey = errors["x"].to_numpy(), errors["y"].to_numpy()
-    return {"x": _index(np.abs(ex)), "y": _index(np.abs(ey)), "contour": _index(np.hypot(ex, ey)),
-            "points": {"n": int(len(ex)), "start": float(errors["time"].iloc[0]),
-                       "end": float(errors["time"].iloc[-1])}}
+    return {**{key: m.index() for key, m in moments.items()},
+            "points": {"n": moments["x"].n, "start": first, "end": last}}
 
 
-def eq21_or_none(results: pd.DataFrame, start: float = 0.0, end: float = math.inf) -> dict | None:
+def eq21_or_none(results: pd.DataFrame | TimeSeries, start: float = 0.0, end: float = math.inf) -> dict | None:
     """eq. 21 over ``[start, end]``, or None without points there or without the columns (a custom system's)."""
     try:
-        return eq21(results[results["time"] <= end], start)
+        return eq21(results, start, end)
     except (ValueError, KeyError):
         return None
 
 
-def no_eq21_reason(results: pd.DataFrame, start: float) -> str | None:
+def no_eq21_reason(results: pd.DataFrame | TimeSeries, start: float) -> str | None:
     """Why the built-in system's run has no eq. 21: no recorded point at or after ``start``; None when it has
     points there, or when it is not the built-in system (no reference and position columns)."""
-    if results.empty or not {reference(a) for a in AXES} | {position(a) for a in AXES} <= set(results.columns):
+    series = _series(results)
+    if not series.rows or not {reference(a) for a in AXES} | {position(a) for a in AXES} <= set(series.columns):
         return None
-    end = float(results["time"].iloc[-1])
+    end = start
+    for chunk in series.chunks():
+        end = float(chunk["time"].iloc[-1])
     if end >= start:
         return None
     return f"no recorded points at or after metrics.start = {start:g} s (the run ends at {end:g} s)"

@@ -29,8 +29,10 @@ mutants: $(FMUS)
 report: $(FMUS)
 	$(BIN)/cosim report --out results/report
 
+# bench/supervision.py pins itself to core 1 (it re-executes itself under taskset)
 bench: $(FMUS)
 	$(BIN)/python bench/stepping.py
+	$(BIN)/python bench/supervision.py
 
 test: $(FMUS)
 	$(BIN)/python -m pytest

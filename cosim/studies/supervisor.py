@@ -35,7 +35,7 @@ from cosim.studies.run import Outcome, RunResult, result_of, run_details
 from cosim.studies.stop_signals import StopSignals
 from cosim.studies.worker import WorkerFiles, read_message, rebuilt, run_worker
 
-POLL = 0.05
+POLL = 0.1
 BLOCK_NAME = ".timeseries.block"
 KILL_AFTER = 5.0
 #: SIGINT and SIGTERM become these requests to the worker (it ignores the first two)

@@ -8,12 +8,6 @@ program that needs only the master does not load the studies' plotting)::
 from __future__ import annotations
 
 import importlib
-from importlib.metadata import PackageNotFoundError, version
-
-try:
-    __version__ = version("cosim")
-except PackageNotFoundError:        # a checkout on sys.path that was never installed
-    __version__ = "0+unknown"
 
 #: public name -> the module that defines it
 _EXPORTS = {
@@ -70,7 +64,21 @@ _EXPORTS = {
 __all__ = ["__version__", *_EXPORTS]
 
 
+def _version() -> str:
+    """The installed version; read on first use: importlib.metadata costs 30 ms, and ``python -m cosim`` guards
+    against signals only once this package is imported."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("cosim")
+    except PackageNotFoundError:        # a checkout on sys.path that was never installed
+        return "0+unknown"
+
+
 def __getattr__(name: str):
+    if name == "__version__":
+        globals()[name] = value = _version()
+        return value
     try:
         module = _EXPORTS[name]
     except KeyError:

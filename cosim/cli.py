@@ -9,6 +9,7 @@ from pathlib import Path
 
 from cosim import __version__
 from cosim.errors import CosimError, RunInterrupted
+from cosim.studies.stop_signals import StopSignals
 
 EXIT_PARTIAL = 3
 EXIT_INTERRUPTED = 130
@@ -81,29 +82,30 @@ def _run_one(args: argparse.Namespace, scenario, work: Path, stops):
 
 
 def _run(args: argparse.Namespace) -> int:
-    from cosim.scenario.sweep import load_cases
-    from cosim.studies.run_folder import check_target
+    with StopSignals() as stops:                 # from the start: a signal while loading stops the run too
+        from cosim.scenario.sweep import load_cases
+        from cosim.studies.run_folder import check_target
 
-    cases = [_overridden(args, case, args.coupling) for case in load_cases(args.scenario)]   # all checked first
-    suffix = "_monolithic" if args.monolithic else ""
-    single = len(cases) == 1 and "[" not in cases[0].name
-    out = Path(args.out) if args.out else Path("results") / ((cases[0].name if single else
-                                                               Path(args.scenario).stem) + suffix)
-    check_target(out, args.overwrite)
-    if not single:
-        from cosim.studies.sweep import check_cases
+        cases = [_overridden(args, case, args.coupling) for case in load_cases(args.scenario)]   # all checked first
+        suffix = "_monolithic" if args.monolithic else ""
+        single = len(cases) == 1 and "[" not in cases[0].name
+        out = Path(args.out) if args.out else Path("results") / ((cases[0].name if single else
+                                                                   Path(args.scenario).stem) + suffix)
+        check_target(out, args.overwrite)
+        if not single:
+            from cosim.studies.sweep import check_cases
 
-        check_cases(cases, Path(args.fmu_dir) if args.fmu_dir else None, args.monolithic)
-    return _run_into(args, cases, out, single)[1]
+            check_cases(cases, Path(args.fmu_dir) if args.fmu_dir else None, args.monolithic)
+        return _run_into(args, cases, out, single, stops)[1]
 
 
-def _run_into(args: argparse.Namespace, cases, out: Path, single: bool):
+def _run_into(args: argparse.Namespace, cases, out: Path, single: bool, stops: StopSignals):
     """Run the cases into ``out`` (replaced as a whole at the end); the results and the exit code."""
     from cosim.studies.run_folder import RunFolder
-    from cosim.studies.stop_signals import StopSignals
 
     results, written = [], []
-    with StopSignals() as stops, RunFolder(out, args.overwrite) as folder:
+    _stop_if_asked(stops)
+    with RunFolder(out, args.overwrite) as folder:
         for case in cases:
             if stops.received is not None:
                 break                                  # the cases not run are not in the table
@@ -117,6 +119,7 @@ def _run_into(args: argparse.Namespace, cases, out: Path, single: bool):
                 break
             results.append(result)
             written += files
+        _stop_if_asked(stops, results)
         if not single:
             from cosim.studies.sweep import write_study_record, write_sweep_table
 
@@ -136,28 +139,35 @@ def _run_into(args: argparse.Namespace, cases, out: Path, single: bool):
     return results, EXIT_PARTIAL if any(r.status != "complete" for r in results) else 0
 
 
+def _stop_if_asked(stops: StopSignals, results: list | None = None) -> None:
+    """A signal before any case has results ends the command here: the old --out stays as it was."""
+    if stops.received is not None and not results:
+        raise RunInterrupted(f"{stops.reason} before the first step: nothing was written", stops.exit_code)
+
+
 def _rerun(args: argparse.Namespace) -> int:
     """Repeat a run from its manifest with ``_run_one``, as ``cosim run`` ran it; 0 if its results are the same."""
-    from cosim.studies.rerun import RecordedRun, first_difference
+    with StopSignals() as stops:                 # as cosim run: a signal at any moment stops it cleanly
+        from cosim.studies.rerun import RecordedRun, first_difference
 
-    recorded = RecordedRun.read(Path(args.run_dir))
-    out = recorded.rerun_folder
-    run_args = make_parser().parse_args(["run", str(recorded.scenario_file), "--out", str(out)])
-    vars(run_args).update(recorded.options)
-    case = recorded.case([_overridden(run_args, c, run_args.coupling) for c in recorded.cases()])
-    recorded.check_fmus(case, Path(run_args.fmu_dir) if run_args.fmu_dir else None)
-    for note in (recorded.scenario_note(), recorded.resolution_note(case)):
-        if note:
-            print(note, file=sys.stderr)
-    results, code = _run_into(run_args, [case], out, single=True)
-    if code in (EXIT_INTERRUPTED, EXIT_TERMINATED):
-        return code
-    compared, difference = first_difference(recorded.folder, out)
-    if difference:
-        print(f"rerun of {recorded.folder} in {out}: NOT identical: {difference}")
-        return 1
-    print(f"rerun of {recorded.folder} in {out}: byte-identical ({', '.join(compared)})")
-    return 0
+        recorded = RecordedRun.read(Path(args.run_dir))
+        out = recorded.rerun_folder
+        run_args = make_parser().parse_args(["run", str(recorded.scenario_file), "--out", str(out)])
+        vars(run_args).update(recorded.options)
+        case = recorded.case([_overridden(run_args, c, run_args.coupling) for c in recorded.cases()])
+        recorded.check_fmus(case, Path(run_args.fmu_dir) if run_args.fmu_dir else None)
+        for note in (recorded.scenario_note(), recorded.resolution_note(case)):
+            if note:
+                print(note, file=sys.stderr)
+        results, code = _run_into(run_args, [case], out, True, stops)
+        if code in (EXIT_INTERRUPTED, EXIT_TERMINATED):
+            return code
+        compared, difference = first_difference(recorded.folder, out)
+        if difference:
+            print(f"rerun of {recorded.folder} in {out}: NOT identical: {difference}")
+            return 1
+        print(f"rerun of {recorded.folder} in {out}: byte-identical ({', '.join(compared)})")
+        return 0
 
 
 def _steps(text: str) -> list[float]:
@@ -479,21 +489,32 @@ def _terminate(signum, frame) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
+    started = False                                   # whether the command itself runs (it may have written)
     try:
+        signal.signal(signal.SIGINT, signal.default_int_handler)     # ``cosim.__main__`` set its own first
         signal.signal(signal.SIGTERM, _terminate)
-        args = make_parser().parse_args(argv)
+        with StopSignals() as early:                  # the parser imports scipy: no exception inside an import
+            args = make_parser().parse_args(argv)
+        if early.received is not None:
+            print(_NOT_STARTED.format(early.reason), file=sys.stderr)
+            return early.exit_code
         logging.basicConfig(level=logging.DEBUG if args.verbose else logging.ERROR,
                             format="%(levelname)s %(name)s: %(message)s")
+        started = True
         return args.func(args)
     except CosimError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return exc.exit_code
     except KeyboardInterrupt:
-        print("interrupted (SIGINT)", file=sys.stderr)
+        print("interrupted (SIGINT)" if started else _NOT_STARTED.format("interrupted by the user (SIGINT)"),
+              file=sys.stderr)
         return EXIT_INTERRUPTED
     except _Terminated:
-        print("stopped (SIGTERM)", file=sys.stderr)
+        print("stopped (SIGTERM)" if started else _NOT_STARTED.format("stopped by SIGTERM"), file=sys.stderr)
         return EXIT_TERMINATED
+
+
+_NOT_STARTED = "error: {} before the command started: nothing was written"
 
 
 if __name__ == "__main__":

@@ -1,0 +1,165 @@
+"""SIGINT and SIGTERM at any moment of `cosim run` end it cleanly: 130 or 143, one line, consistent files.
+
+The slow test sends real signals at seeded random delays over the whole of a
+0.5 s run of paper_circle (the imports, loading the scenario, loading and
+initializing the FMUs in the worker, stepping, writing the CSV and the plots,
+swapping the folder in) and checks every outcome.  Half the trials run into a
+folder that holds an earlier run, which must either stay as it was or be
+replaced as a whole.
+"""
+from __future__ import annotations
+
+import hashlib
+import os
+import random
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pandas as pd
+import pytest
+from conftest import REPO, SCENARIOS
+from test_supervised_run import cosim, run_json, start
+
+SEED = 20240611
+TRIALS = 36
+CODES = {signal.SIGINT: 130, signal.SIGTERM: 143}
+REASONS = {signal.SIGINT: "interrupted by the user (SIGINT)", signal.SIGTERM: "stopped by SIGTERM"}
+#: a file of the earlier run in the folder: it must vanish with the run, or stay with it
+OLD_MARK = "from_the_old_run.txt"
+
+
+def fingerprint(folder: Path) -> dict[str, str]:
+    return {p.name: hashlib.sha256(p.read_bytes()).hexdigest() for p in sorted(folder.iterdir())}
+
+
+def interpreter_start() -> float:
+    """How long this Python takes to run an empty program: no program's code runs before that."""
+    times = []
+    for _ in range(5):
+        started = time.monotonic()
+        subprocess.run([sys.executable, "-c", "pass"], check=True)
+        times.append(time.monotonic() - started)
+    return min(times)
+
+
+def outcome_problems(code: int, stderr: str, out: Path, old: dict[str, str] | None, signum: int,
+                     alive: bool) -> list[str]:
+    """What is wrong with one trial's outcome (nothing, if it is one of the allowed ones)."""
+    problems = []
+    for bad in ("Traceback", "Fatal Python error", "Segmentation", "core dumped", "Aborted"):
+        if bad in stderr:
+            problems.append(f"{bad!r} in stderr")
+    lines = stderr.strip().splitlines()
+    leftovers = sorted(p.name for p in out.parent.glob(f".{out.name}.*-*"))
+    if leftovers:
+        problems.append(f"left behind: {leftovers}")
+    if code == 0:
+        if alive and stderr.strip():
+            problems.append("exit 0 with a message")
+        if not (out / "run.json").is_file() or run_json(out)["status"] != "complete":
+            problems.append("exit 0 without a complete run")
+        return problems
+    if code != CODES[signum]:
+        return problems + [f"exit code {code}, expected {CODES[signum]} (or 0 for a finished run)"]
+    if not alive:
+        problems.append("a signal sent after the command ended changed its exit code")
+    if len(lines) == 1 and lines[0].endswith(": nothing was written"):
+        if not lines[0].startswith(f"error: {REASONS[signum]} before the "):           # the reason, then the phase
+            problems.append("the line does not name the signal")
+        if old is None and out.exists():
+            problems.append("nothing was written, yet the folder exists")
+        if old is not None and fingerprint(out) != old:
+            problems.append("nothing was written, yet the earlier run changed")
+        return problems
+    if not (out / "run.json").is_file():
+        return problems + [f"no run.json and no line saying nothing was written: {lines}"]
+    record = run_json(out)
+    frame = pd.read_csv(out / "timeseries.csv")
+    if len(frame) != record["steps_recorded"]:
+        problems.append(f"{len(frame)} rows, run.json says {record['steps_recorded']}")
+    if (out / OLD_MARK).exists():
+        problems.append("a file of the earlier run survived")
+    if record["status"] == "partial":
+        expected = f"error: run is PARTIAL: {record['reason']}"
+        if lines != [expected] or not record["reason"].startswith(REASONS[signum]):
+            problems.append(f"partial: stderr {lines}, run.json reason {record['reason']!r}")
+    elif record["status"] == "complete":
+        if lines != [f"{REASONS[signum]} while the results were written; they were written in full"]:
+            problems.append(f"complete: stderr {lines}")
+        if len(frame) != 2501:
+            problems.append(f"complete with {len(frame)} rows, not 2501")
+    else:
+        problems.append(f"status {record['status']!r}")
+    return problems
+
+
+@pytest.mark.slow
+def test_sigint_and_sigterm_at_random_moments_end_every_run_cleanly(fmu_dir, tmp_path):
+    tmpdir = tmp_path / "tmp"
+    tmpdir.mkdir()
+    args = ["run", str(SCENARIOS / "paper_circle.yaml"), "--duration", "0.5", "--fmu-dir", str(fmu_dir)]
+    reference = tmp_path / "reference"
+    started = time.monotonic()
+    done = cosim(*args, "--out", str(reference), tmpdir=tmpdir, cwd=REPO)
+    whole_run = time.monotonic() - started
+    assert done.returncode == 0, done.stderr
+    (reference / OLD_MARK).write_text("an earlier run's file\n")
+    # before the interpreter has started, CPython's own start-up answers the signal: no program can
+    earliest = 2 * interpreter_start()
+    rng = random.Random(SEED)
+    trials = [(k, rng.uniform(earliest, whole_run), rng.choice(list(CODES)), rng.random() < 0.5)
+              for k in range(TRIALS)]
+    failures, seen = [], {"nothing was written": 0, "partial": 0, "complete": 0, "finished": 0}
+    for pair in range(0, TRIALS, 2):                      # two runs at a time: the machine has two cores
+        running = []
+        for k, delay, signum, over_old in trials[pair:pair + 2]:
+            out = tmp_path / f"out{k}"
+            old = None
+            if over_old:
+                shutil.copytree(reference, out)
+                old = fingerprint(out)
+            running.append((k, delay, signum, out, old, start([*args, "--out", str(out)], tmpdir), time.monotonic()))
+        alive = {}
+        for k, delay, signum, out, old, process, began in sorted(running, key=lambda r: r[1]):
+            time.sleep(max(0.0, began + delay - time.monotonic()))
+            alive[k] = process.poll() is None
+            if alive[k]:
+                process.send_signal(signum)
+        for k, delay, signum, out, old, process, began in running:
+            _, stderr = process.communicate(timeout=60)
+            problems = outcome_problems(process.returncode, stderr, out, old, signum, alive[k])
+            if problems:
+                failures.append(f"trial {k}: {signal.Signals(signum).name} after {delay:.3f} s (seed {SEED}): "
+                                f"exit {process.returncode}: {'; '.join(problems)}; stderr: {stderr[-400:]!r}")
+            elif not alive[k]:
+                seen["finished"] += 1
+            elif not (out / "run.json").is_file() or (old is not None and fingerprint(out) == old):
+                seen["nothing was written"] += 1
+            else:
+                seen[run_json(out)["status"]] += 1
+    assert not failures, "\n".join(failures)
+    assert sorted(os.listdir(tmpdir)) == []                       # every temp folder was removed
+    # the delays spread over the phases: some trials stopped before a step, some with rows, some while writing
+    assert seen["nothing was written"] >= 3 and seen["partial"] >= 3 and seen["complete"] + seen["finished"] >= 1, seen
+
+
+@pytest.mark.parametrize("signum, line", [
+    (signal.SIGTERM, "stopped (SIGTERM)"),
+    (signal.SIGINT, "interrupted (SIGINT)"),
+])
+def test_a_signal_to_another_command_ends_it_with_one_line(tmp_path, signum, line):
+    """`cosim build-fmus` (no supervised worker): the command line's own handlers answer."""
+    tmpdir = tmp_path / "tmp"
+    tmpdir.mkdir()
+    process = start(["build-fmus", "--dest", str(tmp_path / "fmus")], tmpdir)
+    deadline = time.monotonic() + 30
+    while not (tmp_path / "fmus").exists() and time.monotonic() < deadline:     # building by now
+        time.sleep(0.01)
+    process.send_signal(signum)
+    _, stderr = process.communicate(timeout=30)
+    assert process.returncode == CODES[signum]
+    assert stderr == line + "\n"

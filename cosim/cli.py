@@ -2,13 +2,15 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import logging
 import signal
 import sys
 from pathlib import Path
+from typing import Iterator
 
 from cosim import __version__
-from cosim.errors import CosimError, RunInterrupted
+from cosim.errors import CosimError, ResultsNotWritten, RunInterrupted
 from cosim.studies.stop_signals import StopSignals
 
 EXIT_PARTIAL = 3
@@ -68,7 +70,8 @@ def _run_one(args: argparse.Namespace, scenario, work: Path, stops):
                f"{control['accepted_steps']} accepted, {control['rejected_steps']} rejected), {scenario.coupling}"
                if control else f"step {scenario.step:g} s, {scenario.coupling}")
     result.manifest = run_manifest(scenario, args, started, result.status)
-    written = write_results(result, work)
+    with _writing_results(work):
+        written = write_results(result, work)
     if (work / "fmu.log").exists():
         written.append(work / "fmu.log")
     print(f"{scenario.name}: {scenario.duration:g} s, {how}, {len(result.results)} points, "
@@ -105,29 +108,36 @@ def _run_into(args: argparse.Namespace, cases, out: Path, single: bool, stops: S
 
     results, written = [], []
     _stop_if_asked(stops)
-    with RunFolder(out, args.overwrite) as folder:
-        for case in cases:
-            if stops.received is not None:
-                break                                  # the cases not run are not in the table
-            work = folder.work if single else folder.work / case.name.replace("/", "_")
-            work.mkdir(exist_ok=True)
-            try:
-                result, files = _run_one(args, case, work, stops)
-            except RunInterrupted:
-                if single or not results:
-                    raise
-                break
-            results.append(result)
-            written += files
-        _stop_if_asked(stops, results)
-        if not single:
-            from cosim.studies.sweep import write_study_record, write_sweep_table
+    try:
+        with RunFolder(out, args.overwrite) as folder:
+            staged = folder.work
+            for case in cases:
+                if stops.received is not None:
+                    break                                  # the cases not run are not in the table
+                work = folder.work if single else folder.work / case.name.replace("/", "_")
+                work.mkdir(exist_ok=True)
+                try:
+                    result, files = _run_one(args, case, work, stops)
+                except RunInterrupted:
+                    if single or not results:
+                        raise
+                    break
+                results.append(result)
+                written += files
+            _stop_if_asked(stops, results)
+            if not single:
+                from cosim.studies.sweep import write_study_record, write_sweep_table
 
-            written += [write_sweep_table(results, folder.work), write_study_record(results, args.scenario,
-                                                                                    folder.work)]
-        folder.commit()
-        for path in written:
-            print(f"wrote {folder.path(path)}")
+                with _writing_results(folder.work):
+                    written += [write_sweep_table(results, folder.work), write_study_record(results, args.scenario,
+                                                                                            folder.work)]
+            folder.commit()
+            for path in written:
+                print(f"wrote {folder.path(path)}")
+    except ResultsNotWritten as exc:           # the folder as the user named it, not the one beside it
+        raise ResultsNotWritten(f"{str(exc).replace(str(staged), str(out))}; nothing was written"
+                                + (", the earlier run there is as it was" if (out / "run.json").is_file() else "")
+                                ) from None
     for result in results:
         if result.status != "complete":
             print(f"error: {'' if single else result.scenario.name + ': '}run is PARTIAL: {result.reason}",
@@ -137,6 +147,15 @@ def _run_into(args: argparse.Namespace, cases, out: Path, single: bool, stops: S
             print(f"{stops.reason} while the results were written; they were written in full", file=sys.stderr)
         return results, stops.exit_code
     return results, EXIT_PARTIAL if any(r.status != "complete" for r in results) else 0
+
+
+@contextlib.contextmanager
+def _writing_results(where: Path) -> Iterator[None]:
+    """An OSError while the results are written (a full disk, a file size limit): exit 3, one line, no traceback."""
+    try:
+        yield
+    except OSError as exc:
+        raise ResultsNotWritten(f"cannot write the results in {where}: {exc.strerror or exc}") from None
 
 
 def _stop_if_asked(stops: StopSignals, results: list | None = None) -> None:
@@ -366,8 +385,9 @@ def make_parser() -> argparse.ArgumentParser:
         prog="cosim",
         description="Co-simulate an X-Y linear stage under adaptive fuzzy control as FMI 2.0 FMUs.",
         epilog="Exit codes: 0 success, 2 bad input (scenario, parameter, FMU, output folder), 3 partial run "
-               "(diverged, failed, crashed or hung; files written and marked partial), 130 interrupted (SIGINT), "
-               "143 stopped (SIGTERM); cosim rerun: 1 the results differ from the run's.")
+               "(diverged, failed, crashed or hung; files written and marked partial) or results that could not be "
+               "written (a full disk; nothing written), 130 interrupted (SIGINT), 143 stopped (SIGTERM); "
+               "cosim rerun: 1 the results differ from the run's.")
     parser.add_argument("-v", "--verbose", action="store_true", help="log FMU messages and progress")
     parser.add_argument("--version", action="version", version=f"cosim {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")

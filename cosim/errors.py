@@ -54,6 +54,12 @@ class RunCrashed(CosimError):
     exit_code = 3
 
 
+class ResultsNotWritten(CosimError):
+    """The results could not be written (a full disk, a file size limit): exit 3, and no file says complete."""
+
+    exit_code = 3
+
+
 def close_matches(name: str, names: Iterable[str]) -> str:
     """``"; did you mean a, b?"`` with the names closest to ``name``, or nothing when none is close."""
     close = difflib.get_close_matches(name, list(names), n=3)

@@ -23,18 +23,12 @@ from typing import Iterator, Sequence
 import numpy as np
 import pandas as pd
 
-from cosim.errors import CosimError
+from cosim.errors import CosimError, ResultsNotWritten
 
 MAGIC = b"COSIMBK1"
 _HEADER = struct.Struct("<8sqqqq")         # magic, columns, rows, data offset, names length
 _ROWS_AT = 16                               # byte offset of the row count
 WINDOW_ROWS = 4096
-
-
-class ResultsNotWritten(CosimError):
-    """The results file could not be written (a full disk, a file size limit): the run ends partial."""
-
-    exit_code = 3
 
 
 def _page_multiple(size: int) -> int:
@@ -58,7 +52,12 @@ class BlockRecorder:
         self._width = 1 + len(self.columns)
         self._offset = _page_multiple(_HEADER.size + len(names))
         self._fd = os.open(self.path, os.O_RDWR | os.O_CREAT | os.O_TRUNC, 0o644)
-        self._reserve(self.expected_rows)
+        try:
+            self._reserve(self.expected_rows)
+        except ResultsNotWritten:
+            os.close(self._fd)                  # finish() has nothing to release then
+            self._fd = None
+            raise
         os.pwrite(self._fd, _HEADER.pack(MAGIC, len(self.columns), 0, self._offset, len(names)) + names, 0)
         self._header = mmap.mmap(self._fd, mmap.PAGESIZE)
         self._rows_word = np.frombuffer(self._header, dtype="<i8", count=1, offset=_ROWS_AT)

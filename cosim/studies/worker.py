@@ -24,7 +24,7 @@ import traceback
 from pathlib import Path
 from typing import NoReturn
 
-from cosim.errors import CosimError, RunInterrupted
+from cosim.errors import CosimError, ResultsNotWritten, RunInterrupted
 from cosim.master.block_recorder import BlockRecorder
 from cosim.master.fmi.fmu_log import FmuLog
 from cosim.master.fmi.heartbeat import Heartbeat
@@ -90,6 +90,8 @@ def rebuilt(error: tuple[str, str, int] | None, interrupt_exit_code: int = 130) 
     kind, message, exit_code = error
     if kind == RunInterrupted.__name__:
         return RunInterrupted(message, interrupt_exit_code)
+    if kind == ResultsNotWritten.__name__:
+        return ResultsNotWritten(message)
     rebuilt_error = CosimError(message)
     rebuilt_error.exit_code = exit_code
     return rebuilt_error

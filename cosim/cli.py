@@ -2,14 +2,17 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import logging
 import os
 import signal
 import sys
 from pathlib import Path
+from typing import Iterator
 
 from cosim import __version__
-from cosim.errors import CosimError, RunInterrupted
+from cosim.errors import CosimError, ResultsNotWritten, RunInterrupted
+from cosim.studies.stop_signals import StopSignals
 
 EXIT_PARTIAL = 3
 EXIT_INTERRUPTED = 130
@@ -68,7 +71,8 @@ def _run_one(args: argparse.Namespace, scenario, work: Path, stops):
                f"{control['accepted_steps']} accepted, {control['rejected_steps']} rejected), {scenario.coupling}"
                if control else f"step {scenario.step:g} s, {scenario.coupling}")
     result.manifest = run_manifest(scenario, args, started, result.status)
-    written = write_results(result, work)
+    with _writing_results(work):
+        written = write_results(result, work)
     (work / BLOCK_NAME).unlink(missing_ok=True)          # the supervised run's rows, now in the files
     if (work / "fmu.log").exists():
         written.append(work / "fmu.log")
@@ -83,50 +87,59 @@ def _run_one(args: argparse.Namespace, scenario, work: Path, stops):
 
 
 def _run(args: argparse.Namespace) -> int:
-    from cosim.scenario.sweep import load_cases
-    from cosim.studies.run_folder import check_target
+    with StopSignals() as stops:                 # from the start: a signal while loading stops the run too
+        from cosim.scenario.sweep import load_cases
+        from cosim.studies.run_folder import check_target
 
-    cases = [_overridden(args, case, args.coupling) for case in load_cases(args.scenario)]   # all checked first
-    suffix = "_monolithic" if args.monolithic else ""
-    single = len(cases) == 1 and "[" not in cases[0].name
-    out = Path(args.out) if args.out else Path("results") / ((cases[0].name if single else
-                                                               Path(args.scenario).stem) + suffix)
-    check_target(out, args.overwrite)
-    if not single:
-        from cosim.studies.sweep import check_cases
+        cases = [_overridden(args, case, args.coupling) for case in load_cases(args.scenario)]   # all checked first
+        suffix = "_monolithic" if args.monolithic else ""
+        single = len(cases) == 1 and "[" not in cases[0].name
+        out = Path(args.out) if args.out else Path("results") / ((cases[0].name if single else
+                                                                   Path(args.scenario).stem) + suffix)
+        check_target(out, args.overwrite)
+        if not single:
+            from cosim.studies.sweep import check_cases
 
-        check_cases(cases, Path(args.fmu_dir) if args.fmu_dir else None, args.monolithic)
-    return _run_into(args, cases, out, single)[1]
+            check_cases(cases, Path(args.fmu_dir) if args.fmu_dir else None, args.monolithic)
+        return _run_into(args, cases, out, single, stops)[1]
 
 
-def _run_into(args: argparse.Namespace, cases, out: Path, single: bool):
+def _run_into(args: argparse.Namespace, cases, out: Path, single: bool, stops: StopSignals):
     """Run the cases into ``out`` (replaced as a whole at the end); the results and the exit code."""
     from cosim.studies.run_folder import RunFolder
-    from cosim.studies.stop_signals import StopSignals
 
     results, written = [], []
-    with StopSignals() as stops, RunFolder(out, args.overwrite) as folder:
-        for case in cases:
-            if stops.received is not None:
-                break                                  # the cases not run are not in the table
-            work = folder.work if single else folder.work / case.name.replace("/", "_")
-            work.mkdir(exist_ok=True)
-            try:
-                result, files = _run_one(args, case, work, stops)
-            except RunInterrupted:
-                if single or not results:
-                    raise
-                break
-            results.append(result)
-            written += files
-        if not single:
-            from cosim.studies.sweep import write_study_record, write_sweep_table
+    _stop_if_asked(stops)
+    try:
+        with RunFolder(out, args.overwrite) as folder:
+            staged = folder.work
+            for case in cases:
+                if stops.received is not None:
+                    break                                  # the cases not run are not in the table
+                work = folder.work if single else folder.work / case.name.replace("/", "_")
+                work.mkdir(exist_ok=True)
+                try:
+                    result, files = _run_one(args, case, work, stops)
+                except RunInterrupted:
+                    if single or not results:
+                        raise
+                    break
+                results.append(result)
+                written += files
+            _stop_if_asked(stops, results)
+            if not single:
+                from cosim.studies.sweep import write_study_record, write_sweep_table
 
-            written += [write_sweep_table(results, folder.work), write_study_record(results, args.scenario,
-                                                                                    folder.work)]
-        folder.commit()
-        for path in written:
-            print(f"wrote {folder.path(path)}")
+                with _writing_results(folder.work):
+                    written += [write_sweep_table(results, folder.work), write_study_record(results, args.scenario,
+                                                                                            folder.work)]
+            folder.commit()
+            for path in written:
+                print(f"wrote {folder.path(path)}")
+    except ResultsNotWritten as exc:           # the folder as the user named it, not the one beside it
+        raise ResultsNotWritten(f"{str(exc).replace(str(staged), str(out))}; nothing was written"
+                                + (", the earlier run there is as it was" if (out / "run.json").is_file() else "")
+                                ) from None
     for result in results:
         if result.status != "complete":
             print(f"error: {'' if single else result.scenario.name + ': '}run is PARTIAL: {result.reason}",
@@ -138,28 +151,44 @@ def _run_into(args: argparse.Namespace, cases, out: Path, single: bool):
     return results, EXIT_PARTIAL if any(r.status != "complete" for r in results) else 0
 
 
+@contextlib.contextmanager
+def _writing_results(where: Path) -> Iterator[None]:
+    """An OSError while the results are written (a full disk, a file size limit): exit 3, one line, no traceback."""
+    try:
+        yield
+    except OSError as exc:
+        raise ResultsNotWritten(f"cannot write the results in {where}: {exc.strerror or exc}") from None
+
+
+def _stop_if_asked(stops: StopSignals, results: list | None = None) -> None:
+    """A signal before any case has results ends the command here: the old --out stays as it was."""
+    if stops.received is not None and not results:
+        raise RunInterrupted(f"{stops.reason} before the first step: nothing was written", stops.exit_code)
+
+
 def _rerun(args: argparse.Namespace) -> int:
     """Repeat a run from its manifest with ``_run_one``, as ``cosim run`` ran it; 0 if its results are the same."""
-    from cosim.studies.rerun import RecordedRun, first_difference
+    with StopSignals() as stops:                 # as cosim run: a signal at any moment stops it cleanly
+        from cosim.studies.rerun import RecordedRun, first_difference
 
-    recorded = RecordedRun.read(Path(args.run_dir))
-    out = recorded.rerun_folder
-    run_args = make_parser().parse_args(["run", str(recorded.scenario_file), "--out", str(out)])
-    vars(run_args).update(recorded.options)
-    case = recorded.case([_overridden(run_args, c, run_args.coupling) for c in recorded.cases()])
-    recorded.check_fmus(case, Path(run_args.fmu_dir) if run_args.fmu_dir else None)
-    for note in (recorded.scenario_note(), recorded.resolution_note(case)):
-        if note:
-            print(note, file=sys.stderr)
-    results, code = _run_into(run_args, [case], out, single=True)
-    if code in (EXIT_INTERRUPTED, EXIT_TERMINATED):
-        return code
-    compared, difference = first_difference(recorded.folder, out)
-    if difference:
-        print(f"rerun of {recorded.folder} in {out}: NOT identical: {difference}")
-        return 1
-    print(f"rerun of {recorded.folder} in {out}: byte-identical ({', '.join(compared)})")
-    return 0
+        recorded = RecordedRun.read(Path(args.run_dir))
+        out = recorded.rerun_folder
+        run_args = make_parser().parse_args(["run", str(recorded.scenario_file), "--out", str(out)])
+        vars(run_args).update(recorded.options)
+        case = recorded.case([_overridden(run_args, c, run_args.coupling) for c in recorded.cases()])
+        recorded.check_fmus(case, Path(run_args.fmu_dir) if run_args.fmu_dir else None)
+        for note in (recorded.scenario_note(), recorded.resolution_note(case)):
+            if note:
+                print(note, file=sys.stderr)
+        results, code = _run_into(run_args, [case], out, True, stops)
+        if code in (EXIT_INTERRUPTED, EXIT_TERMINATED):
+            return code
+        compared, difference = first_difference(recorded.folder, out)
+        if difference:
+            print(f"rerun of {recorded.folder} in {out}: NOT identical: {difference}")
+            return 1
+        print(f"rerun of {recorded.folder} in {out}: byte-identical ({', '.join(compared)})")
+        return 0
 
 
 def _steps(text: str) -> list[float]:
@@ -358,8 +387,9 @@ def make_parser() -> argparse.ArgumentParser:
         prog="cosim",
         description="Co-simulate an X-Y linear stage under adaptive fuzzy control as FMI 2.0 FMUs.",
         epilog="Exit codes: 0 success, 2 bad input (scenario, parameter, FMU, output folder), 3 partial run "
-               "(diverged, failed, crashed or hung; files written and marked partial), 130 interrupted (SIGINT), "
-               "143 stopped (SIGTERM); cosim rerun: 1 the results differ from the run's.")
+               "(diverged, failed, crashed or hung; files written and marked partial) or results that could not be "
+               "written (a full disk; nothing written), 130 interrupted (SIGINT), 143 stopped (SIGTERM); "
+               "cosim rerun: 1 the results differ from the run's.")
     parser.add_argument("-v", "--verbose", action="store_true", help="log FMU messages and progress")
     parser.add_argument("--version", action="version", version=f"cosim {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
@@ -481,24 +511,35 @@ def _terminate(signum, frame) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
+    started = False                                   # whether the command itself runs (it may have written)
     try:
+        signal.signal(signal.SIGINT, signal.default_int_handler)     # ``cosim.__main__`` set its own first
         signal.signal(signal.SIGTERM, _terminate)
-        args = make_parser().parse_args(argv)
+        with StopSignals() as early:                  # the parser imports scipy: no exception inside an import
+            args = make_parser().parse_args(argv)
+        if early.received is not None:
+            print(_NOT_STARTED.format(early.reason), file=sys.stderr)
+            return early.exit_code
         logging.basicConfig(level=logging.DEBUG if args.verbose else logging.ERROR,
                             format="%(levelname)s %(name)s: %(message)s")
+        started = True
         return args.func(args)
     except CosimError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return exc.exit_code
     except KeyboardInterrupt:
-        print("interrupted (SIGINT)", file=sys.stderr)
+        print("interrupted (SIGINT)" if started else _NOT_STARTED.format("interrupted by the user (SIGINT)"),
+              file=sys.stderr)
         return EXIT_INTERRUPTED
     except _Terminated:
-        print("stopped (SIGTERM)", file=sys.stderr)
+        print("stopped (SIGTERM)" if started else _NOT_STARTED.format("stopped by SIGTERM"), file=sys.stderr)
         return EXIT_TERMINATED
     except BrokenPipeError:                      # `cosim ... | head`: the reader left; say nothing more
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 1
+
+
+_NOT_STARTED = "error: {} before the command started: nothing was written"
 
 
 if __name__ == "__main__":

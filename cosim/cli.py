@@ -83,6 +83,8 @@ def _run_one(args: argparse.Namespace, scenario, work: Path, stops):
         print(summary_table(result.metrics))
     elif result.metrics_note:
         print(f"eq. 21 tracking error: none, {result.metrics_note}")
+    if "ended_by" in result.details:
+        print(f"note: {result.reason}")
     return result, written
 
 

@@ -18,6 +18,16 @@ import numpy as np
 from cosim.master.system import InstanceSpec
 
 
+class InstanceTerminated(Exception):
+    """An instance ended the run (FMI 2.0: fmi2Discard, then fmi2Terminated true, and no error logged).
+
+    Not a failure: the run ends at the step's start, the last communication point recorded."""
+
+    def __init__(self, instance: str, time: float) -> None:
+        self.instance, self.time = instance, time
+        super().__init__(f"instance {instance} ended the run at t = {time:.6g} s (fmi2Terminated)")
+
+
 class Port(Protocol):
     """A fixed list of Real variables of one instance, read or written in one call."""
 
@@ -55,7 +65,8 @@ class Instance(Protocol):
 
     def exit_initialization_mode(self) -> None: ...
 
-    def do_step(self, time: float, step: float) -> None: ...
+    def do_step(self, time: float, step: float) -> None:
+        """Step from ``time`` by ``step``; ``InstanceTerminated`` if the instance ends the run there."""
 
     def get_value(self, name: str) -> float: ...
 

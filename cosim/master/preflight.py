@@ -16,6 +16,7 @@ from cosim.errors import CosimError
 from cosim.master.algorithms.dependencies import declared_dependencies, find_algebraic_loop
 from cosim.master.algorithms.fixed_step import GaussSeidel, Jacobi
 from cosim.master.algorithms.step_control import check_rollback
+from cosim.master.capabilities import fixed_step_instances
 from cosim.master.execution import Execution
 from cosim.master.fmi.loader import FmuLoader
 from cosim.master.history import APPROXIMATIONS
@@ -23,7 +24,8 @@ from cosim.master.instances import InstanceFactory
 from cosim.master.system import SystemSpec, VariableRef
 
 CAPABILITIES = ("canHandleVariableCommunicationStepSize", "canGetAndSetFMUstate", "canSerializeFMUstate",
-                "providesDirectionalDerivative", "canInterpolateInputs", "maxOutputDerivativeOrder")
+                "providesDirectionalDerivative", "canInterpolateInputs", "maxOutputDerivativeOrder",
+                "canBeInstantiatedOnlyOncePerProcess", "needsExecutionTool")
 _APPROXIMATION_NAMES = {order: name for name, order in APPROXIMATIONS.items()}
 
 
@@ -83,5 +85,9 @@ def _report(system: SystemSpec, base_step: float, coupling: str, md: dict, depen
     ratios = {n: round(h / base_step) for n, h in steps.items()}
     lines.append(f"  multi-rate: {'yes, ratios ' + ', '.join(f'{n} {r}' for n, r in ratios.items()) if len(set(ratios.values())) > 1 else 'not used (one step for all)'}")
     lines.append(f"  error-controlled steps: {rollback}")
+    fixed = fixed_step_instances(md)
+    lines.append("  sources' breakpoints between communication points: " + (
+        f"act at the next communication point ({', '.join(fixed)} cannot handle a variable communication step)"
+        if fixed else "split the step there (event-exact)"))
     lines.append(f"chosen: {coupling}")
     return "\n".join(lines)

@@ -28,8 +28,11 @@ from cosim.errors import CosimError, RunInterrupted
 from cosim.master.algorithms import events
 from cosim.master.algorithms.fixed_step import make_algorithm
 from cosim.master.algorithms.step_control import StepLog, check_rollback, run_error_controlled
+from cosim.master.capabilities import breakpoint_note, check_once_per_process, fixed_step_instances
 from cosim.master.execution import Execution
+from cosim.master.fmi.archive import read_description
 from cosim.master.fmi.loader import FmuLoader
+from cosim.master.instances import InstanceTerminated
 from cosim.master.observers import OutputInterval, Recorder, RecordingObserver
 from cosim.master.parameters import check_parameters
 from cosim.master.series import FrameSeries, TimeSeries, every_kth
@@ -173,9 +176,17 @@ def cosimulate(scenario: Scenario, fmu_dir: Path | None, recorder: Recorder, loa
         check_parameters(system)
     except CosimError as exc:
         raise type(exc)(f"{scenario.path}: {exc}") from None
+    descriptions = {spec.name: read_description(spec.fmu, validate=False) for spec in system.instances}
+    try:
+        check_once_per_process(system, descriptions)
+    except CosimError as exc:
+        raise type(exc)(f"{scenario.path}: {exc}") from None
     control = scenario.step_control
     split = None if control else events.schedule(scenario.duration, scenario.step,
                                                  events.breakpoints(system, scenario.duration))
+    fixed = fixed_step_instances(descriptions)
+    if split is not None and split.points is not None and fixed:
+        split = None                         # no split step for an FMU that cannot vary its step
     multi_rate = any(spec.step is not None for spec in system.instances)
     if split is not None and split.points is not None and multi_rate:
         raise CosimError(f"{scenario.path}: sources jump between communication points (at "
@@ -185,7 +196,7 @@ def cosimulate(scenario: Scenario, fmu_dir: Path | None, recorder: Recorder, loa
     record = scenario.recorded_variables
     step_log = StepLog()
     started = time.perf_counter()
-    status, reason, error = "complete", None, None
+    status, reason, error, ended = "complete", None, None, None
     recorder = _thinned(scenario, recorder)
     execution = Execution(system, base_step, make_algorithm(scenario.coupling, scenario.order),
                           stop_time=scenario.duration, observers=[recorder], record=record,
@@ -209,6 +220,8 @@ def cosimulate(scenario: Scenario, fmu_dir: Path | None, recorder: Recorder, loa
         raise type(refused.error)(f"{scenario.path}: {refused.error}") from None
     except CosimError as exc:
         status, reason, error = "partial", str(exc), exc
+    except InstanceTerminated as exc:      # the FMU ended the run (fmi2Terminated): a complete run, ended early
+        ended, reason = exc, str(exc)
     finally:
         stop.attach(None)
     if recorder.rows == 0 and error is not None:    # nothing was computed: a set-up error
@@ -217,6 +230,10 @@ def cosimulate(scenario: Scenario, fmu_dir: Path | None, recorder: Recorder, loa
         raise type(error)(f"{scenario.path}: {error}") from None
     wall = time.perf_counter() - started
     details = run_details(scenario)
+    if fixed and not control:
+        details["breakpoints"] = breakpoint_note(fixed)
+    if ended is not None:
+        details["ended_by"] = {"instance": ended.instance, "time": ended.time}
     if control:
         details["step_control"] = {**dataclasses.asdict(control), "accepted_steps": step_log.accepted,
                                    "rejected_steps": step_log.rejected}

@@ -23,10 +23,12 @@ from cosim.master.fmi.archive import FmuArchive
 from cosim.master.fmi.fmu_log import FmuLog
 from cosim.master.fmi.heartbeat import FUNCTIONS, CallStatistics, Heartbeat
 from cosim.master.fmi.port import RealPort
+from cosim.master.instances import InstanceTerminated
 
 log = logging.getLogger(__name__)
 
 _STATUS = ["ok", "warning", "discard", "error", "fatal", "pending"]
+_DISCARD = 2
 
 
 _LOG_TARGETS: "weakref.WeakValueDictionary[int, FmuInstance]" = weakref.WeakValueDictionary()
@@ -95,6 +97,7 @@ class FmuInstance:
         finally:
             os.chdir(cwd)                        # fmpy changes into the binary's folder and stays there on failure
         self._instantiated = False
+        self._status = 0                         # the newest failing call's status
         self.fatal = False
 
     # -- lifecycle -------------------------------------------------------------------------
@@ -152,7 +155,25 @@ class FmuInstance:
 
     def do_step(self, time: float, step: float) -> None:
         self._heartbeat.time = time
-        self.call("fmi2DoStep", time, step, 1)
+        logged = len(self.messages)
+        try:
+            self.call("fmi2DoStep", time, step, 1)
+        except FmuError:
+            if self._status == _DISCARD and not self._errors_since(logged) and self._terminated():
+                raise InstanceTerminated(self.name, time) from None
+            raise
+
+    def _errors_since(self, first: int) -> bool:
+        return any(label in ("error", "fatal") for label, _, _ in self.messages[first:])
+
+    def _terminated(self) -> bool:
+        """fmi2GetBooleanStatus(fmi2Terminated); an FMU that cannot say has not ended the run."""
+        from fmpy.fmi2 import fmi2Terminated
+
+        try:
+            return bool(self._checked("fmi2GetBooleanStatus", self.slave.getBooleanStatus, fmi2Terminated))
+        except FmuError:
+            return False
 
     def get_state(self):
         return self._checked("fmi2GetFMUstate", self.slave.getFMUstate)
@@ -197,6 +218,7 @@ class FmuInstance:
         try:
             return method(*args, **kwargs)
         except FMICallException as exc:
+            self._status = exc.status
             self.fatal = self.fatal or exc.status >= 4
             raise FmuError(f"instance {self.name!r}: {exc}{self._recent_messages()}") from None
         except Exception as exc:

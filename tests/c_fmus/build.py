@@ -1,0 +1,69 @@
+"""Builds the C test FMUs of this folder with the system's C compiler (the tests skip without one)."""
+from __future__ import annotations
+
+import shutil
+import subprocess
+import zipfile
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+
+STAIR_XML = """<?xml version="1.0" encoding="UTF-8"?>
+<fmiModelDescription fmiVersion="2.0" modelName="Stair" guid="{{5a0e6b52-7d5e-4c1a-9a53-{guid}}}"
+    generationTool="cosim tests/c_fmus" variableNamingConvention="structured" numberOfEventIndicators="0">
+  <CoSimulation modelIdentifier="Stair" canHandleVariableCommunicationStepSize="{variable}"
+      canGetAndSetFMUstate="false" canSerializeFMUstate="false" canBeInstantiatedOnlyOncePerProcess="{once}"/>
+  <DefaultExperiment startTime="0" stopTime="10" stepSize="0.5"/>
+  <ModelVariables>
+    <ScalarVariable name="x" valueReference="0" causality="output" variability="continuous"><Real/></ScalarVariable>
+    <ScalarVariable name="counter" valueReference="1" causality="output" variability="discrete"><Integer/></ScalarVariable>
+    <ScalarVariable name="ended" valueReference="2" causality="output" variability="discrete"><Boolean/></ScalarVariable>
+    <ScalarVariable name="end_time" valueReference="3" causality="parameter" variability="fixed" initial="exact"><Real start="1e300"/></ScalarVariable>
+    <ScalarVariable name="terminate" valueReference="4" causality="parameter" variability="fixed" initial="exact"><Boolean start="true"/></ScalarVariable>
+    <ScalarVariable name="u" valueReference="5" causality="input" variability="continuous"><Real start="0"/></ScalarVariable>
+    <ScalarVariable name="integral" valueReference="6" causality="output" variability="continuous"><Real/></ScalarVariable>
+  </ModelVariables>
+  <ModelStructure>
+    <Outputs>
+      <Unknown index="1" dependencies=""/>
+      <Unknown index="2" dependencies=""/>
+      <Unknown index="3" dependencies=""/>
+      <Unknown index="7" dependencies=""/>
+    </Outputs>
+    <InitialUnknowns>
+      <Unknown index="1" dependencies=""/>
+      <Unknown index="2" dependencies=""/>
+      <Unknown index="3" dependencies=""/>
+      <Unknown index="7" dependencies=""/>
+    </InitialUnknowns>
+  </ModelStructure>
+</fmiModelDescription>
+"""
+
+
+def compiler() -> str | None:
+    return shutil.which("cc") or shutil.which("gcc")
+
+
+def build_stair(dest: Path, variable_step: bool = True, once_per_process: bool = False) -> Path:
+    """``Stair.fmu`` in ``dest``; ``variable_step=False``: ``StairFixedStep.fmu``, which declares
+    canHandleVariableCommunicationStepSize false (and refuses a step of another length);
+    ``once_per_process``: ``StairOnce.fmu``, which declares canBeInstantiatedOnlyOncePerProcess."""
+    import fmpy
+
+    dest = Path(dest)
+    name = "StairOnce" if once_per_process else "Stair" if variable_step else "StairFixedStep"
+    build = dest / name
+    (build / "binaries" / "linux64").mkdir(parents=True, exist_ok=True)
+    subprocess.run([compiler(), "-shared", "-fPIC", "-O1", f"-DSTRICT_STEP={0 if variable_step else 1}",
+                    "-I", str(Path(fmpy.__file__).parent / "c-code"), str(HERE / "stair.c"), "-lm",
+                    "-o", str(build / "binaries" / "linux64" / "Stair.so")], check=True, capture_output=True)
+    (build / "modelDescription.xml").write_text(STAIR_XML.format(
+        variable="true" if variable_step else "false", once="true" if once_per_process else "false",
+        guid=f"{sum(map(ord, name)):012d}"))
+    fmu = dest / f"{name}.fmu"
+    with zipfile.ZipFile(fmu, "w", zipfile.ZIP_DEFLATED) as archive:
+        for path in sorted(build.rglob("*")):
+            if path.is_file():
+                archive.write(path, path.relative_to(build).as_posix())
+    return fmu

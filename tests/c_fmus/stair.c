@@ -1,0 +1,171 @@
+/* A test-only FMI 2.0 co-simulation FMU in C: a stair that can end its own run.
+
+   x (Real output) = the time; counter (Integer output) = whole seconds passed; ended (Boolean output).
+   u (Real input) is integrated into integral (Real output).  From end_time on, fmi2DoStep returns
+   fmi2Discard: with terminate = true it also says fmi2Terminated = true and logs no error (the FMU ends
+   the run, as FMI 2.0 allows); with terminate = false it logs an error (a refused step).
+   The modelDescription (stair.xml) may declare canHandleVariableCommunicationStepSize="false": the
+   FMU then logs an error for any step that differs from its first one. */
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include "fmi2Functions.h"
+
+enum { VR_X, VR_COUNTER, VR_ENDED, VR_END_TIME, VR_TERMINATE, VR_U, VR_INTEGRAL };
+
+typedef struct {
+    fmi2CallbackFunctions cb;
+    fmi2String name;
+    double time, end_time, u, integral, first_step, last_successful;
+    int terminate, terminated, strict_step;
+} Stair;
+
+static void say(Stair *s, fmi2Status status, const char *category, const char *message) {
+    if (s->cb.logger) s->cb.logger(s->cb.componentEnvironment, s->name, status, category, message);
+}
+
+const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
+const char *fmi2GetVersion(void) { return fmi2Version; }
+fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean on, size_t n, const fmi2String cats[]) { return fmi2OK; }
+
+fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid, fmi2String resources,
+                              const fmi2CallbackFunctions *cb, fmi2Boolean visible, fmi2Boolean logging) {
+    Stair *s = calloc(1, sizeof(Stair));
+    s->cb = *cb;
+    s->name = strdup(name);
+    s->end_time = 1e300;
+    s->terminate = 1;
+    s->first_step = -1.0;
+    s->strict_step = STRICT_STEP;
+    return s;
+}
+
+void fmi2FreeInstance(fmi2Component c) {
+    Stair *s = c;
+    free((void *)s->name);
+    free(s);
+}
+
+fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean tol_defined, fmi2Real tol, fmi2Real start,
+                               fmi2Boolean stop_defined, fmi2Real stop) {
+    ((Stair *)c)->time = start;
+    return fmi2OK;
+}
+fmi2Status fmi2EnterInitializationMode(fmi2Component c) { return fmi2OK; }
+fmi2Status fmi2ExitInitializationMode(fmi2Component c) { return fmi2OK; }
+fmi2Status fmi2Terminate(fmi2Component c) { return fmi2OK; }
+fmi2Status fmi2Reset(fmi2Component c) { return fmi2Error; }
+
+fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Real value[]) {
+    Stair *s = c;
+    for (size_t i = 0; i < n; i++) {
+        switch (vr[i]) {
+        case VR_X: value[i] = s->time; break;
+        case VR_END_TIME: value[i] = s->end_time; break;
+        case VR_U: value[i] = s->u; break;
+        case VR_INTEGRAL: value[i] = s->integral; break;
+        default: return fmi2Error;
+        }
+    }
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Integer value[]) {
+    Stair *s = c;
+    for (size_t i = 0; i < n; i++) {
+        if (vr[i] != VR_COUNTER) return fmi2Error;
+        value[i] = (fmi2Integer)floor(s->time + 1e-9);
+    }
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Boolean value[]) {
+    Stair *s = c;
+    for (size_t i = 0; i < n; i++) {
+        if (vr[i] == VR_ENDED) value[i] = s->terminated;
+        else if (vr[i] == VR_TERMINATE) value[i] = s->terminate;
+        else return fmi2Error;
+    }
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2String value[]) { return fmi2Error; }
+
+fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Real value[]) {
+    Stair *s = c;
+    for (size_t i = 0; i < n; i++) {
+        if (vr[i] == VR_END_TIME) s->end_time = value[i];
+        else if (vr[i] == VR_U) s->u = value[i];
+        else return fmi2Error;
+    }
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Integer value[]) { return fmi2Error; }
+
+fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Boolean value[]) {
+    Stair *s = c;
+    for (size_t i = 0; i < n; i++) {
+        if (vr[i] != VR_TERMINATE) return fmi2Error;
+        s->terminate = value[i];
+    }
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2String value[]) { return fmi2Error; }
+
+fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *state) { return fmi2Error; }
+fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate state) { return fmi2Error; }
+fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *state) { return fmi2Error; }
+fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate state, size_t *size) { return fmi2Error; }
+fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate state, fmi2Byte bytes[], size_t size) { return fmi2Error; }
+fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte bytes[], size_t size, fmi2FMUstate *state) { return fmi2Error; }
+fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference a[], size_t na,
+                                        const fmi2ValueReference b[], size_t nb, const fmi2Real dv[], fmi2Real r[]) { return fmi2Error; }
+
+fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Integer order[], const fmi2Real value[]) { return fmi2Error; }
+fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Integer order[], fmi2Real value[]) { return fmi2Error; }
+
+fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean no_prior) {
+    Stair *s = c;
+    char text[200];
+    if (s->strict_step) {
+        if (s->first_step < 0) s->first_step = h;
+        else if (fabs(h - s->first_step) > 1e-12 * s->first_step) {
+            snprintf(text, sizeof text, "a step of %g s at t = %g s; this FMU steps %g s only", h, t, s->first_step);
+            say(s, fmi2Error, "logStatusError", text);
+            return fmi2Error;
+        }
+    }
+    if (t >= s->end_time - 1e-9) {
+        s->last_successful = t;
+        if (s->terminate) {
+            s->terminated = 1;
+            say(s, fmi2OK, "logEvents", "end_time reached: the FMU ends the simulation");
+        } else {
+            snprintf(text, sizeof text, "refusing the step at t = %g s", t);
+            say(s, fmi2Error, "logStatusError", text);
+        }
+        return fmi2Discard;
+    }
+    s->integral += s->u * h;
+    s->time = t + h;
+    s->last_successful = s->time;
+    return fmi2OK;
+}
+
+fmi2Status fmi2CancelStep(fmi2Component c) { return fmi2Error; }
+fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind k, fmi2Status *v) { return fmi2Error; }
+fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind k, fmi2Real *v) {
+    if (k != fmi2LastSuccessfulTime) return fmi2Error;
+    *v = ((Stair *)c)->last_successful;
+    return fmi2OK;
+}
+fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind k, fmi2Integer *v) { return fmi2Error; }
+fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind k, fmi2Boolean *v) {
+    if (k != fmi2Terminated) return fmi2Error;
+    *v = ((Stair *)c)->terminated;
+    return fmi2OK;
+}
+fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind k, fmi2String *v) { return fmi2Error; }

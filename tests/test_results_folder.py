@@ -14,6 +14,7 @@ import os
 import resource
 import signal
 import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -103,12 +104,20 @@ def not_a_run(tmp_path: Path) -> Path:
     return out
 
 
+def start_up() -> float:
+    """The wall time of `cosim run --help` on this machine now: the interpreter, the imports, the parser (the
+    machine may be loaded, so "within a second" is measured from what a command costs here anyway)."""
+    started = time.monotonic()
+    subprocess.run([sys.executable, "-m", "cosim", "run", "--help"], capture_output=True, check=True)
+    return time.monotonic() - started
+
+
 def test_a_folder_holding_other_files_is_refused_and_left_as_it_was(fmu_dir, tmp_path, tmpdir_):
     out = not_a_run(tmp_path)
     before = fingerprint(out)
     started = time.monotonic()
     done = paper_run(out, fmu_dir, tmpdir_)
-    assert time.monotonic() - started < 1.5
+    assert time.monotonic() - started < start_up() + 1.0
     assert done.returncode == 2
     assert done.stderr == (f"error: --out {out}: holds files that are not a cosim run (no run.json); nothing was "
                            f"touched: give --overwrite to replace it, or choose another --out\n")
@@ -132,7 +141,7 @@ def test_an_existing_file_as_out_is_refused_within_a_second(fmu_dir, tmp_path, t
     out.write_text("time\n0\n")
     started = time.monotonic()
     done = paper_run(out, fmu_dir, tmpdir_)
-    assert time.monotonic() - started < 1.5           # the interpreter and the imports take 0.6 s of it
+    assert time.monotonic() - started < start_up() + 1.0     # well before any FMU would be loaded
     assert done.returncode == 2
     assert done.stderr == f"error: --out {out}: is a file; expected a folder (a new one, or an earlier cosim run's)\n"
     assert out.read_text() == "time\n0\n" and names(tmp_path) == ["results.csv", "tmp"]
@@ -160,7 +169,7 @@ def test_a_read_only_parent_is_refused_within_a_second(fmu_dir, read_only, tmpdi
     out = read_only / "run"
     started = time.monotonic()
     done = paper_run(out, fmu_dir, tmpdir_)
-    assert time.monotonic() - started < 1.5
+    assert time.monotonic() - started < start_up() + 1.0
     assert done.returncode == 2
     assert done.stderr == f"error: --out {out}: {read_only} is not writable\n"
     assert list(read_only.iterdir()) == [] and list(tmpdir_.iterdir()) == []

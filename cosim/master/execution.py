@@ -31,7 +31,7 @@ from cosim.errors import CosimError, RunInterrupted, SimulationDiverged
 from cosim.master.algorithms.base import SteppingAlgorithm
 from cosim.master.feeds import ConnectionFeed, InstanceInputs
 from cosim.master.fmi.loader import FmuLoader
-from cosim.master.history import OutputHistory
+from cosim.master.history import ZERO_ORDER_HOLD, OutputHistory
 from cosim.master.instances import Instance, InstanceFactory
 from cosim.master.manipulators import ConnectionPerturbations, Manipulator, PinnedInputs, SignalSources
 from cosim.master.observers import Observer
@@ -163,6 +163,7 @@ class Execution:
         groups: dict[str, dict[tuple[str, int], tuple[list[int], list[int]]]] = {n: {} for n in self.instances}
         for c in self.system.connections:
             self._register_input(fed, inputs, c.target, f"connection from {c.source}", tunable_allowed=False)
+            self._check_types(c)
             group = groups[c.target.instance].setdefault((c.source.instance, c.approximation), ([], []))
             group[0].append(len(inputs[c.target.instance]) - 1)
             group[1].append(outputs[c.source.instance].index(c.source.variable))
@@ -183,6 +184,18 @@ class Execution:
                 self.columns.append(str(ref))
         for observer in self.observers:
             observer.start(self.columns)
+
+    def _check_types(self, c) -> None:
+        """A connection joins variables of one type (Enumeration counts as Integer); only Real values are
+        extrapolated, so an Integer or Boolean connection holds its values (zoh)."""
+        kinds = [self._instance(ref, "connection").variable(ref.variable).type for ref in (c.source, c.target)]
+        source, target = ("Integer" if k == "Enumeration" else k for k in kinds)
+        if source != target:
+            raise CosimError(f"connection {c.source} -> {c.target}: {c.source} is {kinds[0]}, {c.target} is "
+                             f"{kinds[1]}; a connection joins variables of the same type")
+        if source != "Real" and c.approximation != ZERO_ORDER_HOLD:
+            raise CosimError(f"connection {c.source} -> {c.target}: {source} values are held (zoh), not "
+                             f"extrapolated: remove the approximation")
 
     def _register_input(self, fed: dict[VariableRef, str], inputs: dict[str, list[str]], target: VariableRef,
                         what: str, tunable_allowed: bool) -> None:

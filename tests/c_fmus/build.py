@@ -22,6 +22,10 @@ STAIR_XML = """<?xml version="1.0" encoding="UTF-8"?>
     <ScalarVariable name="terminate" valueReference="4" causality="parameter" variability="fixed" initial="exact"><Boolean start="true"/></ScalarVariable>
     <ScalarVariable name="u" valueReference="5" causality="input" variability="continuous"><Real start="0"/></ScalarVariable>
     <ScalarVariable name="integral" valueReference="6" causality="output" variability="continuous"><Real/></ScalarVariable>
+    <ScalarVariable name="level" valueReference="7" causality="input" variability="discrete"><Integer start="0"/></ScalarVariable>
+    <ScalarVariable name="enable" valueReference="8" causality="input" variability="discrete"><Boolean start="false"/></ScalarVariable>
+    <ScalarVariable name="twice_level" valueReference="9" causality="output" variability="discrete"><Integer/></ScalarVariable>
+    <ScalarVariable name="enabled" valueReference="10" causality="output" variability="discrete"><Boolean/></ScalarVariable>
   </ModelVariables>
   <ModelStructure>
     <Outputs>
@@ -29,12 +33,16 @@ STAIR_XML = """<?xml version="1.0" encoding="UTF-8"?>
       <Unknown index="2" dependencies=""/>
       <Unknown index="3" dependencies=""/>
       <Unknown index="7" dependencies=""/>
+      <Unknown index="10" dependencies=""/>
+      <Unknown index="11" dependencies=""/>
     </Outputs>
     <InitialUnknowns>
       <Unknown index="1" dependencies=""/>
       <Unknown index="2" dependencies=""/>
       <Unknown index="3" dependencies=""/>
       <Unknown index="7" dependencies=""/>
+      <Unknown index="10" dependencies=""/>
+      <Unknown index="11" dependencies=""/>
     </InitialUnknowns>
   </ModelStructure>
 </fmiModelDescription>

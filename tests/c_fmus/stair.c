@@ -1,7 +1,8 @@
 /* A test-only FMI 2.0 co-simulation FMU in C: a stair that can end its own run.
 
    x (Real output) = the time; counter (Integer output) = whole seconds passed; ended (Boolean output).
-   u (Real input) is integrated into integral (Real output).  From end_time on, fmi2DoStep returns
+   u (Real input) is integrated into integral (Real output).  level (Integer input) and enable (Boolean
+   input) are latched by each step into twice_level (Integer output) and enabled (Boolean output).  From end_time on, fmi2DoStep returns
    fmi2Discard: with terminate = true it also says fmi2Terminated = true and logs no error (the FMU ends
    the run, as FMI 2.0 allows); with terminate = false it logs an error (a refused step).
    The modelDescription (stair.xml) may declare canHandleVariableCommunicationStepSize="false": the
@@ -12,13 +13,14 @@
 #include <string.h>
 #include "fmi2Functions.h"
 
-enum { VR_X, VR_COUNTER, VR_ENDED, VR_END_TIME, VR_TERMINATE, VR_U, VR_INTEGRAL };
+enum { VR_X, VR_COUNTER, VR_ENDED, VR_END_TIME, VR_TERMINATE, VR_U, VR_INTEGRAL, VR_LEVEL, VR_ENABLE,
+       VR_TWICE_LEVEL, VR_ENABLED };
 
 typedef struct {
     fmi2CallbackFunctions cb;
     fmi2String name;
     double time, end_time, u, integral, first_step, last_successful;
-    int terminate, terminated, strict_step;
+    int terminate, terminated, strict_step, level, enable, twice_level, enabled;
 } Stair;
 
 static void say(Stair *s, fmi2Status status, const char *category, const char *message) {
@@ -74,8 +76,10 @@ fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n,
 fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Integer value[]) {
     Stair *s = c;
     for (size_t i = 0; i < n; i++) {
-        if (vr[i] != VR_COUNTER) return fmi2Error;
-        value[i] = (fmi2Integer)floor(s->time + 1e-9);
+        if (vr[i] == VR_COUNTER) value[i] = (fmi2Integer)floor(s->time + 1e-9);
+        else if (vr[i] == VR_LEVEL) value[i] = s->level;
+        else if (vr[i] == VR_TWICE_LEVEL) value[i] = s->twice_level;
+        else return fmi2Error;
     }
     return fmi2OK;
 }
@@ -85,6 +89,8 @@ fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t
     for (size_t i = 0; i < n; i++) {
         if (vr[i] == VR_ENDED) value[i] = s->terminated;
         else if (vr[i] == VR_TERMINATE) value[i] = s->terminate;
+        else if (vr[i] == VR_ENABLE) value[i] = s->enable;
+        else if (vr[i] == VR_ENABLED) value[i] = s->enabled;
         else return fmi2Error;
     }
     return fmi2OK;
@@ -102,13 +108,21 @@ fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n,
     return fmi2OK;
 }
 
-fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Integer value[]) { return fmi2Error; }
+fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Integer value[]) {
+    Stair *s = c;
+    for (size_t i = 0; i < n; i++) {
+        if (vr[i] != VR_LEVEL) return fmi2Error;
+        s->level = value[i];
+    }
+    return fmi2OK;
+}
 
 fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Boolean value[]) {
     Stair *s = c;
     for (size_t i = 0; i < n; i++) {
-        if (vr[i] != VR_TERMINATE) return fmi2Error;
-        s->terminate = value[i];
+        if (vr[i] == VR_TERMINATE) s->terminate = value[i];
+        else if (vr[i] == VR_ENABLE) s->enable = value[i];
+        else return fmi2Error;
     }
     return fmi2OK;
 }
@@ -150,6 +164,8 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean no_pr
         return fmi2Discard;
     }
     s->integral += s->u * h;
+    s->twice_level = 2 * s->level;
+    s->enabled = s->enable;
     s->time = t + h;
     s->last_successful = s->time;
     return fmi2OK;

@@ -1,8 +1,8 @@
 """One FMU instance, driven through fmpy, with value references resolved once.
 
-``FmuInstance`` owns one ``fmpy.fmi2.FMU2Slave`` and hands out ``RealPort``
-objects (``port.py``) that read or write a fixed set of Real variables with
-preallocated ctypes buffers, so the per-step cost is one FMI call per port.
+``FmuInstance`` owns one ``fmpy.fmi2.FMU2Slave`` and hands out ports
+(``port.py``) that read or write a fixed set of variables with preallocated
+ctypes buffers, so the per-step cost is one FMI call per port (and type).
 The FMU's files come from an ``FmuArchive`` (``archive.py``).  Every FMI call
 is announced in a ``Heartbeat`` and timed into the instance's
 ``CallStatistics`` (``heartbeat.py``).
@@ -22,13 +22,15 @@ from cosim.master.fmi import pythonfmu_exit
 from cosim.master.fmi.archive import FmuArchive
 from cosim.master.fmi.fmu_log import FmuLog
 from cosim.master.fmi.heartbeat import FUNCTIONS, CallStatistics, Heartbeat
-from cosim.master.fmi.port import RealPort
+from cosim.master.fmi.port import RealPort, TypedPort, make_port
 from cosim.master.instances import InstanceTerminated
 
 log = logging.getLogger(__name__)
 
 _STATUS = ["ok", "warning", "discard", "error", "fatal", "pending"]
 _DISCARD = 2
+#: the variable types a port reads and writes (as float64 values)
+PORT_TYPES = ("Real", "Integer", "Boolean")
 
 
 _LOG_TARGETS: "weakref.WeakValueDictionary[int, FmuInstance]" = weakref.WeakValueDictionary()
@@ -234,14 +236,18 @@ class FmuInstance:
     def variable(self, name: str):
         return self.archive.variable(name, self.name)
 
-    def real_reference(self, name: str) -> int:
+    def reference(self, name: str) -> tuple[str, int]:
+        """The variable's type for a port (Enumeration as Integer) and its value reference."""
         variable = self.variable(name)
-        if variable.type != "Real":
-            raise FmuError(f"instance {self.name!r}: variable {name!r} is {variable.type}, expected Real")
-        return variable.valueReference
+        kind = "Integer" if variable.type == "Enumeration" else variable.type
+        if kind not in PORT_TYPES:
+            raise FmuError(f"instance {self.name!r}: variable {name!r} is {variable.type}: only Real, Integer and "
+                           f"Boolean variables can be connected, fed by a source or recorded (a String is set as a "
+                           f"parameter)")
+        return kind, variable.valueReference
 
-    def port(self, names: Sequence[str]) -> RealPort:
-        return RealPort(self, names)
+    def port(self, names: Sequence[str]) -> RealPort | TypedPort:
+        return make_port(self, names)
 
     def set_values(self, values: dict[str, float | int]) -> None:
         """Set parameters or start values by name, each checked against the model description."""

@@ -443,12 +443,12 @@ def make_parser() -> argparse.ArgumentParser:
 
     cross = sub.add_parser(
         "crosscheck", help="run the exported system in other masters and compare with this one",
-        description="Export the scenario (SSP and OSP), run it in libcosim, Ecos and FMPy's simulate_ssp and in "
+        description="Export the scenario (SSP and OSP), run it in libcosim (both files), Ecos and FMPy's simulate_ssp and in "
                     "this project's master (Jacobi, the scenario's step), and print how far the stage positions "
                     "agree and each tool's wall time. Writes the files and agreement.csv.")
     _add_model_options(cross, DEFAULT_FMU_DIR)
-    cross.add_argument("--tools", type=_tools, default=["libcosim", "ecos", "fmpy-ssp"],
-                       help="comma-separated: libcosim, ecos, fmpy-ssp (default: all three)")
+    cross.add_argument("--tools", type=_tools, default=["libcosim", "libcosim-ssp", "ecos", "fmpy-ssp"],
+                       help="comma-separated: libcosim (the OSP file), libcosim-ssp, ecos, fmpy-ssp (default: all four)")
     cross.add_argument("--out", help="output folder (default: results/<scenario name>_crosscheck)")
     cross.set_defaults(func=_crosscheck)
 

@@ -5,7 +5,10 @@ Output: the current command ``i_q = theta^T xi(z)``, computed from the present
 inputs and ``theta`` (direct feedthrough).  Over a communication step the
 inputs are held, so the adaptive law ``theta' = r e^T p_n xi(z)`` has a
 constant right-hand side and ``theta`` is advanced exactly by ``h`` times it.
-The 36 adaptive parameters are visible as ``theta[1]`` .. ``theta[36]``.
+The 36 adaptive parameters are visible as ``theta[1]`` .. ``theta[36]``
+(local, read only); they start at the parameters ``theta_start[1]`` ..
+``theta_start[36]``, copied at fmi2ExitInitializationMode.  Start values are
+parameters so that every host applies them (libcosim sets no local variable).
 The law lives in ``afc_slave_lib.models`` (a copy of ``cosim.models``).
 """
 from __future__ import annotations
@@ -39,8 +42,8 @@ class AdaptiveFuzzyController(support.SlaveBase):
     description = "Direct adaptive fuzzy controller (L.X. Wang), 6x6 rules, one axis"
 
     output_dependencies = {"i_q": list(INPUTS)}
-    state_attributes = ("values", "theta")
-    state_arrays = ("theta",)
+    state_attributes = ("values", "theta_start", "theta")
+    state_arrays = ("theta_start", "theta")
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -48,7 +51,8 @@ class AdaptiveFuzzyController(support.SlaveBase):
         self.values: dict[str, float] = {name: 0.0 for name in INPUTS}
         self.values.update({name: float(getattr(defaults, name)) for name in DESIGN})
         self.values["fuzzy_inputs"] = defaults.fuzzy_inputs
-        self.theta = np.zeros(fuzzy.RULE_COUNT)
+        self.theta_start = np.zeros(fuzzy.RULE_COUNT)
+        self.theta = self.theta_start.copy()
         self.law: adaptive_fuzzy.AdaptiveFuzzyLaw | None = None
         self._xi_key: tuple[float, ...] | None = None
         self._xi = np.zeros(fuzzy.RULE_COUNT)
@@ -63,11 +67,17 @@ class AdaptiveFuzzyController(support.SlaveBase):
         self.register_variable(Real(
             "i_q", causality=Fmi2Causality.output, initial=Fmi2Initial.calculated,
             description="current command u = theta^T xi(z) [A]", getter=self._control))
-        for i in range(fuzzy.RULE_COUNT):
+        for i, name in enumerate(adaptive_fuzzy.THETA_START_NAMES):
             self.register_variable(Real(
-                f"theta[{i + 1}]", causality=Fmi2Causality.local, variability=Fmi2Variability.continuous,
-                initial=Fmi2Initial.exact, description=f"adaptive parameter of rule {i + 1}",
-                getter=lambda i=i: self.theta[i], setter=lambda v, i=i: self._set_theta(i, v)), nested=False)
+                name, causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed,
+                description=f"initial adaptive parameter of rule {i + 1}",
+                getter=lambda i=i: self.theta_start[i], setter=lambda v, i=i: self._set_theta_start(i, v)),
+                nested=False)
+        for i, name in enumerate(adaptive_fuzzy.THETA_NAMES):
+            self.register_variable(Real(
+                name, causality=Fmi2Causality.local, variability=Fmi2Variability.continuous,
+                initial=Fmi2Initial.calculated, description=f"adaptive parameter of rule {i + 1}",
+                getter=lambda i=i: self.theta[i]), nested=False)
 
     def _register_real(self, name, causality, variability, description):
         setter = (lambda v: self._set_design(name, float(v))) if name in DESIGN else \
@@ -79,8 +89,9 @@ class AdaptiveFuzzyController(support.SlaveBase):
         self.values[name] = value
         self.law = None
 
-    def _set_theta(self, i: int, value: float) -> None:
-        self.theta[i] = float(value)
+    def _set_theta_start(self, i: int, value: float) -> None:
+        self.theta_start[i] = float(value)
+        self.theta[i] = float(value)        # i_q before initialization already uses it
 
     def _current_law(self) -> adaptive_fuzzy.AdaptiveFuzzyLaw:
         if self.law is None:
@@ -111,6 +122,9 @@ class AdaptiveFuzzyController(support.SlaveBase):
 
     def _setup(self) -> None:
         self._current_law()
+        if not np.all(np.isfinite(self.theta_start)):
+            raise ValueError(f"theta_start must be finite, got {self.theta_start.tolist()}")
+        self.theta = self.theta_start.copy()
 
     def _advance(self, current_time: float, step_size: float) -> None:
         law = self._current_law()

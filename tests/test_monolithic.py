@@ -142,7 +142,7 @@ def override_base(fmu_dir):
 
 @pytest.mark.parametrize("instance, name, value", [
     ("stage", "x.Fc", 5.0), ("stage", "y.J", 1e-2), ("stage", "x.Kv", 2.0), ("stage", "x.position_start", 0.5),
-    ("controller_y", "k2", 3.0), ("controller_x", "r", 10.0), ("controller_x", "theta[15]", 20.0)])
+    ("controller_y", "k2", 3.0), ("controller_x", "r", 10.0), ("controller_x", "theta_start[15]", 20.0)])
 def test_a_parameter_override_reaches_the_fmu_and_the_monolithic_model(fmu_dir, override_base, instance, name, value):
     """The change an override makes is the same in both; the coupling error cancels in the difference.
 

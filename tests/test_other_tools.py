@@ -10,14 +10,15 @@ import textwrap
 import zipfile
 from xml.etree import ElementTree as ET
 
+import numpy as np
 import pytest
 from conftest import SCENARIOS
-from fmpy import simulate_fmu
+from fmpy import read_model_description, simulate_fmu
 from fmpy.ssp.ssd import read_ssd
 
 from cosim.errors import CosimError
 from cosim.fmu_build import fmu_path
-from cosim.interop.crosscheck import crosscheck, fmpy_parameter_set, load_tbb
+from cosim.interop.crosscheck import crosscheck, fmpy_parameter_set, load_tbb, run_master
 from cosim.interop.export import GENERATOR, standalone_system, write_osp, write_ssp
 from cosim.master.system import SystemSpec
 from cosim.models.signals import Sinusoid, Step
@@ -30,11 +31,19 @@ load_tbb()                                       # ecospy's library needs it loa
 pytest.importorskip("ecospy", reason="make test installs ecospy and tbb (the 'tools' extra)")
 
 
+THETA_START = 0.05
+
+
 @pytest.fixture(scope="module")
 def exported(fmu_dir, tmp_path_factory):
-    scenario = with_overrides(load_scenario(SCENARIOS / "paper_circle.yaml"), duration=0.4, coupling="jacobi")
-    system = standalone_system(scenario, fmu_dir)
+    """paper_circle with theta_start 0.05: start values that each tool must apply (libcosim's SSP loader sets
+    only parameters and inputs)."""
     out = tmp_path_factory.mktemp("export")
+    text = (SCENARIOS / "paper_circle.yaml").read_text()
+    assert "  theta_start: 0\n" in text
+    (out / "paper_circle.yaml").write_text(text.replace("  theta_start: 0\n", f"  theta_start: {THETA_START}\n"))
+    scenario = with_overrides(load_scenario(out / "paper_circle.yaml"), duration=0.4, coupling="jacobi")
+    system = standalone_system(scenario, fmu_dir)
     return scenario, system, write_ssp(system, scenario, out / "paper_circle.ssp"), \
         write_osp(system, scenario, out / "osp").parent
 
@@ -99,8 +108,10 @@ def test_the_ssp_validates_and_holds_the_system(exported):
     assert float(experiment.get("stopTime")) == scenario.duration
     bound = {p.name: p.value for p in fmpy_parameter_set(ssp).parameters}
     for spec in system.instances:
+        causality = {v.name: v.causality for v in read_model_description(str(spec.fmu)).modelVariables}
         for name, value in spec.parameters.items():
             assert float(bound[f"{spec.name}.{name}"]) == float(value)     # exact: repr of the double
+            assert causality[name] == "parameter"     # libcosim's SSP loader skips any other ("Non-input causality")
 
 
 def test_the_osp_file_names_the_step_the_values_and_the_connections(exported):
@@ -110,15 +121,19 @@ def test_the_osp_file_names_the_step_the_values_and_the_connections(exported):
     assert float(root.find("o:BaseStepSize", ns).text) == scenario.step
     assert len(root.findall("o:Connections/o:VariableConnection", ns)) == len(system.connections)
     values = root.findall("o:Simulators/o:Simulator[@name='controller_y']/o:InitialValues/o:InitialValue", ns)
-    assert {v.get("variable") for v in values} >= {"k1", "k2", "r", "fuzzy_inputs", "theta[36]"}
+    assert {v.get("variable") for v in values} >= {"k1", "k2", "r", "fuzzy_inputs", "theta_start[36]"}
+    assert not any(v.get("variable").startswith("theta[") for v in values)        # the state is not bound
+    start = [float(v.find("o:Real", ns).get("value")) for v in values if v.get("variable").startswith("theta_start[")]
+    assert start == [THETA_START] * 36
     assert sorted(p.name for p in osp.iterdir()) == ["AdaptiveFuzzyController.fmu", "OspSystemStructure.xml",
                                                      "TrajectoryGenerator.fmu", "XYStage.fmu"]
 
 
 @pytest.mark.slow
-def test_libcosim_ecos_and_fmpy_ssp_agree_with_this_master(exported, tmp_path, monkeypatch):
-    """Same FMUs, same Jacobi semantics: round-off apart.  FMPy starts every input at 0.0, so it is
-    compared with our master started the same way; that start itself moves the result by about 1.6e-3.
+def test_libcosim_on_both_files_ecos_and_fmpy_ssp_agree_with_this_master(exported, tmp_path, monkeypatch):
+    """Same FMUs, same Jacobi semantics, theta_start 0.05: round-off apart.  FMPy starts every input at 0.0,
+    so it is compared with our master started the same way; that start itself moves the result by about
+    1.6e-3.  A tool that dropped the start values would be off by more than 1e-4 (checked below).
     No tool leaves a folder in the temp dir (Ecos leaves ecos_ssp_* of its own accord)."""
     scenario, system, ssp, osp = exported
     private = tmp_path / "tmp"
@@ -128,12 +143,17 @@ def test_libcosim_ecos_and_fmpy_ssp_agree_with_this_master(exported, tmp_path, m
     table = crosscheck(system, scenario, ssp, osp).set_index("tool")
     assert list(private.iterdir()) == []
     steps = round(scenario.duration / scenario.step)
-    for tool in ("libcosim", "ecos", "fmpy-ssp"):
+    for tool in ("libcosim", "libcosim-ssp", "ecos", "fmpy-ssp"):
         row = table.loc[tool]
         assert row["points"] == steps and row["time_offset"] < 1e-12 and row["agrees_until"] == pytest.approx(0.4)
         assert max(row[f"max_abs[{name}]"] for name in POSITIONS) < 1e-9, row
     start = table.loc["cosim (FMPy start)"]
     assert min(start[f"max_abs[{name}]"] for name in POSITIONS) > 1e-4
+    zero = [dataclasses.replace(i, parameters={**i.parameters, **{f"theta_start[{k}]": 0.0 for k in range(1, 37)}})
+            if i.name.startswith("controller") else i for i in system.instances]
+    without = run_master(dataclasses.replace(system, instances=tuple(zero)), scenario).frame
+    ours = run_master(system, scenario).frame
+    assert min(np.max(np.abs(ours[name] - without[name])) for name in POSITIONS) > 1e-4   # the start values matter
 
 
 def test_libcosim_ends_with_an_error_not_a_crash_when_a_controller_fails_mid_run(exported, tmp_path):

@@ -20,7 +20,7 @@ def test_a_parameter_by_name_reaches_the_fmu_and_the_monolithic_model(fmu_dir, t
     path.write_text((SCENARIOS / "paper_circle.yaml").read_text() + textwrap.dedent("""
         parameters:
           stage: {x.Kv: 2.0}
-          controller_y: {k2: 3.0, "theta[15]": 0.5}
+          controller_y: {k2: 3.0, "theta_start[15]": 0.5}
     """))
     scenario = with_overrides(load_scenario(path), duration=0.3, step=1e-4)
     system = build_system(scenario, fmu_dir)

@@ -147,7 +147,7 @@ def test_the_controller_computes_wangs_law_written_by_hand(controller_fmu, tmp_p
     rng = np.random.default_rng(7)
     theta = rng.normal(size=36)
     design = {"k1": k1, "k2": k2, "q11": q11, "q12": q12, "q22": q22, "r": r,
-              **{f"theta[{i + 1}]": float(theta[i]) for i in range(36)}}
+              **{f"theta_start[{i + 1}]": float(theta[i]) for i in range(36)}}
     instance = open_fmu(controller_fmu, "c", tmp_path, design)
     for _ in range(5):
         ym, dym, x, dx = rng.uniform(-2.5, 2.5, size=4)

@@ -33,7 +33,7 @@ def test_paper_scenario_states_the_papers_settings():
     assert (s.duration, s.step, s.coupling) == (10.0, 2e-4, "gauss-seidel")
     ctrl = s.xy.controller_parameters["x"]
     assert (ctrl["k1"], ctrl["k2"], ctrl["r"], ctrl["q11"], ctrl["q22"], ctrl["fuzzy_inputs"]) == (1, 10, 50, 50, 50, 0)
-    assert ctrl["theta[1]"] == ctrl["theta[36]"] == 0.0
+    assert ctrl["theta_start[1]"] == ctrl["theta_start[36]"] == 0.0
     assert s.xy.stage_parameters["x.position_start"] == s.xy.stage_parameters["y.position_start"] == 1.0
     for axis in "xy":
         assert s.xy.references[axis].value(0.3) == pytest.approx(math.sin(0.3))

@@ -5,10 +5,12 @@ trajectory generator FMU, the stage, both controllers) at the scenario's
 step under Jacobi semantics, and so does our master.  What differs between
 the tools is stated and corrected, not hidden:
 
-* libcosim (``libcosimpy``, the OSP file): its fixed-step algorithm is
-  Jacobi and starts from the initial outputs, as ours does.  Its time series
-  come in integer nanoseconds.  (libcosimpy 0.0.6 trims a sample from any
-  request that includes step 0, so samples are read from step 1.)
+* libcosim (``libcosimpy``, the OSP file and, as a row of its own, the SSP
+  file): its fixed-step algorithm is Jacobi and starts from the initial
+  outputs, as ours does.  Its time series come in integer nanoseconds.
+  (libcosimpy 0.0.6 trims a sample from any request that includes step 0, so
+  samples are read from step 1.)  Its SSP loader sets only parameters and
+  inputs, which is why start values are parameters (``theta_start[i]``).
 * Ecos (``ecospy``, the SSP file): it applies one named parameter set at
   initialization, so every component's set is named ``initial``.  Its library
   needs ``libtbb.so.12`` from the ``tbb`` wheel, loaded by path first.
@@ -56,7 +58,7 @@ from cosim.xy.names import POSITIONS
 
 #: "agrees": positions within this [rad]; ``agrees_until`` is the last common time point before they part
 AGREEMENT = 1e-9
-TOOLS = ("libcosim", "fmpy-ssp", "ecos")
+TOOLS = ("libcosim", "libcosim-ssp", "fmpy-ssp", "ecos")
 
 
 @dataclass
@@ -84,7 +86,8 @@ def run_master(system: SystemSpec, scenario: Scenario, zero_first_inputs: bool =
     return ToolRun("cosim" + (" (FMPy start)" if zero_first_inputs else ""), frame, time.perf_counter() - started, note)
 
 
-def run_libcosim(osp_dir: Path, scenario: Scenario) -> ToolRun:
+def run_libcosim(system_file: Path, scenario: Scenario) -> ToolRun:
+    """libcosim on the OSP folder, or on the SSP package if ``system_file`` is a file."""
     try:
         from libcosimpy.CosimEnums import CosimVariableType
         from libcosimpy.CosimExecution import CosimExecution
@@ -95,10 +98,14 @@ def run_libcosim(osp_dir: Path, scenario: Scenario) -> ToolRun:
     log_output_level(CosimLogLevel.ERROR)
     steps = round(scenario.duration / scenario.step)
     started = time.perf_counter()
+    ssp = Path(system_file).is_file()
     try:
-        execution = CosimExecution.from_osp_config_file(osp_path=str(osp_dir))
+        if ssp:
+            execution = CosimExecution.from_ssp_file(ssp_path=str(system_file), step_size=round(scenario.step * 1e9))
+        else:
+            execution = CosimExecution.from_osp_config_file(osp_path=str(system_file))
     except Exception as exc:  # libcosimpy raises plain exceptions; the reason is in libcosim's log
-        raise CosimError(f"libcosim could not load {osp_dir}: {exc}") from None
+        raise CosimError(f"libcosim could not load {system_file}: {exc}") from None
     observer = CosimObserver.create_time_series(buffer_size=steps + 10)
     execution.add_observer(observer=observer)
     stage = execution.slave_index_from_instance_name("stage")
@@ -106,7 +113,7 @@ def run_libcosim(osp_dir: Path, scenario: Scenario) -> ToolRun:
     for name in POSITIONS:
         observer.start_time_series(stage, references[name.split(".", 1)[1]], CosimVariableType.REAL)
     if not execution.simulate_until(target_time=round(scenario.duration * 1e9)):
-        raise CosimError(f"libcosim failed to simulate {osp_dir}: {execution.status()}")
+        raise CosimError(f"libcosim failed to simulate {system_file}: {execution.status()}")
     columns = {}
     for name in POSITIONS:
         times, _, values = observer.time_series_real_samples(stage, references[name.split(".", 1)[1]],
@@ -114,6 +121,8 @@ def run_libcosim(osp_dir: Path, scenario: Scenario) -> ToolRun:
         columns["time"] = np.array(times) * 1e-9
         columns[name] = np.array(values)
     wall = time.perf_counter() - started
+    if ssp:
+        return ToolRun("libcosim-ssp", pd.DataFrame(columns), wall, "SSP file; times from nanoseconds")
     return ToolRun("libcosim", pd.DataFrame(columns), wall, "OSP file; times from nanoseconds")
 
 
@@ -237,6 +246,9 @@ def _run_tools(system: SystemSpec, scenario: Scenario, ssp: Path, osp_dir: Path,
     if "libcosim" in tools:
         log("libcosim ...")
         rows.append(agreement(run_libcosim(osp_dir, scenario), ours, scenario.step))
+    if "libcosim-ssp" in tools:
+        log("libcosim (SSP) ...")
+        rows.append(agreement(run_libcosim(ssp, scenario), ours, scenario.step))
     if "ecos" in tools:
         log("Ecos ...")
         rows.append(agreement(run_ecos(ssp, scenario), ours, scenario.step))

@@ -24,6 +24,10 @@ FUZZY_INPUTS_STATE = 0   # z = (x, x'), as printed in section 4
 FUZZY_INPUTS_ERROR = 1   # z = (e, e')
 FUZZY_INPUT_NAMES = {FUZZY_INPUTS_STATE: "state", FUZZY_INPUTS_ERROR: "error"}
 
+#: FMI names of the adaptive parameters theta (the controller's state) and of their start values (parameters)
+THETA_NAMES = tuple(f"theta[{i + 1}]" for i in range(fuzzy.RULE_COUNT))
+THETA_START_NAMES = tuple(f"theta_start[{i + 1}]" for i in range(fuzzy.RULE_COUNT))
+
 
 @dataclass(frozen=True)
 class AdaptiveFuzzyParameters:

@@ -149,7 +149,7 @@ def _adaptive_fuzzy_parameters(sub: Reader) -> dict[str, float | int]:
     except ValueError as exc:
         sub.fail(str(exc))
     theta = sub.number("theta_start", 0.0)
-    params.update({f"theta[{i + 1}]": theta for i in range(36)})
+    params.update({name: theta for name in adaptive_fuzzy.THETA_START_NAMES})
     return params
 
 

@@ -13,7 +13,7 @@ from typing import Mapping, Protocol
 import numpy as np
 
 from cosim.errors import CosimError
-from cosim.models import adaptive_fuzzy, fuzzy, pid
+from cosim.models import adaptive_fuzzy, pid
 
 Reference = tuple[float, float]
 Measured = tuple[float, float]
@@ -37,7 +37,6 @@ def refuse_unknown(params: Mapping, known: set[str], instance: str) -> None:
 
 
 AFC_DESIGN = ("k1", "k2", "r", "q11", "q12", "q22")
-THETA = tuple(f"theta[{i + 1}]" for i in range(fuzzy.RULE_COUNT))
 
 
 @dataclass(frozen=True)
@@ -45,20 +44,20 @@ class AdaptiveFuzzyModel:
     params: adaptive_fuzzy.AdaptiveFuzzyParameters
     theta_start: tuple[float, ...]
     law: adaptive_fuzzy.AdaptiveFuzzyLaw = field(init=False, compare=False, repr=False)
-    state_names = THETA
+    state_names = adaptive_fuzzy.THETA_NAMES
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "law", adaptive_fuzzy.AdaptiveFuzzyLaw(self.params))
 
     @classmethod
     def from_parameters(cls, params: Mapping[str, float | int], instance: str) -> "AdaptiveFuzzyModel":
-        refuse_unknown(params, {*AFC_DESIGN, "fuzzy_inputs", *THETA}, instance)
+        refuse_unknown(params, {*AFC_DESIGN, "fuzzy_inputs", *adaptive_fuzzy.THETA_START_NAMES}, instance)
         defaults = adaptive_fuzzy.AdaptiveFuzzyParameters()
         try:
             design = adaptive_fuzzy.AdaptiveFuzzyParameters(
                 **{n: float(params.get(n, getattr(defaults, n))) for n in AFC_DESIGN},
                 fuzzy_inputs=int(params.get("fuzzy_inputs", defaults.fuzzy_inputs)))
-            return cls(design, tuple(float(params.get(name, 0.0)) for name in THETA))
+            return cls(design, tuple(float(params.get(name, 0.0)) for name in adaptive_fuzzy.THETA_START_NAMES))
         except ValueError as exc:
             raise CosimError(f"instance {instance!r}: {exc}") from None
 

@@ -15,6 +15,9 @@ is the model (``tests/test_slave_base.py`` checks pythonfmu's choice).
 * ``guarded_step``: an exception escaping ``do_step`` becomes fmi2Fatal and
   leaves a dangling instance; here it is logged with its traceback and the
   step returns ``False`` (fmi2Discard).
+* ``check_setup``: pythonfmu ignores what ``exit_initialization_mode``
+  returns; a bad parameter is raised as ``InvalidParameter`` (fmi2Fatal,
+  the reason in the log) so that every host sees the failure.
 * ``log``: pythonfmu hands the message to C as a printf format; ``%`` is
   escaped so that the text arrives as written.
 * ``capture_state``/``restore_state``/``state_to_bytes``/``state_from_bytes``:
@@ -45,27 +48,34 @@ def log(slave: Any, message: str, status: Fmi2Status = Fmi2Status.ok) -> None:
     slave.log(escape_printf(message), status)
 
 
-def check_setup(slave: Any, setup: Callable[[], Any]) -> None:
-    """Run the set-up of exit_initialization_mode without letting an error escape.
+class InvalidParameter(ValueError):
+    """A parameter refused at fmi2ExitInitializationMode.
 
-    An exception there would be fmi2Fatal, after which no FMI call may be made
-    on any instance.  Instead the error is logged (status error, which the
-    master reads after initialization) and every later step is refused.
+    pythonfmu writes ``repr`` of the exception into its fmi2Fatal message, so
+    the repr is the message itself: every host's log shows the reason as written.
+    """
+
+    def __repr__(self) -> str:
+        return str(self)
+
+
+def check_setup(slave: Any, setup: Callable[[], Any]) -> None:
+    """Run the set-up of exit_initialization_mode; a ValueError fails it as InvalidParameter.
+
+    pythonfmu 0.7.0 ignores what exit_initialization_mode returns: only an
+    exception fails fmi2ExitInitializationMode, as fmi2Fatal, with the
+    exception's repr in the FMU's log.  Returning instead would let a host
+    that does not read the log run the bad parameter (FMPy, fmusim: exit 0).
     """
     try:
         setup()
-        slave.setup_error = None
     except ValueError as exc:
-        slave.setup_error = f"{slave.instance_name}: invalid parameter: {exc}"
-        log(slave, slave.setup_error, Fmi2Status.error)
+        raise InvalidParameter(f"{slave.instance_name}: invalid parameter: {exc}") from None
 
 
 def guarded_step(slave: Any, advance: Callable[[float, float], None],
                  current_time: float, step_size: float) -> bool:
     """Run ``advance``; on any exception log the traceback and return False."""
-    if getattr(slave, "setup_error", None):
-        log(slave, f"{slave.setup_error}; step refused", Fmi2Status.error)
-        return False
     try:
         advance(current_time, step_size)
     except Exception:  # noqa: BLE001 - nothing may escape into the C layer
@@ -152,8 +162,8 @@ class SlaveBase(Fmi2Slave):
       numpy arrays), copied whole by fmi2GetFMUstate and fmi2SetFMUstate;
     * ``_advance(current_time, step_size)``: one communication step with the inputs held; an
       exception refuses the step (fmi2Discard, the traceback logged), never fmi2Fatal;
-    * optionally ``_setup()``: checks at fmi2ExitInitializationMode (a ValueError is logged as an
-      error and every later step refused), and ``_restored()``: drops what is derived from the
+    * optionally ``_setup()``: checks at fmi2ExitInitializationMode (a ValueError fails it as
+      fmi2Fatal with the reason in the log: ``check_setup``), and ``_restored()``: drops what is derived from the
       state after a restore (caches).
     """
 

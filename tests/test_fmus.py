@@ -29,8 +29,11 @@ def test_model_descriptions_declare_what_the_master_relies_on(stage_fmu, control
         assert md.fmiVersion == "2.0"
         assert md.coSimulation.canGetAndSetFMUstate and md.coSimulation.canSerializeFMUstate
         assert md.initialUnknowns, fmu.name
-    names = {v.name for v in read_model_description(str(controller_fmu)).modelVariables}
-    assert {f"theta[{i}]" for i in range(1, 37)} <= names
+    kinds = {v.name: (v.causality, v.variability, v.initial)
+             for v in read_model_description(str(controller_fmu)).modelVariables}
+    # start values are parameters (every host sets those; libcosim sets no local); theta is the state, read only
+    assert all(kinds[f"theta_start[{i}]"] == ("parameter", "fixed", "exact") for i in range(1, 37))
+    assert all(kinds[f"theta[{i}]"] == ("local", "continuous", "calculated") for i in range(1, 37))
     stage_md = read_model_description(str(stage_fmu))
     assert all(u.dependencies == [] for u in stage_md.outputs)  # positions/velocities are states
     ctrl_md = read_model_description(str(controller_fmu))
@@ -198,18 +201,27 @@ def test_a_slave_exception_becomes_a_clean_error(stage_fmu, open_instance):
     plant.close()   # terminate and free after the failure: no crash, no dangling instance
 
 
-def test_invalid_parameter_is_reported_by_the_fmu(controller_fmu, tmp_path):
+def test_invalid_parameter_fails_initialization_with_the_reason_and_the_instance_is_left_alone(controller_fmu,
+                                                                                                 tmp_path):
+    """pythonfmu fails fmi2ExitInitializationMode only on an exception, as fmi2Fatal: the master shows the
+    FMU's reason without pythonfmu's header line and never calls the instance again (not even to free it)."""
     instance = FmuInstance("c", FmuArchive.open(controller_fmu, tmp_path))
     instance.instantiate()
     instance.set_values({"k1": -1.0})
     instance.setup(0.0, None)
     instance.enter_initialization_mode()
-    with pytest.raises(FmuError, match="k1 must be a finite number > 0"):
+    with pytest.raises(FmuError) as info:
         instance.exit_initialization_mode()
-    assert not instance.fatal                     # an error, not fmi2Fatal: the instance stays usable
-    with pytest.raises(FmuError, match="(?s)status 2 \\(discard\\).*step refused"):
-        instance.do_step(0.0, 1e-3)
+    assert str(info.value) == ("instance 'c' reported errors during initialization:\n"
+                               "  c: invalid parameter: k1 must be a finite number > 0 "
+                               "(A must be Hurwitz, r positive), got -1.0")
+    assert instance.fatal
+    assert instance.messages[-1][0] == "fatal" and instance.messages[-1][2].startswith("Fatal py exception")
+    called = []
+    instance.slave.terminate = lambda: called.append("fmi2Terminate")
+    instance.slave.freeInstance = lambda: called.append("fmi2FreeInstance")
     instance.close()
+    assert called == []
 
 
 def test_unknown_variable_names_close_matches(controller_fmu, tmp_path):

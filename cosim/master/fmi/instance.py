@@ -56,6 +56,16 @@ def _dispatching_logger():
     return _LOGGER
 
 
+#: pythonfmu 0.7.0 opens the fmi2Fatal message of an escaped Python exception with this line
+_PYTHONFMU_FATAL = "Fatal py exception encountered: "
+
+
+def _without_pythonfmu_header(text: str) -> str:
+    """pythonfmu's fatal message without its first line, which names its own C++ call, not the cause."""
+    head, _, rest = text.partition("\n")
+    return rest.strip() if head.startswith(_PYTHONFMU_FATAL) and rest.strip() else text
+
+
 def _condensed(text: str) -> str:
     """A message of more than two lines as its first and last line (fmu.log keeps it whole)."""
     lines = [line for line in text.strip().split("\n") if line.strip()]
@@ -144,11 +154,23 @@ class FmuInstance:
         self._checked("fmi2EnterInitializationMode", self.slave.enterInitializationMode)
 
     def exit_initialization_mode(self) -> None:
-        self._checked("fmi2ExitInitializationMode", self.slave.exitInitializationMode)
-        errors = [text for label, _, text in self.messages if label in ("error", "fatal")]
+        """Leave initialization; an error or fatal message logged so far fails it with those messages.
+
+        Our slaves refuse a bad parameter here with fmi2Fatal (pythonfmu's only way to fail it),
+        the reason in the message; another FMU may log an error and return OK.
+        """
+        try:
+            self._checked("fmi2ExitInitializationMode", self.slave.exitInitializationMode)
+        except FmuError as exc:
+            failure: FmuError | None = exc
+        else:
+            failure = None
+        errors = [_without_pythonfmu_header(text) for label, _, text in self.messages if label in ("error", "fatal")]
         if errors:
             raise FmuError(f"instance {self.name!r} reported errors during initialization:\n  "
-                           + "\n  ".join(errors))
+                           + "\n  ".join(errors)) from None
+        if failure is not None:
+            raise failure
 
     def do_step(self, time: float, step: float) -> None:
         self._heartbeat.time = time

@@ -25,7 +25,7 @@ from test_supervised_run import cosim, faulty_scenario, run_json, start
 
 from cosim.scenario.sweep import load_cases
 
-PAPER_FILES = ["axes.png", "contour.png", "metrics.json", "run.json", "timeseries.csv"]
+PAPER_FILES = ["axes.png", "contour.png", "metrics.json", "run.json", "timeseries.csv", "timeseries.parquet"]
 #: a file of an earlier run: a folder with run.json is a run, replaced as a whole, so this must go with it
 OLD_MARK = "from_the_old_run.txt"
 
@@ -75,7 +75,7 @@ def test_a_custom_system_run_into_a_paper_runs_folder_leaves_none_of_its_files(f
     done = cosim("run", str(custom_pid_scenario(tmp_path, fmu_dir)), "--duration", "0.05", "--out", str(out),
                  tmpdir=tmpdir_)
     assert done.returncode == 0, done.stderr
-    assert names(out) == ["run.json", "timeseries.csv"]          # no metrics.json, no plots, no mark
+    assert names(out) == ["run.json", "timeseries.csv", "timeseries.parquet"]          # no metrics.json, no plots, no mark
     assert run_json(out)["name"] == "custom_pid_system" and run_json(out)["status"] == "complete"
     assert "pid_x.integral" in pd.read_csv(out / "timeseries.csv").columns
     assert_no_leftovers(out, tmpdir_)
@@ -210,13 +210,13 @@ def test_a_partial_run_replaces_a_complete_run_as_a_whole(faulty_fmu, tmp_path, 
     done = cosim("run", str(faulty_scenario(tmp_path, faulty_fmu, "none")), "--out", str(out), "--fmi-log",
                  tmpdir=tmpdir_)
     assert done.returncode == 0 and run_json(out)["status"] == "complete"
-    assert names(out) == ["fmu.log", "run.json", "timeseries.csv"]         # --fmi-log: every call is logged
+    assert names(out) == ["fmu.log", "run.json", "timeseries.csv", "timeseries.parquet"]         # --fmi-log: every call is logged
     (out / OLD_MARK).write_text("an earlier run's file\n")
     done = cosim("run", str(faulty_scenario(tmp_path, faulty_fmu, "segfault")), "--out", str(out), tmpdir=tmpdir_)
     assert done.returncode == 3
     assert done.stderr == ("error: run is PARTIAL: instance faulty_x crashed (SIGSEGV) in fmi2DoStep at "
                            "t = 0.05 s\n")
-    assert names(out) == ["run.json", "timeseries.csv"]                    # no old fmu.log, no mark
+    assert names(out) == ["run.json", "timeseries.csv", "timeseries.parquet"]                    # no old fmu.log, no mark
     assert run_json(out)["status"] == "partial" and len(pd.read_csv(out / "timeseries.csv")) == 6
     assert_no_leftovers(out, tmpdir_)
 
@@ -261,7 +261,7 @@ def test_the_next_run_removes_the_folders_of_a_killed_supervisor(faulty_fmu, tmp
     assert len(left) == 1 and (left[0] / ".timeseries.block").is_file() and not out.exists()
     done = cosim("run", str(faulty_scenario(tmp_path, faulty_fmu, "none")), "--out", str(out), tmpdir=tmpdir_)
     assert done.returncode == 0, done.stderr
-    assert names(out) == ["run.json", "timeseries.csv"] and run_json(out)["status"] == "complete"
+    assert names(out) == ["run.json", "timeseries.csv", "timeseries.parquet"] and run_json(out)["status"] == "complete"
     assert sorted(p.name for p in tmp_path.glob(".out.*-*")) == []
     # (the killed supervisor's cosim_worker_* folder in TMPDIR stays: no process of that run is left to remove it)
 

@@ -1,7 +1,8 @@
 """SIGINT and SIGTERM at any moment of `cosim run` end it cleanly: 130 or 143, one line, consistent files.
 
 The slow test sends real signals at seeded random delays over the whole of a
-0.5 s run of paper_circle (the imports, loading the scenario, loading and
+0.5 s run of paper_circle, from the moment the command's handlers are in place
+(the imports, loading the scenario, loading and
 initializing the FMUs in the worker, stepping, writing the CSV and the plots,
 swapping the folder in) and checks every outcome.  Half the trials run into a
 folder that holds an earlier run, which must either stay as it was or be
@@ -36,14 +37,20 @@ def fingerprint(folder: Path) -> dict[str, str]:
     return {p.name: hashlib.sha256(p.read_bytes()).hexdigest() for p in sorted(folder.iterdir())}
 
 
-def interpreter_start() -> float:
-    """How long this Python takes to run an empty program: no program's code runs before that."""
-    times = []
-    for _ in range(5):
-        started = time.monotonic()
-        subprocess.run([sys.executable, "-c", "pass"], check=True)
-        times.append(time.monotonic() - started)
-    return min(times)
+def wait_for_handlers(process: subprocess.Popen, timeout: float = 30.0) -> float:
+    """Wait until ``process`` catches SIGTERM (bit 15 of SigCgt): its own handlers are in place.  Before that,
+    CPython's start-up (the site imports of the venv) answers a signal, which no program can prevent."""
+    deadline = time.monotonic() + timeout
+    status = Path(f"/proc/{process.pid}/status")
+    while time.monotonic() < deadline and process.poll() is None:
+        try:
+            caught = next(line for line in status.read_text().splitlines() if line.startswith("SigCgt:"))
+        except (OSError, StopIteration):
+            caught = "SigCgt: 0"
+        if int(caught.split()[1], 16) >> (signal.SIGTERM - 1) & 1:
+            return time.monotonic()
+        time.sleep(0.002)
+    return time.monotonic()
 
 
 def outcome_problems(code: int, stderr: str, out: Path, old: dict[str, str] | None, signum: int,
@@ -108,11 +115,9 @@ def test_sigint_and_sigterm_at_random_moments_end_every_run_cleanly(fmu_dir, tmp
     whole_run = time.monotonic() - started
     assert done.returncode == 0, done.stderr
     (reference / OLD_MARK).write_text("an earlier run's file\n")
-    # before the interpreter has started, CPython's own start-up answers the signal: no program can
-    earliest = 2 * interpreter_start()
+    # delays from the moment the command's handlers are in place (wait_for_handlers) to the end of a run
     rng = random.Random(SEED)
-    trials = [(k, rng.uniform(earliest, whole_run), rng.choice(list(CODES)), rng.random() < 0.5)
-              for k in range(TRIALS)]
+    trials = [(k, rng.uniform(0.0, whole_run), rng.choice(list(CODES)), rng.random() < 0.5) for k in range(TRIALS)]
     failures, seen = [], {"nothing was written": 0, "partial": 0, "complete": 0, "finished": 0}
     for pair in range(0, TRIALS, 2):                      # two runs at a time: the machine has two cores
         running = []
@@ -122,7 +127,8 @@ def test_sigint_and_sigterm_at_random_moments_end_every_run_cleanly(fmu_dir, tmp
             if over_old:
                 shutil.copytree(reference, out)
                 old = fingerprint(out)
-            running.append((k, delay, signum, out, old, start([*args, "--out", str(out)], tmpdir), time.monotonic()))
+            process = start([*args, "--out", str(out)], tmpdir)
+            running.append((k, delay, signum, out, old, process, wait_for_handlers(process)))
         alive = {}
         for k, delay, signum, out, old, process, began in sorted(running, key=lambda r: r[1]):
             time.sleep(max(0.0, began + delay - time.monotonic()))

@@ -344,6 +344,14 @@ def _tools(text: str) -> list[str]:
     return _choices(text, TOOLS)
 
 
+def _host_env(args: argparse.Namespace) -> int:
+    from cosim.interop.host_env import as_json, as_shell, host_environment
+
+    env = host_environment()
+    print(as_json(env) if args.format == "json" else as_shell(env))
+    return 0
+
+
 def _schema(args: argparse.Namespace) -> int:
     import json
 
@@ -483,6 +491,15 @@ def make_parser() -> argparse.ArgumentParser:
                        help="comma-separated: libcosim, ecos, fmpy-ssp (default: all three)")
     cross.add_argument("--out", help="output folder (default: results/<scenario name>_crosscheck)")
     cross.set_defaults(func=_crosscheck)
+
+    host_env = sub.add_parser(
+        "host-env", help="print what a C or C++ host needs to load the FMUs with this Python",
+        description="Print the environment a program that is not Python needs to run the project's FMUs with "
+                    "the Python running this command: the libpython to preload (the FMU binaries do not link "
+                    "it), PYTHONHOME, and PYTHONPATH naming the folder numpy comes from.")
+    host_env.add_argument("--format", choices=("sh", "json"), default="sh",
+                          help="sh: export lines for a POSIX shell; json: an object (default: %(default)s)")
+    host_env.set_defaults(func=_host_env)
 
     schema = sub.add_parser("schema", help="print the JSON Schema of scenario files (for editors)",
                             description="Print the JSON Schema (draft 2020-12) of scenario files, built from the "

@@ -13,16 +13,15 @@ import sys
 import traceback
 from typing import NoReturn
 
-_EARLY = {signal.SIGINT: (130, b"interrupted by the user (SIGINT)"), signal.SIGTERM: (143, b"stopped by SIGTERM")}
+from cosim.studies.stop_signals import EXIT_CODES, REASONS  # noqa: E402  (small: signal, threading, time)
 
 
 def _stop_before_start(signum: int, frame) -> None:
-    code, reason = _EARLY[signum]
-    os.write(2, b"error: " + reason + b" before the command started: nothing was written\n")
-    os._exit(code)
+    os.write(2, f"error: {REASONS[signum]} before the command started: nothing was written\n".encode())
+    os._exit(EXIT_CODES[signum])
 
 
-for _signum in _EARLY:
+for _signum in EXIT_CODES:
     signal.signal(_signum, _stop_before_start)
 
 from cosim.cli import main  # noqa: E402  (after the handlers, on purpose)
@@ -46,7 +45,7 @@ def program() -> NoReturn:
     except BaseException:                             # a bug: say where
         traceback.print_exc()
     finally:
-        for signum in _EARLY:
+        for signum in EXIT_CODES:
             signal.signal(signum, signal.SIG_IGN)
         for stream in (sys.stdout, sys.stderr):
             try:

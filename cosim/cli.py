@@ -12,11 +12,10 @@ from typing import Iterator
 
 from cosim import __version__
 from cosim.errors import CosimError, ResultsNotWritten, RunInterrupted
-from cosim.studies.stop_signals import StopSignals
+from cosim.studies.stop_signals import EXIT_CODES, REASONS, StopSignals
 
 EXIT_PARTIAL = 3
 EXIT_INTERRUPTED = 130
-EXIT_TERMINATED = 143
 
 
 def _build_fmus(args: argparse.Namespace) -> int:
@@ -53,12 +52,12 @@ def _solver(args: argparse.Namespace):
 
 def _run_one(args: argparse.Namespace, scenario, work: Path, stops):
     """Run one scenario (a supervised worker, or the monolithic model here) and write its files into ``work``."""
-    from cosim.studies.manifest import run_manifest, utc_now
+    from cosim.studies.manifest import fmu_identities, run_manifest, utc_now
     from cosim.studies.run import simulate_monolithic, write_results
     from cosim.studies.supervisor import BLOCK_NAME, run_supervised
     from cosim.xy.metrics import summary_table
 
-    started = utc_now()                                          # for the run manifest
+    started, fmus = utc_now(), fmu_identities(scenario, args)    # for the run manifest, before the run
     if args.monolithic:
         result = simulate_monolithic(scenario, _solver(args), stops=stops)
         how = f"monolithic, {args.method} rtol {args.rtol:g} atol {args.atol:g}"
@@ -70,7 +69,7 @@ def _run_one(args: argparse.Namespace, scenario, work: Path, stops):
         how = (f"error-controlled steps (rtol {control['rtol']:g}, atol {control['atol']:g}: "
                f"{control['accepted_steps']} accepted, {control['rejected_steps']} rejected), {scenario.coupling}"
                if control else f"step {scenario.step:g} s, {scenario.coupling}")
-    result.manifest = run_manifest(scenario, args, started, result.status)
+    result.manifest = run_manifest(scenario, args, fmus, started, result.status)
     with _writing_results(work):
         written = write_results(result, work)
     (work / BLOCK_NAME).unlink(missing_ok=True)          # the supervised run's rows, now in the files
@@ -126,6 +125,10 @@ def _run_into(args: argparse.Namespace, cases, out: Path, single: bool, stops: S
                     if single or not results:
                         raise
                     break
+                except CosimError as exc:              # one case of a sweep: recorded, and the others go on
+                    if single or isinstance(exc, ResultsNotWritten):
+                        raise
+                    result, files = _failed_case(case, exc, work)
                 results.append(result)
                 written += files
             _stop_if_asked(stops, results)
@@ -162,6 +165,14 @@ def _writing_results(where: Path) -> Iterator[None]:
         raise ResultsNotWritten(f"cannot write the results in {where}: {exc.strerror or exc}") from None
 
 
+def _failed_case(case, error: CosimError, work: Path):
+    """A sweep case that could not run (a set-up error, a crash before any row): its folder says why."""
+    from cosim.studies.run import RunResult, write_results
+
+    result = RunResult(case, None, None, "partial", str(error), 0.0, error)
+    return result, write_results(result, work)
+
+
 def _stop_if_asked(stops: StopSignals, results: list | None = None) -> None:
     """A signal before any case has results ends the command here: the old --out stays as it was."""
     if stops.received is not None and not results:
@@ -183,7 +194,7 @@ def _rerun(args: argparse.Namespace) -> int:
             if note:
                 print(note, file=sys.stderr)
         results, code = _run_into(run_args, [case], out, True, stops)
-        if code in (EXIT_INTERRUPTED, EXIT_TERMINATED):
+        if code in EXIT_CODES.values():
             return code
         compared, difference = first_difference(recorded.folder, out)
         if difference:
@@ -398,7 +409,7 @@ def make_parser() -> argparse.ArgumentParser:
         description="Co-simulate an X-Y linear stage under adaptive fuzzy control as FMI 2.0 FMUs.",
         epilog="Exit codes: 0 success, 2 bad input (scenario, parameter, FMU, output folder), 3 partial run "
                "(diverged, failed, crashed or hung; files written and marked partial) or results that could not be "
-               "written (a full disk; nothing written), 130 interrupted (SIGINT), 143 stopped (SIGTERM); "
+               "written (a full disk; nothing written), 130 interrupted (SIGINT), 143 stopped (SIGTERM), 129 (SIGHUP); "
                "cosim rerun: 1 the results differ from the run's.")
     parser.add_argument("-v", "--verbose", action="store_true", help="log FMU messages and progress")
     parser.add_argument("--version", action="version", version=f"cosim {__version__}")
@@ -522,11 +533,14 @@ def make_parser() -> argparse.ArgumentParser:
 
 
 class _Terminated(BaseException):
-    """SIGTERM outside a supervised run: ends the command like SIGINT does."""
+    """SIGTERM or SIGHUP outside a supervised run: ends the command like SIGINT does."""
+
+    def __init__(self, signum: int) -> None:
+        self.signum = signum
 
 
 def _terminate(signum, frame) -> None:
-    raise _Terminated
+    raise _Terminated(signum)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -534,6 +548,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         signal.signal(signal.SIGINT, signal.default_int_handler)     # ``cosim.__main__`` set its own first
         signal.signal(signal.SIGTERM, _terminate)
+        signal.signal(signal.SIGHUP, _terminate)
         with StopSignals() as early:                  # the parser imports scipy: no exception inside an import
             args = make_parser().parse_args(argv)
         if early.received is not None:
@@ -547,12 +562,12 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return exc.exit_code
     except KeyboardInterrupt:
-        print("interrupted (SIGINT)" if started else _NOT_STARTED.format("interrupted by the user (SIGINT)"),
-              file=sys.stderr)
+        print("interrupted (SIGINT)" if started else _NOT_STARTED.format(REASONS[signal.SIGINT]), file=sys.stderr)
         return EXIT_INTERRUPTED
-    except _Terminated:
-        print("stopped (SIGTERM)" if started else _NOT_STARTED.format("stopped by SIGTERM"), file=sys.stderr)
-        return EXIT_TERMINATED
+    except _Terminated as exc:
+        name = signal.Signals(exc.signum).name
+        print(f"stopped ({name})" if started else _NOT_STARTED.format(REASONS[exc.signum]), file=sys.stderr)
+        return EXIT_CODES[exc.signum]
     except BrokenPipeError:                      # `cosim ... | head`: the reader left; say nothing more
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 1

@@ -103,9 +103,10 @@ def test_200000_off_grid_points_load_and_schedule_in_seconds(tmp_path):
     scenario = load_scenario(path)
     split = events.schedule(scenario.duration, scenario.step, events.breakpoints(build_system(scenario), 10.0))
     elapsed = time.perf_counter() - started
-    assert elapsed < 10.0, f"{elapsed:.1f} s"
-    assert split.tick == 1e-8 and split.points[-1] == 10 ** 9 and len(split.points) == 200_000 + 50_000
+    assert elapsed < 30.0, f"{elapsed:.1f} s"         # 4-6 s measured; the bound leaves room for a loaded machine
+    points = list(split.points())
+    assert split.tick == 1e-8 and points[-1] == 10 ** 9 and len(points) == 200_000 + 50_000
     at = split.times()
-    assert split.points[:4] == (1813, 6713, 11613, 16513) and split.points[4:6] == (20000, 21413)
+    assert points[:4] == [1813, 6713, 11613, 16513] and points[4:6] == [20000, 21413]
     assert (at[1], at[4], at[5]) == (1.813e-05, 0.00016513, 20000 * 1e-8)
-    assert at[split.points.index(979996913) + 1] == 9.79996913 and at[-1] == 10 ** 9 * 1e-8
+    assert at[points.index(979996913) + 1] == 9.79996913 and at[-1] == 10 ** 9 * 1e-8

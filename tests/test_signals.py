@@ -91,7 +91,7 @@ def test_a_jump_between_communication_points_is_landed_on_exactly(fmu_dir):
     base = with_overrides(load_scenario(SCENARIOS / "paper_circle.yaml"), duration=0.2)
     scenario = base.with_xy(disturbances={"x": Step(0.10003, 10.0, 0.0), "y": Constant(10.0)})
     plan = schedule(0.2, 2e-4, (0.10003,))
-    assert plan.tick == pytest.approx(1e-5) and len(plan.points) == 1001
+    assert plan.tick == pytest.approx(1e-5) and len(list(plan.points())) == 1001
     run = simulate(scenario, fmu_dir).results
     t = run["time"].to_numpy()
     k = int(np.flatnonzero(t == 0.10003)[0])
@@ -106,7 +106,7 @@ def test_a_jump_between_communication_points_is_landed_on_exactly(fmu_dir):
 
 def test_a_jump_on_the_grid_keeps_the_grid_and_acts_at_its_own_time(fmu_dir, tmp_path):
     plan = schedule(1.0, 0.01, (0.5, 0.25))
-    assert plan.points is None and plan.exact == {50: 0.5, 25: 0.25}
+    assert not plan.splits and plan.exact == {50: 0.5, 25: 0.25}
     # 5 * 3e-4 is 0.0014999999999999998: without its own time the jump at 0.0015 would act a step late
     base = with_overrides(load_scenario(SCENARIOS / "paper_circle.yaml"), duration=0.003, step=3e-4)
     scenario = base.with_xy(disturbances={"x": Step(0.0015, 0.0, 10.0), "y": Constant(10.0)})

@@ -205,3 +205,81 @@ def test_the_scenarios_unpacked_size_limit_reaches_the_fmu_loader(faulty_fmu, tm
     assert not out.exists() and list(tmpdir_.iterdir()) == []
     enough = faulty_scenario(tmp_path, faulty_fmu, "none", extra=f"limits: {{fmu_unpacked_bytes: {size}}}\n")
     assert cosim("run", str(enough), "--out", str(out), tmpdir=tmpdir_).returncode == 0
+
+
+def test_a_sweep_records_a_failing_or_crashing_case_and_runs_the_others(faulty_fmu, tmp_path, tmpdir_):
+    instance = "{{instances: [{{name: faulty_x, fmu: {fmu}, parameters: {{{parameters}}}}}]}}"
+    cases = [instance.format(fmu=faulty_fmu, parameters=p)
+             for p in ("fault: none", "fault: segfault, fault_time: 0.05", "fault: bogus")]
+    path = faulty_scenario(tmp_path, faulty_fmu, "none", extra="")
+    path.write_text(path.read_text() + "sweep:\n  system:\n" + "".join(f"    - {c}\n" for c in cases))
+    out = tmp_path / "out"
+    done = cosim("run", str(path), "--out", str(out), tmpdir=tmpdir_)
+    assert done.returncode == 3 and "Traceback" not in done.stderr
+    table = pd.read_csv(out / "sweep.csv")
+    assert list(table["status"]) == ["complete", "partial", "partial"]
+    assert table["reason"][1] == "instance faulty_x crashed (SIGSEGV) in fmi2DoStep at t = 0.05 s"
+    assert "reported errors during initialization" in table["reason"][2] and "got 'bogus'" in table["reason"][2]
+    assert "faulty[system=mapping,#3]: run is PARTIAL: " in done.stderr
+    assert [c["status"] for c in run_json(out)["cases"]] == ["complete", "partial", "partial"]
+    assert run_json(out / "faulty[system=mapping,#3]")["status"] == "partial"
+    assert list(tmpdir_.iterdir()) == []
+
+
+@pytest.mark.slow
+def test_a_run_stopped_after_steps_that_recorded_one_row_keeps_it(faulty_fmu, tmp_path, tmpdir_):
+    """With output_interval the first steps record nothing: a stop then is after steps, not before them."""
+    out = tmp_path / "out"
+    scenario = faulty_scenario(tmp_path, faulty_fmu, "sleep", fault_time=0.1, seconds=1.5, duration=1000,
+                               extra="output_interval: 500\n")
+    process = start(["run", str(scenario), "--out", str(out)], tmpdir_)
+    deadline = time.monotonic() + 30
+    while not list(out.parent.glob(".out.new-*/.timeseries.block")) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    time.sleep(0.5)                                   # inside the slow step at 0.1 s: one row (t = 0) recorded
+    process.send_signal(signal.SIGINT)
+    _, stderr = process.communicate(timeout=30)
+    assert process.returncode == 130 and "nothing was written" not in stderr, stderr
+    assert run_json(out)["status"] == "partial" and run_json(out)["steps_recorded"] == 1
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("how", ["SIGHUP", "SIGKILL"])
+def test_a_supervisor_that_dies_takes_its_worker_along_and_frees_the_folder(faulty_fmu, tmp_path, tmpdir_, how):
+    out = tmp_path / "out"
+    hung = faulty_scenario(tmp_path, faulty_fmu, "hang")
+    process = start(["run", str(hung), "--out", str(out)], tmpdir_)
+    deadline = time.monotonic() + 30
+    while not list(out.parent.glob(".out.new-*/.timeseries.block")) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    time.sleep(0.5)
+    worker = [p for p in Path("/proc").iterdir() if p.name.isdigit() and _parent(p) == process.pid]
+    assert len(worker) == 1
+    process.send_signal(getattr(signal, how))
+    _, stderr = process.communicate(timeout=30)
+    if how == "SIGHUP":                       # as SIGTERM: the worker asked to stop, then killed; 129
+        assert process.returncode == 129 and "stopped by SIGHUP (the terminal went away)" in stderr
+        assert run_json(out)["status"] == "partial"
+    deadline = time.monotonic() + 10
+    while worker[0].exists() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not worker[0].exists() or "zombie" in (worker[0] / "status").read_text()   # no orphan goes on
+    again = cosim("run", str(faulty_scenario(tmp_path, faulty_fmu, "none")), "--out", str(out), tmpdir=tmpdir_)
+    assert again.returncode == 0, again.stderr              # the lock is free, the leftovers are removed
+    assert not list(out.parent.glob(".out.new-*")) and not list(out.parent.glob(".out.old-*"))
+
+
+def _parent(proc: Path) -> int | None:
+    try:
+        return int((proc / "stat").read_text().rsplit(")", 1)[1].split()[1])
+    except (OSError, ValueError, IndexError):
+        return None
+
+
+def test_the_current_folder_or_one_above_it_is_refused_as_out(faulty_fmu, tmp_path, tmpdir_):
+    scenario = faulty_scenario(tmp_path, faulty_fmu, "none")
+    for out in (".", str(tmp_path / "sub" / "..")):
+        done = cosim("run", str(scenario), "--out", out, tmpdir=tmpdir_, cwd=tmp_path)
+        assert done.returncode == 2 and "Traceback" not in done.stderr
+        assert f"error: --out {out}: the current folder or a folder above it cannot hold a run" in done.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["faulty_none.yaml", "tmp"]

@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any, Sequence
+from typing import Any, Iterable, Sequence
 
 import numpy as np
 
@@ -354,7 +354,7 @@ class Execution:
                 raise RunInterrupted(f"{self._stop_reason} at t = {self.time:.6g} s")
             self.step()
 
-    def run_points(self, points: Sequence[int]) -> None:
+    def run_points(self, points: Iterable[int]) -> None:
         """Step to each of ``points`` (increasing ticks) in turn and communicate there: uneven steps."""
         for point in points:
             if self._stop_reason is not None:

@@ -69,18 +69,27 @@ def run_options(args: argparse.Namespace) -> dict[str, Any]:
     return options
 
 
-def run_manifest(scenario: Scenario, args: argparse.Namespace, started: str, status: str) -> dict[str, Any]:
-    """The manifest of a ``cosim run`` of ``scenario`` (one case of it) with the options ``args``, ending now."""
+def fmu_identities(scenario: Scenario, args: argparse.Namespace) -> list[dict[str, Any]]:
+    """Each FMU that a ``cosim run`` of ``scenario`` with ``args`` loads, identified before it runs (a file
+    replaced while the run goes on does not change what the manifest says the run used)."""
     options = run_options(args)
+    if options.get("monolithic"):
+        return []
     fmu_dir = Path(options["fmu_dir"]) if options.get("fmu_dir") else None
-    fmus = {} if options.get("monolithic") else {i.name: i.fmu for i in build_system(scenario, fmu_dir).instances}
-    return build_manifest(scenario, fmus, options, started, utc_now(), status)
+    return [fmu_identity(i.name, i.fmu) for i in build_system(scenario, fmu_dir).instances]
 
 
-def build_manifest(scenario: Scenario, fmus: dict[str, Path], options: dict[str, Any], started: str, ended: str,
-                   status: str) -> dict[str, Any]:
-    """The manifest of a run of ``scenario`` with the FMUs ``fmus`` (instance -> path; none for a monolithic run)
-    and the ``cosim run`` ``options`` (``run_options``), between ``started`` and ``ended`` (``utc_now``)."""
+def run_manifest(scenario: Scenario, args: argparse.Namespace, fmus: list[dict[str, Any]], started: str,
+                 status: str) -> dict[str, Any]:
+    """The manifest of a ``cosim run`` of ``scenario`` (one case of it) with the options ``args`` and the FMUs
+    ``fmus`` (``fmu_identities``), ending now."""
+    return build_manifest(scenario, fmus, run_options(args), started, utc_now(), status)
+
+
+def build_manifest(scenario: Scenario, fmus: list[dict[str, Any]], options: dict[str, Any], started: str,
+                   ended: str, status: str) -> dict[str, Any]:
+    """The manifest of a run of ``scenario`` with the FMUs ``fmus`` (``fmu_identity`` each; none for a monolithic
+    run) and the ``cosim run`` ``options`` (``run_options``), between ``started`` and ``ended`` (``utc_now``)."""
     text = scenario.source
     return {
         "kind": "monolithic" if options.get("monolithic") else "co-simulation",
@@ -90,7 +99,7 @@ def build_manifest(scenario: Scenario, fmus: dict[str, Path], options: dict[str,
                      "text": text, "resolved": resolved(scenario)},
         "overrides": {k: options[k] for k in OVERRIDES if options.get(k) is not None},
         "options": options,
-        "fmus": [fmu_identity(instance, path) for instance, path in fmus.items()],
+        "fmus": fmus,
         "software": software(),
         "started": started, "ended": ended, "status": status,
     }
@@ -124,13 +133,14 @@ def plain(value: Any) -> Any:
 
 def fmu_identity(instance: str, path: Path) -> dict[str, Any]:
     """An FMU as the run used it: its path, SHA-256, and its modelDescription's GUID, model name and tool."""
-    entry: dict[str, Any] = {"instance": instance, "path": os.path.abspath(path), "sha256": sha256_file(path)}
+    entry: dict[str, Any] = {"instance": instance, "path": os.path.abspath(path)}
     try:
+        entry["sha256"] = sha256_file(path)
         with zipfile.ZipFile(path) as archive, archive.open("modelDescription.xml") as xml:
             _, root = next(ElementTree.iterparse(xml, events=("start",)))
     except (OSError, KeyError, zipfile.BadZipFile, ElementTree.ParseError, StopIteration) as exc:
-        return {**entry, "guid": None, "model_name": None, "generation_tool": None,
-                "unreadable": f"{type(exc).__name__}: {exc}"}   # changed under the run: the hash still tells
+        return {"sha256": None, **entry, "guid": None, "model_name": None, "generation_tool": None,
+                "unreadable": f"{type(exc).__name__}: {exc}"}
     return {**entry, "guid": root.get("guid"), "model_name": root.get("modelName"),
             "generation_tool": root.get("generationTool")}
 

@@ -138,6 +138,8 @@ class Outcome:
     step_log: pd.DataFrame | None
     #: per instance: FMI calls, their total and slowest wall time, and when the slowest was
     fmi_calls: dict
+    #: base ticks stepped (0: stopped before the first step, whatever ``output_interval`` recorded)
+    ticks: int = 0
 
 
 def expected_rows(scenario: Scenario) -> int:
@@ -185,10 +187,10 @@ def cosimulate(scenario: Scenario, fmu_dir: Path | None, recorder: Recorder, loa
     split = None if control else events.schedule(scenario.duration, scenario.step,
                                                  events.breakpoints(system, scenario.duration))
     fixed = fixed_step_instances(descriptions)
-    if split is not None and split.points is not None and fixed:
+    if split is not None and split.splits and fixed:
         split = None                         # no split step for an FMU that cannot vary its step
     multi_rate = any(spec.step is not None for spec in system.instances)
-    if split is not None and split.points is not None and multi_rate:
+    if split is not None and split.splits and multi_rate:
         raise CosimError(f"{scenario.path}: sources jump between communication points (at "
                          f"{', '.join(f'{t:g}' for t in list(split.exact.values())[:3])} s); with instances on "
                          f"their own steps the jumps must lie on the base step's grid")
@@ -212,8 +214,8 @@ def cosimulate(scenario: Scenario, fmu_dir: Path | None, recorder: Recorder, loa
                     raise _Refused(exc) from None
                 run_error_controlled(execution, control, scenario.duration, step_log,
                                      lambda: execution.stop_requested)
-            elif split is not None and split.points is not None:
-                execution.run_points(split.points)
+            elif split is not None and split.splits:
+                execution.run_points(split.points())
             else:
                 execution.run_until(scenario.duration)
     except _Refused as refused:
@@ -238,7 +240,8 @@ def cosimulate(scenario: Scenario, fmu_dir: Path | None, recorder: Recorder, loa
         details["step_control"] = {**dataclasses.asdict(control), "accepted_steps": step_log.accepted,
                                    "rejected_steps": step_log.rejected}
     calls = {name: instance.statistics.as_dict() for name, instance in loader.instances.items()}
-    return Outcome(status, reason, error, wall, details, step_log.to_dataframe() if control else None, calls)
+    return Outcome(status, reason, error, wall, details, step_log.to_dataframe() if control else None, calls,
+                   execution.tick)
 
 
 def run_details(scenario: Scenario) -> dict:

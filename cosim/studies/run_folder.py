@@ -18,7 +18,7 @@ import shutil
 import tempfile
 from pathlib import Path
 
-from cosim.errors import CosimError
+from cosim.errors import CosimError, ResultsNotWritten
 from cosim.results import umask
 
 RUN_MARKER = "run.json"
@@ -26,25 +26,26 @@ RUN_MARKER = "run.json"
 
 class RunFolder:
     def __init__(self, target: Path, overwrite: bool = False) -> None:
-        self.target = Path(target)
+        self.shown = Path(target)                       # as the user gave it, for messages and "wrote ..."
+        self.target = Path(os.path.abspath(target))     # "x/.." is x's parent: the folder that is replaced
         self.overwrite = overwrite
         self.work: Path | None = None
         self._staged: Path | None = None            # the work folder, remembered after commit
         self._lock: int | None = None
 
     def __enter__(self) -> "RunFolder":
-        check_target(self.target, self.overwrite)
+        check_target(self.shown, self.overwrite)
         parent = self.target.parent
         try:
             parent.mkdir(parents=True, exist_ok=True)
             self._lock = os.open(parent / f".{self.target.name}.lock", os.O_RDWR | os.O_CREAT, 0o644)
         except OSError as exc:
-            raise CosimError(f"--out {self.target}: cannot write into {parent}: {exc.strerror}") from None
+            raise CosimError(f"--out {self.shown}: cannot write into {parent}: {exc.strerror}") from None
         try:
             fcntl.flock(self._lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
             self._release()
-            raise CosimError(f"--out {self.target}: another cosim run is writing into it (lock "
+            raise CosimError(f"--out {self.shown}: another cosim run is writing into it (lock "
                              f"{parent / f'.{self.target.name}.lock'}); wait for it or choose another --out") from None
         self._remove_leftovers()
         try:
@@ -52,7 +53,7 @@ class RunFolder:
             os.chmod(self.work, 0o777 & ~umask())     # mkdtemp makes it 0700; a results folder is as any other
         except OSError as exc:
             self._release()
-            raise CosimError(f"--out {self.target}: cannot write into {parent}: {exc.strerror}") from None
+            raise CosimError(f"--out {self.shown}: cannot write into {parent}: {exc.strerror}") from None
         return self
 
     def __exit__(self, *exc) -> None:
@@ -63,15 +64,20 @@ class RunFolder:
 
     def path(self, written: Path) -> Path:
         """Where a file written into the work folder is once committed."""
-        return self.target / Path(written).relative_to(self._staged)
+        return self.shown / Path(written).relative_to(self._staged)
 
     def commit(self) -> None:
         """Replace the target by the work folder (the old run, if any, is deleted)."""
         old = None
-        if self.target.exists():
-            old = Path(tempfile.mkdtemp(prefix=f".{self.target.name}.old-", dir=self.target.parent))
-            os.replace(self.target, old / self.target.name)
-        os.replace(self.work, self.target)
+        try:
+            if self.target.exists():
+                old = Path(tempfile.mkdtemp(prefix=f".{self.target.name}.old-", dir=self.target.parent))
+                os.replace(self.target, old / self.target.name)
+            os.replace(self.work, self.target)
+        except OSError as exc:
+            if old is not None and not self.target.exists():
+                os.replace(old / self.target.name, self.target)         # the earlier run back in place
+            raise ResultsNotWritten(f"cannot move the results into {self.shown}: {exc.strerror}") from None
         self.work = None
         if old is not None:
             shutil.rmtree(old, ignore_errors=True)
@@ -90,12 +96,16 @@ class RunFolder:
 
 def check_target(target: Path, overwrite: bool = False) -> None:
     """Refuse, before anything runs, an output folder that a run may not replace or cannot write."""
-    target = Path(target)
+    given, target = Path(target), Path(os.path.abspath(target))
+    here = Path.cwd()
+    if target == here or target in here.parents:
+        raise CosimError(f"--out {given}: the current folder or a folder above it cannot hold a run (a results "
+                         f"folder is replaced as a whole): give a folder of its own")
     if target.exists() and not target.is_dir():
-        raise CosimError(f"--out {target}: is a file; expected a folder (a new one, or an earlier cosim run's)")
+        raise CosimError(f"--out {given}: is a file; expected a folder (a new one, or an earlier cosim run's)")
     if target.is_dir() and not overwrite and any(target.iterdir()) and not (target / RUN_MARKER).is_file():
-        raise CosimError(f"--out {target}: holds files that are not a cosim run (no {RUN_MARKER}); nothing was "
+        raise CosimError(f"--out {given}: holds files that are not a cosim run (no {RUN_MARKER}); nothing was "
                          f"touched: give --overwrite to replace it, or choose another --out")
     writable = next(p for p in target.parents if p.exists())      # where the new folder is made
     if not os.access(writable, os.W_OK | os.X_OK):
-        raise CosimError(f"--out {target}: {writable} is not writable")
+        raise CosimError(f"--out {given}: {writable} is not writable")

@@ -1,4 +1,4 @@
-"""SIGINT and SIGTERM while a command runs a study: remembered and passed on, never an exception.
+"""SIGINT, SIGTERM and SIGHUP while a command runs a study: remembered and passed on, never an exception.
 
 Inside ``with StopSignals() as stops`` a signal raises nothing: it is noted
 (the first one counts), and the supervisor passes it on to its worker as a
@@ -11,9 +11,10 @@ import signal
 import threading
 import time
 
-#: exit codes by signal, as a shell reports a process ended by it
-EXIT_CODES = {signal.SIGINT: 130, signal.SIGTERM: 143}
-REASONS = {signal.SIGINT: "interrupted by the user (SIGINT)", signal.SIGTERM: "stopped by SIGTERM"}
+#: exit codes by signal, as a shell reports a process ended by it (SIGHUP: the terminal went away)
+EXIT_CODES = {signal.SIGINT: 130, signal.SIGTERM: 143, signal.SIGHUP: 129}
+REASONS = {signal.SIGINT: "interrupted by the user (SIGINT)", signal.SIGTERM: "stopped by SIGTERM",
+           signal.SIGHUP: "stopped by SIGHUP (the terminal went away)"}
 
 
 class StopSignals:

@@ -7,9 +7,10 @@ worker's pidfd and looks at the shared heartbeat every ``POLL`` seconds:
 
 - a call that has not returned after ``step_timeout`` seconds: the worker is
   killed and the run is partial, naming the instance, the call and the time;
-- SIGINT or SIGTERM (``StopSignals``): passed on as a request to stop at the
-  next step boundary; a worker that has not stopped ``KILL_AFTER`` seconds
-  later is killed.
+- SIGINT, SIGTERM or SIGHUP (``StopSignals``): passed on as a request to stop
+  at the next step boundary; a worker that has not stopped ``KILL_AFTER``
+  seconds later is killed.  A supervisor that dies takes its worker with it
+  (``PR_SET_PDEATHSIG``): no orphan goes on holding the folder's lock.
 
 Whatever the end, the rows recorded so far are read back from the worker's
 block file: a dead worker's run is partial with the reason, for example
@@ -33,13 +34,11 @@ from cosim.master.fmi.heartbeat import CallSite, Heartbeat
 from cosim.scenario.settings import Scenario
 from cosim.studies.run import Outcome, RunResult, result_of, run_details
 from cosim.studies.stop_signals import StopSignals
-from cosim.studies.worker import WorkerFiles, read_message, rebuilt, run_worker
+from cosim.studies.worker import STOP_REQUEST, WorkerFiles, read_message, rebuilt, run_worker
 
 POLL = 0.1
 BLOCK_NAME = ".timeseries.block"
 KILL_AFTER = 5.0
-#: SIGINT and SIGTERM become these requests to the worker (it ignores the first two)
-_REQUESTS = {signal.SIGINT: signal.SIGUSR1, signal.SIGTERM: signal.SIGUSR2}
 
 
 @dataclass
@@ -60,15 +59,19 @@ def run_supervised(scenario: Scenario, fmu_dir: Path | None, workdir: Path, stop
     Set-up errors raise as in-process; a worker that dies or hangs gives a partial result
     (``RunCrashed``), or raises it when nothing was recorded.
     """
-    files = WorkerFiles(workdir / BLOCK_NAME, workdir / ".outcome.pickle", workdir / "fmu.log",
-                        Path(tempfile.mkdtemp(prefix="cosim_worker_")), log_calls)
+    # the FMUs are extracted under the temp dir: pythonfmu crashes (SIGSEGV in fmi2Instantiate) on resource
+    # paths such as a sweep case's folder, "name[key=value]"
+    scratch = Path(tempfile.mkdtemp(prefix="cosim_worker_"))
+    files = WorkerFiles(workdir / BLOCK_NAME, workdir / ".outcome.pickle", workdir / "fmu.log", scratch, log_calls)
     heartbeat = Heartbeat.shared()
     try:
         sys.stdout.flush()
         sys.stderr.flush()
+        parent = os.getpid()
         pid = os.fork()
         if pid == 0:
-            run_worker(scenario, fmu_dir, files, heartbeat)
+            run_worker(scenario, fmu_dir, files, heartbeat, parent)
+        _own_group(pid)
         ending = _watch(pid, heartbeat, stops, step_timeout)
         return _result(scenario, ending, files, stops)
     except BaseException:
@@ -76,7 +79,8 @@ def run_supervised(scenario: Scenario, fmu_dir: Path | None, workdir: Path, stop
         raise
     finally:
         shutil.rmtree(files.scratch, ignore_errors=True)
-        files.outcome.unlink(missing_ok=True)
+        for leftover in (files.outcome, files.outcome.with_name(files.outcome.name + ".tmp")):
+            leftover.unlink(missing_ok=True)
 
 
 def _watch(pid: int, heartbeat: Heartbeat, stops: StopSignals, step_timeout: float) -> _Ending:
@@ -87,7 +91,8 @@ def _watch(pid: int, heartbeat: Heartbeat, stops: StopSignals, step_timeout: flo
         while not select.select([pidfd], [], [], POLL)[0]:
             now = time.monotonic()
             if stops.received is not None and not requested:
-                os.kill(pid, _REQUESTS[stops.received])
+                heartbeat.stop = stops.received         # the worker reads why, then stops at a step boundary
+                os.kill(pid, STOP_REQUEST)
                 requested = True
             if killed is None and stops.at is not None and now - stops.at > KILL_AFTER:
                 killed = f"did not stop within {KILL_AFTER:g} s and was killed"
@@ -101,6 +106,15 @@ def _watch(pid: int, heartbeat: Heartbeat, stops: StopSignals, step_timeout: flo
         os.close(pidfd)
     _, status = os.waitpid(pid, 0)
     return _Ending(status, time.monotonic() - started, killed, heartbeat.where())
+
+
+def _own_group(pid: int) -> None:
+    """The worker leads a process group of its own (it sets it too: whichever runs first), so that a
+    terminal's Ctrl-C reaches the supervisor only and ``_kill`` never misses the worker."""
+    try:
+        os.setpgid(pid, pid)
+    except (PermissionError, ProcessLookupError):       # the worker already set it, or is already gone
+        pass
 
 
 def _kill(pid: int) -> None:
@@ -122,14 +136,15 @@ def _result(scenario: Scenario, ending: _Ending, files: WorkerFiles, stops: Stop
     reason = _death(ending, message)
     error: CosimError = (RunInterrupted(f"{stops.reason}; {reason}", stops.exit_code)
                          if stops.received is not None else RunCrashed(reason))
-    outcome = Outcome("partial", str(error), error, ending.wall_time, run_details(scenario), None, {})
+    stepped = ending.site is not None and ending.site.time > 0          # a step at t > 0 began: one ended
+    outcome = Outcome("partial", str(error), error, ending.wall_time, run_details(scenario), None, {}, int(stepped))
     return _kept(scenario, outcome, rows, stops)
 
 
 def _kept(scenario: Scenario, outcome: Outcome, block: RecordedBlock | None, stops: StopSignals) -> RunResult:
     """The result; an error instead when nothing is worth writing (no row, or interrupted before a step)."""
     rows = 0 if block is None else block.rows
-    if isinstance(outcome.error, RunInterrupted) and rows <= 1:
+    if isinstance(outcome.error, RunInterrupted) and (rows == 0 or outcome.ticks == 0):
         raise RunInterrupted(f"{stops.reason} before the first step: nothing was written", stops.exit_code)
     if outcome.error is not None and rows == 0:
         error = RunCrashed(f"{outcome.error}; nothing was written")

@@ -2,10 +2,11 @@
 
 ``supervisor.py`` forks it after the scenario is loaded and before any FMU
 is, so nothing is imported twice.  The worker leaves the terminal's process
-group and ignores SIGINT and SIGTERM: a KeyboardInterrupt raised inside a
-Python FMU's ``do_step`` would escape pythonfmu's guard and become
-fmi2Fatal.  The supervisor asks it to stop with SIGUSR1 (for SIGINT) or
-SIGUSR2 (for SIGTERM), which it does at the next step boundary.
+group and ignores SIGINT, SIGTERM and SIGHUP: a KeyboardInterrupt raised
+inside a Python FMU's ``do_step`` would escape pythonfmu's guard and become
+fmi2Fatal.  The supervisor asks it to stop with SIGUSR1 (the reason's signal
+in the heartbeat), which it does at the next step boundary; it dies with
+its supervisor.
 
 It records into a ``BlockRecorder`` (every row survives the worker), announces
 every FMI call in the shared ``Heartbeat``, extracts the FMUs under a
@@ -31,9 +32,11 @@ from cosim.master.fmi.heartbeat import Heartbeat
 from cosim.master.fmi.loader import FmuLoader
 from cosim.scenario.settings import Scenario
 from cosim.studies.run import StopRequests, cosimulate, expected_rows
+from cosim.studies.stop_signals import EXIT_CODES, REASONS
 
-#: the signals the supervisor sends to ask for a stop, and the reason each gives
-STOP_REASONS = {signal.SIGUSR1: "interrupted by the user (SIGINT)", signal.SIGUSR2: "stopped by SIGTERM"}
+#: the supervisor asks for a stop with this signal, the reason's signal in ``Heartbeat.stop``
+STOP_REQUEST = signal.SIGUSR1
+_PR_SET_PDEATHSIG = 1
 
 
 @dataclasses.dataclass(frozen=True)
@@ -48,16 +51,17 @@ class WorkerFiles:
     log_calls: bool = False
 
 
-def run_worker(scenario: Scenario, fmu_dir: Path | None, files: WorkerFiles, heartbeat: Heartbeat) -> NoReturn:
-    """Run the co-simulation and leave the process; never returns."""
+def run_worker(scenario: Scenario, fmu_dir: Path | None, files: WorkerFiles, heartbeat: Heartbeat,
+               parent: int) -> NoReturn:
+    """Run the co-simulation and leave the process; never returns.  ``parent``: the supervisor's pid."""
     code = 0
     try:
+        for signum in EXIT_CODES:
+            signal.signal(signum, signal.SIG_IGN)
+        _die_with(parent)
         os.setpgid(0, 0)
-        signal.signal(signal.SIGINT, signal.SIG_IGN)
-        signal.signal(signal.SIGTERM, signal.SIG_IGN)
         stop = StopRequests()
-        for signum, reason in STOP_REASONS.items():
-            signal.signal(signum, lambda _signum, _frame, reason=reason: stop.request(reason))
+        signal.signal(STOP_REQUEST, lambda _signum, _frame: stop.request(REASONS.get(heartbeat.stop, "stopped")))
         tempfile.tempdir = str(files.scratch)
         recorder = BlockRecorder(files.block, expected_rows(scenario))
         fmu_log = FmuLog(files.fmu_log, heartbeat, files.log_calls)
@@ -77,6 +81,16 @@ def run_worker(scenario: Scenario, fmu_dir: Path | None, files: WorkerFiles, hea
         sys.stdout.flush()
         sys.stderr.flush()
         os._exit(code)
+
+
+def _die_with(parent: int) -> None:
+    """SIGKILL when the supervisor dies (it holds the folder's lock: an orphan would keep it locked)."""
+    import ctypes
+
+    libc = ctypes.CDLL(None, use_errno=True)
+    libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
+    if os.getppid() != parent:              # it died before the request was made
+        os._exit(1)
 
 
 def portable(error: CosimError | None) -> tuple[str, str, int] | None:

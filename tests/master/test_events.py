@@ -11,13 +11,13 @@ from cosim.models.signals import Step
 
 def test_an_off_grid_breakpoint_splits_its_step_and_gets_its_own_float():
     split = schedule(0.001, 2e-4, [3e-4])
-    assert split.tick == pytest.approx(1e-4) and split.points == (2, 3, 4, 6, 8, 10)
+    assert split.tick == pytest.approx(1e-4) and tuple(split.points()) == (2, 3, 4, 6, 8, 10)
     assert split.exact == {3: 3e-4} and split.times()[2] == 3e-4
 
 
 def test_an_on_grid_breakpoint_keeps_the_grid_with_its_own_float_at_its_tick():
     split = schedule(0.003, 3e-4, [0.0015])
-    assert split.points is None and split.exact == {5: 0.0015} and split.tick == 3e-4
+    assert not split.splits and split.exact == {5: 0.0015} and split.tick == 3e-4
     assert schedule(0.003, 3e-4, []) is None
 
 
@@ -70,9 +70,9 @@ def test_the_schedule_is_the_brute_force_one(seed):
         return
     on_grid, tick, points, ticks = _brute_force(duration, step, events)
     if on_grid:
-        assert split.points is None and split.tick == step and split.exact == ticks
+        assert not split.splits and split.tick == step and split.exact == ticks
         return
-    assert split.tick == float(tick) and split.points == points and split.exact == ticks
+    assert split.tick == float(tick) and tuple(split.points()) == points and split.exact == ticks
     assert list(split.times()) == [0.0, *(ticks.get(p, p * float(tick)) for p in points)]
 
 
@@ -82,3 +82,16 @@ def test_a_time_is_the_decimal_it_is_written_as():
     assert rational(9.79996913) == (979996913, 10 ** 8)       # the nearest fraction to its float is 14 digits long
     assert rational(2e-4) == (1, 5000) and rational(1 / 3) == (1, 3) and rational(0.1 + 0.2) == (3, 10)
     assert rational(5e-10) == (1, 10 ** 9)                     # below the resolution: the nearest with 10**9
+
+
+def test_a_long_run_with_one_breakpoint_off_the_grid_is_scheduled_without_a_list_of_its_steps():
+    """1000 s at 1e-4 s (10 million steps) with one breakpoint off the grid: the schedule holds the grid's rule
+    and the one extra tick, and the points come one at a time (it took 49 s and 811 MB as a tuple)."""
+    import itertools
+    import time
+
+    started = time.perf_counter()
+    split = schedule(1000.0, 1e-4, [0.00015])
+    assert time.perf_counter() - started < 1.0
+    assert split.splits and split.tick == pytest.approx(5e-5) and split.per_step == 2 and list(split.extra) == [3]
+    assert list(itertools.islice(split.points(), 4)) == [2, 3, 4, 6] and split.end == 20_000_000

@@ -103,7 +103,7 @@ def test_a_jump_between_communication_points_is_fed_from_its_own_time_on(algorit
     system = SystemSpec((InstanceSpec("a", FMU),), (), (Source("load", VariableRef("a", "u"), jump),))
     split = schedule(0.2, 2e-4, breakpoints(system, 0.2))
     with mock_execution(system, split.tick, algorithm(), stop_time=0.2, exact_times=split.exact) as ex:
-        ex.run_points(split.points)
+        ex.run_points(split.points())
         steps = ex._factory.opened["a"].steps
     starts = [s.time for s in steps]
     assert 0.10003 in starts and len(steps) == 1001

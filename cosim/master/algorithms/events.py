@@ -18,7 +18,7 @@ import math
 from dataclasses import dataclass
 from decimal import Decimal
 from fractions import Fraction
-from typing import Sequence
+from typing import Iterator, Sequence
 
 import numpy as np
 
@@ -34,18 +34,40 @@ MAX_TICKS = 2 ** 62
 class Schedule:
     """Communication points as ticks of ``tick``; ``exact`` maps a breakpoint's tick to its float time.
 
-    ``points`` is None when every breakpoint lies on the grid: the run steps as
+    Without ``splits`` every breakpoint lies on the grid: the run steps as
     usual, and only the times at the breakpoints' ticks are their own floats.
+    With them, ``points()`` gives every communication point after the start,
+    the grid (every ``per_step`` ticks up to ``end``) merged with the
+    off-grid breakpoints' ticks (``extra``), one at a time: a long run with a
+    few breakpoints costs no memory per step.
     """
 
     tick: float
-    points: tuple[int, ...] | None   # ticks of every communication point after the start, increasing
     exact: dict[int, float]
     duration: float
+    per_step: int = 1
+    end: int = 0
+    extra: np.ndarray | None = None   # the off-grid breakpoints' ticks, sorted; None: no split steps
+
+    @property
+    def splits(self) -> bool:
+        return self.extra is not None
+
+    def points(self) -> Iterator[int]:
+        """Every communication point's tick after the start, increasing."""
+        if self.extra is None:
+            yield from range(1, round(self.duration / self.tick) + 1)
+            return
+        extra, k = self.extra.tolist(), 0
+        for grid in range(self.per_step, self.end + 1, self.per_step):
+            while k < len(extra) and extra[k] < grid:
+                yield extra[k]
+                k += 1
+            yield grid
+        yield from extra[k:]
 
     def times(self) -> np.ndarray:
-        points = self.points if self.points is not None else range(1, round(self.duration / self.tick) + 1)
-        return np.array([0.0, *(self.exact.get(p, p * self.tick) for p in points)])
+        return np.array([0.0, *(self.exact.get(p, p * self.tick) for p in self.points())])
 
 
 def breakpoints(system: SystemSpec, duration: float) -> tuple[float, ...]:
@@ -135,8 +157,8 @@ def schedule(duration: float, step: float, events: Sequence[float]) -> Schedule 
     An event on the grid of ``step`` keeps the grid, with the event's own float
     as the time at its tick: ``5 * 3e-4`` is 0.0014999999999999998, and a
     jump at 0.0015 must act there.  Events off the grid split steps.  The cost
-    is O(n log n) in the events plus the steps: the grid and the events' ticks
-    are merged, and nothing is made per tick.
+    is O(n log n) in the events: the grid and the events' ticks are merged as
+    the run goes (``Schedule.points``), and nothing is made per tick.
     """
     if not events:
         return None
@@ -145,13 +167,13 @@ def schedule(duration: float, step: float, events: Sequence[float]) -> Schedule 
     grid_ticks = [finder.grid_tick(r) for r in rationals]
     off_grid = [(e, r) for e, r, n in zip(events, rationals, grid_ticks) if n is None]
     if not off_grid:
-        return Schedule(step, None, {n: e for e, n in zip(events, grid_ticks)}, duration)
+        return Schedule(step, {n: e for e, n in zip(events, grid_ticks)}, duration)
     finder.add(off_grid)
     end = finder.end(off_grid)
     event_ticks = {finder.tick_of(r): e for e, r in zip(events, rationals)}
-    grid = np.arange(finder.per_step, end + 1, finder.per_step, dtype=np.int64)
-    points = np.union1d(grid, np.fromiter(event_ticks, dtype=np.int64, count=len(event_ticks)))
-    return Schedule(finder.tick, tuple(points.tolist()), event_ticks, duration)
+    ticks = np.fromiter(event_ticks, dtype=np.int64, count=len(event_ticks))
+    extra = np.unique(ticks[ticks % finder.per_step != 0])
+    return Schedule(finder.tick, event_ticks, duration, finder.per_step, end, extra)
 
 
 def regular_grid(duration: float, step: float) -> np.ndarray:

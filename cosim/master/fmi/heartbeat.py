@@ -29,10 +29,11 @@ _NAMES_BYTES = 16384
 
 
 class Heartbeat(ctypes.Structure):
-    """``call``: instance number * 64 + function number; ``time``: the start of the newest step."""
+    """``call``: instance number * 64 + function number; ``time``: the start of the newest step; ``stop``: the
+    signal for which a supervisor asks its worker to stop (0: none)."""
 
     _fields_ = [("call", ctypes.c_int64), ("time", ctypes.c_double), ("instances", ctypes.c_int64),
-                ("names", ctypes.c_char * _NAMES_BYTES)]
+                ("stop", ctypes.c_int64), ("names", ctypes.c_char * _NAMES_BYTES)]
 
     @classmethod
     def shared(cls) -> "Heartbeat":

@@ -38,6 +38,7 @@ class FmuLoader:
         try:
             key = Path(spec.fmu).resolve()
             if key not in self._archives:
+                self.heartbeat.call = 0          # extracting is the master's work, not the previous instance's call
                 self._archives[key] = FmuArchive.open(Path(spec.fmu), self._workdir, self.max_unpacked_bytes)
             instance = FmuInstance(spec.name, self._archives[key], self.heartbeat, self.fmu_log)
         except BaseException:

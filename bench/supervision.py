@@ -28,9 +28,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import os
-import platform
 import resource
-import shutil
 import statistics
 import sys
 import tempfile
@@ -42,6 +40,7 @@ from pathlib import Path
 from typing import Callable, Sequence
 
 import numpy as np
+from common import add_pin_arguments, machine, paired, pin_as_asked
 
 from cosim.master.block_recorder import BlockRecorder, RecordedBlock
 from cosim.master.fmi.heartbeat import CallStatistics, Heartbeat
@@ -55,28 +54,6 @@ from cosim.studies.stop_signals import StopSignals
 
 TARGET_PER_RUN_S = 0.15
 TARGET_PER_STEP_S = 1e-6
-PIN_CORE = 1
-
-
-def pin_to_core(core: int) -> None:
-    """Re-execute this script under ``taskset -c core`` (every thread pinned), or pin this process if no taskset.
-
-    The forked worker inherits the affinity: supervisor and worker share the core, as on a busy machine.
-    """
-    allowed = os.sched_getaffinity(0)
-    if allowed == {core} or core not in allowed and len(allowed) == 1:
-        return
-    if core not in allowed:
-        raise SystemExit(f"error: core {core} is not available to this process (it may use {sorted(allowed)}); "
-                         f"choose one with --core")
-    taskset = shutil.which("taskset")
-    if taskset is None:
-        os.sched_setaffinity(0, {core})
-        return
-    sys.stdout.flush()
-    os.execv(taskset, [taskset, "-c", str(core), sys.executable, *sys.argv])
-
-
 # -- whole runs ---------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class Timing:
@@ -137,19 +114,14 @@ def paired_runs(scenario: Scenario, pairs: int, fmu_dir: Path | None) -> dict:
     for kind in ("wall", "cpu"):
         a_times = [getattr(a, kind) for a in a_runs]
         b_times = [getattr(b, kind) for b in b_runs]
-        differences = [b - a for a, b in zip(a_times, b_times)]
-        ratios = [b / a for a, b in zip(a_times, b_times)]
+        compared = paired(a_times, b_times)
         figures[kind] = {"in_process_s": a_times, "supervised_s": b_times,
                          "in_process_median_s": statistics.median(a_times),
                          "supervised_median_s": statistics.median(b_times),
-                         "difference_median_s": statistics.median(differences),
-                         "difference_quartiles_s": _quartiles(differences), "ratio_median": statistics.median(ratios),
-                         "ratio_quartiles": _quartiles(ratios)}
+                         "difference_median_s": compared["difference_median"],
+                         "difference_quartiles_s": compared["difference_quartiles"],
+                         "ratio_median": compared["ratio_median"], "ratio_quartiles": compared["ratio_quartiles"]}
     return figures
-
-
-def _quartiles(values: Sequence[float]) -> list[float]:
-    return [float(q) for q in np.quantile(values, [0.25, 0.75])]
 
 
 def fit(runs: Sequence[dict], kind: str, resamples: int = 2000) -> dict:
@@ -304,8 +276,7 @@ def measure(scenario_path: str, durations: Sequence[float], pairs: Sequence[int]
         targets[key]["met"] = targets[key]["wall"]["met"]
     targets["per_step"]["micro"] = {"measured_s": explained, "met": explained <= TARGET_PER_STEP_S}
     return {"date": date.today().isoformat(),
-            "machine": {"cpus": os.cpu_count(), "pinned_to_cores": sorted(os.sched_getaffinity(0)),
-                        "platform": platform.platform(), "python": platform.python_version()},
+            "machine": machine(),
             "scenario": scenario_path, "step_s": base.step, "coupling": base.coupling, "runs": runs,
             "wall_fit": wall, "cpu_fit": cpu, "micro": micro, "targets": targets}
 
@@ -367,14 +338,12 @@ def main(argv: list[str] | None = None) -> int:
                         help="the two run durations (default: 0.4 4, i.e. 2,000 and 20,000 steps of 2e-4 s)")
     parser.add_argument("--pairs", type=int, nargs=2, default=[15, 12], metavar="N",
                         help="interleaved pairs per duration (default: 15 12)")
-    parser.add_argument("--core", type=int, default=PIN_CORE, help=f"the core to pin to (default: {PIN_CORE})")
-    parser.add_argument("--no-pin", action="store_true", help="do not pin to one core")
+    add_pin_arguments(parser)
     parser.add_argument("--out", default="results/bench")
     args = parser.parse_args(argv)
     if min(args.pairs) < 1 or args.durations[0] == args.durations[1]:
         parser.error("--pairs must be at least 1 and the two --durations must differ")
-    if not args.no_pin:
-        pin_to_core(args.core)
+    pin_as_asked(args)
     figures = measure(args.scenario, args.durations, args.pairs)
     print_table(figures)
     print(f"wrote {write_json(Path(args.out) / 'supervision.json', figures)}")

@@ -1,7 +1,10 @@
 """Shared fixtures: the FMUs are built once per test session from the current sources."""
 from __future__ import annotations
 
+import importlib.util
+import sys
 from pathlib import Path
+from types import ModuleType
 
 import pytest
 
@@ -13,6 +16,19 @@ pythonfmu_exit.install()
 
 REPO = Path(__file__).resolve().parents[1]
 SCENARIOS = REPO / "scenarios"
+
+
+def load_bench(name: str) -> ModuleType:
+    """``bench/<name>.py`` (bench/ is no package): loaded from its file with bench/ on the path, as when the
+    script runs (its shared helpers are ``bench/common.py``), and registered first, as its dataclasses need."""
+    folder = str(REPO / "bench")
+    if folder not in sys.path:
+        sys.path.append(folder)
+    spec = importlib.util.spec_from_file_location(f"bench_{name}", REPO / "bench" / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module
+    spec.loader.exec_module(module)
+    return module
 
 
 @pytest.fixture(scope="session")

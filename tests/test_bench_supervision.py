@@ -1,21 +1,14 @@
 """`bench/supervision.py` (part of `make bench`) still runs: its measurement with tiny settings gives every figure."""
 from __future__ import annotations
 
-import importlib.util
 import json
-import sys
 
 import pytest
-from conftest import REPO, SCENARIOS
+from conftest import SCENARIOS, load_bench
 
 
 def bench_module():
-    """bench/ is no package: the script loaded from its file (registered first, as its dataclasses need)."""
-    spec = importlib.util.spec_from_file_location("bench_supervision", REPO / "bench" / "supervision.py")
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module
-    spec.loader.exec_module(module)
-    return module
+    return load_bench("supervision")
 
 
 def test_the_supervision_bench_measures_every_figure(fmu_dir):

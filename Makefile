@@ -29,10 +29,11 @@ mutants: $(FMUS)
 report: $(FMUS)
 	$(BIN)/cosim report --out results/report
 
-# bench/supervision.py pins itself to core 1 (it re-executes itself under taskset)
+# bench/supervision.py and bench/floor.py pin themselves to core 1 (they re-execute themselves under taskset)
 bench: $(FMUS)
 	$(BIN)/python bench/stepping.py
 	$(BIN)/python bench/supervision.py
+	$(BIN)/python bench/floor.py
 
 test: $(FMUS)
 	$(BIN)/python -m pytest

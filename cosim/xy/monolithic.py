@@ -30,7 +30,6 @@ from typing import Callable, Mapping
 
 import numpy as np
 import pandas as pd
-from scipy.integrate import solve_ivp
 
 from cosim.errors import CosimError
 from cosim.master.system import Source, SystemSpec, VariableRef
@@ -309,6 +308,8 @@ def solve(model: ClosedLoopModel, times: np.ndarray, settings: SolverSettings = 
     polled at every right-hand-side evaluation): the solution says how far it
     got, up to the last completed segment.
     """
+    from scipy.integrate import solve_ivp      # here, not at import: a co-simulation's start-up skips scipy (0.5 s)
+
     times = np.asarray(times, dtype=float)
     t, y = float(times[0]), model.initial_state.copy()
     modes = tuple(_initial_mode(loop, t, y[part]) for loop, part in zip(model.loops, model.slices()))

@@ -254,3 +254,14 @@ def test_the_loader_extracts_each_fmu_once_and_removes_its_folder_when_closed(st
     assert sorted(p.name.split("_")[0] for p in workdir.iterdir()) == ["AdaptiveFuzzyController", "XYStage"]
     loader.close()
     assert not workdir.exists()
+
+
+def test_an_instance_keeps_only_its_newest_messages_but_counts_every_error(controller_fmu, tmp_path):
+    """An FMU that logs at every step must not grow the master's memory: fmu.log has them all."""
+    from cosim.master.fmi.instance import KEPT_MESSAGES
+
+    instance = FmuInstance("c", FmuArchive.open(controller_fmu, tmp_path))
+    for k in range(3 * KEPT_MESSAGES):
+        instance._log(3 if k % 2 else 0, b"logStatusError", f"message {k}".encode())
+    assert len(instance.messages) == KEPT_MESSAGES and instance._errors_logged == 3 * KEPT_MESSAGES // 2
+    assert instance.messages[-1] == ("error", "logStatusError", f"message {3 * KEPT_MESSAGES - 1}")

@@ -1,9 +1,11 @@
 """Run a scenario, as a co-simulation of FMUs or as the monolithic model, and write its results.
 
-Files in the output folder: ``timeseries.csv`` (every recorded signal at every
-communication point), ``metrics.json`` (eq. 21), ``contour.png`` and
-``axes.png`` (as Fig. 1), ``run.json`` (settings, wall time and status), and
-for an error-controlled run ``steps.csv`` (every accepted and rejected step).
+Files in the output folder: ``timeseries.csv`` and ``timeseries.parquet``
+(every recorded signal at every communication point), ``metrics.json`` (eq. 21),
+``contour.png`` and ``axes.png`` (as Fig. 1), ``run.json`` (settings, wall
+time, status and the run manifest), for an error-controlled run ``steps.csv``
+(every accepted and rejected step), and for a supervised run whose FMUs said
+something ``fmu.log``.
 Both kinds of run write the same files with the same columns, so they can be
 compared point by point.  A run that diverges, fails or is interrupted keeps
 what it computed: the files are written with ``"status": "partial"`` and the

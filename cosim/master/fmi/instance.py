@@ -9,6 +9,7 @@ is announced in a ``Heartbeat`` and timed into the instance's
 """
 from __future__ import annotations
 
+import collections
 import ctypes
 import itertools
 import logging
@@ -29,6 +30,8 @@ log = logging.getLogger(__name__)
 
 _STATUS = ["ok", "warning", "discard", "error", "fatal", "pending"]
 _DISCARD = 2
+#: how many of an instance's newest messages it keeps in memory (an FMU that logs every step stays bounded)
+KEPT_MESSAGES = 200
 #: the variable types a port reads and writes (as float64 values)
 PORT_TYPES = ("Real", "Integer", "Boolean")
 
@@ -89,7 +92,9 @@ class FmuInstance:
         _LOG_TARGETS[self._log_key] = self
         self.name = name
         self.archive = archive
-        self.messages: list[tuple[str, str, str]] = []
+        #: the newest messages (status, category, text), for error messages; fmu.log keeps them all
+        self.messages: collections.deque[tuple[str, str, str]] = collections.deque(maxlen=KEPT_MESSAGES)
+        self._errors_logged = 0
         self.statistics = CallStatistics()
         self._heartbeat = heartbeat if heartbeat is not None else Heartbeat()
         number = self._heartbeat.register(name)
@@ -139,6 +144,8 @@ class FmuInstance:
         label = _STATUS[status] if 0 <= status < len(_STATUS) else str(status)
         category_text = (category or b"").decode("utf-8", "replace")
         self.messages.append((label, category_text, text))
+        if label in ("error", "fatal"):
+            self._errors_logged += 1
         if self._fmu_log is not None:
             self._fmu_log.message(self.name, label, category_text, text)
         log.log(logging.WARNING if status >= 1 else logging.DEBUG, "[%s] %s: %s", label, self.name, text)
@@ -179,16 +186,13 @@ class FmuInstance:
 
     def do_step(self, time: float, step: float) -> None:
         self._heartbeat.time = time
-        logged = len(self.messages)
+        logged = self._errors_logged
         try:
             self.call("fmi2DoStep", time, step, 1)
         except FmuError:
-            if self._status == _DISCARD and not self._errors_since(logged) and self._terminated():
+            if self._status == _DISCARD and self._errors_logged == logged and self._terminated():
                 raise InstanceTerminated(self.name, time) from None
             raise
-
-    def _errors_since(self, first: int) -> bool:
-        return any(label in ("error", "fatal") for label, _, _ in self.messages[first:])
 
     def _terminated(self) -> bool:
         """fmi2GetBooleanStatus(fmi2Terminated); an FMU that cannot say has not ended the run."""

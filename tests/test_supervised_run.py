@@ -283,3 +283,20 @@ def test_the_current_folder_or_one_above_it_is_refused_as_out(faulty_fmu, tmp_pa
         assert done.returncode == 2 and "Traceback" not in done.stderr
         assert f"error: --out {out}: the current folder or a folder above it cannot hold a run" in done.stderr
     assert sorted(p.name for p in tmp_path.iterdir()) == ["faulty_none.yaml", "tmp"]
+
+
+@pytest.mark.slow
+def test_a_worker_killed_from_outside_is_named_as_such(faulty_fmu, tmp_path, tmpdir_):
+    """As the kernel's out-of-memory killer does: SIGKILL to the worker, not sent by cosim."""
+    out = tmp_path / "out"
+    process = start(["run", str(faulty_scenario(tmp_path, faulty_fmu, "hang")), "--out", str(out)], tmpdir_)
+    deadline = time.monotonic() + 30
+    while not list(out.parent.glob(".out.new-*/.timeseries.block")) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    time.sleep(0.5)
+    worker = next(p for p in Path("/proc").iterdir() if p.name.isdigit() and _parent(p) == process.pid)
+    os.kill(int(worker.name), signal.SIGKILL)
+    _, stderr = process.communicate(timeout=30)
+    assert process.returncode == 3
+    reason = "instance faulty_x was killed (SIGKILL, not by cosim: out of memory?) in fmi2DoStep at t = 0.05 s"
+    assert f"error: run is PARTIAL: {reason}" in stderr and run_json(out)["reason"] == reason

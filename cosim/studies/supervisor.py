@@ -158,6 +158,8 @@ def _death(ending: _Ending, message: dict | None) -> str:
     status = ending.status
     if ending.killed is not None:
         what = ending.killed
+    elif os.WIFSIGNALED(status) and os.WTERMSIG(status) == signal.SIGKILL:
+        what = "was killed (SIGKILL, not by cosim: out of memory?)"
     elif os.WIFSIGNALED(status):
         what = f"crashed ({signal.Signals(os.WTERMSIG(status)).name})"
     elif message is not None and "failed" in message:

@@ -308,7 +308,7 @@ def solve(model: ClosedLoopModel, times: np.ndarray, settings: SolverSettings = 
     polled at every right-hand-side evaluation): the solution says how far it
     got, up to the last completed segment.
     """
-    from scipy.integrate import solve_ivp      # here, not at import: a co-simulation's start-up skips scipy (0.5 s)
+    from scipy.integrate import solve_ivp  # here, not at import: a co-simulation's start-up skips scipy (0.5 s)
 
     times = np.asarray(times, dtype=float)
     t, y = float(times[0]), model.initial_state.copy()

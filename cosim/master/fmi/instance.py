@@ -29,7 +29,7 @@ from cosim.master.instances import InstanceTerminated
 log = logging.getLogger(__name__)
 
 _STATUS = ["ok", "warning", "discard", "error", "fatal", "pending"]
-_DISCARD = 2
+_WARNING, _DISCARD, _FATAL = 1, 2, 4
 #: how many of an instance's newest messages it keeps in memory (an FMU that logs every step stays bounded)
 KEPT_MESSAGES = 200
 #: the variable types a port reads and writes (as float64 values)
@@ -113,6 +113,7 @@ class FmuInstance:
             raise FmuError(f"{archive.path}: cannot load its binary {archive.binary}: {reason}") from None
         finally:
             os.chdir(cwd)                        # fmpy changes into the binary's folder and stays there on failure
+        self._functions = None if call_logger else self.slave._functions
         self._instantiated = False
         self._status = 0                         # the newest failing call's status
         self.fatal = False
@@ -156,8 +157,25 @@ class FmuInstance:
         return "".join(f"\n  [{label}] {_condensed(text)}" for label, _, text in relevant)
 
     def call(self, function: str, *args) -> None:
-        """Call an FMI function of this instance; a failing status becomes an FmuError."""
-        self._checked(function, getattr(self.slave, function), self.slave.component, *args)
+        """Call an FMI function of this instance; a failing status becomes an FmuError.
+
+        The hot path (ports, fmi2DoStep): the C function itself, whose argument types fmpy has set, without
+        fmpy's Python wrapper around it; with ``--fmi-log`` the wrapper stays, as it writes each call."""
+        functions = self._functions
+        if functions is None:
+            self._checked(function, getattr(self.slave, function), self.slave.component, *args)
+            return
+        heartbeat = self._heartbeat
+        heartbeat.call = self._codes[function]
+        started = time.perf_counter()
+        status = functions[function](self.slave.component, *args)
+        self.statistics.add(function, time.perf_counter() - started, heartbeat.time)
+        if status > _WARNING:
+            self._status = status
+            self.fatal = self.fatal or status >= _FATAL
+            label = _STATUS[status] if 0 <= status < len(_STATUS) else "illegal return code"
+            raise FmuError(f"instance {self.name!r}: {function} failed with status {status} ({label})."
+                           f"{self._recent_messages()}")
 
     def setup(self, start_time: float, stop_time: float | None) -> None:
         self._checked("fmi2SetupExperiment", self.slave.setupExperiment, startTime=start_time, stopTime=stop_time)

@@ -183,17 +183,17 @@ def test_a_repeated_step_runs_once(fmu_dir):
 
 
 def test_an_interrupted_run_stops_the_study_instead_of_counting_as_unstable(fmu_dir, monkeypatch):
-    import cosim.studies.run as module
+    import cosim.studies.supervisor as module
     from cosim.errors import RunInterrupted
 
-    real = module.simulate
+    real = module.run_supervised
 
-    def interrupted(scenario, fmu_dir=None):
-        result = real(scenario, fmu_dir)
-        result.status, result.error = "partial", RunInterrupted("interrupted by the user at t = 0.1 s")
+    def interrupted(*args, **kwargs):
+        result = real(*args, **kwargs)
+        result.status, result.error = "partial", RunInterrupted("interrupted by the user (SIGINT) at t = 0.1 s")
         return result
 
-    monkeypatch.setattr(module, "simulate", interrupted)
+    monkeypatch.setattr(module, "run_supervised", interrupted)
     scenario = with_overrides(load_scenario(SCENARIOS / "paper_circle.yaml"), duration=0.2)
     with pytest.raises(RunInterrupted):
         compare(scenario, [2e-4], ["jacobi"], fmu_dir)

@@ -30,8 +30,9 @@ import pandas as pd
 from cosim.errors import CosimError, RunInterrupted, SimulationDiverged
 from cosim.master.algorithms import events
 from cosim.scenario.settings import COUPLINGS, Scenario, with_overrides
-from cosim.studies.run import RunResult, simulate_monolithic, simulate_or_stop
+from cosim.studies.run import RunResult, simulate_monolithic
 from cosim.studies.stable_step import StableStep, find_stable_step
+from cosim.studies.supervisor import simulate_or_stop
 from cosim.xy import monolithic
 from cosim.xy.metrics import INDEXES
 from cosim.xy.names import POSITIONS

@@ -19,7 +19,8 @@ from cosim.results import write_atomically
 from cosim.scenario.loader import load_scenario
 from cosim.scenario.settings import Scenario, with_overrides, with_stage_parameters
 from cosim.studies.compare import CHECK_LOOSENING, DEFAULT_TRUST_TOLERANCE, solve_reference
-from cosim.studies.run import RunResult, simulate_monolithic, simulate_or_stop, write_results
+from cosim.studies.run import RunResult, simulate_monolithic, write_results
+from cosim.studies.supervisor import simulate_or_stop
 from cosim.xy import metrics, monolithic
 
 PAPER_SCENARIOS = "paper*.yaml"

@@ -260,14 +260,6 @@ def _exchange_settings(scenario: Scenario) -> dict:
             "approximation": dict(scenario.xy.approximation)}
 
 
-def simulate_or_stop(scenario: Scenario, fmu_dir: Path | None) -> RunResult:
-    """A co-simulation run; an interruption by the user stops the whole study instead of counting as a failure."""
-    result = simulate(scenario, fmu_dir)
-    if isinstance(result.error, RunInterrupted):
-        raise result.error
-    return result
-
-
 def simulate_monolithic(scenario: Scenario, settings: monolithic.SolverSettings = monolithic.SolverSettings(),
                         times: np.ndarray | None = None, stops: StopSignals | None = None) -> RunResult:
     """The monolithic reference at the scenario's communication points (or at ``times``).

@@ -7,7 +7,7 @@ from pathlib import Path
 from typing import Callable
 
 from cosim.scenario.settings import Scenario, with_overrides
-from cosim.studies.run import simulate_or_stop
+from cosim.studies.supervisor import simulate_or_stop
 
 
 @dataclass

@@ -18,6 +18,7 @@ block file: a dead worker's run is partial with the reason, for example
 """
 from __future__ import annotations
 
+import dataclasses
 import os
 import select
 import shutil
@@ -169,3 +170,14 @@ def _death(ending: _Ending, message: dict | None) -> str:
     if ending.site is None:
         return f"the worker {what} before any FMU call"
     return ending.site.describe(what)
+
+
+def simulate_or_stop(scenario: Scenario, fmu_dir: Path | None) -> RunResult:
+    """One case of a study (compare, report, the stable-step search), supervised like ``cosim run``: a crashing
+    or hung FMU makes the case partial; an interruption by the user stops the whole study instead."""
+    with StopSignals() as stops, tempfile.TemporaryDirectory(prefix="cosim_case_") as workdir:
+        result = run_supervised(scenario, fmu_dir, Path(workdir), stops, scenario.step_timeout)
+        result = dataclasses.replace(result, series=result.results)       # the rows, before their folder goes
+    if isinstance(result.error, RunInterrupted):
+        raise result.error
+    return result

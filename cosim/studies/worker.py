@@ -25,7 +25,7 @@ import traceback
 from pathlib import Path
 from typing import NoReturn
 
-from cosim.errors import CosimError, ResultsNotWritten, RunInterrupted
+from cosim.errors import CosimError, ResultsNotWritten, RunInterrupted, SimulationDiverged
 from cosim.master.block_recorder import BlockRecorder
 from cosim.master.fmi.fmu_log import FmuLog
 from cosim.master.fmi.heartbeat import Heartbeat
@@ -93,20 +93,27 @@ def _die_with(parent: int) -> None:
         os._exit(1)
 
 
-def portable(error: CosimError | None) -> tuple[str, str, int] | None:
-    """An error as plain data (CosimError subclasses need not be picklable)."""
-    return None if error is None else (type(error).__name__, str(error), error.exit_code)
-
-
-def rebuilt(error: tuple[str, str, int] | None, interrupt_exit_code: int = 130) -> CosimError | None:
-    """The error the worker reported, as one the command line reports with the same exit code."""
+def portable(error: CosimError | None) -> tuple[str, str, int, dict] | None:
+    """An error as plain data (CosimError subclasses need not be picklable); a divergence keeps its facts."""
     if error is None:
         return None
-    kind, message, exit_code = error
+    facts = ({key: getattr(error, key) for key in ("time", "signal", "value", "limit")}
+             if isinstance(error, SimulationDiverged) else {})
+    return type(error).__name__, str(error), error.exit_code, facts
+
+
+def rebuilt(error: tuple[str, str, int, dict] | None, interrupt_exit_code: int = 130) -> CosimError | None:
+    """The error the worker reported, as one of the same kind (the studies tell a divergence from a failure)
+    that the command line reports with the same exit code."""
+    if error is None:
+        return None
+    kind, message, exit_code, facts = error
     if kind == RunInterrupted.__name__:
         return RunInterrupted(message, interrupt_exit_code)
     if kind == ResultsNotWritten.__name__:
         return ResultsNotWritten(message)
+    if kind == SimulationDiverged.__name__:
+        return SimulationDiverged(**facts)
     rebuilt_error = CosimError(message)
     rebuilt_error.exit_code = exit_code
     return rebuilt_error

@@ -99,6 +99,17 @@ def _check_variabilities(root: ElementTree.Element, name: str) -> None:
             raise FmuError(f"{name}: variable {sv.get('name')!r} of type {sv[0].tag} needs an explicit variability")
 
 
+def _check_names(root: ElementTree.Element, name: str) -> None:
+    """Names map onto a tree (``x.T_L`` a leaf under ``x``): no variable's name is another's prefix at a dot."""
+    names = {sv.get("name") for sv in root.find("ModelVariables")}
+    for variable in sorted(names):
+        parts = variable.split(".")
+        for k in range(1, len(parts)):
+            if ".".join(parts[:k]) in names:
+                raise FmuError(f"{name}: variable {'.'.join(parts[:k])!r} is both a variable and the prefix of "
+                               f"{variable!r}; rename one so that the names form a tree")
+
+
 def write_entry(archive: zipfile.ZipFile, name: str, data: bytes) -> None:
     """One compressed entry with a fixed date and mode: the archive's bytes depend on the contents only."""
     info = zipfile.ZipInfo(name, date_time=ZIP_DATE)
@@ -112,6 +123,7 @@ def _write_reproducible(raw: Path, target: Path) -> None:
         entries = {info.filename: zin.read(info) for info in zin.infolist() if not info.is_dir()}
     root = ElementTree.fromstring(entries.pop("modelDescription.xml"))
     _check_variabilities(root, target.name)
+    _check_names(root, target.name)
     root.attrib.pop("generationDateAndTime", None)
     root.set("guid", "")
     digest = hashlib.sha256()

@@ -17,15 +17,15 @@ import math
 
 import numpy as np
 from afc_slave_lib import support
-from afc_slave_lib.models import adaptive_fuzzy, fuzzy
+from afc_slave_lib.models import adaptive_fuzzy, fuzzy, units
 from pythonfmu import Fmi2Causality, Fmi2Variability, Integer, Real
 from pythonfmu.enums import Fmi2Initial, Fmi2Status
 
 INPUTS = {
-    "reference_position": "reference position y_m [rad]",
-    "reference_velocity": "reference velocity y_m' [rad/s]",
-    "position": "measured position x [rad]",
-    "velocity": "measured velocity x' [rad/s]",
+    "reference_position": "reference position y_m",
+    "reference_velocity": "reference velocity y_m'",
+    "position": "measured position x",
+    "velocity": "measured velocity x'",
 }
 DESIGN = {
     "k1": "error polynomial s^2 + k1 s + k2 (A = [[0, 1], [-k2, -k1]])",
@@ -42,6 +42,9 @@ class AdaptiveFuzzyController(support.SlaveBase):
     description = "Direct adaptive fuzzy controller (L.X. Wang), 6x6 rules, one axis"
 
     output_dependencies = {"i_q": list(INPUTS)}
+    #: the design parameters are plain numbers; theta holds the rules' currents (i_q = theta^T xi, xi unitless)
+    variable_units = {**units.CONTROLLER_UNITS,
+                      **{name: units.CURRENT for name in (*adaptive_fuzzy.THETA_START_NAMES, *adaptive_fuzzy.THETA_NAMES)}}
     state_attributes = ("values", "theta_start", "theta")
     state_arrays = ("theta_start", "theta")
 
@@ -66,7 +69,7 @@ class AdaptiveFuzzyController(support.SlaveBase):
             getter=lambda: self.values["fuzzy_inputs"], setter=lambda v: self._set_design("fuzzy_inputs", int(v))))
         self.register_variable(Real(
             "i_q", causality=Fmi2Causality.output, initial=Fmi2Initial.calculated,
-            description="current command u = theta^T xi(z) [A]", getter=self._control))
+            description="current command u = theta^T xi(z)", getter=self._control))
         for i, name in enumerate(adaptive_fuzzy.THETA_START_NAMES):
             self.register_variable(Real(
                 name, causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed,

@@ -8,12 +8,12 @@ from __future__ import annotations
 import math
 
 from pid_slave_lib import support
-from pid_slave_lib.models import adaptive_fuzzy, pid
+from pid_slave_lib.models import adaptive_fuzzy, pid, units
 from pythonfmu import Fmi2Causality, Fmi2Variability, Real
 from pythonfmu.enums import Fmi2Initial, Fmi2Status
 
 INPUTS = ("reference_position", "reference_velocity", "position", "velocity")
-GAINS = {"kp": "proportional gain [A/rad]", "ki": "integral gain [A/(rad s)]", "kd": "derivative gain [A s/rad]"}
+GAINS = {"kp": "proportional gain", "ki": "integral gain", "kd": "derivative gain"}
 
 
 class PidController(support.SlaveBase):
@@ -21,6 +21,8 @@ class PidController(support.SlaveBase):
     description = "PID position controller, one axis (the baseline for the adaptive fuzzy controller)"
 
     output_dependencies = {"i_q": list(INPUTS)}
+    variable_units = {**units.CONTROLLER_UNITS,
+                      "integral": pid.INTEGRAL_UNIT, **pid.GAIN_UNITS}
     state_attributes = ("values",)
 
     def __init__(self, **kwargs):
@@ -35,11 +37,11 @@ class PidController(support.SlaveBase):
         for name, text in GAINS.items():
             self._register(name, Fmi2Causality.parameter, Fmi2Variability.tunable, text)
         self.register_variable(Real("integral", causality=Fmi2Causality.local, variability=Fmi2Variability.continuous,
-                                    initial=Fmi2Initial.exact, description="integral of the position error [rad s]",
+                                    initial=Fmi2Initial.exact, description="integral of the position error",
                                     getter=lambda: self.values["integral"],
                                     setter=lambda v: self.values.__setitem__("integral", float(v))))
         self.register_variable(Real("i_q", causality=Fmi2Causality.output, initial=Fmi2Initial.calculated,
-                                    description="current command [A]", getter=self._control))
+                                    description="current command", getter=self._control))
 
     def _register(self, name, causality, variability, description):
         def setter(value, name=name):

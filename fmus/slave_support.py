@@ -26,6 +26,8 @@ is the model (``tests/test_slave_base.py`` checks pythonfmu's choice).
   serialize it.
 * ``complete_model_structure``: pythonfmu writes no ``<InitialUnknowns>`` and
   no output dependencies.
+* ``add_units``: pythonfmu's ``Real`` takes no unit; the slave's table of
+  units is written into the modelDescription with its ``<UnitDefinitions>``.
 """
 from __future__ import annotations
 
@@ -38,6 +40,8 @@ from xml.etree.ElementTree import Element, SubElement
 import numpy as np
 from pythonfmu import Fmi2Slave
 from pythonfmu.enums import Fmi2Status
+
+from .models import units as unit_table
 
 
 def escape_printf(message: str) -> str:
@@ -152,12 +156,40 @@ def complete_model_structure(root: Element, output_dependencies: Mapping[str, It
     return root
 
 
+#: where ``<UnitDefinitions>`` goes: after these elements of ``fmiModelDescription`` (FMI 2.0 schema order)
+_BEFORE_UNITS = ("ModelExchange", "CoSimulation")
+
+
+def add_units(root: Element, units: Mapping[str, str],
+              definitions: Mapping[str, Mapping[str, int]] = unit_table.DEFINITIONS) -> Element:
+    """Set ``unit`` on each named Real variable and define the units used, in SI base-unit exponents.
+
+    A name that is no Real variable, or a unit without a definition, is a ValueError: the build fails.
+    """
+    reals = {sv.get("name"): sv.find("Real") for sv in root.find("ModelVariables")}
+    for name, unit in units.items():
+        if reals.get(name) is None:
+            raise ValueError(f"unit {unit!r} given for {name!r}, which is no Real variable")
+        if unit not in definitions:
+            raise ValueError(f"unit {unit!r} of {name!r} has no definition in models/units.py")
+        reals[name].set("unit", unit)
+    if units:
+        node = Element("UnitDefinitions")
+        for unit in sorted(set(units.values())):
+            SubElement(SubElement(node, "Unit", {"name": unit}), "BaseUnit",
+                       {k: str(v) for k, v in definitions[unit].items()})
+        position = max((i + 1 for i, child in enumerate(root) if child.tag in _BEFORE_UNITS), default=0)
+        root.insert(position, node)
+    return root
+
+
 class SlaveBase(Fmi2Slave):
     """A slave of this project: guarded steps, a complete model structure, its full state saved and serialized.
 
     A subclass declares its variables in ``__init__`` and sets:
 
     * ``output_dependencies``: each output -> the inputs it depends on directly ([]: a state);
+    * ``variable_units``: each physical Real variable -> its unit (a name of ``models/units.py``), in the modelDescription;
     * ``state_attributes``: the attributes that make up its state (``state_arrays``: those that are
       numpy arrays), copied whole by fmi2GetFMUstate and fmi2SetFMUstate;
     * ``_advance(current_time, step_size)``: one communication step with the inputs held; an
@@ -168,6 +200,7 @@ class SlaveBase(Fmi2Slave):
     """
 
     output_dependencies: Mapping[str, Sequence[str]] = {}
+    variable_units: Mapping[str, str] = {}
     state_attributes: tuple[str, ...] = ()
     state_arrays: tuple[str, ...] = ()
 
@@ -188,7 +221,8 @@ class SlaveBase(Fmi2Slave):
         return guarded_step(self, self._advance, current_time, step_size)
 
     def to_xml(self, model_options=dict()):
-        return complete_model_structure(super().to_xml(model_options), self.output_dependencies)
+        return add_units(complete_model_structure(super().to_xml(model_options), self.output_dependencies),
+                         self.variable_units)
 
     def _get_fmu_state(self):
         return capture_state({name: getattr(self, name) for name in self.state_attributes})

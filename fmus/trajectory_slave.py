@@ -2,7 +2,9 @@
 
 Four channels: ``x.reference``, ``y.reference`` (outputs ``<axis>.position``
 and ``<axis>.velocity``, the signal and its time derivative) and
-``x.disturbance``, ``y.disturbance`` (output ``<axis>.disturbance``).  Each
+``x.disturbance``, ``y.disturbance`` (output ``<axis>.T_L``, the stage's
+input of that name; no output is named like a channel, so every name is a
+leaf of one tree).  Each
 channel is one signal kind (parameter ``<channel>.kind``: 0 constant
 ``value``; 1 sine ``offset + amplitude sin(angular_frequency t + phase)``,
 a cosine being a phase of pi/2; 2 step from ``before`` to ``value`` at
@@ -16,19 +18,25 @@ from __future__ import annotations
 from pythonfmu import Fmi2Causality, Fmi2Variability, Integer, Real
 from pythonfmu.enums import Fmi2Initial
 from trajectory_slave_lib import support
-from trajectory_slave_lib.models import signals
+from trajectory_slave_lib.models import signals, units
 
 CHANNELS = ("x.reference", "y.reference", "x.disturbance", "y.disturbance")
+#: each axis' outputs: name -> (channel kind, derivative of the signal?, unit)
+OUTPUTS = {"position": ("reference", False, units.ANGLE), "velocity": ("reference", True, units.ANGULAR_VELOCITY),
+           "T_L": ("disturbance", False, units.TORQUE)}
 CONSTANT, SINE, STEP = 0, 1, 2
+#: each parameter's description and unit (None: the unit of the channel's signal)
 PARAMETERS = {
-    "value": "constant level; the level after a step",
-    "before": "a step's level before its time",
-    "time": "a step's time [s]",
-    "amplitude": "sine amplitude",
-    "angular_frequency": "sine angular frequency [rad/s]",
-    "phase": "sine phase [rad] (pi/2: a cosine)",
-    "offset": "sine offset",
+    "value": ("constant level; the level after a step", None),
+    "before": ("a step's level before its time", None),
+    "time": ("a step's time", units.TIME),
+    "amplitude": ("sine amplitude", None),
+    "angular_frequency": ("sine angular frequency", units.ANGULAR_VELOCITY),
+    "phase": ("sine phase (pi/2: a cosine)", units.ANGLE),
+    "offset": ("sine offset", None),
 }
+#: the unit of each channel kind's signal
+SIGNAL_UNITS = {"reference": units.ANGLE, "disturbance": units.TORQUE}
 
 
 def make_signal(kind: int, p: dict) -> signals.Signal:
@@ -45,7 +53,10 @@ class TrajectoryGenerator(support.SlaveBase):
     author = "cosim project"
     description = "References (position, velocity) and disturbances of the X-Y stage scenarios"
 
-    output_dependencies = {name: [] for a in ("x", "y") for name in (f"{a}.position", f"{a}.velocity", f"{a}.disturbance")}
+    output_dependencies = {f"{a}.{name}": [] for a in ("x", "y") for name in OUTPUTS}
+    variable_units = {**{f"{a}.{name}": unit for a in ("x", "y") for name, (_, _, unit) in OUTPUTS.items()},
+                      **{f"{channel}.{name}": unit or SIGNAL_UNITS[channel.split(".")[1]]
+                         for channel in CHANNELS for name, (_, unit) in PARAMETERS.items()}}
     state_attributes = ("time", "values")
 
     def __init__(self, **kwargs):
@@ -60,7 +71,7 @@ class TrajectoryGenerator(support.SlaveBase):
                 description=f"{channel}: 0 constant, 1 sine, 2 step",
                 getter=lambda c=channel: self.values[f"{c}.kind"],
                 setter=lambda v, c=channel: self._set(f"{c}.kind", int(v))))
-            for name, text in PARAMETERS.items():
+            for name, (text, _) in PARAMETERS.items():
                 key = f"{channel}.{name}"
                 self.values[key] = 0.0
                 self.register_variable(Real(
@@ -68,13 +79,11 @@ class TrajectoryGenerator(support.SlaveBase):
                     description=f"{channel}: {text}", getter=lambda k=key: self.values[k],
                     setter=lambda v, k=key: self._set(k, float(v))), nested=False)
         for axis in ("x", "y"):
-            for quantity, channel, derivative in (("position", f"{axis}.reference", False),
-                                                  ("velocity", f"{axis}.reference", True),
-                                                  ("disturbance", f"{axis}.disturbance", False)):
+            for quantity, (kind, derivative, _) in OUTPUTS.items():
                 self.register_variable(Real(
                     f"{axis}.{quantity}", causality=Fmi2Causality.output, initial=Fmi2Initial.calculated,
-                    description=f"{axis} axis: {quantity}",
-                    getter=lambda c=channel, d=derivative: self._output(c, d)), nested=False)
+                    description=f"{axis} axis: {kind} {quantity}",
+                    getter=lambda c=f"{axis}.{kind}", d=derivative: self._output(c, d)), nested=False)
 
     def _set(self, key: str, value) -> None:
         self.values[key] = value

@@ -13,11 +13,12 @@ import math
 from pythonfmu import Fmi2Causality, Fmi2Variability, Integer, Real
 from pythonfmu.enums import Fmi2Initial
 from xystage_slave_lib import support
-from xystage_slave_lib.models import integrators, stage
+from xystage_slave_lib.models import integrators, stage, units
 
 AXES = {"x": stage.X_AXIS, "y": stage.Y_AXIS}
-UNITS = {"Kt": "N.m/A", "J": "N.m.s2", "B": "N.m.s/rad", "Fc": "N.m", "Fs": "N.m",
-         "vs": "rad/s", "Kv": "N.m.s/rad", "sgn_epsilon": "rad/s"}
+#: each axis' variables with a unit besides its parameters (``stage.PARAMETER_UNITS``)
+AXIS_UNITS = {"position_start": units.ANGLE, "velocity_start": units.ANGULAR_VELOCITY, "i_q": units.CURRENT,
+              "T_L": units.TORQUE, "position": units.ANGLE, "velocity": units.ANGULAR_VELOCITY}
 DESCRIPTIONS = {
     "Kt": "torque constant", "J": "moment of inertia", "B": "damping coefficient",
     "Fc": "Coulomb friction", "Fs": "static friction", "vs": "Stribeck velocity",
@@ -32,6 +33,8 @@ class XYStage(support.SlaveBase):
 
     #: Outputs are states: they depend on no input directly.
     output_dependencies = {f"{a}.{q}": [] for a in AXES for q in ("position", "velocity")}
+    variable_units = {"max_internal_step": units.TIME,
+             **{f"{a}.{n}": u for a in AXES for n, u in {**stage.PARAMETER_UNITS, **AXIS_UNITS}.items()}}
     state_attributes = ("values", "started")
 
     def __init__(self, **kwargs):
@@ -48,26 +51,26 @@ class XYStage(support.SlaveBase):
             description="integration method: 1 explicit Euler, 2 Heun, 4 classical Runge-Kutta",
             getter=lambda: self.values["integrator"], setter=lambda v: self._set("integrator", int(v))))
         self._register_real("max_internal_step", Fmi2Causality.parameter, Fmi2Variability.fixed,
-                            "longest internal integration step [s]")
+                            "longest internal integration step")
         for axis, defaults in AXES.items():
             for name in stage.PARAMETER_NAMES:
                 self.values[f"{axis}.{name}"] = float(getattr(defaults, name))
                 self._register_real(f"{axis}.{name}", Fmi2Causality.parameter, Fmi2Variability.tunable,
-                                    f"{axis} axis: {DESCRIPTIONS[name]} [{UNITS[name]}]")
+                                    f"{axis} axis: {DESCRIPTIONS[name]}")
             position, velocity = stage.INITIAL_STATE
             self.values.update({f"{axis}.position_start": position, f"{axis}.velocity_start": velocity,
                                 f"{axis}.i_q": 0.0, f"{axis}.T_L": 0.0,
                                 f"{axis}.position": position, f"{axis}.velocity": velocity})
             self._register_real(f"{axis}.position_start", Fmi2Causality.parameter, Fmi2Variability.fixed,
-                                f"{axis} axis: initial position [rad]")
+                                f"{axis} axis: initial position")
             self._register_real(f"{axis}.velocity_start", Fmi2Causality.parameter, Fmi2Variability.fixed,
-                                f"{axis} axis: initial velocity [rad/s]")
-            self._register_real(f"{axis}.i_q", Fmi2Causality.input, None, f"{axis} axis: q-axis current command [A]")
+                                f"{axis} axis: initial velocity")
+            self._register_real(f"{axis}.i_q", Fmi2Causality.input, None, f"{axis} axis: q-axis current command")
             self._register_real(f"{axis}.T_L", Fmi2Causality.input, None,
-                                f"{axis} axis: external disturbance torque T_L [N.m]")
-            for quantity, unit in (("position", "rad"), ("velocity", "rad/s")):
+                                f"{axis} axis: external disturbance torque T_L")
+            for quantity in ("position", "velocity"):
                 self._register_real(f"{axis}.{quantity}", Fmi2Causality.output, None,
-                                    f"{axis} axis: {quantity} [{unit}]", initial=Fmi2Initial.calculated)
+                                    f"{axis} axis: {quantity}", initial=Fmi2Initial.calculated)
 
     def _register_real(self, name, causality, variability, description, initial=None):
         self.register_variable(Real(

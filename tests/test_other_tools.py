@@ -55,12 +55,12 @@ def test_the_generator_runs_alone_in_fmpy_and_gives_the_signals_of_the_sources(f
              "y.disturbance.value": 10.0}
     result = simulate_fmu(str(fmu_path("TrajectoryGenerator", fmu_dir)), stop_time=0.5, step_size=0.01,
                           output_interval=0.01, start_values=start,
-                          output=["x.position", "x.velocity", "y.disturbance", "y.position"])
+                          output=["x.position", "x.velocity", "y.T_L", "y.position"])
     t = result["time"]
     sine, step = Sinusoid(0.7, 2.0, 0.3, 0.1), Step(0.25, -1.0, 10.0)
     assert result["x.position"] == pytest.approx([sine.value(s) for s in t], abs=1e-15)
     assert result["x.velocity"] == pytest.approx([sine.derivative(s) for s in t], abs=1e-15)
-    assert list(result["y.disturbance"]) == [step.value(s) for s in t]
+    assert list(result["y.T_L"]) == [step.value(s) for s in t]
     assert not result["y.position"].any()                      # kind 0, value 0
 
 

@@ -65,7 +65,7 @@ def _generator_output(source_name: str) -> tuple[str, str]:
     if kind == "reference":
         return f"{axis}.reference", f"{axis}.{rest[0]}"
     if kind == "disturbance":
-        return f"{axis}.disturbance", f"{axis}.disturbance"
+        return f"{axis}.disturbance", f"{axis}.T_L"
     raise CosimError(f"source {source_name!r} has no trajectory generator output")
 
 

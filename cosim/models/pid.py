@@ -11,6 +11,11 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+#: the gains' units (``units.DEFINITIONS``): each term of i_q is a current (A)
+GAIN_UNITS = {"kp": "A/rad", "ki": "A/(rad.s)", "kd": "A.s/rad"}
+#: the integral of the position error
+INTEGRAL_UNIT = "rad.s"
+
 
 @dataclass(frozen=True)
 class PidParameters:

@@ -13,14 +13,16 @@ import math
 from dataclasses import dataclass, fields, replace
 from typing import Mapping
 
+from . import units
+
 
 @dataclass(frozen=True)
 class AxisParameters:
     """Parameters of one axis; defaults are Table 1's X axis."""
 
-    Kt: float = 0.96          # torque constant [N m / A]
-    J: float = 2.9e-3         # moment of inertia [N m s^2]
-    B: float = 0.1003         # damping [N m s / rad]
+    Kt: float = 0.96          # torque constant
+    J: float = 2.9e-3         # moment of inertia
+    B: float = 0.1003         # damping
     Fc: float = 0.15          # Coulomb friction
     Fs: float = 0.09          # static friction (Table 1 has Fs < Fc, kept as printed)
     vs: float = 10.0          # Stribeck velocity
@@ -43,6 +45,10 @@ class AxisParameters:
 
 
 PARAMETER_NAMES: tuple[str, ...] = tuple(f.name for f in fields(AxisParameters))
+#: each parameter's unit (``units.DEFINITIONS``); the friction is a torque, its velocities are the axis' (rad/s)
+PARAMETER_UNITS: dict[str, str] = {"Kt": "N.m/A", "J": "kg.m2", "B": "N.m.s/rad", "Fc": units.TORQUE,
+                                   "Fs": units.TORQUE, "vs": units.ANGULAR_VELOCITY, "Kv": "N.m.s/rad",
+                                   "sgn_epsilon": units.ANGULAR_VELOCITY}
 
 #: x(0) = [1 0] of section 4: initial (position, velocity) of each axis.
 INITIAL_STATE = (1.0, 0.0)

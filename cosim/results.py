@@ -11,7 +11,7 @@ import json
 import os
 import tempfile
 from pathlib import Path
-from typing import Any, Callable, Iterable
+from typing import Any, Callable, Iterable, Mapping
 
 import pandas as pd
 
@@ -66,8 +66,10 @@ def write_csv_chunks(path: Path, chunks: Iterable[pd.DataFrame]) -> Path:
     return write_atomically(path, write)
 
 
-def write_parquet_chunks(path: Path, chunks: Iterable[pd.DataFrame]) -> Path:
-    """The rows as Parquet (pyarrow), one row group per chunk: a time series of any length in bounded memory."""
+def write_parquet_chunks(path: Path, chunks: Iterable[pd.DataFrame], units: Mapping[str, str] | None = None) -> Path:
+    """The rows as Parquet (pyarrow), one row group per chunk: a time series of any length in bounded memory.
+
+    ``units``: column -> unit, written as each field's metadata ``unit`` (a column not named has none)."""
     import pyarrow as pa
     import pyarrow.parquet as pq
 
@@ -77,8 +79,10 @@ def write_parquet_chunks(path: Path, chunks: Iterable[pd.DataFrame]) -> Path:
             for chunk in chunks:
                 table = pa.Table.from_pandas(chunk, preserve_index=False)
                 if writer is None:
-                    writer = pq.ParquetWriter(p, table.schema)
-                writer.write_table(table)
+                    schema = pa.schema([f.with_metadata({"unit": units[f.name]}) if f.name in (units or {}) else f
+                                        for f in table.schema], metadata=table.schema.metadata)
+                    writer = pq.ParquetWriter(p, schema)
+                writer.write_table(table.cast(schema))
         finally:
             if writer is not None:
                 writer.close()

@@ -37,6 +37,7 @@ from cosim.master.manipulators import ConnectionPerturbations, Manipulator, Pinn
 from cosim.master.observers import Observer
 from cosim.master.system import SystemSpec, VariableRef
 from cosim.master.timebase import TimeBase
+from cosim.master.units import unit_of
 
 
 @dataclass
@@ -186,13 +187,19 @@ class Execution:
             observer.start(self.columns)
 
     def _check_types(self, c) -> None:
-        """A connection joins variables of one type (Enumeration counts as Integer); only Real values are
-        extrapolated, so an Integer or Boolean connection holds its values (zoh)."""
-        kinds = [self._instance(ref, "connection").variable(ref.variable).type for ref in (c.source, c.target)]
+        """A connection joins variables of one type (Enumeration counts as Integer) and one unit (a side
+        without a unit joins any); only Real values are extrapolated, so an Integer or Boolean connection holds
+        its values (zoh).  Units are compared by name: a value crosses unconverted."""
+        variables = [self._instance(ref, "connection").variable(ref.variable) for ref in (c.source, c.target)]
+        kinds = [v.type for v in variables]
         source, target = ("Integer" if k == "Enumeration" else k for k in kinds)
         if source != target:
             raise CosimError(f"connection {c.source} -> {c.target}: {c.source} is {kinds[0]}, {c.target} is "
                              f"{kinds[1]}; a connection joins variables of the same type")
+        units = [unit_of(v) for v in variables]
+        if None not in units and units[0] != units[1]:
+            raise CosimError(f"connection {c.source} -> {c.target}: {c.source} is in {units[0]}, {c.target} is "
+                             f"in {units[1]}; a connection joins variables of the same unit (or one without a unit)")
         if source != "Real" and c.approximation != ZERO_ORDER_HOLD:
             raise CosimError(f"connection {c.source} -> {c.target}: {source} values are held (zoh), not "
                              f"extrapolated: remove the approximation")

@@ -1,7 +1,8 @@
 """Run a scenario, as a co-simulation of FMUs or as the monolithic model, and write its results.
 
 Files in the output folder: ``timeseries.csv`` (every recorded signal at every
-communication point), ``metrics.json`` (eq. 21), ``contour.png`` and
+communication point) and ``timeseries.parquet`` (the same, each column's unit in
+its field metadata), ``metrics.json`` (eq. 21), ``contour.png`` and
 ``axes.png`` (as Fig. 1), ``run.json`` (settings, wall time and status), and
 for an error-controlled run ``steps.csv`` (every accepted and rejected step).
 Both kinds of run write the same files with the same columns, so they can be
@@ -36,6 +37,7 @@ from cosim.master.instances import InstanceTerminated
 from cosim.master.observers import OutputInterval, Recorder, RecordingObserver
 from cosim.master.parameters import check_parameters
 from cosim.master.series import FrameSeries, TimeSeries, every_kth
+from cosim.master.units import column_units
 from cosim.results import write_csv, write_csv_chunks, write_json, write_parquet_chunks
 from cosim.scenario.settings import Scenario
 from cosim.studies.stop_signals import StopSignals
@@ -62,6 +64,8 @@ class RunResult:
     step_log: pd.DataFrame | None = None
     #: what the run depended on (``cosim.studies.manifest``), written into run.json as "manifest"
     manifest: dict | None = None
+    #: column -> unit, from the FMUs' modelDescriptions (``cosim.master.units``): timeseries.parquet's metadata
+    units: dict[str, str] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if self.series is None or isinstance(self.series, pd.DataFrame):
@@ -140,6 +144,8 @@ class Outcome:
     fmi_calls: dict
     #: base ticks stepped (0: stopped before the first step, whatever ``output_interval`` recorded)
     ticks: int = 0
+    #: every column the system can record -> its unit (``cosim.master.units.column_units``)
+    units: dict[str, str] = field(default_factory=dict)
 
 
 def expected_rows(scenario: Scenario) -> int:
@@ -167,7 +173,7 @@ def simulate(scenario: Scenario, fmu_dir: Path | None = None) -> RunResult:
 def result_of(scenario: Scenario, outcome: Outcome, series: TimeSeries | pd.DataFrame) -> RunResult:
     details = {**outcome.details, "fmi_calls": outcome.fmi_calls}
     return RunResult(scenario, series, _eq21(scenario, series), outcome.status, outcome.reason, outcome.wall_time,
-                     outcome.error, details, outcome.step_log)
+                     outcome.error, details, outcome.step_log, units=outcome.units)
 
 
 def cosimulate(scenario: Scenario, fmu_dir: Path | None, recorder: Recorder, loader: FmuLoader,
@@ -241,7 +247,7 @@ def cosimulate(scenario: Scenario, fmu_dir: Path | None, recorder: Recorder, loa
                                    "rejected_steps": step_log.rejected}
     calls = {name: instance.statistics.as_dict() for name, instance in loader.instances.items()}
     return Outcome(status, reason, error, wall, details, step_log.to_dataframe() if control else None, calls,
-                   execution.tick)
+                   execution.tick, column_units(system, descriptions))
 
 
 def run_details(scenario: Scenario) -> dict:
@@ -325,7 +331,7 @@ def write_results(result: RunResult, out_dir: Path) -> list[Path]:
         return series.chunks() if series.rows else iter([pd.DataFrame(columns=list(series.columns))])
 
     written = [write_csv_chunks(out_dir / "timeseries.csv", chunks()),
-               write_parquet_chunks(out_dir / "timeseries.parquet", chunks())]
+               write_parquet_chunks(out_dir / "timeseries.parquet", chunks(), result.units)]
     if result.step_log is not None:
         written.append(write_csv(out_dir / "steps.csv", result.step_log))
     status = {"status": result.status, "reason": result.reason}

@@ -287,12 +287,15 @@ def _preflight(args: argparse.Namespace, scenario) -> str:
     """The preflight report of one scenario; its errors name the file (and the sweep case)."""
     from cosim.master.parameters import check_parameters
     from cosim.master.preflight import preflight
+    from cosim.studies.run import check_connections
     from cosim.xy.system import build_system
 
     where = f"{scenario.path}" + (f" ({scenario.name})" if scenario.case_values else "")
     try:
         system = build_system(scenario, Path(args.fmu_dir) if args.fmu_dir else None)
-        check_parameters(system)
+        descriptions = check_parameters(system)
+        if scenario.own_system is not None:
+            check_connections(scenario, descriptions)
         base = scenario.step_control.tick if scenario.step_control else scenario.step
         return preflight(system, base, scenario.coupling, scenario.order, scenario.recorded_variables)
     except CosimError as exc:

@@ -100,3 +100,18 @@ def test_two_instances_of_an_fmu_that_can_be_instantiated_once_per_process_are_r
             f"(stair, stair1): give each its own FMU file") in done.stderr
     one = scenario(tmp_path, stairs["once"], "", "{kind: constant, value: 2}")
     assert cosim("run", str(one), "--out", str(tmp_path / "one")).returncode == 0
+
+
+def test_the_fixed_step_fmu_with_a_breakpoint_off_its_grid_gives_fmpys_results(stairs, tmp_path):
+    """FMPy steps an FMU that cannot vary its step on its grid too: the input's jump at 1.25 s acts at 1.5 s."""
+    import fmpy
+
+    path = scenario(tmp_path, stairs["fixed"], "", "{kind: step, time: 1.25, before: 0, after: 2}")
+    assert cosim("run", str(path), "--out", str(tmp_path / "out")).returncode == 0
+    ours = pd.read_csv(tmp_path / "out" / "timeseries.csv")
+    inputs = np.array([(0.0, 0.0), (1.25, 0.0), (1.25, 2.0), (10.0, 2.0)], dtype=[("time", float), ("u", float)])
+    theirs = fmpy.simulate_fmu(str(stairs["fixed"]), stop_time=10, output_interval=0.5, input=inputs,
+                               output=["x", "integral"])
+    assert np.array_equal(ours["time"], theirs["time"])
+    assert np.array_equal(ours["stair.integral"], theirs["integral"]) and ours["stair.integral"].iloc[-1] == 17.0
+

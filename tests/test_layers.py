@@ -93,7 +93,7 @@ MASTER_LAYERS: tuple[tuple[str, ...], ...] = (
     ("cosim.master.system", "cosim.master.timebase", "cosim.master.fmi", "cosim.master.instances",
      "cosim.master.history", "cosim.master.observers", "cosim.master.parameters",
      "cosim.master.algorithms.dependencies", "cosim.master.algorithms.events", "cosim.master.units"),
-    ("cosim.master.feeds", "cosim.master.manipulators", "cosim.master.algorithms.base",
+    ("cosim.master.feeds", "cosim.master.connections", "cosim.master.manipulators", "cosim.master.algorithms.base",
      "cosim.master.algorithms.fixed_step"),
     ("cosim.master.execution",),
     ("cosim.master.algorithms.step_control", "cosim.master.preflight", "cosim.master", "cosim.master.algorithms"),

@@ -29,15 +29,15 @@ import numpy as np
 
 from cosim.errors import CosimError, RunInterrupted, SimulationDiverged
 from cosim.master.algorithms.base import SteppingAlgorithm
+from cosim.master.connections import connection_problem
 from cosim.master.feeds import ConnectionFeed, InstanceInputs
 from cosim.master.fmi.loader import FmuLoader
-from cosim.master.history import ZERO_ORDER_HOLD, OutputHistory
+from cosim.master.history import OutputHistory
 from cosim.master.instances import Instance, InstanceFactory
 from cosim.master.manipulators import ConnectionPerturbations, Manipulator, PinnedInputs, SignalSources
 from cosim.master.observers import Observer
 from cosim.master.system import SystemSpec, VariableRef
 from cosim.master.timebase import TimeBase
-from cosim.master.units import unit_of
 
 
 @dataclass
@@ -187,22 +187,10 @@ class Execution:
             observer.start(self.columns)
 
     def _check_types(self, c) -> None:
-        """A connection joins variables of one type (Enumeration counts as Integer) and one unit (a side
-        without a unit joins any); only Real values are extrapolated, so an Integer or Boolean connection holds
-        its values (zoh).  Units are compared by name: a value crosses unconverted."""
-        variables = [self._instance(ref, "connection").variable(ref.variable) for ref in (c.source, c.target)]
-        kinds = [v.type for v in variables]
-        source, target = ("Integer" if k == "Enumeration" else k for k in kinds)
-        if source != target:
-            raise CosimError(f"connection {c.source} -> {c.target}: {c.source} is {kinds[0]}, {c.target} is "
-                             f"{kinds[1]}; a connection joins variables of the same type")
-        units = [unit_of(v) for v in variables]
-        if None not in units and units[0] != units[1]:
-            raise CosimError(f"connection {c.source} -> {c.target}: {c.source} is in {units[0]}, {c.target} is "
-                             f"in {units[1]}; a connection joins variables of the same unit (or one without a unit)")
-        if source != "Real" and c.approximation != ZERO_ORDER_HOLD:
-            raise CosimError(f"connection {c.source} -> {c.target}: {source} values are held (zoh), not "
-                             f"extrapolated: remove the approximation")
+        problem = connection_problem(c, *(self._instance(ref, "connection").variable(ref.variable)
+                                          for ref in (c.source, c.target)))
+        if problem:
+            raise CosimError(problem)
 
     def _register_input(self, fed: dict[VariableRef, str], inputs: dict[str, list[str]], target: VariableRef,
                         what: str, tunable_allowed: bool) -> None:

@@ -8,6 +8,7 @@ and duplicate keys are refused.  The format is documented in the README
 """
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 from typing import Any
 
@@ -43,7 +44,7 @@ def load_scenario(path: str | Path) -> Scenario:
             raise ScenarioError(str(path), "sweep", "this file is a sweep of several cases: `cosim run` runs them "
                                                     "all, `cosim check` checks each, `cosim export --case NAME` "
                                                     "exports one")
-        return read_scenario(data, path, source=text)
+        return dataclasses.replace(read_scenario(data, path, source=text), locations=positions)
     except ScenarioError as exc:
         raise locate(exc, positions) from None
 

@@ -47,6 +47,8 @@ class Scenario:
     limits: Limits = Limits()
     #: a sweep case's swept key paths and values
     case_values: dict[str, Any] = field(default_factory=dict)
+    #: every key path of the file -> its (line, column), for errors found once the FMUs are read
+    locations: dict[str, tuple[int, int]] = field(default_factory=dict, repr=False, compare=False)
     #: the wall-clock limit [s] of one FMI call when the run is supervised (0: none)
     step_timeout: float = DEFAULT_STEP_TIMEOUT
     #: record only the first communication point at or after each multiple of this [s] (None: every one)

@@ -39,7 +39,7 @@ def cases_from_text(text: str, path: Path) -> list[Scenario]:
     its manifest recorded."""
     data, positions = parse_yaml(text, path)
     try:
-        return _cases(data, path, text)
+        return [dataclasses.replace(case, locations=positions) for case in _cases(data, path, text)]
     except ScenarioError as exc:
         raise locate(exc, positions) from None
 

@@ -26,11 +26,12 @@ from typing import Iterator
 import numpy as np
 import pandas as pd
 
-from cosim.errors import CosimError, RunInterrupted
+from cosim.errors import CosimError, RunInterrupted, ScenarioError
 from cosim.master.algorithms import events
 from cosim.master.algorithms.fixed_step import make_algorithm
 from cosim.master.algorithms.step_control import StepLog, check_rollback, run_error_controlled
 from cosim.master.capabilities import breakpoint_note, check_once_per_process, fixed_step_instances
+from cosim.master.connections import connection_problem
 from cosim.master.execution import Execution
 from cosim.master.fmi.archive import read_description
 from cosim.master.fmi.loader import FmuLoader
@@ -41,6 +42,7 @@ from cosim.master.series import FrameSeries, TimeSeries, every_kth
 from cosim.master.units import column_units
 from cosim.results import write_csv, write_csv_chunks, write_json, write_parquet_chunks
 from cosim.scenario.settings import Scenario
+from cosim.scenario.yaml_source import locate
 from cosim.studies.stop_signals import StopSignals
 from cosim.xy import metrics, monolithic, plots
 from cosim.xy.names import FIGURE_COLUMNS
@@ -190,6 +192,8 @@ def cosimulate(scenario: Scenario, fmu_dir: Path | None, recorder: Recorder, loa
         check_once_per_process(system, descriptions)
     except CosimError as exc:
         raise type(exc)(f"{scenario.path}: {exc}") from None
+    if scenario.own_system is not None:
+        check_connections(scenario, descriptions)
     control = scenario.step_control
     split = None if control else events.schedule(scenario.duration, scenario.step,
                                                  events.breakpoints(system, scenario.duration))
@@ -249,6 +253,18 @@ def cosimulate(scenario: Scenario, fmu_dir: Path | None, recorder: Recorder, loa
     calls = {name: instance.statistics.as_dict() for name, instance in loader.instances.items()}
     return Outcome(status, reason, error, wall, details, step_log.to_dataframe() if control else None, calls,
                    execution.tick, column_units(system, descriptions))
+
+
+def check_connections(scenario: Scenario, descriptions: dict) -> None:
+    """A system of the file's own: a connection the FMUs refuse is named at its key, line and column."""
+    variables = {name: {v.name: v for v in md.modelVariables} for name, md in descriptions.items()}
+    for k, c in enumerate(scenario.own_system.connections):
+        ends = [variables.get(ref.instance, {}).get(ref.variable) for ref in (c.source, c.target)]
+        if None in ends or (ends[0].causality, ends[1].causality) != ("output", "input"):
+            continue                        # unknown names and wrong causality: the execution says which
+        problem = connection_problem(c, *ends)
+        if problem:
+            raise locate(ScenarioError(str(scenario.path), f"system.connections[{k}]", problem), scenario.locations)
 
 
 def run_details(scenario: Scenario) -> dict:

@@ -11,7 +11,7 @@ from pathlib import Path
 from typing import Iterator
 
 from cosim import __version__
-from cosim.errors import CosimError, ResultsNotWritten, RunInterrupted
+from cosim.errors import CosimError, ResultsNotWritten, RunInterrupted, close_matches
 from cosim.studies.stop_signals import EXIT_CODES, REASONS, StopSignals
 
 EXIT_PARTIAL = 3
@@ -245,7 +245,9 @@ def _choices(text: str, allowed: tuple[str, ...]) -> list[str]:
     """A comma-separated list of some of ``allowed``."""
     names = [c.strip() for c in text.split(",") if c.strip()]
     if not names or any(c not in allowed for c in names):
-        raise argparse.ArgumentTypeError(f"expected a comma-separated list of {', '.join(allowed)}, got {text!r}")
+        hints = "".join(close_matches(c, allowed) for c in names if c not in allowed)
+        raise argparse.ArgumentTypeError(f"expected a comma-separated list of {', '.join(allowed)}, got {text!r}"
+                                         f"{hints}")
     return names
 
 
@@ -310,9 +312,11 @@ def _one_case(args: argparse.Namespace):
     if args.case is None:
         raise CosimError(f"{args.scenario} is a sweep of {len(cases)} cases; give --case NAME, one of: "
                          + ", ".join(names))
-    chosen = [case for case in cases if args.case in (case.name, case.name.partition("[")[2].rstrip("]"))]
+    short = [name.partition("[")[2].rstrip("]") for name in names]
+    chosen = [case for case, brackets in zip(cases, short) if args.case in (case.name, brackets)]
     if not chosen:
-        raise CosimError(f"{args.scenario}: no case {args.case!r}; the cases are: {', '.join(names)}")
+        raise CosimError(f"{args.scenario}: no case {args.case!r}; the cases are: {', '.join(names)}"
+                         f"{close_matches(args.case, [*names, *short])}")
     return _overridden(args, chosen[0])
 
 

@@ -61,6 +61,17 @@ class ResultsNotWritten(CosimError):
 
 
 def close_matches(name: str, names: Iterable[str]) -> str:
-    """``"; did you mean a, b?"`` with the names closest to ``name``, or nothing when none is close."""
-    close = difflib.get_close_matches(name, list(names), n=3)
+    """``"; did you mean a, b?"`` with up to three names closest to ``name``, or nothing when none is close.
+
+    Names that ``name`` begins (``x.pos`` for ``x.position``) come first, then difflib's closest, both
+    compared without case: a truncated or mis-cased name is the commonest slip.
+    """
+    names = list(dict.fromkeys(names))
+    lowered: dict[str, str] = {}
+    for n in names:
+        lowered.setdefault(n.lower(), n)
+    key = name.lower()
+    begun = sorted((n for n in names if n.lower().startswith(key) and n != name), key=len)
+    similar = [lowered[n] for n in difflib.get_close_matches(key, list(lowered), n=3)]
+    close = list(dict.fromkeys(begun[:3] + similar))[:3] if key else []
     return f"; did you mean {', '.join(close)}?" if close else ""

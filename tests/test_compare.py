@@ -161,6 +161,7 @@ def test_cli_run_monolithic_writes_the_same_files_and_columns_as_a_co_simulation
     (["--steps", "3e-4"], "whole number of steps"),
     (["--steps", "abc"], "comma-separated numbers"),
     (["--coupling", "newton"], "comma-separated list of jacobi, gauss-seidel"),
+    (["--coupling", "jacobi,gauss-seidle"], "got 'jacobi,gauss-seidle'; did you mean gauss-seidel?"),
     (["--rtol", "-1"], "rtol must be > 0"),
     (["--sgn-epsilon", "-0.1"], "sgn_epsilon must be a finite number >= 0"),
     (["--trust-tolerance", "0"], "expected a finite number > 0"),

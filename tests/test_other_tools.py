@@ -221,3 +221,9 @@ def test_cli_export_and_crosscheck(fmu_dir, tmp_path):
     assert "libcosim" in done.stdout and "fmpy-ssp" not in done.stdout
     done = subprocess.run([sys.executable, "-m", "cosim", "export", *args], capture_output=True, text=True, timeout=60)
     assert done.returncode == 2 and "nothing to export" in done.stderr and "Traceback" not in done.stderr
+
+
+def test_an_unknown_tool_is_refused_with_the_close_name(tmp_path):
+    with pytest.raises(CosimError, match=r"^unknown tool\(s\) ecoss; expected some of libcosim, libcosim-ssp, "
+                                         r"fmpy-ssp, ecos; did you mean ecos\?$"):
+        crosscheck(SystemSpec((), (), ()), None, tmp_path / "s.ssp", tmp_path, tools=["ecoss"])

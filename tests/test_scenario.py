@@ -311,6 +311,11 @@ def test_cosim_export_exports_one_case_of_a_sweep_file_by_name(fmu_dir, tmp_path
     err = capsys.readouterr().err
     assert "is a sweep of 8 cases; give --case NAME, one of: sweep_gains[controller.k1=1," in err
     assert cli.main([*base, "--case", "nothing"]) == 2 and "no case 'nothing'" in capsys.readouterr().err
+    assert cli.main([*base, "--case", "controller.k1=10,controller.k2=1,disturbances.x.value=1"]) == 2
+    assert capsys.readouterr().err.rstrip().endswith(
+        "; did you mean controller.k1=10,controller.k2=1,disturbances.x.value=10, "
+        "controller.k1=10,controller.k2=10,disturbances.x.value=10, "
+        "controller.k1=10,controller.k2=1,disturbances.x.value=0?")
     assert cli.main([*base, "--case", "controller.k1=10,controller.k2=1,disturbances.x.value=10"]) == 0
     assert (tmp_path / "s.ssp").is_file()
 

@@ -48,7 +48,7 @@ from typing import Callable, Iterator
 import numpy as np
 import pandas as pd
 
-from cosim.errors import CosimError
+from cosim.errors import CosimError, close_matches
 from cosim.master.algorithms.fixed_step import Jacobi
 from cosim.master.execution import Execution
 from cosim.master.observers import RecordingObserver
@@ -233,7 +233,8 @@ def crosscheck(system: SystemSpec, scenario: Scenario, ssp: Path, osp_dir: Path,
     """Every tool's run against ours, one row each; the tools' temporary folders are removed afterwards."""
     unknown = [t for t in tools if t not in TOOLS]
     if unknown:
-        raise CosimError(f"unknown tool(s) {', '.join(unknown)}; expected some of {', '.join(TOOLS)}")
+        raise CosimError(f"unknown tool(s) {', '.join(unknown)}; expected some of {', '.join(TOOLS)}"
+                         + "".join(close_matches(t, TOOLS) for t in unknown))
     with private_temp_dir():
         return _run_tools(system, scenario, ssp, osp_dir, tools, log)
 

@@ -23,11 +23,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any, Iterable, Sequence
+from typing import Any, Callable, Iterable, Sequence
 
 import numpy as np
 
-from cosim.errors import CosimError, RunInterrupted, SimulationDiverged
+from cosim.errors import CosimError, RunInterrupted, SimulationDiverged, close_matches
 from cosim.master.algorithms.base import SteppingAlgorithm
 from cosim.master.feeds import ConnectionFeed, InstanceInputs
 from cosim.master.fmi.loader import FmuLoader
@@ -139,12 +139,19 @@ class Execution:
             return self.instances[ref.instance]
         except KeyError:
             raise CosimError(f"{role} {ref}: no instance named {ref.instance!r} "
-                             f"(instances: {', '.join(self.instances)})") from None
+                             f"(instances: {', '.join(self.instances)})"
+                             f"{close_matches(ref.instance, self.instances)}") from None
+
+    def _variables_where(self, instance: str, fits: Callable[[Any], bool]) -> list[str]:
+        """The names of ``instance``'s variables that ``fits`` accepts: the candidates a refusal offers."""
+        return [v.name for v in self.instances[instance].model_description.modelVariables if fits(v)]
 
     def _check_causality(self, ref: VariableRef, expected: str, role: str) -> None:
         variable = self._instance(ref, role).variable(ref.variable)
         if variable.causality != expected:
-            raise CosimError(f"{role} {ref}: variable has causality {variable.causality!r}, expected {expected!r}")
+            fitting = self._variables_where(ref.instance, lambda v: v.causality == expected)
+            raise CosimError(f"{role} {ref}: variable has causality {variable.causality!r}, expected {expected!r}"
+                             f"{close_matches(ref.variable, fitting)}")
 
     def _resolve(self) -> None:
         """Turn names into ports, histories and index arrays, once."""
@@ -200,10 +207,11 @@ class Execution:
     def _register_input(self, fed: dict[VariableRef, str], inputs: dict[str, list[str]], target: VariableRef,
                         what: str, tunable_allowed: bool) -> None:
         variable = self._instance(target, f"{what} to").variable(target.variable)
-        tunable = variable.causality == "parameter" and variable.variability == "tunable"
-        if tunable_allowed and not tunable and variable.causality != "input":
+        if tunable_allowed and not _feedable(variable):
+            fitting = self._variables_where(target.instance, _feedable)
             raise CosimError(f"{what} to {target}: variable has causality {variable.causality!r} and variability "
-                             f"{variable.variability!r}; a source feeds an input or a tunable parameter")
+                             f"{variable.variability!r}; a source feeds an input or a tunable parameter"
+                             f"{close_matches(target.variable, fitting)}")
         if not tunable_allowed:
             self._check_causality(target, "input", f"{what} to")
         if target in fed:
@@ -231,9 +239,14 @@ class Execution:
 
     def input_position(self, ref: VariableRef) -> int:
         self._instance(ref, "manipulated input")
-        position = self._inputs[ref.instance].position(ref.variable)
+        return self._fed_position(ref, "an input that the master feeds")
+
+    def _fed_position(self, ref: VariableRef, what: str) -> int:
+        """``ref``'s position among its instance's fed inputs; refused, with the fed inputs close to it, if none."""
+        inputs = self._inputs[ref.instance]
+        position = inputs.position(ref.variable)
         if position is None:
-            raise CosimError(f"{ref} is not an input that the master feeds")
+            raise CosimError(f"{ref} is not {what}{close_matches(ref.variable, inputs.port.names)}")
         return position
 
     def time_at(self, tick: int) -> float:
@@ -310,20 +323,25 @@ class Execution:
         return self._instance(ref, "variable").get_value(ref.variable)
 
     def set(self, ref: VariableRef | str, value: float) -> None:
-        """Pin an input to ``value`` (until ``release``), or set a parameter of the instance now."""
+        """Pin a fed input to ``value`` (until ``release``), or set a tunable parameter or unfed input now."""
         ref = _ref(ref)
         instance = self._instance(ref, "variable")
         position = self._inputs[ref.instance].position(ref.variable)
         if position is not None:
             self._pins.pin(ref.instance, position, value)
-        else:
-            instance.set_values({ref.variable: value})
+            return
+        variable = instance.variable(ref.variable)
+        if not _feedable(variable):
+            fitting = self._variables_where(ref.instance, _feedable)
+            raise CosimError(f"{ref}: variable has causality {variable.causality!r} and variability "
+                             f"{variable.variability!r}; between steps only an input or a tunable parameter can "
+                             f"be set{close_matches(ref.variable, fitting)}")
+        instance.set_values({ref.variable: value})
 
     def release(self, ref: VariableRef | str) -> None:
         ref = _ref(ref)
-        position = self._inputs[self._instance(ref, "variable").name].position(ref.variable)
-        if position is None:
-            raise CosimError(f"{ref} is not a pinned input")
+        self._instance(ref, "variable")
+        position = self._fed_position(ref, "a pinned input")
         self._pins.release(ref.instance, position, str(ref))
 
     def save(self) -> Snapshot:
@@ -377,6 +395,11 @@ class Execution:
             instance.close()
         self.instances.clear()
         self._factory.close()
+
+
+def _feedable(variable: Any) -> bool:
+    """What a source may drive: an input or a tunable parameter."""
+    return variable.causality == "input" or (variable.causality == "parameter" and variable.variability == "tunable")
 
 
 def _ref(ref: VariableRef | str) -> VariableRef:

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
+from typing import Iterable
 
 from cosim.errors import CosimError, close_matches
 from cosim.master.fmi.archive import read_description
@@ -22,12 +23,19 @@ def _number(text: str | None) -> float | None:
     return None if text is None else float(text)
 
 
-def check_value(variable, value, where: str) -> None:
-    """Refuse ``value`` for ``variable`` with a message naming ``where`` and what was expected."""
-    settable = variable.causality == "parameter" or variable.initial in ("exact", "approx")
-    if not settable or variable.variability == "constant":
+def settable(variable) -> bool:
+    """Whether a value may be given before initialization: a parameter or a start value, not a constant."""
+    return ((variable.causality == "parameter" or variable.initial in ("exact", "approx"))
+            and variable.variability != "constant")
+
+
+def check_value(variable, value, where: str, settable_names: Iterable[str] = ()) -> None:
+    """Refuse ``value`` for ``variable`` with a message naming ``where`` and what was expected; a variable that
+    cannot be set gets the closest of ``settable_names`` (``theta[15]``, the state, offers ``theta_start[15]``)."""
+    if not settable(variable):
         raise CosimError(f"{where}: {variable.name} is {variable.causality} with initial {variable.initial!r} and "
-                         f"variability {variable.variability!r}; only parameters and start values can be set")
+                         f"variability {variable.variability!r}; only parameters and start values can be set"
+                         f"{close_matches(variable.name, settable_names)}")
     kind = variable.type
     if kind == "Real":
         ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
@@ -62,5 +70,5 @@ def check_parameters(system: SystemSpec) -> dict[str, object]:
             where = f"instance {spec.name!r} ({path.name})"
             if name not in variables:
                 raise CosimError(f"{where}: no variable {name!r}{close_matches(name, variables)}")
-            check_value(variables[name], value, where)
+            check_value(variables[name], value, where, [n for n, v in variables.items() if settable(v)])
     return {spec.name: descriptions[Path(spec.fmu)] for spec in system.instances}

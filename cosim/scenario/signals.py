@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import pandas as pd
 
+from cosim.errors import close_matches
 from cosim.models.signals import (
     Chirp,
     Constant,
@@ -120,7 +121,8 @@ def _table(r: Reader) -> Signal:
         r.fail(f"{path} has more than {MAX_TABLE_ROWS} rows", "file")
     for needed in ("time", column):
         if needed not in frame.columns:
-            r.fail(f"{path} has no column {needed!r} (columns: {', '.join(map(str, frame.columns))})",
+            names = list(map(str, frame.columns))
+            r.fail(f"{path} has no column {needed!r} (columns: {', '.join(names)}){close_matches(needed, names)}",
                    "column" if needed == column else "file")
     try:
         times = pd.to_numeric(frame["time"]).astype(float)

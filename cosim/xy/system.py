@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from cosim.errors import ScenarioError
+from cosim.errors import ScenarioError, close_matches
 from cosim.fmu_build import DEFAULT_FMU_DIR, fmu_path
 from cosim.master.history import APPROXIMATIONS
 from cosim.master.system import Connection, InstanceSpec, Source, SystemSpec, VariableRef
@@ -29,7 +29,8 @@ def build_system(scenario: Scenario, fmu_dir: Path | None = None) -> SystemSpec:
         for name in mapping:
             if name not in names:
                 raise ScenarioError(str(scenario.path), f"{key}.{name}",
-                                    f"no such instance; the instances are {', '.join(names)}")
+                                    f"no such instance; the instances are {', '.join(names)}"
+                                    f"{close_matches(name, names)}")
     steps = setup.instance_steps
     extra = setup.parameters
     instances = [InstanceSpec(STAGE, fmu_path(STAGE_MODEL, fmu_dir),
@@ -56,7 +57,8 @@ def build_system(scenario: Scenario, fmu_dir: Path | None = None) -> SystemSpec:
     for key in setup.approximation:
         if key != "default" and key not in targets:
             raise ScenarioError(str(scenario.path), f"approximation.{key}",
-                                f"no connection feeds this input; connected inputs: {', '.join(sorted(targets))}")
+                                f"no connection feeds this input; connected inputs: {', '.join(sorted(targets))}"
+                                f"{close_matches(key, sorted(targets))}")
     kind = setup.approximation
     noise = {VariableRef(controller_name(a), "position"): signal for a, signal in setup.measurement_noise.items()}
     connections = [Connection(source, target, APPROXIMATIONS[kind.get(str(target), kind["default"])], noise.get(target))

@@ -1,4 +1,4 @@
-# expect: has no variable 'x.pos'; did you mean x.vs, x.position, x.Fs?
+# expect: has no variable 'x.pos'; did you mean x.position, x.position_start, x.vs?
 duration: 1.0
 step: 1.0e-3
 system:

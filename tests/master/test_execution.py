@@ -12,7 +12,7 @@ from cosim.master.observers import CsvStreamObserver, LastValueObserver, Recordi
 from cosim.master.system import Connection, InstanceSpec, Source, SystemSpec, VariableRef
 from cosim.models.signals import Constant
 
-from .mock_instance import INTEGRATOR, MockFactory, mock_execution, oscillator
+from .mock_instance import INTEGRATOR, MockFactory, MockModel, mock_execution, oscillator
 
 
 def run(system, base, algorithm, duration, **options) -> pd.DataFrame:
@@ -82,6 +82,32 @@ def test_names_are_checked_before_anything_is_instantiated(system, message):
     with pytest.raises(CosimError, match=message):
         with mock_execution(system, 0.1, Jacobi()):
             pass
+
+
+def test_a_mistyped_or_misplaced_name_offers_the_close_names_that_would_fit():
+    tank = MockModel("Tank", inputs=("level_set",), outputs={"level": ()}, parameters={"gain": 1.0},
+                     advance=lambda values, t, h: None)
+    system = SystemSpec((InstanceSpec("tank", Path("Tank.fmu"), {}),), (),
+                        (Source("set", VariableRef("tank", "level"), Constant(1.0)),))
+    with pytest.raises(CosimError) as refused:
+        mock_execution(system, 0.1, Jacobi(), models=[tank]).initialize()
+    assert str(refused.value) == ("source 'set' to tank.level: variable has causality 'output' and variability "
+                                  "'continuous'; a source feeds an input or a tunable parameter; did you mean "
+                                  "level_set?")
+    with mock_execution(oscillator(), 0.1, Jacobi(), stop_time=1.0) as ex:
+        with pytest.raises(CosimError, match=r"^variable pp\.u: no instance named 'pp' \(instances: p, v\); "
+                                             r"did you mean p\?$"):
+            ex.get("pp.u")
+        with pytest.raises(CosimError, match=r"^p\.uu is not a pinned input; did you mean u\?$"):
+            ex.release("p.uu")
+        with pytest.raises(CosimError, match=r"^p\.uu is not an input that the master feeds; did you mean u\?$"):
+            ex.input_position(VariableRef("p", "uu"))
+        with pytest.raises(CosimError, match=r"^p\.x_start: variable has causality 'parameter' and variability "
+                                             r"'fixed'; between steps only an input or a tunable parameter can be "
+                                             r"set$"):
+            ex.set("p.x_start", 2.0)
+        with pytest.raises(CosimError, match=r"^p\.x: variable has causality 'output' .* can be set$"):
+            ex.set("p.x", 2.0)
 
 
 def test_a_non_integer_ratio_is_refused_with_the_instance_and_the_ratio():

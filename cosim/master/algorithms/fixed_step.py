@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from typing import Sequence
 
-from cosim.errors import CosimError
+from cosim.errors import CosimError, close_matches
 from cosim.master.algorithms.base import AlgorithmHost, SteppingAlgorithm, due_schedule
 from cosim.master.algorithms.dependencies import declared_dependencies, gauss_seidel_order
 
@@ -48,8 +48,10 @@ class GaussSeidel:
             self.order = gauss_seidel_order(names, host.system.connections, dependencies)
             return
         if sorted(self.requested) != sorted(names):
+            strangers = "".join(f"; {n!r} is no instance{close_matches(n, names)}"
+                                for n in self.requested if n not in names)
             raise CosimError(f"Gauss-Seidel order {list(self.requested)} must name every instance "
-                             f"exactly once: {list(names)}")
+                             f"exactly once: {list(names)}{strangers}")
         self.order = self.requested
 
     def initialize(self, host: AlgorithmHost) -> None:

@@ -279,8 +279,8 @@ def _check(args: argparse.Namespace) -> int:
     reports = [(case, _preflight(args, case)) for case in cases]          # every case checked before any print
     for case, report in reports:
         label = f"{args.scenario}" + (f" ({case.name})" if len(cases) > 1 or "[" in case.name else "")
-        print(f"{label}: valid; {case.duration:g} s, step {case.step:g} s, {case.coupling}"
-              + (", error-controlled" if case.step_control else ""))
+        step = case.step_control.describe() if case.step_control else f"{case.step:g} s"
+        print(f"{label}: valid; {case.duration:g} s, step {step}, {case.coupling}")
         print(report)
     return 0
 
@@ -296,7 +296,8 @@ def _preflight(args: argparse.Namespace, scenario) -> str:
         system = build_system(scenario, Path(args.fmu_dir) if args.fmu_dir else None)
         check_parameters(system)
         base = scenario.step_control.tick if scenario.step_control else scenario.step
-        return preflight(system, base, scenario.coupling, scenario.order, scenario.recorded_variables)
+        return preflight(system, base, scenario.coupling, scenario.order, scenario.recorded_variables,
+                         step_control=scenario.step_control)
     except CosimError as exc:
         raise exc if str(scenario.path) in str(exc) else type(exc)(f"{where}: {exc}") from None
 

@@ -152,6 +152,21 @@ def test_master_settings_are_read_and_checked(tmp_path):
         load_scenario(bad)
 
 
+def test_cli_check_of_an_error_controlled_scenario_shows_the_step_bounds_and_the_tick_apart(fmu_dir, capsys):
+    from cosim import cli
+
+    path = SCENARIOS / "circle_error_controlled.yaml"
+    assert cli.main(["check", str(path), "--fmu-dir", str(fmu_dir)]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0] == f"{path}: valid; 10 s, step error-controlled, 2.5e-05 to 0.00064 s (first 2.5e-05 s), gauss-seidel"
+    assert ("  stage: XYStage.fmu (model XYStage, PythonFMU 0.7.0), step error-controlled, 2.5e-05 to 0.00064 s "
+            "(first 2.5e-05 s)") in lines
+    assert ("  controller_x.i_q -> stage.x.i_q: zoh; Jacobi: one step of controller_x (2.5e-05 to 0.00064 s); "
+            "Gauss-Seidel: one step of controller_x (2.5e-05 to 0.00064 s)") in lines
+    assert "  time base: tick 1.25e-05 s (min_step / 2: every step is a whole, even number of ticks)" in lines
+    assert sum("1.25e-05" in line for line in lines) == 1
+
+
 @pytest.mark.slow
 def test_cli_check_validates_and_prints_the_preflight_report(fmu_dir, tmp_path):
     proc = subprocess.run([sys.executable, "-m", "cosim", "check", str(SCENARIOS / "paper_circle.yaml"),

@@ -59,6 +59,21 @@ class StepControl:
         """The execution's base step: half the smallest step."""
         return 0.5 * self.min_step
 
+    @property
+    def first_step(self) -> float:
+        return self.initial_step or self.min_step
+
+    @property
+    def bounds(self) -> str:
+        return f"{self.min_step:g} to {self.max_step:g} s"
+
+    def describe(self) -> str:
+        """The communication step as configured, for a person: the bounds and the first step, not the tick."""
+        return f"error-controlled, {self.bounds} (first {self.first_step:g} s)"
+
+    def describe_tick(self) -> str:
+        return f"{self.tick:g} s (min_step / 2: every step is a whole, even number of ticks)"
+
 
 class StepLog:
     def __init__(self) -> None:
@@ -121,7 +136,7 @@ def run_error_controlled(execution: "Execution", control: StepControl, end_time:
     end = execution.timebase.ticks(end_time - execution.start_time, "end time minus start time")
     low = 2
     high = max(low, _even(control.max_step / control.tick + 1e-9, low, 1 << 62))
-    ticks = _even((control.initial_step or control.min_step) / control.tick + 1e-9, low, high)
+    ticks = _even(control.first_step / control.tick + 1e-9, low, high)
     if end % 2:
         raise CosimError(f"the duration must be a whole number of min_step {control.min_step:g} s")
     while execution.tick < end:

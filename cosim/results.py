@@ -42,9 +42,16 @@ def write_json(path: Path, data: Any) -> Path:
     return write_atomically(path, lambda p: p.write_text(json.dumps(data, indent=2, allow_nan=False) + "\n"))
 
 
+def format_float(value: float) -> str:
+    """The shortest text that reads back as the same float: Python's repr (``0.1``, where ``%.17g`` writes
+    ``0.10000000000000001``), ``nan``, ``inf``.  Every CSV the project writes formats its floats with this."""
+    return repr(float(value))
+
+
 def write_csv(path: Path, frame: pd.DataFrame) -> Path:
-    """Numbers with 17 significant digits; NaN as ``nan``, so a computed NaN is not an empty cell (pandas reads
-    both back as NaN); a missing text (a complete run's reason) stays empty."""
+    """Floats as ``format_float`` writes them (pandas reads each back bit for bit); NaN as ``nan``, so a computed
+    NaN is not an empty cell (pandas reads both back as NaN); a missing text (a complete run's reason) stays
+    empty."""
     return write_csv_chunks(path, [frame])
 
 
@@ -61,7 +68,7 @@ def write_csv_chunks(path: Path, chunks: Iterable[pd.DataFrame]) -> Path:
     def write(p: Path) -> None:
         with open(p, "w", newline="", encoding="utf-8") as file:
             for k, chunk in enumerate(chunks):
-                _csv_ready(chunk).to_csv(file, index=False, header=k == 0, float_format="%.17g", na_rep="nan")
+                _csv_ready(chunk).to_csv(file, index=False, header=k == 0, float_format=format_float, na_rep="nan")
 
     return write_atomically(path, write)
 

@@ -110,7 +110,7 @@ def test_the_c_host_runs_the_paper_loop_bit_for_bit_like_cosim_run_jacobi(host, 
                           "--duration", str(DURATION), "--fmu-dir", str(fmu_dir), "--out", str(tmp_path / "run")],
                          capture_output=True, text=True, timeout=120)
     assert run.returncode == 0, run.stderr
-    with open(tmp_path / "run" / "timeseries.csv", newline="") as file:      # float(): exact for %.17g
+    with open(tmp_path / "run" / "timeseries.csv", newline="") as file:      # float(): exact for the shortest repr
         rows = list(csv.DictReader(file))
     expected = np.array([[float(row[name]) for name in ("time", *POSITIONS)] for row in rows])
     assert points.shape == expected.shape == (round(DURATION / 2e-4) + 1, 3)

@@ -7,8 +7,12 @@ import stat
 import numpy as np
 import pandas as pd
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
 
-from cosim.results import write_atomically, write_csv, write_json
+from cosim.master.observers import CsvStreamObserver
+from cosim.results import format_float, write_atomically, write_csv, write_csv_chunks, write_json
 
 
 def test_a_result_file_gets_the_umask_permissions_and_no_temporary_is_left(tmp_path):
@@ -37,7 +41,34 @@ def test_nan_is_written_as_nan_and_a_missing_text_as_an_empty_cell(tmp_path):
     frame = pd.DataFrame({"time": [0.0, 0.1], "x": [np.nan, 1.5], "reason": [None, "diverged"]})
     original = frame.copy()
     path = write_csv(tmp_path / "t.csv", frame)
-    assert path.read_text() == "time,x,reason\n0,nan,\n0.10000000000000001,1.5,diverged\n"
+    assert path.read_text() == "time,x,reason\n0.0,nan,\n0.1,1.5,diverged\n"
     back = pd.read_csv(path)
     assert np.isnan(back["x"][0]) and back["x"][1] == 1.5 and pd.isna(back["reason"][0])
     assert frame.equals(original)                                      # the caller's frame is not changed
+
+
+def test_floats_are_written_as_the_shortest_text_that_reads_back_the_same():
+    assert [format_float(x) for x in (0.1, 3 * 0.1, 2e-4 * 3, 1e16, 5e-324, -0.0, np.nan, -np.inf, np.float64(0.05))] \
+        == ["0.1", "0.30000000000000004", "0.0006000000000000001", "1e+16", "5e-324", "-0.0", "nan", "-inf", "0.05"]
+
+
+@settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(values=arrays(np.float64, st.tuples(st.integers(1, 40), st.integers(1, 4)),
+                     elements=st.floats(allow_nan=True, allow_infinity=True, allow_subnormal=True)),
+       split=st.integers(0, 40))
+def test_every_float_reads_back_bit_for_bit_and_every_writer_writes_the_same_bytes(values, split, tmp_path):
+    columns = [f"c{i}" for i in range(values.shape[1])]
+    frame = pd.DataFrame(values, columns=columns)
+    whole = write_csv(tmp_path / "whole.csv", frame)
+    back = pd.read_csv(whole)[columns].to_numpy(dtype=np.float64)
+    nan = np.isnan(values)
+    assert np.array_equal(np.isnan(back), nan)
+    assert np.array_equal(back.view(np.uint64)[~nan], values.view(np.uint64)[~nan])   # -0.0 and subnormals too
+    chunks = write_csv_chunks(tmp_path / "chunks.csv", [frame.iloc[:split], frame.iloc[split:]])
+    assert chunks.read_bytes() == whole.read_bytes()
+    stream = CsvStreamObserver(tmp_path / "stream.csv")             # time is a column like any other here
+    stream.start(columns[1:])
+    for row in values:
+        stream.observe(row[0], row[1:])
+    stream.finish()
+    assert stream.path.read_bytes() == whole.read_bytes().replace(b"c0", b"time", 1)

@@ -19,6 +19,8 @@ from typing import Protocol, Sequence
 import numpy as np
 import pandas as pd
 
+from cosim.results import format_float
+
 
 class Observer(Protocol):
     """Records what it needs of the run.  The execution calls, in this order:
@@ -111,8 +113,9 @@ class CsvStreamObserver:
 
     While the run goes on, the rows are in ``<path>.partial`` (flushed every
     ``flush_every`` rows, so a reader or a crash loses at most that many);
-    ``finish`` renames it to ``path``.  Numbers are written with 17
-    significant digits, as ``results.write_csv`` does.
+    ``finish`` renames it to ``path``.  Numbers are written as
+    ``results.write_csv`` writes them (``format_float``: the shortest text that
+    reads back as the same float).
     """
 
     def __init__(self, path: Path, flush_every: int = 1000) -> None:
@@ -125,11 +128,11 @@ class CsvStreamObserver:
     def start(self, columns: Sequence[str]) -> None:
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._file = open(self.partial, "w", newline="", encoding="utf-8")
-        self._writer = csv.writer(self._file)
+        self._writer = csv.writer(self._file, lineterminator="\n")     # as pandas writes: one file format
         self._writer.writerow(["time", *columns])
 
     def observe(self, time: float, values: np.ndarray) -> None:
-        self._writer.writerow([f"{time:.17g}", *(f"{v:.17g}" for v in values)])
+        self._writer.writerow([format_float(time), *map(format_float, values)])
         self._rows += 1
         if self._rows % self.flush_every == 0:
             self._file.flush()

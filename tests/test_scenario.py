@@ -152,6 +152,21 @@ def test_master_settings_are_read_and_checked(tmp_path):
         load_scenario(bad)
 
 
+def test_cli_check_of_an_error_controlled_scenario_shows_the_step_bounds_and_the_tick_apart(fmu_dir, capsys):
+    from cosim import cli
+
+    path = SCENARIOS / "circle_error_controlled.yaml"
+    assert cli.main(["check", str(path), "--fmu-dir", str(fmu_dir)]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0] == f"{path}: valid; 10 s, step error-controlled, 2.5e-05 to 0.00064 s (first 2.5e-05 s), gauss-seidel"
+    assert ("  stage: XYStage.fmu (model XYStage, PythonFMU 0.7.0), step error-controlled, 2.5e-05 to 0.00064 s "
+            "(first 2.5e-05 s)") in lines
+    assert ("  controller_x.i_q -> stage.x.i_q: zoh; Jacobi: one step of controller_x (2.5e-05 to 0.00064 s); "
+            "Gauss-Seidel: one step of controller_x (2.5e-05 to 0.00064 s)") in lines
+    assert "  time base: tick 1.25e-05 s (min_step / 2: every step is a whole, even number of ticks)" in lines
+    assert sum("1.25e-05" in line for line in lines) == 1
+
+
 @pytest.mark.slow
 def test_cli_check_validates_and_prints_the_preflight_report(fmu_dir, tmp_path):
     proc = subprocess.run([sys.executable, "-m", "cosim", "check", str(SCENARIOS / "paper_circle.yaml"),
@@ -311,6 +326,11 @@ def test_cosim_export_exports_one_case_of_a_sweep_file_by_name(fmu_dir, tmp_path
     err = capsys.readouterr().err
     assert "is a sweep of 8 cases; give --case NAME, one of: sweep_gains[controller.k1=1," in err
     assert cli.main([*base, "--case", "nothing"]) == 2 and "no case 'nothing'" in capsys.readouterr().err
+    assert cli.main([*base, "--case", "controller.k1=10,controller.k2=1,disturbances.x.value=1"]) == 2
+    assert capsys.readouterr().err.rstrip().endswith(
+        "; did you mean controller.k1=10,controller.k2=1,disturbances.x.value=10, "
+        "controller.k1=10,controller.k2=10,disturbances.x.value=10, "
+        "controller.k1=10,controller.k2=1,disturbances.x.value=0?")
     assert cli.main([*base, "--case", "controller.k1=10,controller.k2=1,disturbances.x.value=10"]) == 0
     assert (tmp_path / "s.ssp").is_file()
 

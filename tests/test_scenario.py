@@ -165,6 +165,8 @@ def test_cli_check_of_an_error_controlled_scenario_shows_the_step_bounds_and_the
             "Gauss-Seidel: one step of controller_x (2.5e-05 to 0.00064 s)") in lines
     assert "  time base: tick 1.25e-05 s (min_step / 2: every step is a whole, even number of ticks)" in lines
     assert sum("1.25e-05" in line for line in lines) == 1
+    assert ("  sources' breakpoints between communication points: act at the next communication point "
+            "(error-controlled steps choose their own points)") in lines
 
 
 @pytest.mark.slow

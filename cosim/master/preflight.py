@@ -95,7 +95,8 @@ def _report(system: SystemSpec, base_step: float, coupling: str, md: dict, depen
         lines.append(f"  time base: tick {step_control.describe_tick()}")
     fixed = fixed_step_instances(md)
     lines.append("  sources' breakpoints between communication points: " + (
-        f"act at the next communication point ({', '.join(fixed)} cannot handle a variable communication step)"
-        if fixed else "split the step there (event-exact)"))
+        "act at the next communication point (error-controlled steps choose their own points)" if step_control
+        else f"act at the next communication point ({', '.join(fixed)} cannot handle a variable communication "
+             f"step)" if fixed else "split the step there (event-exact)"))
     lines.append(f"chosen: {coupling}")
     return "\n".join(lines)

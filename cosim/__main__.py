@@ -13,11 +13,11 @@ import sys
 import traceback
 from typing import NoReturn
 
-from cosim.studies.stop_signals import EXIT_CODES, REASONS  # noqa: E402  (small: signal, threading, time)
+from cosim.studies.stop_signals import EXIT_CODES, NOT_STARTED, REASONS  # noqa: E402  (small: signal, threading, time)
 
 
 def _stop_before_start(signum: int, frame) -> None:
-    os.write(2, f"error: {REASONS[signum]} before the command started: nothing was written\n".encode())
+    os.write(2, (NOT_STARTED.format(REASONS[signum]) + "\n").encode())
     os._exit(EXIT_CODES[signum])
 
 

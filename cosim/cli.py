@@ -12,7 +12,7 @@ from typing import Iterator
 
 from cosim import __version__
 from cosim.errors import CosimError, ResultsNotWritten, RunInterrupted, close_matches
-from cosim.studies.stop_signals import EXIT_CODES, REASONS, StopSignals
+from cosim.studies.stop_signals import EXIT_CODES, NOT_STARTED, REASONS, StopSignals
 
 EXIT_PARTIAL = 3
 EXIT_INTERRUPTED = 130
@@ -560,7 +560,7 @@ def main(argv: list[str] | None = None) -> int:
         with StopSignals() as early:                  # the parser imports scipy: no exception inside an import
             args = make_parser().parse_args(argv)
         if early.received is not None:
-            print(_NOT_STARTED.format(early.reason), file=sys.stderr)
+            print(NOT_STARTED.format(early.reason), file=sys.stderr)
             return early.exit_code
         logging.basicConfig(level=logging.DEBUG if args.verbose else logging.ERROR,
                             format="%(levelname)s %(name)s: %(message)s")
@@ -570,18 +570,16 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return exc.exit_code
     except KeyboardInterrupt:
-        print("interrupted (SIGINT)" if started else _NOT_STARTED.format(REASONS[signal.SIGINT]), file=sys.stderr)
+        print("interrupted (SIGINT)" if started else NOT_STARTED.format(REASONS[signal.SIGINT]), file=sys.stderr)
         return EXIT_INTERRUPTED
     except _Terminated as exc:
         name = signal.Signals(exc.signum).name
-        print(f"stopped ({name})" if started else _NOT_STARTED.format(REASONS[exc.signum]), file=sys.stderr)
+        print(f"stopped ({name})" if started else NOT_STARTED.format(REASONS[exc.signum]), file=sys.stderr)
         return EXIT_CODES[exc.signum]
     except BrokenPipeError:                      # `cosim ... | head`: the reader left; say nothing more
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 1
 
-
-_NOT_STARTED = "error: {} before the command started: nothing was written"
 
 
 if __name__ == "__main__":

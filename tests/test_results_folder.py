@@ -21,7 +21,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 from conftest import SCENARIOS
-from test_supervised_run import cosim, faulty_scenario, run_json, start
+from test_supervised_run import cosim, faulty_scenario, run_json, start, wait_for_block
 
 from cosim.scenario.sweep import load_cases
 
@@ -176,14 +176,6 @@ def test_a_read_only_parent_is_refused_within_a_second(fmu_dir, read_only, tmpdi
 
 
 # -- (d) a second run into a folder that a run is writing is refused -------------------------------------------------
-
-def wait_for_block(out: Path, process: subprocess.Popen) -> None:
-    """Until the run's worker records rows (it is past loading the FMUs)."""
-    deadline = time.monotonic() + 30
-    while not list(out.parent.glob(f".{out.name}.new-*/.timeseries.block")):
-        assert process.poll() is None and time.monotonic() < deadline, process.communicate()
-        time.sleep(0.05)
-
 
 @pytest.mark.slow
 def test_a_second_run_into_the_same_folder_is_refused_while_the_first_runs(faulty_fmu, tmp_path, tmpdir_):

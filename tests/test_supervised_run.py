@@ -130,6 +130,14 @@ def test_a_hung_fmu_is_stopped_after_the_step_timeout(faulty_fmu, tmp_path, tmpd
     assert list(tmpdir_.iterdir()) == []
 
 
+def wait_for_block(out: Path, process: subprocess.Popen) -> None:
+    """Until the run's worker records rows (it is past loading the FMUs)."""
+    deadline = time.monotonic() + 30
+    while not list(out.parent.glob(f".{out.name}.new-*/.timeseries.block")):
+        assert process.poll() is None and time.monotonic() < deadline, process.communicate()
+        time.sleep(0.05)
+
+
 def start(args: list[str], tmpdir: Path) -> subprocess.Popen:
     env = {**os.environ, "TMPDIR": str(tmpdir)}
     return subprocess.Popen([sys.executable, "-m", "cosim", *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
@@ -143,9 +151,7 @@ def test_a_signal_stops_a_hung_run_within_five_seconds_keeping_its_rows(faulty_f
                                                                         code, reason):
     out = tmp_path / "out"
     process = start(["run", str(faulty_scenario(tmp_path, faulty_fmu, "hang")), "--out", str(out)], tmpdir_)
-    deadline = time.monotonic() + 30
-    while not list(out.parent.glob(".out.new-*/.timeseries.block")) and time.monotonic() < deadline:
-        time.sleep(0.05)
+    wait_for_block(out, process)
     time.sleep(0.5)                                  # in the hung step by now
     process.send_signal(signum)
     sent = time.monotonic()
@@ -163,9 +169,7 @@ def test_a_signal_stops_a_running_co_simulation_at_a_step_boundary(faulty_fmu, t
     out = tmp_path / "out"
     scenario = faulty_scenario(tmp_path, faulty_fmu, "sleep", fault_time=0.1, seconds=0.8, duration=1000)
     process = start(["run", str(scenario), "--out", str(out)], tmpdir_)
-    deadline = time.monotonic() + 30
-    while not list(out.parent.glob(".out.new-*/.timeseries.block")) and time.monotonic() < deadline:
-        time.sleep(0.05)
+    wait_for_block(out, process)
     time.sleep(0.3)                                   # inside the slow step at 0.1 s
     process.send_signal(signal.SIGINT)
     _, stderr = process.communicate(timeout=30)
@@ -233,9 +237,7 @@ def test_a_run_stopped_after_steps_that_recorded_one_row_keeps_it(faulty_fmu, tm
     scenario = faulty_scenario(tmp_path, faulty_fmu, "sleep", fault_time=0.1, seconds=1.5, duration=1000,
                                extra="output_interval: 500\n")
     process = start(["run", str(scenario), "--out", str(out)], tmpdir_)
-    deadline = time.monotonic() + 30
-    while not list(out.parent.glob(".out.new-*/.timeseries.block")) and time.monotonic() < deadline:
-        time.sleep(0.05)
+    wait_for_block(out, process)
     time.sleep(0.5)                                   # inside the slow step at 0.1 s: one row (t = 0) recorded
     process.send_signal(signal.SIGINT)
     _, stderr = process.communicate(timeout=30)
@@ -249,9 +251,7 @@ def test_a_supervisor_that_dies_takes_its_worker_along_and_frees_the_folder(faul
     out = tmp_path / "out"
     hung = faulty_scenario(tmp_path, faulty_fmu, "hang")
     process = start(["run", str(hung), "--out", str(out)], tmpdir_)
-    deadline = time.monotonic() + 30
-    while not list(out.parent.glob(".out.new-*/.timeseries.block")) and time.monotonic() < deadline:
-        time.sleep(0.05)
+    wait_for_block(out, process)
     time.sleep(0.5)
     worker = [p for p in Path("/proc").iterdir() if p.name.isdigit() and _parent(p) == process.pid]
     assert len(worker) == 1
@@ -290,9 +290,7 @@ def test_a_worker_killed_from_outside_is_named_as_such(faulty_fmu, tmp_path, tmp
     """As the kernel's out-of-memory killer does: SIGKILL to the worker, not sent by cosim."""
     out = tmp_path / "out"
     process = start(["run", str(faulty_scenario(tmp_path, faulty_fmu, "hang")), "--out", str(out)], tmpdir_)
-    deadline = time.monotonic() + 30
-    while not list(out.parent.glob(".out.new-*/.timeseries.block")) and time.monotonic() < deadline:
-        time.sleep(0.05)
+    wait_for_block(out, process)
     time.sleep(0.5)
     worker = next(p for p in Path("/proc").iterdir() if p.name.isdigit() and _parent(p) == process.pid)
     os.kill(int(worker.name), signal.SIGKILL)

@@ -33,7 +33,6 @@ from cosim.master.algorithms.step_control import StepLog, check_rollback, run_er
 from cosim.master.capabilities import breakpoint_note, check_once_per_process, fixed_step_instances
 from cosim.master.connections import connection_problem
 from cosim.master.execution import Execution
-from cosim.master.fmi.archive import read_description
 from cosim.master.fmi.loader import FmuLoader
 from cosim.master.instances import InstanceTerminated
 from cosim.master.observers import OutputInterval, Recorder, RecordingObserver
@@ -184,11 +183,7 @@ def cosimulate(scenario: Scenario, fmu_dir: Path | None, recorder: Recorder, loa
     """Run the co-simulation, recording into ``recorder``; set-up errors raise, a failed run is an outcome."""
     system = build_system(scenario, fmu_dir)
     try:
-        check_parameters(system)
-    except CosimError as exc:
-        raise type(exc)(f"{scenario.path}: {exc}") from None
-    descriptions = {spec.name: read_description(spec.fmu, validate=False) for spec in system.instances}
-    try:
+        descriptions = check_parameters(system)           # each instance's modelDescription, read once
         check_once_per_process(system, descriptions)
     except CosimError as exc:
         raise type(exc)(f"{scenario.path}: {exc}") from None

@@ -15,6 +15,8 @@ import time
 EXIT_CODES = {signal.SIGINT: 130, signal.SIGTERM: 143, signal.SIGHUP: 129}
 REASONS = {signal.SIGINT: "interrupted by the user (SIGINT)", signal.SIGTERM: "stopped by SIGTERM",
            signal.SIGHUP: "stopped by SIGHUP (the terminal went away)"}
+#: the line for a signal that came before the command could start anything
+NOT_STARTED = "error: {} before the command started: nothing was written"
 
 
 class StopSignals:

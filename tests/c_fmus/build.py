@@ -29,24 +29,17 @@ STAIR_XML = """<?xml version="1.0" encoding="UTF-8"?>
   </ModelVariables>
   <ModelStructure>
     <Outputs>
-      <Unknown index="1" dependencies=""/>
-      <Unknown index="2" dependencies=""/>
-      <Unknown index="3" dependencies=""/>
-      <Unknown index="7" dependencies=""/>
-      <Unknown index="10" dependencies=""/>
-      <Unknown index="11" dependencies=""/>
-    </Outputs>
+{unknowns}    </Outputs>
     <InitialUnknowns>
-      <Unknown index="1" dependencies=""/>
-      <Unknown index="2" dependencies=""/>
-      <Unknown index="3" dependencies=""/>
-      <Unknown index="7" dependencies=""/>
-      <Unknown index="10" dependencies=""/>
-      <Unknown index="11" dependencies=""/>
-    </InitialUnknowns>
+{unknowns}    </InitialUnknowns>
   </ModelStructure>
 </fmiModelDescription>
 """
+
+
+#: the outputs' indices in ModelVariables (1-based): x, counter, ended, integral, twice_level, enabled; all states
+OUTPUTS = (1, 2, 3, 7, 10, 11)
+UNKNOWNS = "".join(f'      <Unknown index="{k}" dependencies=""/>\n' for k in OUTPUTS)
 
 
 def compiler() -> str | None:
@@ -67,7 +60,7 @@ def build_stair(dest: Path, variable_step: bool = True, once_per_process: bool =
                     "-I", str(Path(fmpy.__file__).parent / "c-code"), str(HERE / "stair.c"), "-lm",
                     "-o", str(build / "binaries" / "linux64" / "Stair.so")], check=True, capture_output=True)
     (build / "modelDescription.xml").write_text(STAIR_XML.format(
-        variable="true" if variable_step else "false", once="true" if once_per_process else "false",
+        variable="true" if variable_step else "false", once="true" if once_per_process else "false", unknowns=UNKNOWNS,
         guid=f"{sum(map(ord, name)):012d}"))
     fmu = dest / f"{name}.fmu"
     with zipfile.ZipFile(fmu, "w", zipfile.ZIP_DEFLATED) as archive:

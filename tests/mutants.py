@@ -34,12 +34,12 @@ class Mutant:
 
 
 MUTANTS = (
-    Mutant("eq21-contour-as-sum", "cosim/xy/metrics.py", '"contour": _index(np.hypot(ex, ey))',
-           '"contour": _index(np.abs(ex) + np.abs(ey))', ("tests/test_metrics.py",)),
-    Mutant("eq21-std-as-variance", "cosim/xy/metrics.py", '"std": float(np.sqrt(np.mean((errors - np.mean(errors)) ** 2)))',
-           '"std": float(np.mean((errors - np.mean(errors)) ** 2))', ("tests/test_metrics.py",)),
-    Mutant("eq21-sample-divisor", "cosim/xy/metrics.py", '"std": float(np.sqrt(np.mean((errors - np.mean(errors)) ** 2)))',
-           '"std": float(np.std(errors, ddof=1))', ("tests/test_metrics.py",)),
+    Mutant("eq21-contour-as-sum", "cosim/xy/metrics.py", 'moments["contour"].add(np.hypot(ex, ey))',
+           'moments["contour"].add(np.abs(ex) + np.abs(ey))', ("tests/test_metrics.py",)),
+    Mutant("eq21-std-as-variance", "cosim/xy/metrics.py", '"std": math.sqrt(self.m2 / self.n)',
+           '"std": self.m2 / self.n', ("tests/test_metrics.py",)),
+    Mutant("eq21-sample-divisor", "cosim/xy/metrics.py", '"std": math.sqrt(self.m2 / self.n)',
+           '"std": math.sqrt(self.m2 / (self.n - 1))', ("tests/test_metrics.py",)),
     Mutant("error-norm-mean", "cosim/master/algorithms/step_control.py",
            "error = float(np.max(np.abs(small - big) / scale)) if small.size else 0.0",
            "error = float(np.mean(np.abs(small - big) / scale)) if small.size else 0.0",

@@ -1,4 +1,4 @@
-"""What a connection may join: variables of one type and one unit; Integer and Boolean values are held.
+"""What a connection may join: variables of one type and one unit; Integer, Boolean and String values are held.
 
 Asked by the execution as it resolves a system, and before it by a run of a scenario file, so that a
 refused connection is named at its key with its line and column.
@@ -16,7 +16,8 @@ def connection_problem(c: Connection, source: Any, target: Any) -> str | None:
     """Why ``c`` (from the model variable ``source`` to ``target``) cannot be made, or None.
 
     Enumeration counts as Integer; a side without a unit joins any (units are compared by name: a value
-    crosses unconverted); only Real values are extrapolated, so an Integer or Boolean connection is zoh."""
+    crosses unconverted); only Real values are extrapolated, so an Integer, Boolean or String connection is
+    zoh; a String (a text, carried as its code) takes no added signal either."""
     kinds = [source.type, target.type]
     first, second = ("Integer" if k == "Enumeration" else k for k in kinds)
     if first != second:
@@ -29,4 +30,6 @@ def connection_problem(c: Connection, source: Any, target: Any) -> str | None:
     if first != "Real" and c.approximation != ZERO_ORDER_HOLD:
         return (f"connection {c.source} -> {c.target}: {first} values are held (zoh), not extrapolated: remove "
                 f"the approximation")
+    if first == "String" and c.perturbation is not None:
+        return f"connection {c.source} -> {c.target}: String values are texts: no signal can be added to them"
     return None

@@ -37,6 +37,7 @@ from cosim.master.instances import Instance, InstanceFactory
 from cosim.master.manipulators import ConnectionPerturbations, Manipulator, PinnedInputs, SignalSources
 from cosim.master.observers import Observer
 from cosim.master.system import SystemSpec, VariableRef
+from cosim.master.texts import TextTable, text_columns
 from cosim.master.timebase import TimeBase
 
 
@@ -55,9 +56,11 @@ class Execution:
                  start_time: float = 0.0, stop_time: float | None = None,
                  observers: Sequence[Observer] = (), record: Sequence[VariableRef] = (),
                  divergence_limit: float = 1e6, exact_times: dict[int, float] | None = None,
-                 manipulators: Sequence[Manipulator] = (), instance_factory: InstanceFactory | None = None) -> None:
+                 manipulators: Sequence[Manipulator] = (), instance_factory: InstanceFactory | None = None,
+                 texts: TextTable | None = None) -> None:
         """``manipulators`` act after the system's own (sources, perturbations) and before pinned inputs;
-        ``instance_factory`` makes the instances (default: ``FmuLoader``); the execution closes it."""
+        ``instance_factory`` makes the instances (default: ``FmuLoader``); the execution closes it;
+        ``texts``: the table that codes String values (``texts.py``; default: a new one in memory)."""
         self.timebase = TimeBase(float(step_size), float(start_time), dict(exact_times or {}))
         self.system = system
         self.stop_time = stop_time
@@ -65,6 +68,10 @@ class Execution:
         self.observers = list(observers)
         self.record = tuple(record)
         self.divergence_limit = divergence_limit
+        self.texts = texts if texts is not None else TextTable()
+        #: the columns that hold String codes (``texts.TextSeries`` decodes them), and their positions
+        self.text_columns: tuple[str, ...] = ()
+        self._text_positions: np.ndarray | None = None
         self.tick = 0
         self._stop_reason: str | None = None
         self.instances: dict[str, Instance] = {}
@@ -161,7 +168,7 @@ class Execution:
             self._check_causality(c.source, "output", "connection source")
             if c.source.variable not in outputs[c.source.instance]:
                 outputs[c.source.instance].append(c.source.variable)
-        self._output_ports = {name: self.instances[name].port(names) for name, names in outputs.items()}
+        self._output_ports = {name: self.instances[name].port(names, self.texts) for name, names in outputs.items()}
         self._histories = {name: OutputHistory(len(names)) for name, names in outputs.items()}
         self.output_names = [f"{name}.{v}" for name, names in outputs.items() for v in names]
 
@@ -178,7 +185,7 @@ class Execution:
         for s in self.system.sources:        # a source may also drive a tunable parameter
             self._register_input(fed, inputs, s.target, f"source {s.name!r}", tunable_allowed=True)
         self._inputs = {name: InstanceInputs(
-            self.instances[name].port(inputs[name]),
+            self.instances[name].port(inputs[name], self.texts),
             [ConnectionFeed(producer, order, np.array(positions, dtype=int), np.array(columns, dtype=int))
              for (producer, order), (positions, columns) in groups[name].items()])
             for name in self.instances}
@@ -188,8 +195,11 @@ class Execution:
         for ref in self.record:
             self._instance(ref, "recorded variable")
             if str(ref) not in self.columns:         # a connected output or a repeat is recorded once
-                self._record_ports.append(self.instances[ref.instance].port([ref.variable]))
+                self._record_ports.append(self.instances[ref.instance].port([ref.variable], self.texts))
                 self.columns.append(str(ref))
+        self.text_columns = text_columns(self.columns, {n: i.model_description for n, i in self.instances.items()})
+        if self.text_columns:
+            self._text_positions = np.array([self.columns.index(c) for c in self.text_columns], dtype=int)
         for observer in self.observers:
             observer.start(self.columns)
 
@@ -202,6 +212,10 @@ class Execution:
     def _register_input(self, fed: dict[VariableRef, str], inputs: dict[str, list[str]], target: VariableRef,
                         what: str, tunable_allowed: bool) -> None:
         variable = self._instance(target, f"{what} to").variable(target.variable)
+        if tunable_allowed and variable.type == "String":
+            raise CosimError(f"{what} to {target}: variable is String; a source is a numeric signal and feeds a "
+                             f"Real, Integer or Boolean variable (set a String as a parameter, or connect a "
+                             f"String output to it)")
         if tunable_allowed and not _feedable(variable):
             fitting = self._variables_where(target.instance, _feedable)
             raise CosimError(f"{what} to {target}: variable has causality {variable.causality!r} and variability "
@@ -308,24 +322,31 @@ class Execution:
         for observer in self.observers:
             observer.observe(time, values)
         bad = ~np.isfinite(values) | (np.abs(values) > self.divergence_limit)
+        if self._text_positions is not None:
+            bad[self._text_positions] = False        # a String's code counts texts, it cannot diverge
         if bad.any():
             k = int(np.argmax(bad))
             raise SimulationDiverged(time, self.columns[k], float(values[k]), self.divergence_limit)
 
     # -- between steps ---------------------------------------------------------------------
-    def get(self, ref: VariableRef | str) -> float:
+    def get(self, ref: VariableRef | str) -> float | str:
+        """A variable's value now: a number as a float, a String's text."""
         ref = _ref(ref)
         return self._instance(ref, "variable").get_value(ref.variable)
 
-    def set(self, ref: VariableRef | str, value: float) -> None:
-        """Pin a fed input to ``value`` (until ``release``), or set a tunable parameter or unfed input now."""
+    def set(self, ref: VariableRef | str, value: float | str) -> None:
+        """Pin a fed input to ``value`` (until ``release``), or set a tunable parameter or unfed input now;
+        a String variable takes a text."""
         ref = _ref(ref)
         instance = self._instance(ref, "variable")
+        variable = instance.variable(ref.variable)
+        if (variable.type == "String") != isinstance(value, str):
+            raise CosimError(f"{ref}: variable is {variable.type}; expected "
+                             f"{'a text' if variable.type == 'String' else 'a number'}, found {value!r}")
         position = self._inputs[ref.instance].position(ref.variable)
         if position is not None:
-            self._pins.pin(ref.instance, position, value)
+            self._pins.pin(ref.instance, position, self.texts.code(value) if isinstance(value, str) else value)
             return
-        variable = instance.variable(ref.variable)
         if not _feedable(variable):
             fitting = self._variables_where(ref.instance, _feedable)
             raise CosimError(f"{ref}: variable has causality {variable.causality!r} and variability "

@@ -16,6 +16,7 @@ from typing import Any, Mapping, Protocol, Sequence
 import numpy as np
 
 from cosim.master.system import InstanceSpec
+from cosim.master.texts import TextTable
 
 
 class InstanceTerminated(Exception):
@@ -29,7 +30,8 @@ class InstanceTerminated(Exception):
 
 
 class Port(Protocol):
-    """A fixed list of Real variables of one instance, read or written in one call."""
+    """A fixed list of variables of one instance, read or written in one call per type, as float64 values
+    (a String as its text's code in the run's ``TextTable``)."""
 
     names: tuple[str, ...]
 
@@ -53,7 +55,8 @@ class Instance(Protocol):
     def variable(self, name: str) -> Any:
         """The model variable called ``name``; an ``FmuError`` with the closest names if there is none."""
 
-    def port(self, names: Sequence[str]) -> Port: ...
+    def port(self, names: Sequence[str], texts: TextTable | None = None) -> Port:
+        """A port over ``names``; ``texts``: the run's table, which codes its String values."""
 
     def instantiate(self) -> None: ...
 
@@ -68,7 +71,8 @@ class Instance(Protocol):
     def do_step(self, time: float, step: float) -> None:
         """Step from ``time`` by ``step``; ``InstanceTerminated`` if the instance ends the run there."""
 
-    def get_value(self, name: str) -> float: ...
+    def get_value(self, name: str) -> float | str:
+        """A number as a float, a String's text."""
 
     def get_state(self) -> Any: ...
 

@@ -38,6 +38,7 @@ from cosim.master.instances import InstanceTerminated
 from cosim.master.observers import OutputInterval, Recorder, RecordingObserver
 from cosim.master.parameters import check_parameters
 from cosim.master.series import FrameSeries, TimeSeries, every_kth
+from cosim.master.texts import TextTable, text_columns, with_texts
 from cosim.master.units import column_units
 from cosim.results import write_csv, write_csv_chunks, write_json, write_parquet_chunks
 from cosim.scenario.settings import Scenario
@@ -148,6 +149,8 @@ class Outcome:
     ticks: int = 0
     #: every column the system can record -> its unit (``cosim.master.units.column_units``)
     units: dict[str, str] = field(default_factory=dict)
+    #: the recorded columns of String variables, which the recorder holds as codes (``cosim.master.texts``)
+    text_columns: tuple[str, ...] = ()
 
 
 def expected_rows(scenario: Scenario) -> int:
@@ -166,21 +169,28 @@ def simulate(scenario: Scenario, fmu_dir: Path | None = None) -> RunResult:
     """
     recorder = RecordingObserver(initial_rows=expected_rows(scenario))
     stop = StopRequests()
+    texts = TextTable()
     with _stop_on_interrupt(stop):
         outcome = cosimulate(scenario, fmu_dir, recorder, FmuLoader(max_unpacked_bytes=scenario.limits.fmu_unpacked_bytes),
-                             stop)
-    return result_of(scenario, outcome, recorder.to_dataframe())
+                             stop, texts)
+    return result_of(scenario, outcome, recorder.to_dataframe(), texts.texts)
 
 
-def result_of(scenario: Scenario, outcome: Outcome, series: TimeSeries | pd.DataFrame) -> RunResult:
+def result_of(scenario: Scenario, outcome: Outcome, series: TimeSeries | pd.DataFrame | None,
+              texts: list[str] | tuple[str, ...] = ()) -> RunResult:
+    """The run's result; ``texts``: the run's String values in code order, which decode its String columns."""
+    if series is None or isinstance(series, pd.DataFrame):
+        series = FrameSeries(pd.DataFrame() if series is None else series)
+    series = with_texts(series, outcome.text_columns, texts)
     details = {**outcome.details, "fmi_calls": outcome.fmi_calls}
     return RunResult(scenario, series, _eq21(scenario, series), outcome.status, outcome.reason, outcome.wall_time,
                      outcome.error, details, outcome.step_log, units=outcome.units)
 
 
 def cosimulate(scenario: Scenario, fmu_dir: Path | None, recorder: Recorder, loader: FmuLoader,
-               stop: StopRequests) -> Outcome:
-    """Run the co-simulation, recording into ``recorder``; set-up errors raise, a failed run is an outcome."""
+               stop: StopRequests, texts: TextTable | None = None) -> Outcome:
+    """Run the co-simulation, recording into ``recorder`` (a String as its code in ``texts``); set-up errors
+    raise, a failed run is an outcome."""
     system = build_system(scenario, fmu_dir)
     try:
         descriptions = check_parameters(system)           # each instance's modelDescription, read once
@@ -209,7 +219,8 @@ def cosimulate(scenario: Scenario, fmu_dir: Path | None, recorder: Recorder, loa
     execution = Execution(system, base_step, make_algorithm(scenario.coupling, scenario.order),
                           stop_time=scenario.duration, observers=[recorder], record=record,
                           divergence_limit=scenario.divergence_limit,
-                          exact_times=split.exact if split is not None else None, instance_factory=loader)
+                          exact_times=split.exact if split is not None else None, instance_factory=loader,
+                          texts=texts)
     try:
         stop.attach(execution)
         with execution:
@@ -247,7 +258,18 @@ def cosimulate(scenario: Scenario, fmu_dir: Path | None, recorder: Recorder, loa
                                    "rejected_steps": step_log.rejected}
     calls = {name: instance.statistics.as_dict() for name, instance in loader.instances.items()}
     return Outcome(status, reason, error, wall, details, step_log.to_dataframe() if control else None, calls,
-                   execution.tick, column_units(system, descriptions))
+                   execution.tick, column_units(system, descriptions), execution.text_columns)
+
+
+def described_columns(scenario: Scenario, fmu_dir: Path | None, columns: tuple[str, ...]) -> tuple[dict, tuple]:
+    """The units and the String columns among ``columns``, from the FMUs' modelDescriptions alone (no FMU is
+    loaded): for a worker that died before it could say; none if the FMUs cannot be read."""
+    try:
+        system = build_system(scenario, fmu_dir)
+        descriptions = check_parameters(system)
+    except CosimError:
+        return {}, ()
+    return column_units(system, descriptions), text_columns(columns, descriptions)
 
 
 def check_connections(scenario: Scenario, descriptions: dict) -> None:

@@ -33,12 +33,15 @@ from cosim.errors import CosimError, RunCrashed, RunInterrupted
 from cosim.master.block_recorder import RecordedBlock
 from cosim.master.fmi.heartbeat import CallSite, Heartbeat
 from cosim.scenario.settings import Scenario
-from cosim.studies.run import Outcome, RunResult, result_of, run_details
+from cosim.master.texts import read_texts
+from cosim.studies.run import Outcome, RunResult, described_columns, result_of, run_details
 from cosim.studies.stop_signals import StopSignals
 from cosim.studies.worker import STOP_REQUEST, WorkerFiles, read_message, rebuilt, run_worker
 
 POLL = 0.1
 BLOCK_NAME = ".timeseries.block"
+#: the worker's String values, in the order of their codes in the block (read back, then removed)
+TEXTS_NAME = ".timeseries.texts"
 KILL_AFTER = 5.0
 
 
@@ -63,7 +66,8 @@ def run_supervised(scenario: Scenario, fmu_dir: Path | None, workdir: Path, stop
     # the FMUs are extracted under the temp dir: pythonfmu crashes (SIGSEGV in fmi2Instantiate) on resource
     # paths such as a sweep case's folder, "name[key=value]"
     scratch = Path(tempfile.mkdtemp(prefix="cosim_worker_"))
-    files = WorkerFiles(workdir / BLOCK_NAME, workdir / ".outcome.pickle", workdir / "fmu.log", scratch, log_calls)
+    files = WorkerFiles(workdir / BLOCK_NAME, workdir / ".outcome.pickle", workdir / "fmu.log", scratch,
+                        workdir / TEXTS_NAME, log_calls)
     heartbeat = Heartbeat.shared()
     try:
         sys.stdout.flush()
@@ -74,13 +78,13 @@ def run_supervised(scenario: Scenario, fmu_dir: Path | None, workdir: Path, stop
             run_worker(scenario, fmu_dir, files, heartbeat, parent)
         _own_group(pid)
         ending = _watch(pid, heartbeat, stops, step_timeout)
-        return _result(scenario, ending, files, stops)
+        return _result(scenario, fmu_dir, ending, files, stops)
     except BaseException:
         files.block.unlink(missing_ok=True)
         raise
     finally:
         shutil.rmtree(files.scratch, ignore_errors=True)
-        for leftover in (files.outcome, files.outcome.with_name(files.outcome.name + ".tmp")):
+        for leftover in (files.outcome, files.outcome.with_name(files.outcome.name + ".tmp"), files.texts):
             leftover.unlink(missing_ok=True)
 
 
@@ -125,24 +129,29 @@ def _kill(pid: int) -> None:
         pass
 
 
-def _result(scenario: Scenario, ending: _Ending, files: WorkerFiles, stops: StopSignals) -> RunResult:
+def _result(scenario: Scenario, fmu_dir: Path | None, ending: _Ending, files: WorkerFiles,
+            stops: StopSignals) -> RunResult:
     message = read_message(files.outcome) if os.WIFEXITED(ending.status) else None
     if message is not None and "raised" in message:
         raise rebuilt(message["raised"])
     rows = RecordedBlock(files.block) if files.block.exists() else None
+    texts = read_texts(files.texts)
     if message is not None and "outcome" in message:
         outcome: Outcome = message["outcome"]
         outcome.error = rebuilt(message["error"], stops.exit_code)
-        return _kept(scenario, outcome, rows, stops)
+        return _kept(scenario, outcome, rows, stops, texts)
     reason = _death(ending, message)
     error: CosimError = (RunInterrupted(f"{stops.reason}; {reason}", stops.exit_code)
                          if stops.received is not None else RunCrashed(reason))
     stepped = ending.site is not None and ending.site.time > 0          # a step at t > 0 began: one ended
-    outcome = Outcome("partial", str(error), error, ending.wall_time, run_details(scenario), None, {}, int(stepped))
-    return _kept(scenario, outcome, rows, stops)
+    units, text_columns = described_columns(scenario, fmu_dir, rows.columns if rows is not None else ())
+    outcome = Outcome("partial", str(error), error, ending.wall_time, run_details(scenario), None, {}, int(stepped),
+                      units, text_columns)
+    return _kept(scenario, outcome, rows, stops, texts)
 
 
-def _kept(scenario: Scenario, outcome: Outcome, block: RecordedBlock | None, stops: StopSignals) -> RunResult:
+def _kept(scenario: Scenario, outcome: Outcome, block: RecordedBlock | None, stops: StopSignals,
+          texts: list[str]) -> RunResult:
     """The result; an error instead when nothing is worth writing (no row, or interrupted before a step)."""
     rows = 0 if block is None else block.rows
     if isinstance(outcome.error, RunInterrupted) and (rows == 0 or outcome.ticks == 0):
@@ -151,7 +160,7 @@ def _kept(scenario: Scenario, outcome: Outcome, block: RecordedBlock | None, sto
         error = RunCrashed(f"{outcome.error}; nothing was written")
         error.exit_code = outcome.error.exit_code
         raise error
-    return result_of(scenario, outcome, block)
+    return result_of(scenario, outcome, block, texts)
 
 
 def _death(ending: _Ending, message: dict | None) -> str:

@@ -30,6 +30,7 @@ from cosim.master.block_recorder import BlockRecorder
 from cosim.master.fmi.fmu_log import FmuLog
 from cosim.master.fmi.heartbeat import Heartbeat
 from cosim.master.fmi.loader import FmuLoader
+from cosim.master.texts import TextTable
 from cosim.scenario.settings import Scenario
 from cosim.studies.run import StopRequests, cosimulate, expected_rows
 from cosim.studies.stop_signals import EXIT_CODES, REASONS
@@ -41,12 +42,14 @@ _PR_SET_PDEATHSIG = 1
 
 @dataclasses.dataclass(frozen=True)
 class WorkerFiles:
-    """Where a worker writes: its rows, its outcome, the FMUs' messages, and the folder it extracts the FMUs into."""
+    """Where a worker writes: its rows, its outcome, the FMUs' messages, the folder it extracts the FMUs into, and
+    its String values (``texts.TextTable``'s file: the block holds their codes)."""
 
     block: Path
     outcome: Path
     fmu_log: Path
     scratch: Path
+    texts: Path
     #: fmu.log records every FMI call too (``--fmi-log``)
     log_calls: bool = False
 
@@ -67,7 +70,7 @@ def run_worker(scenario: Scenario, fmu_dir: Path | None, files: WorkerFiles, hea
         fmu_log = FmuLog(files.fmu_log, heartbeat, files.log_calls)
         try:
             loader = FmuLoader(heartbeat, fmu_log, scenario.limits.fmu_unpacked_bytes)
-            outcome = cosimulate(scenario, fmu_dir, recorder, loader, stop)
+            outcome = cosimulate(scenario, fmu_dir, recorder, loader, stop, TextTable(files.texts))
             message = {"outcome": dataclasses.replace(outcome, error=None), "error": portable(outcome.error)}
         except CosimError as exc:
             message = {"raised": portable(exc)}

@@ -26,6 +26,10 @@ STAIR_XML = """<?xml version="1.0" encoding="UTF-8"?>
     <ScalarVariable name="enable" valueReference="8" causality="input" variability="discrete"><Boolean start="false"/></ScalarVariable>
     <ScalarVariable name="twice_level" valueReference="9" causality="output" variability="discrete"><Integer/></ScalarVariable>
     <ScalarVariable name="enabled" valueReference="10" causality="output" variability="discrete"><Boolean/></ScalarVariable>
+    <ScalarVariable name="greeting" valueReference="11" causality="parameter" variability="fixed" initial="exact"><String start="stair"/></ScalarVariable>
+    <ScalarVariable name="label" valueReference="12" causality="output" variability="discrete"><String/></ScalarVariable>
+    <ScalarVariable name="note" valueReference="13" causality="input" variability="discrete"><String start=""/></ScalarVariable>
+    <ScalarVariable name="heard" valueReference="14" causality="output" variability="discrete"><String/></ScalarVariable>
   </ModelVariables>
   <ModelStructure>
     <Outputs>
@@ -37,8 +41,9 @@ STAIR_XML = """<?xml version="1.0" encoding="UTF-8"?>
 """
 
 
-#: the outputs' indices in ModelVariables (1-based): x, counter, ended, integral, twice_level, enabled; all states
-OUTPUTS = (1, 2, 3, 7, 10, 11)
+#: the outputs' indices in ModelVariables (1-based): x, counter, ended, integral, twice_level, enabled, label,
+#: heard; all states
+OUTPUTS = (1, 2, 3, 7, 10, 11, 13, 15)
 UNKNOWNS = "".join(f'      <Unknown index="{k}" dependencies=""/>\n' for k in OUTPUTS)
 
 

@@ -5,6 +5,8 @@
    input) are latched by each step into twice_level (Integer output) and enabled (Boolean output).  From end_time on, fmi2DoStep returns
    fmi2Discard: with terminate = true it also says fmi2Terminated = true and logs no error (the FMU ends
    the run, as FMI 2.0 allows); with terminate = false it logs an error (a refused step).
+   greeting (String parameter) names label (String output): "<greeting> <counter>", so it changes with time;
+   note (String input) is latched by each step into heard (String output), as level is.
    The modelDescription (stair.xml) may declare canHandleVariableCommunicationStepSize="false": the
    FMU then logs an error for any step that differs from its first one. */
 #include <math.h>
@@ -14,14 +16,22 @@
 #include "fmi2Functions.h"
 
 enum { VR_X, VR_COUNTER, VR_ENDED, VR_END_TIME, VR_TERMINATE, VR_U, VR_INTEGRAL, VR_LEVEL, VR_ENABLE,
-       VR_TWICE_LEVEL, VR_ENABLED };
+       VR_TWICE_LEVEL, VR_ENABLED, VR_GREETING, VR_LABEL, VR_NOTE, VR_HEARD };
 
 typedef struct {
     fmi2CallbackFunctions cb;
     fmi2String name;
     double time, end_time, u, integral, first_step, last_successful;
     int terminate, terminated, strict_step, level, enable, twice_level, enabled;
+    char *greeting, *note, *heard;
+    char label[300];      /* what fmi2GetString hands out for label: valid until the next call */
 } Stair;
+
+static void replace_text(char **field, const char *value) {
+    char *copy = strdup(value ? value : "");     /* before the free: value may be the field's own text */
+    free(*field);
+    *field = copy;
+}
 
 static void say(Stair *s, fmi2Status status, const char *category, const char *message) {
     if (s->cb.logger) s->cb.logger(s->cb.componentEnvironment, s->name, status, category, message);
@@ -40,12 +50,18 @@ fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid, f
     s->terminate = 1;
     s->first_step = -1.0;
     s->strict_step = STRICT_STEP;
+    replace_text(&s->greeting, "stair");
+    replace_text(&s->note, "");
+    replace_text(&s->heard, "");
     return s;
 }
 
 void fmi2FreeInstance(fmi2Component c) {
     Stair *s = c;
     free((void *)s->name);
+    free(s->greeting);
+    free(s->note);
+    free(s->heard);
     free(s);
 }
 
@@ -96,7 +112,19 @@ fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t
     return fmi2OK;
 }
 
-fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2String value[]) { return fmi2Error; }
+fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2String value[]) {
+    Stair *s = c;
+    for (size_t i = 0; i < n; i++) {
+        if (vr[i] == VR_GREETING) value[i] = s->greeting;
+        else if (vr[i] == VR_NOTE) value[i] = s->note;
+        else if (vr[i] == VR_HEARD) value[i] = s->heard;
+        else if (vr[i] == VR_LABEL) {
+            snprintf(s->label, sizeof s->label, "%.200s %d", s->greeting, (int)floor(s->time + 1e-9));
+            value[i] = s->label;
+        } else return fmi2Error;
+    }
+    return fmi2OK;
+}
 
 fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Real value[]) {
     Stair *s = c;
@@ -127,7 +155,15 @@ fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t
     return fmi2OK;
 }
 
-fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2String value[]) { return fmi2Error; }
+fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2String value[]) {
+    Stair *s = c;
+    for (size_t i = 0; i < n; i++) {
+        if (vr[i] == VR_GREETING) replace_text(&s->greeting, value[i]);
+        else if (vr[i] == VR_NOTE) replace_text(&s->note, value[i]);
+        else return fmi2Error;
+    }
+    return fmi2OK;
+}
 
 fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *state) { return fmi2Error; }
 fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate state) { return fmi2Error; }
@@ -166,6 +202,7 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean no_pr
     s->integral += s->u * h;
     s->twice_level = 2 * s->level;
     s->enabled = s->enable;
+    replace_text(&s->heard, s->note);
     s->time = t + h;
     s->last_successful = s->time;
     return fmi2OK;

@@ -113,7 +113,7 @@ class MockInstance:
             raise FmuError(f"instance {self.name!r} ({self.model.name}) has no variable "
                            f"{name!r}{close_matches(name, self._variables)}") from None
 
-    def port(self, names: Sequence[str]) -> MockPort:
+    def port(self, names: Sequence[str], texts=None) -> MockPort:
         return MockPort(self, names)
 
     def instantiate(self) -> None:

@@ -25,6 +25,7 @@ from cosim.master.fmi.fmu_log import FmuLog
 from cosim.master.fmi.heartbeat import FUNCTIONS, CallStatistics, Heartbeat
 from cosim.master.fmi.port import RealPort, TypedPort, make_port
 from cosim.master.instances import InstanceTerminated
+from cosim.master.texts import TextTable
 
 log = logging.getLogger(__name__)
 
@@ -32,8 +33,8 @@ _STATUS = ["ok", "warning", "discard", "error", "fatal", "pending"]
 _WARNING, _DISCARD, _FATAL = 1, 2, 4
 #: how many of an instance's newest messages it keeps in memory (an FMU that logs every step stays bounded)
 KEPT_MESSAGES = 200
-#: the variable types a port reads and writes (as float64 values)
-PORT_TYPES = ("Real", "Integer", "Boolean")
+#: the variable types a port reads and writes (as float64 values; a String as its text's code)
+PORT_TYPES = ("Real", "Integer", "Boolean", "String")
 
 
 _LOG_TARGETS: "weakref.WeakValueDictionary[int, FmuInstance]" = weakref.WeakValueDictionary()
@@ -285,13 +286,12 @@ class FmuInstance:
         variable = self.variable(name)
         kind = "Integer" if variable.type == "Enumeration" else variable.type
         if kind not in PORT_TYPES:
-            raise FmuError(f"instance {self.name!r}: variable {name!r} is {variable.type}: only Real, Integer and "
-                           f"Boolean variables can be connected, fed by a source or recorded (a String is set as a "
-                           f"parameter)")
+            raise FmuError(f"instance {self.name!r}: variable {name!r} is {variable.type}: only Real, Integer, "
+                           f"Boolean and String variables can be connected or recorded")
         return kind, variable.valueReference
 
-    def port(self, names: Sequence[str]) -> RealPort | TypedPort:
-        return make_port(self, names)
+    def port(self, names: Sequence[str], texts: TextTable | None = None) -> RealPort | TypedPort:
+        return make_port(self, names, texts)
 
     def set_values(self, values: dict[str, float | int]) -> None:
         """Set parameters or start values by name, each checked against the model description."""
@@ -307,10 +307,13 @@ class FmuInstance:
             else:
                 self._checked("fmi2SetString", self.slave.setString, vr, [str(value)])
 
-    def get_value(self, name: str) -> float:
+    def get_value(self, name: str) -> float | str:
+        """A number as a float; a String's text."""
         variable = self.variable(name)
+        kind = "Integer" if variable.type == "Enumeration" else variable.type
         getter = {"Real": self.slave.getReal, "Integer": self.slave.getInteger,
-                  "Boolean": self.slave.getBoolean}.get(variable.type)
+                  "Boolean": self.slave.getBoolean, "String": self.slave.getString}.get(kind)
         if getter is None:
-            raise FmuError(f"instance {self.name!r}: cannot read {variable.type} variable {name!r} as a number")
-        return float(self._checked(f"fmi2Get{variable.type}", getter, [variable.valueReference])[0])
+            raise FmuError(f"instance {self.name!r}: cannot read {variable.type} variable {name!r}")
+        value = self._checked(f"fmi2Get{kind}", getter, [variable.valueReference])[0]
+        return (value or b"").decode("utf-8", "replace") if kind == "String" else float(value)

@@ -3,8 +3,9 @@
 The master holds every value as a float64 (histories, feeds, observers), so a port
 converts at the FMI boundary: an Integer is exact below 2**53; a value sent to an
 Integer variable is rounded to the nearest integer (halves to even, ``numpy.rint``); a
-Boolean reads as 0 or 1, and a value sent to a Boolean is true when it is not 0.
-String variables are parameters only: no port takes them.
+Boolean reads as 0 or 1, and a value sent to a Boolean is true when it is not 0.  A String is
+carried as its text's code in the run's ``TextTable`` (``texts.py``): read as the code of the
+FMU's text, written as the text of the code.
 """
 from __future__ import annotations
 
@@ -13,12 +14,14 @@ from typing import Protocol, Sequence
 
 import numpy as np
 
+from cosim.master.texts import TextTable
+
 
 class PortOwner(Protocol):
     """What a port needs of its instance: each variable's type and value reference, and checked FMI calls."""
 
     def reference(self, name: str) -> tuple[str, int]:
-        """(``Real``, ``Integer`` or ``Boolean``, value reference); an error for any other type."""
+        """(``Real``, ``Integer``, ``Boolean`` or ``String``, value reference); an error for any other type."""
 
     def call(self, function: str, *args) -> None: ...
 
@@ -68,10 +71,30 @@ class _IntegerGroup:
             self.buffer[k] = int(value)
 
 
-class TypedPort:
-    """A port over Real, Integer and Boolean variables: one FMI call per type, values as float64."""
+class _StringGroup:
+    """The String variables of a mixed port: texts at the FMU, their codes in the port's float64 buffer."""
 
-    def __init__(self, instance: PortOwner, names: Sequence[str], references: Sequence[tuple[str, int]]) -> None:
+    def __init__(self, positions: list[int], refs: list[int], texts: TextTable) -> None:
+        self.positions = np.array(positions, dtype=int)
+        self.n = len(refs)
+        self.vr = (ctypes.c_uint * self.n)(*refs)
+        self.buffer = (ctypes.c_char_p * self.n)()      # ctypes keeps the bytes it is given alive
+        self.texts = texts
+
+    def codes(self) -> list[float]:
+        return [self.texts.code((b or b"").decode("utf-8", "replace")) for b in self.buffer]
+
+    def to_fmu(self, values: np.ndarray) -> None:
+        for k, code in enumerate(values[self.positions].tolist()):
+            self.buffer[k] = self.texts.text(code).encode("utf-8")
+
+
+class TypedPort:
+    """A port over Real, Integer, Boolean and String variables: one FMI call per type, values as float64
+    (a String's as its code)."""
+
+    def __init__(self, instance: PortOwner, names: Sequence[str], references: Sequence[tuple[str, int]],
+                 texts: TextTable | None = None) -> None:
         self.instance = instance
         self.names = tuple(names)
         real = [k for k, (kind, _) in enumerate(references) if kind == "Real"]
@@ -80,6 +103,10 @@ class TypedPort:
         self._groups = [_IntegerGroup(kind, [k for k, (t, _) in enumerate(references) if t == kind],
                                       [vr for t, vr in references if t == kind])
                         for kind in ("Integer", "Boolean") if any(t == kind for t, _ in references)]
+        strings = [k for k, (kind, _) in enumerate(references) if kind == "String"]
+        if strings and texts is None:
+            raise ValueError("a port over String variables needs the run's TextTable")
+        self._strings = _StringGroup(strings, [references[k][1] for k in strings], texts) if strings else None
         self._buffer = np.zeros(len(self.names))
 
     def read(self) -> np.ndarray:
@@ -89,6 +116,9 @@ class TypedPort:
             self.instance.call(f"fmi2Get{group.kind}", group.vr, group.n, group.buffer)
             self._buffer[group.positions] = np.array(group.buffer[:], dtype=float) if group.kind == "Integer" \
                 else (np.array(group.buffer[:]) != 0).astype(float)
+        if self._strings is not None:
+            self.instance.call("fmi2GetString", self._strings.vr, self._strings.n, self._strings.buffer)
+            self._buffer[self._strings.positions] = self._strings.codes()
         return self._buffer
 
     @property
@@ -102,11 +132,15 @@ class TypedPort:
         for group in self._groups:
             group.to_fmu(self._buffer)
             self.instance.call(f"fmi2Set{group.kind}", group.vr, group.n, group.buffer)
+        if self._strings is not None:
+            self._strings.to_fmu(self._buffer)
+            self.instance.call("fmi2SetString", self._strings.vr, self._strings.n, self._strings.buffer)
 
 
-def make_port(instance: PortOwner, names: Sequence[str]) -> RealPort | TypedPort:
-    """The fast all-Real port, or a typed one when any variable is Integer or Boolean."""
+def make_port(instance: PortOwner, names: Sequence[str], texts: TextTable | None = None) -> RealPort | TypedPort:
+    """The fast all-Real port, or a typed one when any variable is Integer, Boolean or String (``texts``:
+    the run's table of String values)."""
     references = [instance.reference(n) for n in names]
     if all(kind == "Real" for kind, _ in references):
         return RealPort(instance, names, [vr for _, vr in references])
-    return TypedPort(instance, names, references)
+    return TypedPort(instance, names, references, texts)

@@ -17,7 +17,7 @@ import math
 
 import numpy as np
 from afc_slave_lib import support
-from afc_slave_lib.models import adaptive_fuzzy, fuzzy, units
+from afc_slave_lib.models import adaptive_fuzzy, fuzzy
 from pythonfmu import Fmi2Causality, Fmi2Variability, Integer, Real
 from pythonfmu.enums import Fmi2Initial, Fmi2Status
 
@@ -42,9 +42,7 @@ class AdaptiveFuzzyController(support.SlaveBase):
     description = "Direct adaptive fuzzy controller (L.X. Wang), 6x6 rules, one axis"
 
     output_dependencies = {"i_q": list(INPUTS)}
-    #: the design parameters are plain numbers; theta holds the rules' currents (i_q = theta^T xi, xi unitless)
-    variable_units = {**units.CONTROLLER_UNITS,
-                      **{name: units.CURRENT for name in (*adaptive_fuzzy.THETA_START_NAMES, *adaptive_fuzzy.THETA_NAMES)}}
+    variable_units = adaptive_fuzzy.VARIABLE_UNITS
     state_attributes = ("values", "theta_start", "theta")
     state_arrays = ("theta_start", "theta")
 

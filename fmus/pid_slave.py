@@ -8,7 +8,7 @@ from __future__ import annotations
 import math
 
 from pid_slave_lib import support
-from pid_slave_lib.models import adaptive_fuzzy, pid, units
+from pid_slave_lib.models import adaptive_fuzzy, pid
 from pythonfmu import Fmi2Causality, Fmi2Variability, Real
 from pythonfmu.enums import Fmi2Initial, Fmi2Status
 
@@ -21,8 +21,7 @@ class PidController(support.SlaveBase):
     description = "PID position controller, one axis (the baseline for the adaptive fuzzy controller)"
 
     output_dependencies = {"i_q": list(INPUTS)}
-    variable_units = {**units.CONTROLLER_UNITS,
-                      "integral": pid.INTEGRAL_UNIT, **pid.GAIN_UNITS}
+    variable_units = pid.VARIABLE_UNITS
     state_attributes = ("values",)
 
     def __init__(self, **kwargs):

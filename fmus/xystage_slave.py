@@ -16,9 +16,6 @@ from xystage_slave_lib import support
 from xystage_slave_lib.models import integrators, stage, units
 
 AXES = {"x": stage.X_AXIS, "y": stage.Y_AXIS}
-#: each axis' variables with a unit besides its parameters (``stage.PARAMETER_UNITS``)
-AXIS_UNITS = {"position_start": units.ANGLE, "velocity_start": units.ANGULAR_VELOCITY, "i_q": units.CURRENT,
-              "T_L": units.TORQUE, "position": units.ANGLE, "velocity": units.ANGULAR_VELOCITY}
 DESCRIPTIONS = {
     "Kt": "torque constant", "J": "moment of inertia", "B": "damping coefficient",
     "Fc": "Coulomb friction", "Fs": "static friction", "vs": "Stribeck velocity",
@@ -34,7 +31,7 @@ class XYStage(support.SlaveBase):
     #: Outputs are states: they depend on no input directly.
     output_dependencies = {f"{a}.{q}": [] for a in AXES for q in ("position", "velocity")}
     variable_units = {"max_internal_step": units.TIME,
-             **{f"{a}.{n}": u for a in AXES for n, u in {**stage.PARAMETER_UNITS, **AXIS_UNITS}.items()}}
+             **{f"{a}.{n}": u for a in AXES for n, u in stage.VARIABLE_UNITS.items()}}
     state_attributes = ("values", "started")
 
     def __init__(self, **kwargs):

@@ -144,3 +144,22 @@ record: [a.x.velocity, b.x.position]
     frame = pd.read_csv(out / "timeseries.csv")
     pd.testing.assert_frame_equal(pd.read_parquet(out / "timeseries.parquet"), frame, check_dtype=False, rtol=0)
     assert frame["a.x.velocity"].iloc[-1] > 0 and (frame["push"] == 2.0).all()     # the current drives the axis
+
+
+@pytest.mark.slow          # a co-simulation and a monolithic solve each
+@pytest.mark.parametrize("scenario_file, record", [("paper_circle.yaml", "controller_x.theta[3]"),
+                                                   ("csv_trajectory.yaml", "controller_y.integral")])
+def test_the_monolithic_run_s_parquet_carries_the_units_the_fmus_declare(fmu_dir, tmp_path, scenario_file, record):
+    """The monolithic model reads no FMU: its units come from the tables the FMUs are built from."""
+    from cosim.studies.run import simulate_monolithic
+
+    scenario = load_scenario(SCENARIOS / scenario_file)
+    scenario = with_overrides(scenario, duration=0.01, record=(*scenario.record, record))
+    units = {}
+    for kind, result in (("cosim", simulate(scenario, fmu_dir)), ("monolithic", simulate_monolithic(scenario))):
+        write_results(result, tmp_path / kind)
+        units[kind] = {f.name: (f.metadata or {}).get(b"unit", b"").decode()
+                       for f in pq.read_schema(tmp_path / kind / "timeseries.parquet")}
+    assert units["monolithic"] == units["cosim"]
+    assert units["monolithic"][record] == ("A" if "theta" in record else "rad.s")
+    assert units["monolithic"]["disturbance.x"] == "N.m" and units["monolithic"]["time"] == "s"

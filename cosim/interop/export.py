@@ -95,7 +95,7 @@ def standalone_system(scenario: Scenario, fmu_dir: Path | None = None) -> System
 
 def _typed_value(parent: ET.Element, namespace: str, variable, value) -> None:
     kind = "Integer" if variable.type in ("Integer", "Enumeration") else variable.type
-    text = repr(float(value)) if kind == "Real" else str(int(value))
+    text = repr(float(value)) if kind == "Real" else str(value) if kind == "String" else str(int(value))
     ET.SubElement(parent, f"{{{namespace}}}{kind}", value=text)
 
 

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import fuzzy
+from . import fuzzy, units
 
 #: How the fuzzy inputs ``z`` are formed, as exposed by the FMU parameter ``fuzzy_inputs``.
 FUZZY_INPUTS_STATE = 0   # z = (x, x'), as printed in section 4
@@ -27,6 +27,9 @@ FUZZY_INPUT_NAMES = {FUZZY_INPUTS_STATE: "state", FUZZY_INPUTS_ERROR: "error"}
 #: FMI names of the adaptive parameters theta (the controller's state) and of their start values (parameters)
 THETA_NAMES = tuple(f"theta[{i + 1}]" for i in range(fuzzy.RULE_COUNT))
 THETA_START_NAMES = tuple(f"theta_start[{i + 1}]" for i in range(fuzzy.RULE_COUNT))
+#: the controller FMU's variables with a unit: the design parameters are plain numbers; theta holds the rules'
+#: currents (i_q = theta^T xi, xi unitless)
+VARIABLE_UNITS = {**units.CONTROLLER_UNITS, **{name: units.CURRENT for name in (*THETA_START_NAMES, *THETA_NAMES)}}
 
 
 @dataclass(frozen=True)

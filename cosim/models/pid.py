@@ -11,10 +11,14 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from . import units
+
 #: the gains' units (``units.DEFINITIONS``): each term of i_q is a current (A)
 GAIN_UNITS = {"kp": "A/rad", "ki": "A/(rad.s)", "kd": "A.s/rad"}
 #: the integral of the position error
 INTEGRAL_UNIT = "rad.s"
+#: the PID controller FMU's variables with a unit
+VARIABLE_UNITS = {**units.CONTROLLER_UNITS, "integral": INTEGRAL_UNIT, **GAIN_UNITS}
 
 
 @dataclass(frozen=True)

@@ -49,6 +49,11 @@ PARAMETER_NAMES: tuple[str, ...] = tuple(f.name for f in fields(AxisParameters))
 PARAMETER_UNITS: dict[str, str] = {"Kt": "N.m/A", "J": "kg.m2", "B": "N.m.s/rad", "Fc": units.TORQUE,
                                    "Fs": units.TORQUE, "vs": units.ANGULAR_VELOCITY, "Kv": "N.m.s/rad",
                                    "sgn_epsilon": units.ANGULAR_VELOCITY}
+#: every variable of one axis with a unit: its parameters, start values, inputs and outputs (the stage FMU's
+#: ``<axis>.<name>``, the monolithic model's ``stage.<axis>.<name>``)
+VARIABLE_UNITS: dict[str, str] = {**PARAMETER_UNITS, "position_start": units.ANGLE,
+                                  "velocity_start": units.ANGULAR_VELOCITY, "i_q": units.CURRENT,
+                                  "T_L": units.TORQUE, "position": units.ANGLE, "velocity": units.ANGULAR_VELOCITY}
 
 #: x(0) = [1 0] of section 4: initial (position, velocity) of each axis.
 INITIAL_STATE = (1.0, 0.0)

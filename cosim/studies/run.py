@@ -331,7 +331,8 @@ def simulate_monolithic(scenario: Scenario, settings: monolithic.SolverSettings 
                                                  "atol": settings.atol,
                                                  "max_step": None if math.isinf(settings.max_step) else settings.max_step},
                "rhs_evaluations": solution.rhs_evaluations, "friction_events": len(solution.events)}
-    return RunResult(scenario, frame, _eq21(scenario, frame), status, reason, wall, error, details)
+    return RunResult(scenario, frame, _eq21(scenario, frame), status, reason, wall, error, details,
+                     units=model.column_units(list(frame.columns[1:])))
 
 
 def _thinned_frame(scenario: Scenario, frame: pd.DataFrame) -> pd.DataFrame:

@@ -21,6 +21,8 @@ Measured = tuple[float, float]
 
 class ControllerModel(Protocol):
     state_names: tuple[str, ...]
+    #: the controller FMU's variables with a unit (the table its build declares them from)
+    variable_units: Mapping[str, str]
 
     def initial_state(self) -> np.ndarray: ...
 
@@ -45,6 +47,7 @@ class AdaptiveFuzzyModel:
     theta_start: tuple[float, ...]
     law: adaptive_fuzzy.AdaptiveFuzzyLaw = field(init=False, compare=False, repr=False)
     state_names = adaptive_fuzzy.THETA_NAMES
+    variable_units = adaptive_fuzzy.VARIABLE_UNITS
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "law", adaptive_fuzzy.AdaptiveFuzzyLaw(self.params))
@@ -74,6 +77,7 @@ class PidModel:
     params: pid.PidParameters
     integral_start: float = 0.0
     state_names = ("integral",)
+    variable_units = pid.VARIABLE_UNITS
 
     @classmethod
     def from_parameters(cls, params: Mapping[str, float | int], instance: str) -> "PidModel":

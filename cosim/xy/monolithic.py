@@ -33,7 +33,7 @@ import pandas as pd
 
 from cosim.errors import CosimError
 from cosim.master.system import Source, SystemSpec, VariableRef
-from cosim.models import stage
+from cosim.models import stage, units
 from cosim.models.signals import Signal
 from cosim.scenario.xy_setup import AXES
 from cosim.xy.controller_models import ControllerModel, controller_model, refuse_unknown
@@ -235,6 +235,20 @@ class ClosedLoopModel:
             if name == source.name:
                 return lambda t, y, s=source: s.value(t)
         raise MonolithicError(f"recorded variable {name!r} has no counterpart in the monolithic model")
+
+    def column_units(self, columns: list[str]) -> dict[str, str]:
+        """``time`` and each of ``columns`` that has a unit -> its unit, from the tables the FMUs declare theirs
+        from (``cosim.models``): this model never reads an FMU.  A source's column has its target's unit, as
+        in a co-simulation (``cosim.master.units.column_units``)."""
+        found = {"time": units.TIME}
+        for loop in self.loops:
+            found.update({f"{STAGE}.{loop.axis}.{name}": unit for name, unit in stage.VARIABLE_UNITS.items()})
+            found.update({f"{controller_name(loop.axis)}.{name}": unit
+                          for name, unit in loop.controller.variable_units.items()})
+        for source in self.system.sources:
+            if str(source.target) in found:
+                found[source.name] = found[str(source.target)]
+        return {c: found[c] for c in ("time", *columns) if c in found}
 
     def columns(self, record: tuple[str, ...] = ()) -> list[str]:
         """The co-simulation's columns: connected outputs, then sources, then ``record``."""

@@ -77,8 +77,9 @@ def test_a_connection_of_mismatched_types_or_extrapolated_integers_is_refused(st
     assert message in done.stderr and not (tmp_path / "out").exists()
 
 
-def test_a_string_variable_is_refused_where_only_numbers_go(faulty_fmu, tmp_path):
-    done = run(tmp_path, f"system:\n  instances:\n    - {{name: f, fmu: {faulty_fmu}}}\nrecord: [f.fault]\n")
-    assert done.returncode == 2 and "Traceback" not in done.stderr
-    assert ("instance 'f': variable 'fault' is String: only Real, Integer and Boolean variables can be connected, "
-            "fed by a source or recorded (a String is set as a parameter)") in done.stderr
+def test_a_string_parameter_of_a_python_fmu_is_recorded_as_its_text(faulty_fmu, tmp_path):
+    done = run(tmp_path, f"system:\n  instances:\n    - {{name: f, fmu: {faulty_fmu}, parameters: {{fault: none}}}}\n"
+                         f"record: [f.fault, f.x]\n")
+    assert done.returncode == 0, done.stderr
+    frame = pd.read_csv(tmp_path / "out" / "timeseries.csv")
+    assert list(frame["f.fault"]) == ["none"] * 9 and len(frame["f.x"]) == 9

@@ -32,8 +32,8 @@ from pathlib import Path
 from cosim.errors import CosimError, RunCrashed, RunInterrupted
 from cosim.master.block_recorder import RecordedBlock
 from cosim.master.fmi.heartbeat import CallSite, Heartbeat
-from cosim.scenario.settings import Scenario
 from cosim.master.texts import read_texts
+from cosim.scenario.settings import Scenario
 from cosim.studies.run import Outcome, RunResult, described_columns, result_of, run_details
 from cosim.studies.stop_signals import StopSignals
 from cosim.studies.worker import STOP_REQUEST, WorkerFiles, read_message, rebuilt, run_worker

@@ -92,7 +92,8 @@ def test_the_models_import_only_each_other_since_every_fmu_bundles_a_copy_of_the
 MASTER_LAYERS: tuple[tuple[str, ...], ...] = (
     ("cosim.master.system", "cosim.master.timebase", "cosim.master.fmi", "cosim.master.instances",
      "cosim.master.history", "cosim.master.observers", "cosim.master.parameters",
-     "cosim.master.algorithms.dependencies", "cosim.master.algorithms.events", "cosim.master.units"),
+     "cosim.master.algorithms.dependencies", "cosim.master.algorithms.events", "cosim.master.units",
+     "cosim.master.series", "cosim.master.texts"),
     ("cosim.master.feeds", "cosim.master.connections", "cosim.master.manipulators", "cosim.master.algorithms.base",
      "cosim.master.algorithms.fixed_step"),
     ("cosim.master.execution",),

@@ -116,6 +116,7 @@ def test_a_string_connection_and_record_give_text_columns_equal_to_the_fmu_drive
     ("{from: a.label, to: b.note, approximation: linear}",
      "connection a.label -> b.note: String values are held (zoh), not extrapolated: remove the approximation")])
 @pytest.mark.parametrize("command", ["run", "check"])
+@pytest.mark.slow             # a command-line run each, about 2 s
 def test_a_string_connection_to_a_number_or_extrapolated_is_refused_at_its_key(stair, tmp_path, connection, message,
                                                                                 command):
     done = run(tmp_path, scenario_text(stair, f"  connections:\n    - {connection}\n"), command)

@@ -22,8 +22,9 @@ error-controlled stepping.
 from __future__ import annotations
 
 import math
+import sys
 from dataclasses import dataclass
-from typing import Any, Callable, Iterable, Sequence
+from typing import Any, Callable, Iterable, NoReturn, Sequence
 
 import numpy as np
 
@@ -32,6 +33,7 @@ from cosim.master.algorithms.base import SteppingAlgorithm
 from cosim.master.connections import connection_problem
 from cosim.master.feeds import ConnectionFeed, InstanceInputs
 from cosim.master.fmi.loader import FmuLoader
+from cosim.master.fmi.port import doubles
 from cosim.master.history import OutputHistory
 from cosim.master.instances import Instance, InstanceFactory
 from cosim.master.manipulators import ConnectionPerturbations, Manipulator, PinnedInputs, SignalSources
@@ -65,6 +67,8 @@ class Execution:
         self.observers = list(observers)
         self.record = tuple(record)
         self.divergence_limit = divergence_limit
+        #: a value is diverged outside [-bound, bound]: not finite, or beyond the limit
+        self._bound = divergence_limit if divergence_limit < math.inf else sys.float_info.max
         self.tick = 0
         self._stop_reason: str | None = None
         self.instances: dict[str, Instance] = {}
@@ -179,10 +183,14 @@ class Execution:
             self._register_input(fed, inputs, s.target, f"source {s.name!r}", tunable_allowed=True)
         self._inputs = {name: InstanceInputs(
             self.instances[name].port(inputs[name]),
-            [ConnectionFeed(producer, order, np.array(positions, dtype=int), np.array(columns, dtype=int))
+            [ConnectionFeed(self._histories[producer], order, tuple(positions), tuple(columns))
              for (producer, order), (positions, columns) in groups[name].items()])
             for name in self.instances}
+        self._clearing = [(self._inputs[name], self.rates[name]) for name in self.instances]
         self.source_names = [s.name for s in self.system.sources]
+        self._source_functions = [s.signal.derivative if s.derivative else s.signal.value for s in self.system.sources]
+        self._sources_tick: int | None = None
+        self._sources_now: list[float] = []
         self.columns = self.output_names + self.source_names
         self._record_ports = []
         for ref in self.record:
@@ -190,6 +198,10 @@ class Execution:
             if str(ref) not in self.columns:         # a connected output or a repeat is recorded once
                 self._record_ports.append(self.instances[ref.instance].port([ref.variable]))
                 self.columns.append(str(ref))
+        #: the row the observers get: a NumPy view of a C buffer that each communication point fills
+        self._cells = doubles(len(self.columns))
+        self._row = np.ctypeslib.as_array(self._cells) if self.columns else np.zeros(0)
+        self._history_list = list(self._histories.values())
         for observer in self.observers:
             observer.start(self.columns)
 
@@ -247,6 +259,15 @@ class Execution:
     def time_at(self, tick: int) -> float:
         return self.timebase.time(tick)
 
+    def source_values(self, tick: int) -> list[float]:
+        """Every source's value at ``tick``, in ``system.sources`` order: evaluated once per tick, for the
+        instances due then (``SignalSources``) and the observers alike."""
+        if tick != self._sources_tick:
+            t = self.timebase.time(tick)
+            self._sources_now = [value(t) for value in self._source_functions]
+            self._sources_tick = tick
+        return self._sources_now
+
     def is_due(self, name: str, tick: int) -> bool:
         return tick % self.rates[name] == 0
 
@@ -256,14 +277,14 @@ class Execution:
         ``latest_tick``: the newest sample time a producer's value may come from
         (Jacobi: the step's start); None takes the newest computed (Gauss-Seidel).
         """
-        self._inputs[name].fill(self._histories, latest_tick, start_tick, step_ticks)
+        self._inputs[name].fill(latest_tick, start_tick, step_ticks)
 
     def do_step(self, name: str, start_tick: int, step_ticks: int) -> None:
-        time, step = self.timebase.time(start_tick), step_ticks * self.step_size
+        time = self.timebase.time(start_tick)
         try:
-            self.instances[name].do_step(time, step)
+            self.instances[name].do_step(time, step_ticks * self.timebase.tick)
         except CosimError as exc:
-            raise type(exc)(f"at t = {time:.6g} s (step {step:g} s): {exc}") from None
+            raise type(exc)(f"at t = {time:.6g} s (step {step_ticks * self.timebase.tick:g} s): {exc}") from None
 
     def read_outputs(self, name: str, end_tick: int) -> None:
         self._histories[name].push(end_tick, self._output_ports[name].read())
@@ -276,7 +297,7 @@ class Execution:
 
     def newest_outputs(self) -> np.ndarray:
         """Every connected output's newest sample, in ``output_names`` order."""
-        return np.concatenate([h.newest() for h in self._histories.values()])
+        return np.array([value for history in self._history_list for value in history.newest()], dtype=float)
 
     # -- one step: manipulators, the algorithm, the observers -------------------------------
     def step(self, ticks: int = 1) -> float:
@@ -290,9 +311,10 @@ class Execution:
         if ticks != 1 and self.macro_ticks != 1:
             raise CosimError(f"a step of {ticks} ticks with instances on their own steps: multi-rate runs "
                              f"advance one base tick at a time")
-        for name in self.instances:
-            if self.is_due(name, self.tick):
-                self._inputs[name].clear()
+        tick = self.tick
+        for inputs, rate in self._clearing:
+            if tick % rate == 0:
+                inputs.clear()
         for manipulator in self.manipulators:
             manipulator.step(self, self.tick)
         self.algorithm.step(self, self.tick, ticks)
@@ -300,17 +322,25 @@ class Execution:
 
     def communicate(self) -> None:
         """Tell the observers the values at the present tick and check them for divergence."""
-        time = self.time
-        outputs = [self._histories[name].newest(self.tick) for name in self._histories]
-        sources = [s.value(time) for s in self.system.sources]
-        recorded = [port.read()[0] for port in self._record_ports]
-        values = np.concatenate((*outputs, sources, recorded))
+        tick = self.tick
+        time = self.timebase.time(tick)
+        values: list[float] = []
+        for history in self._history_list:
+            values += history.samples[-1] if history.ticks[-1] <= tick else history.newest(tick)
+        values += self.source_values(tick)
+        for port in self._record_ports:
+            values.append(port.read()[0])
+        self._cells[:] = values
         for observer in self.observers:
-            observer.observe(time, values)
-        bad = ~np.isfinite(values) | (np.abs(values) > self.divergence_limit)
-        if bad.any():
-            k = int(np.argmax(bad))
-            raise SimulationDiverged(time, self.columns[k], float(values[k]), self.divergence_limit)
+            observer.observe(time, self._row)
+        bound = self._bound
+        for value in values:
+            if not -bound <= value <= bound:       # NaN fails too
+                self._diverged(time, values)
+
+    def _diverged(self, time: float, values: list[float]) -> NoReturn:
+        k = next(k for k, value in enumerate(values) if not -self._bound <= value <= self._bound)
+        raise SimulationDiverged(time, self.columns[k], float(values[k]), self.divergence_limit)
 
     # -- between steps ---------------------------------------------------------------------
     def get(self, ref: VariableRef | str) -> float:

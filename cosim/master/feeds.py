@@ -16,8 +16,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-import numpy as np
-
 from cosim.master.history import OutputHistory, approximate
 from cosim.master.instances import Port
 
@@ -26,10 +24,14 @@ from cosim.master.instances import Port
 class ConnectionFeed:
     """Inputs of one consumer fed by one producer with one approximation order."""
 
-    producer: str
+    history: OutputHistory      # the producer's
     order: int
-    positions: np.ndarray       # into the consumer's input vector
-    columns: np.ndarray         # into the producer's output vector
+    positions: tuple[int, ...]  # into the consumer's input vector
+    columns: tuple[int, ...]    # into the producer's output vector
+
+    @property
+    def pairs(self) -> tuple[tuple[int, int], ...]:
+        return tuple(zip(self.positions, self.columns))
 
 
 @dataclass
@@ -41,23 +43,36 @@ class InstanceInputs:
     #: input position -> the value it gets instead
     assigned: dict[int, float] = field(default_factory=dict)
 
+    def __post_init__(self) -> None:
+        #: the zero-order holds as (history, (position, column) pairs): the common case, filled inline
+        self._held = [(feed.history, feed.pairs) for feed in self.feeds if feed.order == 0]
+        self._approximated = [feed for feed in self.feeds if feed.order != 0]
+
     def position(self, variable: str) -> int | None:
         return self.port.names.index(variable) if variable in self.port.names else None
 
     def clear(self) -> None:
         """Forget the manipulators' changes (at a step boundary, before they act again)."""
-        self.offsets.clear()
-        self.assigned.clear()
+        if self.offsets:
+            self.offsets.clear()
+        if self.assigned:
+            self.assigned.clear()
 
-    def fill(self, histories: dict[str, OutputHistory], latest_tick: int | None, start_tick: int,
-             step_ticks: int) -> None:
+    def fill(self, latest_tick: int | None, start_tick: int, step_ticks: int) -> None:
         """Write the inputs for the step ``[start_tick, start_tick + step_ticks]`` and send them."""
         if not self.port.names:
             return
         values = self.port.values
-        for feed in self.feeds:
-            values[feed.positions] = approximate(histories[feed.producer], feed.columns, feed.order,
-                                                 latest_tick, start_tick, step_ticks)
+        for history, pairs in self._held:
+            ticks = history.ticks
+            sample = history.samples[-1 if latest_tick is None or ticks[-1] <= latest_tick
+                                      else history.usable(latest_tick) - 1]
+            for position, column in pairs:
+                values[position] = sample[column]
+        for feed in self._approximated:
+            for position, value in zip(feed.positions, approximate(feed.history, feed.columns, feed.order,
+                                                                   latest_tick, start_tick, step_ticks)):
+                values[position] = value
         for position, offset in self.offsets.items():
             values[position] += offset
         for position, value in self.assigned.items():

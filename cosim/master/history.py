@@ -20,6 +20,9 @@ samples than the order needs (at the start), the order drops.
 """
 from __future__ import annotations
 
+import bisect
+from typing import Sequence
+
 import numpy as np
 
 ZERO_ORDER_HOLD, LINEAR, QUADRATIC = 0, 1, 2
@@ -29,42 +32,47 @@ DEPTH = 4
 
 
 class OutputHistory:
-    """The newest ``DEPTH`` output samples of one instance, newest last."""
+    """The newest ``DEPTH`` output samples of one instance, newest last.
+
+    Plain lists: a sample is one list of floats (the port's buffer copied), never changed after it is pushed,
+    so a snapshot copies the lists of samples and ticks only."""
 
     def __init__(self, width: int) -> None:
-        self.ticks = np.zeros(DEPTH, dtype=np.int64)
-        self.values = np.zeros((DEPTH, width))
-        self.count = 0
+        self.width = width
+        self.ticks: list[int] = []
+        self.samples: list[list[float]] = []
 
-    def push(self, tick: int, values: np.ndarray) -> None:
-        if self.count == DEPTH:
-            self.ticks[:-1] = self.ticks[1:]
-            self.values[:-1] = self.values[1:]
-            self.count -= 1
-        self.ticks[self.count] = tick
-        self.values[self.count] = values
-        self.count += 1
+    @property
+    def count(self) -> int:
+        return len(self.ticks)
 
-    def replace_newest(self, values: np.ndarray) -> None:
+    def push(self, tick: int, values: Sequence[float]) -> None:
+        """A new sample; ``values`` is copied (``values[:]``: a ctypes buffer's slice is a list)."""
+        if len(self.ticks) == DEPTH:
+            del self.ticks[0], self.samples[0]
+        self.ticks.append(tick)
+        self.samples.append(list(values[:]))
+
+    def replace_newest(self, values: Sequence[float]) -> None:
         """The newest sample holds other values at the same time (initialization)."""
-        self.values[self.count - 1] = values
+        self.samples[-1] = list(values[:])
 
     def usable(self, latest_tick: int | None) -> int:
         """How many of the oldest samples hold at or before ``latest_tick`` (None: all)."""
-        if latest_tick is None or self.ticks[self.count - 1] <= latest_tick:
-            return self.count
-        return int(np.searchsorted(self.ticks[: self.count], latest_tick, side="right"))
+        if latest_tick is None or self.ticks[-1] <= latest_tick:
+            return len(self.ticks)
+        return bisect.bisect_right(self.ticks, latest_tick)
 
-    def newest(self, latest_tick: int | None = None) -> np.ndarray:
-        return self.values[self.usable(latest_tick) - 1]
+    def newest(self, latest_tick: int | None = None) -> list[float]:
+        return self.samples[self.usable(latest_tick) - 1]
 
-    def snapshot(self) -> tuple[np.ndarray, np.ndarray, int]:
-        return self.ticks.copy(), self.values.copy(), self.count
+    def snapshot(self) -> tuple[list[int], list[list[float]]]:
+        return self.ticks[:], self.samples[:]
 
-    def restore(self, snapshot: tuple[np.ndarray, np.ndarray, int]) -> None:
-        ticks, values, self.count = snapshot
+    def restore(self, snapshot: tuple[list[int], list[list[float]]]) -> None:
+        ticks, samples = snapshot
         self.ticks[:] = ticks
-        self.values[:] = values
+        self.samples[:] = samples
 
 
 def lagrange_weights(ticks: np.ndarray, at: float) -> np.ndarray:
@@ -87,12 +95,13 @@ def mean_weights(ticks: np.ndarray, start: float, length: float) -> np.ndarray:
     return 0.5 * sum(lagrange_weights(ticks, start + node * length) for node in _GAUSS)
 
 
-def approximate(history: OutputHistory, columns: np.ndarray, order: int, latest_tick: int | None,
-                start_tick: int, step_ticks: int) -> np.ndarray:
+def approximate(history: OutputHistory, columns: Sequence[int], order: int, latest_tick: int | None,
+                start_tick: int, step_ticks: int) -> list[float]:
     """The values of ``columns`` to hold over a consumer's step ``[start_tick, start_tick + step_ticks]``."""
     n = history.usable(latest_tick)
     used = min(order + 1, n)
     if used <= 1 or step_ticks == 0:
-        return history.values[n - 1, columns]
-    weights = mean_weights(history.ticks[n - used:n], start_tick, step_ticks)
-    return weights @ history.values[n - used:n][:, columns]
+        newest = history.samples[n - 1]
+        return [newest[c] for c in columns]
+    weights = mean_weights(np.array(history.ticks[n - used:n], dtype=np.int64), start_tick, step_ticks)
+    return (weights @ np.array(history.samples[n - used:n])[:, list(columns)]).tolist()

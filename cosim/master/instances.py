@@ -11,9 +11,7 @@ and ``free_state`` for rollback; ``close`` once, whatever happened before.
 """
 from __future__ import annotations
 
-from typing import Any, Mapping, Protocol, Sequence
-
-import numpy as np
+from typing import Any, Mapping, MutableSequence, Protocol, Sequence
 
 from cosim.master.system import InstanceSpec
 
@@ -29,16 +27,17 @@ class InstanceTerminated(Exception):
 
 
 class Port(Protocol):
-    """A fixed list of Real variables of one instance, read or written in one call."""
+    """A fixed list of Real variables of one instance, read or written in one call.
+
+    Its buffer is a sequence of floats whose elements are cheap to read and write one by one and whose
+    slice ``[:]`` is a copy (a ctypes array of doubles, ``fmi.port.doubles``)."""
 
     names: tuple[str, ...]
+    #: the buffer that ``flush`` sends and ``read`` fills; fill it in place
+    values: MutableSequence[float]
 
-    @property
-    def values(self) -> np.ndarray:
-        """The buffer that ``flush`` sends; fill it in place."""
-
-    def read(self) -> np.ndarray:
-        """The current values (a view that the next read overwrites)."""
+    def read(self) -> MutableSequence[float]:
+        """The current values (the buffer, which the next read overwrites)."""
 
     def flush(self) -> None: ...
 

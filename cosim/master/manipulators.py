@@ -43,6 +43,9 @@ class ManipulatorHost(Protocol):
 
     def is_due(self, name: str, tick: int) -> bool: ...
 
+    def source_values(self, tick: int) -> Sequence[float]:
+        """The system's sources at ``tick``, in order (evaluated once per tick)."""
+
 
 class Manipulator(Protocol):
     """Acts on the inputs at step boundaries; the call order is in the module's docstring."""
@@ -58,27 +61,32 @@ class Manipulator(Protocol):
     def restore(self, state: Any) -> None: ...
 
 
-class _TargetedSignals:
-    """Signals that act on resolved input positions, each evaluated at its instance's step start."""
+class SignalSources:
+    """Each source's value (or derivative) replaces its target's input for the step.
 
-    def __init__(self, targets: Sequence[tuple[VariableRef, Any]]) -> None:
-        self._targets = tuple(targets)
-        self._resolved: tuple[tuple[str, int, Any], ...] = ()
+    ``sources`` are the host's, in its order: the values come from ``host.source_values``, which the
+    observers get too, so each source is evaluated once per tick."""
+
+    def __init__(self, sources: Sequence[Source]) -> None:
+        self._targets = tuple(s.target for s in sources)
+        #: per instance: its ``assigned`` entries and the (input position, source index) pairs it gets
+        self._resolved: tuple[tuple[str, dict[int, float], tuple[tuple[int, int], ...]], ...] = ()
 
     def bind(self, host: ManipulatorHost) -> None:
-        self._resolved = tuple((ref.instance, host.input_position(ref), what) for ref, what in self._targets)
+        fed: dict[str, list[tuple[int, int]]] = {}
+        for k, ref in enumerate(self._targets):
+            fed.setdefault(ref.instance, []).append((host.input_position(ref), k))
+        self._resolved = tuple((name, host.inputs(name).assigned, tuple(pairs)) for name, pairs in fed.items())
 
     def initialize(self, host: ManipulatorHost) -> None:
         self.step(host, 0)
 
     def step(self, host: ManipulatorHost, tick: int) -> None:
-        t = host.time_at(tick)
-        for instance, position, what in self._resolved:
+        values = host.source_values(tick)
+        for instance, assigned, pairs in self._resolved:
             if host.is_due(instance, tick):
-                self._apply(host.inputs(instance), position, what, t)
-
-    def _apply(self, inputs: InstanceInputs, position: int, what: Any, t: float) -> None:
-        raise NotImplementedError
+                for position, k in pairs:
+                    assigned[position] = values[k]
 
     def save(self) -> None:
         """Nothing to save: the values follow from the time alone."""
@@ -87,24 +95,33 @@ class _TargetedSignals:
         pass
 
 
-class SignalSources(_TargetedSignals):
-    """Each source's value (or derivative) replaces its target's input for the step."""
-
-    def __init__(self, sources: Sequence[Source]) -> None:
-        super().__init__([(s.target, s) for s in sources])
-
-    def _apply(self, inputs: InstanceInputs, position: int, source: Source, t: float) -> None:
-        inputs.assigned[position] = source.value(t)
-
-
-class ConnectionPerturbations(_TargetedSignals):
-    """A signal added to what a connection feeds its target (measurement noise)."""
+class ConnectionPerturbations:
+    """A signal added to what a connection feeds its target (measurement noise), evaluated at the target's
+    step start."""
 
     def __init__(self, connections: Sequence[Connection]) -> None:
-        super().__init__([(c.target, c.perturbation) for c in connections if c.perturbation is not None])
+        self._targets = tuple((c.target, c.perturbation) for c in connections if c.perturbation is not None)
+        self._resolved: tuple[tuple[str, int, Signal], ...] = ()
 
-    def _apply(self, inputs: InstanceInputs, position: int, signal: Signal, t: float) -> None:
-        inputs.offsets[position] = signal.value(t)
+    def bind(self, host: ManipulatorHost) -> None:
+        self._resolved = tuple((ref.instance, host.input_position(ref), signal) for ref, signal in self._targets)
+
+    def initialize(self, host: ManipulatorHost) -> None:
+        self.step(host, 0)
+
+    def step(self, host: ManipulatorHost, tick: int) -> None:
+        if not self._resolved:
+            return
+        t = host.time_at(tick)
+        for instance, position, signal in self._resolved:
+            if host.is_due(instance, tick):
+                host.inputs(instance).offsets[position] = signal.value(t)
+
+    def save(self) -> None:
+        """Nothing to save: the values follow from the time alone."""
+
+    def restore(self, state: None) -> None:
+        pass
 
 
 class PinnedInputs:

@@ -18,6 +18,7 @@ import numpy as np
 from fmpy.model_description import CoSimulation, ModelDescription, ScalarVariable, Unknown
 
 from cosim.errors import FmuError, close_matches
+from cosim.master.fmi.port import doubles
 from cosim.master.system import Connection, InstanceSpec, SystemSpec, VariableRef
 
 #: (values by name, time, step) -> None: advance the values in place over one step
@@ -67,18 +68,14 @@ class MockPort:
                 raise FmuError(f"instance {instance.name!r}: variable {name!r} is not Real")
         self.instance = instance
         self.names = tuple(names)
-        self._buffer = np.zeros(len(self.names))
+        self.values = doubles(len(self.names))
 
-    @property
-    def values(self) -> np.ndarray:
-        return self._buffer
-
-    def read(self) -> np.ndarray:
-        self._buffer[:] = [self.instance.get_value(n) for n in self.names]
-        return self._buffer
+    def read(self):
+        self.values[:] = [self.instance.get_value(n) for n in self.names]
+        return self.values
 
     def flush(self) -> None:
-        self.instance.set_values(dict(zip(self.names, self._buffer.tolist())))
+        self.instance.set_values(dict(zip(self.names, self.values[:])))
 
 
 @dataclass

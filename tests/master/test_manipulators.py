@@ -113,15 +113,15 @@ def test_a_jump_between_communication_points_is_fed_from_its_own_time_on(algorit
     assert steps[k - 1].step == pytest.approx(3e-5) and steps[k].step == pytest.approx(1.7e-4)
 
 
-def test_a_source_of_a_slow_instance_is_evaluated_once_per_step_of_it():
-    """Multi-rate: the instance steps every 3 ticks, so the source manipulator evaluates it then only
-    (20 steps in 0.6 s), not at every tick; the recorded column is evaluated at each of the 60 points."""
+def test_a_source_is_evaluated_once_per_communication_point_for_the_observers_and_its_slow_instance():
+    """Multi-rate: the instance steps every 3 ticks (20 steps in 0.6 s) and gets the source's value at each of
+    its step starts; the source is evaluated once at each of the 61 points (t0 included), whoever asks."""
     calls = []
 
     class Counting:
         def value(self, t):
             calls.append(t)
-            return 1.0
+            return 2.0 * t
 
         def derivative(self, t):
             return 0.0
@@ -131,7 +131,8 @@ def test_a_source_of_a_slow_instance_is_evaluated_once_per_step_of_it():
 
     system = SystemSpec((InstanceSpec("a", FMU, {}, 3e-2),), (), (Source("drive", VariableRef("a", "u"), Counting()),))
     with mock_execution(system, 1e-2, Jacobi(), stop_time=0.6) as ex:
-        recorded = len(calls)
         ex.run_until(0.6)
-    communication_points = 60
-    assert len(calls) - recorded == 20 + communication_points
+        steps = ex._factory.opened["a"].steps
+        points = [ex.time_at(k) for k in range(61)]
+    assert calls == points
+    assert len(steps) == 20 and all(s.inputs["u"] == 2.0 * s.time for s in steps)

@@ -16,7 +16,7 @@ import logging
 import os
 import time
 import weakref
-from typing import Sequence
+from typing import Callable, NoReturn, Sequence
 
 from cosim.errors import FmuError
 from cosim.master.fmi import pythonfmu_exit
@@ -114,6 +114,7 @@ class FmuInstance:
         finally:
             os.chdir(cwd)                        # fmpy changes into the binary's folder and stays there on failure
         self._functions = None if call_logger else self.slave._functions
+        self._callers: dict[str, Callable[..., None]] = {}
         self._instantiated = False
         self._status = 0                         # the newest failing call's status
         self.fatal = False
@@ -157,25 +158,49 @@ class FmuInstance:
         return "".join(f"\n  [{label}] {_condensed(text)}" for label, _, text in relevant)
 
     def call(self, function: str, *args) -> None:
-        """Call an FMI function of this instance; a failing status becomes an FmuError.
+        """Call an FMI function of this instance; a failing status becomes an FmuError."""
+        self.caller(function)(*args)
+
+    def caller(self, function: str) -> Callable[..., None]:
+        """``call`` of ``function`` with every look-up done once (made on first use, then kept).
 
         The hot path (ports, fmi2DoStep): the C function itself, whose argument types fmpy has set, without
-        fmpy's Python wrapper around it; with ``--fmi-log`` the wrapper stays, as it writes each call."""
-        functions = self._functions
-        if functions is None:
-            self._checked(function, getattr(self.slave, function), self.slave.component, *args)
-            return
-        heartbeat = self._heartbeat
-        heartbeat.call = self._codes[function]
-        started = time.perf_counter()
-        status = functions[function](self.slave.component, *args)
-        self.statistics.add(function, time.perf_counter() - started, heartbeat.time)
-        if status > _WARNING:
-            self._status = status
-            self.fatal = self.fatal or status >= _FATAL
-            label = _STATUS[status] if 0 <= status < len(_STATUS) else "illegal return code"
-            raise FmuError(f"instance {self.name!r}: {function} failed with status {status} ({label})."
-                           f"{self._recent_messages()}")
+        fmpy's Python wrapper around it, the statistics counted inline; with ``--fmi-log`` the wrapper stays,
+        as it writes each call."""
+        made = self._callers.get(function)
+        if made is None:
+            made = self._callers[function] = self._make_caller(function)
+        return made
+
+    def _make_caller(self, function: str) -> Callable[..., None]:
+        slave = self.slave
+        if self._functions is None:
+            method = getattr(slave, function)
+            return lambda *args: self._checked(function, method, slave.component, *args)
+        c_function, heartbeat, code = self._functions[function], self._heartbeat, self._codes[function]
+        statistics, clock = self.statistics, time.perf_counter
+
+        def call(*args) -> None:
+            heartbeat.call = code
+            started = clock()
+            status = c_function(slave.component, *args)
+            elapsed = clock() - started
+            statistics.calls += 1
+            statistics.total += elapsed
+            if elapsed > statistics.slowest:
+                statistics.slowest, statistics.slowest_function, statistics.slowest_time = \
+                    elapsed, function, heartbeat.time
+            if status > _WARNING:
+                self._failed(function, status)
+
+        return call
+
+    def _failed(self, function: str, status: int) -> NoReturn:
+        self._status = status
+        self.fatal = self.fatal or status >= _FATAL
+        label = _STATUS[status] if 0 <= status < len(_STATUS) else "illegal return code"
+        raise FmuError(f"instance {self.name!r}: {function} failed with status {status} ({label})."
+                       f"{self._recent_messages()}")
 
     def setup(self, start_time: float, stop_time: float | None) -> None:
         self._checked("fmi2SetupExperiment", self.slave.setupExperiment, startTime=start_time, stopTime=stop_time)
@@ -206,7 +231,7 @@ class FmuInstance:
         self._heartbeat.time = time
         logged = self._errors_logged
         try:
-            self.call("fmi2DoStep", time, step, 1)
+            self.caller("fmi2DoStep")(time, step, 1)
         except FmuError:
             if self._status == _DISCARD and self._errors_logged == logged and self._terminated():
                 raise InstanceTerminated(self.name, time) from None

@@ -2,16 +2,14 @@
 
 The master holds every value as a float64 (histories, feeds, observers), so a port
 converts at the FMI boundary: an Integer is exact below 2**53; a value sent to an
-Integer variable is rounded to the nearest integer (halves to even, ``numpy.rint``); a
+Integer variable is rounded to the nearest integer (halves to even, as ``numpy.rint``); a
 Boolean reads as 0 or 1, and a value sent to a Boolean is true when it is not 0.
 String variables are parameters only: no port takes them.
 """
 from __future__ import annotations
 
 import ctypes
-from typing import Protocol, Sequence
-
-import numpy as np
+from typing import Callable, Protocol, Sequence
 
 
 class PortOwner(Protocol):
@@ -20,7 +18,14 @@ class PortOwner(Protocol):
     def reference(self, name: str) -> tuple[str, int]:
         """(``Real``, ``Integer`` or ``Boolean``, value reference); an error for any other type."""
 
-    def call(self, function: str, *args) -> None: ...
+    def caller(self, function: str) -> Callable[..., None]:
+        """A checked call of the FMI function ``function`` (statuses, statistics, heartbeat)."""
+
+
+def doubles(n: int) -> ctypes.Array:
+    """A buffer of ``n`` C doubles: FMI reads into it and sends it as it is, and Python reads or writes one
+    element of it for a fraction of what a NumPy element costs; ``buffer[:]`` copies it into a list."""
+    return (ctypes.c_double * n)()
 
 
 class RealPort:
@@ -32,40 +37,46 @@ class RealPort:
         refs = [instance.reference(n)[1] for n in self.names] if refs is None else refs
         self._n = len(refs)
         self._vr = (ctypes.c_uint * self._n)(*refs)
-        self._buffer = np.zeros(self._n)
-        self._ptr = self._buffer.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
+        #: the buffer that ``read`` fills and ``flush`` sends
+        self.values = doubles(self._n)
+        self._get = instance.caller("fmi2GetReal")
+        self._set = instance.caller("fmi2SetReal")
 
-    def read(self) -> np.ndarray:
-        """The current values (a view that the next read overwrites)."""
+    def read(self) -> ctypes.Array:
+        """The current values (the buffer, which the next read overwrites)."""
         if self._n:
-            self.instance.call("fmi2GetReal", self._vr, self._n, self._ptr)
-        return self._buffer
-
-    @property
-    def values(self) -> np.ndarray:
-        """The buffer that ``flush`` sends; fill it in place."""
-        return self._buffer
+            self._get(self._vr, self._n, self.values)
+        return self.values
 
     def flush(self) -> None:
         if self._n:
-            self.instance.call("fmi2SetReal", self._vr, self._n, self._ptr)
+            self._set(self._vr, self._n, self.values)
 
 
 class _IntegerGroup:
     """The Integer (or Boolean: fmi2Boolean is an int) variables of a mixed port."""
 
-    def __init__(self, kind: str, positions: list[int], refs: list[int]) -> None:
+    def __init__(self, instance: PortOwner, kind: str, positions: list[int], refs: list[int]) -> None:
         self.kind = kind
-        self.positions = np.array(positions, dtype=int)
+        self.positions = positions
         self.n = len(refs)
         self.vr = (ctypes.c_uint * self.n)(*refs)
         self.buffer = (ctypes.c_int * self.n)()
+        self.get = instance.caller(f"fmi2Get{kind}")
+        self.set = instance.caller(f"fmi2Set{kind}")
 
-    def to_fmu(self, values: np.ndarray) -> None:
-        chosen = values[self.positions]
-        converted = (chosen != 0) if self.kind == "Boolean" else np.rint(chosen)
-        for k, value in enumerate(converted.tolist()):
-            self.buffer[k] = int(value)
+    def read_into(self, values: ctypes.Array) -> None:
+        self.get(self.vr, self.n, self.buffer)
+        boolean = self.kind == "Boolean"
+        for position, value in zip(self.positions, self.buffer):
+            values[position] = float(value != 0) if boolean else float(value)
+
+    def send_from(self, values: ctypes.Array) -> None:
+        """Halves round to even (as ``numpy.rint``); a Boolean is true when its value is not 0."""
+        boolean = self.kind == "Boolean"
+        for k, position in enumerate(self.positions):
+            self.buffer[k] = int(values[position] != 0) if boolean else round(values[position])
+        self.set(self.vr, self.n, self.buffer)
 
 
 class TypedPort:
@@ -74,34 +85,29 @@ class TypedPort:
     def __init__(self, instance: PortOwner, names: Sequence[str], references: Sequence[tuple[str, int]]) -> None:
         self.instance = instance
         self.names = tuple(names)
-        real = [k for k, (kind, _) in enumerate(references) if kind == "Real"]
-        self._real = RealPort(instance, [self.names[k] for k in real], [references[k][1] for k in real])
-        self._real_positions = np.array(real, dtype=int)
-        self._groups = [_IntegerGroup(kind, [k for k, (t, _) in enumerate(references) if t == kind],
+        self._real_positions = [k for k, (kind, _) in enumerate(references) if kind == "Real"]
+        self._real = RealPort(instance, [self.names[k] for k in self._real_positions],
+                              [references[k][1] for k in self._real_positions])
+        self._groups = [_IntegerGroup(instance, kind, [k for k, (t, _) in enumerate(references) if t == kind],
                                       [vr for t, vr in references if t == kind])
                         for kind in ("Integer", "Boolean") if any(t == kind for t, _ in references)]
-        self._buffer = np.zeros(len(self.names))
+        self.values = doubles(len(self.names))
 
-    def read(self) -> np.ndarray:
-        if len(self._real_positions):
-            self._buffer[self._real_positions] = self._real.read()
+    def read(self) -> ctypes.Array:
+        if self._real_positions:
+            for position, value in zip(self._real_positions, self._real.read()):
+                self.values[position] = value
         for group in self._groups:
-            self.instance.call(f"fmi2Get{group.kind}", group.vr, group.n, group.buffer)
-            self._buffer[group.positions] = np.array(group.buffer[:], dtype=float) if group.kind == "Integer" \
-                else (np.array(group.buffer[:]) != 0).astype(float)
-        return self._buffer
-
-    @property
-    def values(self) -> np.ndarray:
-        return self._buffer
+            group.read_into(self.values)
+        return self.values
 
     def flush(self) -> None:
-        if len(self._real_positions):
-            self._real.values[:] = self._buffer[self._real_positions]
+        if self._real_positions:
+            for k, position in enumerate(self._real_positions):
+                self._real.values[k] = self.values[position]
             self._real.flush()
         for group in self._groups:
-            group.to_fmu(self._buffer)
-            self.instance.call(f"fmi2Set{group.kind}", group.vr, group.n, group.buffer)
+            group.send_from(self.values)
 
 
 def make_port(instance: PortOwner, names: Sequence[str]) -> RealPort | TypedPort:

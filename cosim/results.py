@@ -7,12 +7,14 @@ computed up to that point.
 """
 from __future__ import annotations
 
+import csv
 import json
 import os
 import tempfile
 from pathlib import Path
-from typing import Any, Callable, Iterable, Mapping
+from typing import IO, Any, Callable, Iterable, Mapping
 
+import numpy as np
 import pandas as pd
 
 
@@ -68,9 +70,27 @@ def write_csv_chunks(path: Path, chunks: Iterable[pd.DataFrame]) -> Path:
     def write(p: Path) -> None:
         with open(p, "w", newline="", encoding="utf-8") as file:
             for k, chunk in enumerate(chunks):
-                _csv_ready(chunk).to_csv(file, index=False, header=k == 0, float_format=format_float, na_rep="nan")
+                if _all_floats(chunk):
+                    _write_floats(file, chunk, header=k == 0)
+                else:
+                    _csv_ready(chunk).to_csv(file, index=False, header=k == 0, float_format=format_float,
+                                             na_rep="nan")
 
     return write_atomically(path, write)
+
+
+def _all_floats(frame: pd.DataFrame) -> bool:
+    return len(frame) > 0 and all(isinstance(c, str) for c in frame.columns) \
+        and all(dtype == np.float64 for dtype in frame.dtypes)
+
+
+def _write_floats(file: IO[str], frame: pd.DataFrame, header: bool) -> None:
+    """A frame of float64 columns as pandas' ``to_csv`` writes it with ``format_float`` and ``na_rep="nan"``
+    (``repr`` of a float is ``format_float``'s text, ``nan`` included), a tenth of its time: pandas calls the
+    formatter once per value through its own machinery."""
+    if header:
+        csv.writer(file, lineterminator="\n").writerow(frame.columns)
+    file.write("".join([",".join(map(float.__repr__, row)) + "\n" for row in frame.to_numpy().tolist()]))
 
 
 def write_parquet_chunks(path: Path, chunks: Iterable[pd.DataFrame], units: Mapping[str, str] | None = None) -> Path:

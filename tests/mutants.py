@@ -47,8 +47,8 @@ MUTANTS = (
     Mutant("accept-up-to-2", "cosim/master/algorithms/step_control.py", "if error <= 1.0 or ticks == low:",
            "if error <= 2.0 or ticks == low:",
            ("tests/test_master_fmus.py::test_error_control_meets_its_tolerance_with_fewer_steps_than_a_fixed_step",)),
-    Mutant("sources-at-step-end", "cosim/master/manipulators.py", "t = host.time_at(tick)",
-           "t = host.time_at(tick + 1)", ("tests/master/test_manipulators.py",)),
+    Mutant("sources-at-step-end", "cosim/master/manipulators.py", "values = host.source_values(tick)",
+           "values = host.source_values(tick + 1)", ("tests/master/test_manipulators.py",)),
     Mutant("friction-times-J", "cosim/models/stage.py",
            "- load_torque - friction_torque(v, p, direction)) / p.J",
            "- load_torque - p.J * friction_torque(v, p, direction)) / p.J", ("tests/test_physics_by_hand.py",)),
@@ -71,8 +71,8 @@ MUTANTS = (
            "            instance.set_values(spec.parameters)", ("tests/master",)),
     Mutant("saved-states-never-freed", "cosim/master/execution.py", "self.instances[name].free_state(state)", "pass",
            ("tests/master",)),
-    Mutant("sources-evaluated-at-every-tick", "cosim/master/manipulators.py", "if host.is_due(instance, tick):",
-           "if True:", ("tests/master",)),
+    Mutant("sources-evaluated-once-per-run", "cosim/master/execution.py", "if tick != self._sources_tick:",
+           "if self._sources_tick is None:", ("tests/master",)),
 )
 
 

@@ -395,7 +395,8 @@ class Execution:
         while self.tick < end:
             if self._stop_reason is not None:
                 raise RunInterrupted(f"{self._stop_reason} at t = {self.time:.6g} s")
-            self.step()
+            self.advance()
+            self.communicate()
 
     def run_points(self, points: Iterable[int]) -> None:
         """Step to each of ``points`` (increasing ticks) in turn and communicate there: uneven steps."""

@@ -47,6 +47,7 @@ class InstanceInputs:
         #: the zero-order holds as (history, (position, column) pairs): the common case, filled inline
         self._held = [(feed.history, feed.pairs) for feed in self.feeds if feed.order == 0]
         self._approximated = [feed for feed in self.feeds if feed.order != 0]
+        self._sent = bool(self.port.names)
 
     def position(self, variable: str) -> int | None:
         return self.port.names.index(variable) if variable in self.port.names else None
@@ -60,7 +61,7 @@ class InstanceInputs:
 
     def fill(self, latest_tick: int | None, start_tick: int, step_ticks: int) -> None:
         """Write the inputs for the step ``[start_tick, start_tick + step_ticks]`` and send them."""
-        if not self.port.names:
+        if not self._sent:
             return
         values = self.port.values
         for history, pairs in self._held:

@@ -144,6 +144,8 @@ class PinnedInputs:
         self.step(host, 0)
 
     def step(self, host: ManipulatorHost, tick: int) -> None:
+        if not self._pinned:
+            return
         for (instance, position), value in self._pinned.items():
             host.inputs(instance).assigned[position] = value
 

@@ -43,8 +43,11 @@ class TimeBase:
             raise CosimError(f"base step must be a finite number > 0, got {self.tick!r}")
 
     def time(self, ticks: int) -> float:
-        exact = self.exact.get(ticks)
-        return self.start + ticks * self.tick if exact is None else exact
+        if self.exact:
+            exact = self.exact.get(ticks)
+            if exact is not None:
+                return exact
+        return self.start + ticks * self.tick
 
     def ticks(self, duration: float, what: str) -> int:
         """``duration`` as a whole number of ticks, or a clear error naming ``what``."""

@@ -55,12 +55,12 @@ class GaussSeidel:
         self.order = self.requested
 
     def initialize(self, host: AlgorithmHost) -> None:
-        self._due = due_schedule(host, self.order)
+        self._due = tuple(tuple((name, host.rates[name]) for name in due) for due in due_schedule(host, self.order))
 
     def step(self, host: AlgorithmHost, tick: int, ticks: int) -> None:
-        for name in self._due[tick % host.macro_ticks]:
-            length = host.rates[name] * ticks
-            host.set_inputs(name, tick, length, latest_tick=None)
+        for name, rate in self._due[tick % host.macro_ticks]:
+            length = rate * ticks
+            host.set_inputs(name, tick, length, None)
             host.do_step(name, tick, length)
             host.read_outputs(name, tick + length)
 

@@ -115,6 +115,7 @@ class FmuInstance:
             os.chdir(cwd)                        # fmpy changes into the binary's folder and stays there on failure
         self._functions = None if call_logger else self.slave._functions
         self._callers: dict[str, Callable[..., None]] = {}
+        self._step = self.caller("fmi2DoStep")
         self._instantiated = False
         self._status = 0                         # the newest failing call's status
         self.fatal = False
@@ -157,12 +158,9 @@ class FmuInstance:
         relevant = [m for m in self.messages if m[0] != "ok"][-count:]
         return "".join(f"\n  [{label}] {_condensed(text)}" for label, _, text in relevant)
 
-    def call(self, function: str, *args) -> None:
-        """Call an FMI function of this instance; a failing status becomes an FmuError."""
-        self.caller(function)(*args)
-
     def caller(self, function: str) -> Callable[..., None]:
-        """``call`` of ``function`` with every look-up done once (made on first use, then kept).
+        """A call of this instance's FMI ``function`` (its three arguments after the instance), a failing status
+        an FmuError, with every look-up done once (made on first use, then kept).
 
         The hot path (ports, fmi2DoStep): the C function itself, whose argument types fmpy has set, without
         fmpy's Python wrapper around it, the statistics counted inline; with ``--fmi-log`` the wrapper stays,
@@ -180,10 +178,10 @@ class FmuInstance:
         c_function, heartbeat, code = self._functions[function], self._heartbeat, self._codes[function]
         statistics, clock = self.statistics, time.perf_counter
 
-        def call(*args) -> None:
+        def call(first, second, third) -> None:       # every function a port or step calls takes three
             heartbeat.call = code
             started = clock()
-            status = c_function(slave.component, *args)
+            status = c_function(slave.component, first, second, third)
             elapsed = clock() - started
             statistics.calls += 1
             statistics.total += elapsed
@@ -231,7 +229,7 @@ class FmuInstance:
         self._heartbeat.time = time
         logged = self._errors_logged
         try:
-            self.caller("fmi2DoStep")(time, step, 1)
+            self._step(time, step, 1)
         except FmuError:
             if self._status == _DISCARD and self._errors_logged == logged and self._terminated():
                 raise InstanceTerminated(self.name, time) from None

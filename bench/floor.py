@@ -479,20 +479,20 @@ import cosim.cli
 from cosim.master.execution import Execution
 from cosim.studies import run
 mark("imported")
-initialize, step, write_results = Execution.initialize, Execution.step, run.write_results
+initialize, advance, write_results = Execution.initialize, Execution.advance, run.write_results
 def initialize_marked(self):
     mark("fmus")
     initialize(self)
-def step_marked(self, ticks=1):
+def advance_marked(self, ticks=1):
     mark("first_step")
-    Execution.step = step
-    return step(self, ticks)
+    Execution.advance = advance
+    return advance(self, ticks)
 def write_marked(*args, **kwargs):
     mark("writing")
     written = write_results(*args, **kwargs)
     mark("written")
     return written
-Execution.initialize, Execution.step, run.write_results = initialize_marked, step_marked, write_marked
+Execution.initialize, Execution.advance, run.write_results = initialize_marked, advance_marked, write_marked
 sys.exit(cosim.cli.main(sys.argv[1:]))
 """
 #: the milestones, in order, and the phase that ends at each

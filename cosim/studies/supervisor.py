@@ -28,6 +28,7 @@ import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Callable
 
 from cosim.errors import CosimError, RunCrashed, RunInterrupted
 from cosim.master.block_recorder import RecordedBlock
@@ -53,9 +54,11 @@ class _Ending:
 
 
 def run_supervised(scenario: Scenario, fmu_dir: Path | None, workdir: Path, stops: StopSignals,
-                   step_timeout: float = 60.0, log_calls: bool = False) -> RunResult:
+                   step_timeout: float = 60.0, log_calls: bool = False,
+                   on_time: Callable[[float], None] | None = None) -> RunResult:
     """Co-simulate ``scenario`` in a worker process, in ``workdir``: its fmu.log stays there, and so does the
     block of rows (``BLOCK_NAME``) that the result reads until the caller has written the files and removes it.
+    ``on_time(t)`` is called every ``POLL`` seconds with the start time of the worker's newest step (progress).
 
     Set-up errors raise as in-process; a worker that dies or hangs gives a partial result
     (``RunCrashed``), or raises it when nothing was recorded.
@@ -73,7 +76,7 @@ def run_supervised(scenario: Scenario, fmu_dir: Path | None, workdir: Path, stop
         if pid == 0:
             run_worker(scenario, fmu_dir, files, heartbeat, parent)
         _own_group(pid)
-        ending = _watch(pid, heartbeat, stops, step_timeout)
+        ending = _watch(pid, heartbeat, stops, step_timeout, on_time)
         return _result(scenario, ending, files, stops)
     except BaseException:
         files.block.unlink(missing_ok=True)
@@ -84,13 +87,16 @@ def run_supervised(scenario: Scenario, fmu_dir: Path | None, workdir: Path, stop
             leftover.unlink(missing_ok=True)
 
 
-def _watch(pid: int, heartbeat: Heartbeat, stops: StopSignals, step_timeout: float) -> _Ending:
+def _watch(pid: int, heartbeat: Heartbeat, stops: StopSignals, step_timeout: float,
+           on_time: Callable[[float], None] | None) -> _Ending:
     started = time.monotonic()
     pidfd = os.pidfd_open(pid)
     try:
         beat, changed, requested, killed = (heartbeat.call, heartbeat.time), time.monotonic(), False, None
         while not select.select([pidfd], [], [], POLL)[0]:
             now = time.monotonic()
+            if on_time is not None:
+                on_time(float(heartbeat.time))
             if stops.received is not None and not requested:
                 heartbeat.stop = stops.received         # the worker reads why, then stops at a step boundary
                 os.kill(pid, STOP_REQUEST)

@@ -58,7 +58,7 @@ def run_worker(scenario: Scenario, fmu_dir: Path | None, files: WorkerFiles, hea
     try:
         for signum in EXIT_CODES:
             signal.signal(signum, signal.SIG_IGN)
-        _die_with(parent)
+        die_with(parent)
         os.setpgid(0, 0)
         stop = StopRequests()
         signal.signal(STOP_REQUEST, lambda _signum, _frame: stop.request(REASONS.get(heartbeat.stop, "stopped")))
@@ -83,7 +83,7 @@ def run_worker(scenario: Scenario, fmu_dir: Path | None, files: WorkerFiles, hea
         os._exit(code)
 
 
-def _die_with(parent: int) -> None:
+def die_with(parent: int) -> None:
     """SIGKILL when the supervisor dies (it holds the folder's lock: an orphan would keep it locked)."""
     import ctypes
 

@@ -1,0 +1,171 @@
+"""The local backend: each case in a fresh process of its own, at most ``workers`` at once.
+
+A supervised run forks its worker, and forking a process that has threads
+(pyarrow's and matplotlib's, once a case has written its files) can deadlock
+the child.  So no case runs in a long-lived pool process: each is a new
+process made by multiprocessing's *forkserver*, a single-threaded server
+started once per command with the cosim modules already imported (a case
+starts in milliseconds, not the half second of a fresh interpreter).  The
+case process runs ``case_job.run_case`` (which forks the supervised worker
+from it: it is single-threaded), sends its events and its outcome through a
+pipe, and exits.
+
+A case process leads a process group of its own (a terminal's Ctrl-C reaches
+the command only, which passes it on once to every running case) and dies with
+the command (``PR_SET_PDEATHSIG``).  A case process that dies without an
+outcome (killed from outside) is a partial case naming how it ended.
+"""
+from __future__ import annotations
+
+import multiprocessing
+import multiprocessing.connection
+import os
+import signal
+import time
+import traceback
+from collections import deque
+from dataclasses import dataclass
+from typing import Iterator, Sequence
+
+from cosim.studies.case_job import NOT_RUN, CaseJob, CaseOutcome, run_case
+from cosim.studies.executor import CaseEvent, Report
+from cosim.studies.stop_signals import StopSignals
+from cosim.studies.supervisor import KILL_AFTER
+from cosim.studies.worker import die_with
+
+#: how often a case reports the simulated time it reached [s]
+PROGRESS_EVERY = 0.25
+#: a case process that has not ended this long after it was asked to stop is killed [s]
+STOP_GRACE = KILL_AFTER + 10.0
+_POLL = 0.1
+
+
+def _context() -> multiprocessing.context.BaseContext:
+    context = multiprocessing.get_context("forkserver")
+    context.set_forkserver_preload(["cosim.studies.local_pool"])
+    return context
+
+
+def case_process(job: CaseJob, conn: multiprocessing.connection.Connection) -> None:
+    """The body of one case's process (a Dask backend can start it the same way): run the job, send
+    ``("started",)``, ``("progress", t)`` and last ``("outcome", CaseOutcome)`` through ``conn``.
+
+    It dies with the process that made it (the forkserver, which ends with the command)."""
+    with StopSignals() as stops:               # first: a stop passed on at once is noted, not a KeyboardInterrupt
+        os.setpgid(0, 0)
+        die_with(os.getppid())
+        conn.send(("started",))
+        sent = [0.0]
+
+        def on_time(t: float) -> None:
+            now = time.monotonic()
+            if now - sent[0] >= PROGRESS_EVERY:
+                sent[0] = now
+                conn.send(("progress", t))
+
+        try:
+            outcome = run_case(job, stops, on_time)
+        except BaseException as exc:           # a bug of ours: the case is partial, the study goes on
+            traceback.print_exc()
+            outcome = CaseOutcome(job.key, "partial", f"the case's process failed: {type(exc).__name__}: {exc}", 0.0)
+        conn.send(("outcome", outcome))
+        conn.close()
+
+
+@dataclass
+class _Running:
+    job: CaseJob
+    process: multiprocessing.process.BaseProcess
+    conn: multiprocessing.connection.Connection
+    outcome: CaseOutcome | None = None
+    stop_sent: float | None = None
+
+
+class LocalPool:
+    """``workers`` case processes at once on this machine."""
+
+    def __init__(self, workers: int) -> None:
+        self.workers = workers
+
+    def describe(self) -> str:
+        return f"{self.workers} local worker process{'es' if self.workers != 1 else ''}"
+
+    def run(self, jobs: Sequence[CaseJob], stops: StopSignals, report: Report) -> Iterator[CaseOutcome]:
+        context = _context()
+        waiting = deque(jobs)
+        running: dict[int, _Running] = {}              # by the process's sentinel
+        try:
+            while waiting or running:
+                while waiting and len(running) < self.workers and stops.received is None:
+                    case = self._start(context, waiting.popleft())
+                    running[case.process.sentinel] = case
+                if stops.received is not None:
+                    self._stop(running.values(), stops.received)
+                if not running:
+                    break
+                ready = multiprocessing.connection.wait([*running, *(c.conn for c in running.values())], _POLL)
+                for case in list(running.values()):
+                    if case.conn in ready:
+                        self._receive(case, report)
+                    if case.process.sentinel in ready:
+                        self._receive(case, report)            # the outcome may still be in the pipe
+                        yield self._ended(case, stops)
+                        del running[case.process.sentinel]
+        finally:
+            for case in running.values():                      # the caller left early (an exception)
+                self._kill(case)
+
+    @staticmethod
+    def _start(context, job: CaseJob) -> _Running:
+        ours, theirs = context.Pipe(duplex=False)
+        process = context.Process(target=case_process, args=(job, theirs), name=f"cosim case {job.key}")
+        process.start()
+        theirs.close()
+        return _Running(job, process, ours)
+
+    @staticmethod
+    def _receive(case: _Running, report: Report) -> None:
+        try:
+            while case.conn.poll():
+                message = case.conn.recv()
+                if message[0] == "started":
+                    report(CaseEvent("started", case.job.key))
+                elif message[0] == "progress":
+                    report(CaseEvent("progress", case.job.key, time=message[1]))
+                else:
+                    case.outcome = message[1]
+        except (EOFError, OSError):
+            pass
+
+    def _stop(self, running, signum: int) -> None:
+        now = time.monotonic()
+        for case in running:
+            if case.stop_sent is None:
+                case.stop_sent = now
+                try:
+                    os.kill(case.process.pid, signum)
+                except ProcessLookupError:
+                    pass
+            elif now - case.stop_sent > STOP_GRACE:
+                self._kill(case)
+
+    @staticmethod
+    def _kill(case: _Running) -> None:
+        try:
+            os.killpg(case.process.pid, signal.SIGKILL)
+        except (ProcessLookupError, PermissionError):
+            pass
+        case.process.join()
+
+    @staticmethod
+    def _ended(case: _Running, stops: StopSignals) -> CaseOutcome:
+        case.process.join()
+        case.conn.close()
+        if case.outcome is not None:
+            return case.outcome
+        if stops.received is not None:
+            return CaseOutcome(case.job.key, NOT_RUN, f"{stops.reason} before the case started", 0.0)
+        code = case.process.exitcode
+        how = (f"was killed by {signal.Signals(-code).name}" if code is not None and code < 0
+               else f"ended with exit code {code}")
+        return CaseOutcome(case.job.key, "partial", f"the case's process {how} before it reported an outcome", 0.0)

@@ -50,31 +50,42 @@ def _solver(args: argparse.Namespace):
     return SolverSettings(args.method, args.rtol, args.atol)
 
 
+def _job(args: argparse.Namespace, scenario, work: Path):
+    """The case job of ``scenario`` under the command's options, writing into ``work``."""
+    from cosim.studies.case_job import CaseJob
+    from cosim.studies.manifest import fmu_identities, run_options
+
+    return CaseJob(scenario.name, scenario, run_options(args), tuple(fmu_identities(scenario, args)), work)
+
+
 def _run_one(args: argparse.Namespace, scenario, work: Path, stops):
-    """Run one scenario (a supervised worker, or the monolithic model here) and write its files into ``work``."""
-    from cosim.studies.manifest import fmu_identities, run_manifest, utc_now
-    from cosim.studies.run import simulate_monolithic, write_results
-    from cosim.studies.supervisor import BLOCK_NAME, run_supervised
+    """Run one scenario here (a supervised worker, or the monolithic model) with a progress bar on a terminal,
+    and write its files into ``work``."""
+    from cosim.studies.case_job import run_job, write_case
+    from cosim.studies.manifest import utc_now
+    from cosim.studies.progress import RunProgress, wanted
+
+    job = _job(args, scenario, work)            # the FMUs identified for the run manifest, before the run
+    started = utc_now()
+    with RunProgress(scenario.name, scenario.duration, scenario.step, wanted(args.quiet)) as bar:
+        result = run_job(job, stops, bar.on_time)
+    written = write_case(job, result, started)
+    _print_case(scenario, result)
+    return result, written
+
+
+def _print_case(scenario, result) -> None:
+    """What a run prints: how it was computed, its eq. 21 beside the paper's."""
     from cosim.xy.metrics import summary_table
 
-    started, fmus = utc_now(), fmu_identities(scenario, args)    # for the run manifest, before the run
-    if args.monolithic:
-        result = simulate_monolithic(scenario, _solver(args), stops=stops)
-        how = f"monolithic, {args.method} rtol {args.rtol:g} atol {args.atol:g}"
-    else:
-        timeout = scenario.step_timeout if args.step_timeout is None else args.step_timeout
-        result = run_supervised(scenario, Path(args.fmu_dir) if args.fmu_dir else None, work, stops, timeout,
-                                args.fmi_log)
-        control = result.details.get("step_control")
+    if result.details.get("model") == "monolithic":
+        solver = result.details["solver"]
+        how = f"monolithic, {solver['method']} rtol {solver['rtol']:g} atol {solver['atol']:g}"
+    elif control := result.details.get("step_control"):
         how = (f"error-controlled steps (rtol {control['rtol']:g}, atol {control['atol']:g}: "
-               f"{control['accepted_steps']} accepted, {control['rejected_steps']} rejected), {scenario.coupling}"
-               if control else f"step {scenario.step:g} s, {scenario.coupling}")
-    result.manifest = run_manifest(scenario, args, fmus, started, result.status)
-    with _writing_results(work):
-        written = write_results(result, work)
-    (work / BLOCK_NAME).unlink(missing_ok=True)          # the supervised run's rows, now in the files
-    if (work / "fmu.log").exists():
-        written.append(work / "fmu.log")
+               f"{control['accepted_steps']} accepted, {control['rejected_steps']} rejected), {scenario.coupling}")
+    else:
+        how = f"step {scenario.step:g} s, {scenario.coupling}"
     print(f"{scenario.name}: {scenario.duration:g} s, {how}, {result.series.rows} points, "
           f"{result.wall_time:.1f} s wall time")
     if result.metrics is not None:
@@ -84,7 +95,6 @@ def _run_one(args: argparse.Namespace, scenario, work: Path, stops):
         print(f"eq. 21 tracking error: none, {result.metrics_note}")
     if "ended_by" in result.details:
         print(f"note: {result.reason}")
-    return result, written
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -109,28 +119,15 @@ def _run_into(args: argparse.Namespace, cases, out: Path, single: bool, stops: S
     """Run the cases into ``out`` (replaced as a whole at the end); the results and the exit code."""
     from cosim.studies.run_folder import RunFolder
 
-    results, written = [], []
     _stop_if_asked(stops)
     try:
         with RunFolder(out, args.overwrite) as folder:
             staged = folder.work
-            for case in cases:
-                if stops.received is not None:
-                    break                                  # the cases not run are not in the table
-                work = folder.work if single else folder.work / case.name.replace("/", "_")
-                work.mkdir(exist_ok=True)
-                try:
-                    result, files = _run_one(args, case, work, stops)
-                except RunInterrupted:
-                    if single or not results:
-                        raise
-                    break
-                except CosimError as exc:              # one case of a sweep: recorded, and the others go on
-                    if single or isinstance(exc, ResultsNotWritten):
-                        raise
-                    result, files = _failed_case(case, exc, work)
-                results.append(result)
-                written += files
+            if single:
+                result, written = _run_one(args, cases[0], folder.work, stops)
+                results = [result]
+            else:
+                results, written = _run_study(args, cases, out, folder.work, stops)
             _stop_if_asked(stops, results)
             if not single:
                 from cosim.studies.sweep import write_study_record, write_sweep_table
@@ -156,6 +153,45 @@ def _run_into(args: argparse.Namespace, cases, out: Path, single: bool, stops: S
     return results, EXIT_PARTIAL if any(r.status != "complete" for r in results) else 0
 
 
+def _run_study(args: argparse.Namespace, cases, out: Path, work: Path, stops: StopSignals):
+    """The cases of a sweep on the executor, each into its folder in ``work``; complete cases of an earlier run
+    in ``out`` are taken instead of run again (unless ``--no-resume``).  The results in the cases' order."""
+    from cosim.studies.case_job import NOT_RUN
+    from cosim.studies.executor import check_workers, run_cases
+    from cosim.studies.local_pool import LocalPool
+    from cosim.studies.progress import StudyProgress, wanted
+    from cosim.studies.resume import EarlierStudy
+
+    jobs = []
+    for case in cases:
+        (work / case.name.replace("/", "_")).mkdir()
+        jobs.append(_job(args, case, work / case.name.replace("/", "_")))
+    earlier = EarlierStudy(out)
+    reuse = (lambda job: None) if args.no_resume else earlier.reuse
+    backend = LocalPool(min(check_workers(args.workers), len(jobs)))
+    with StudyProgress(f"{len(jobs)} cases on {backend.describe()}", len(jobs), wanted(args.quiet)) as bar:
+        outcomes = run_cases(jobs, backend, stops, bar.report, reuse)
+    by_key = {job.key: job for job in jobs}
+    results, written = [], []
+    for outcome in outcomes:
+        if outcome.error is not None and outcome.error[0] == ResultsNotWritten.__name__:
+            raise ResultsNotWritten(outcome.reason)
+        if outcome.status == NOT_RUN:
+            continue                                   # stopped before it began: not in the table
+        result = outcome.result(by_key[outcome.key])
+        if outcome.reused:
+            print(f"{result.scenario.name}: complete in the earlier run in {out} (same case_key): taken, not run")
+        else:
+            _print_case(result.scenario, result)
+        results.append(result)
+        written += outcome.files
+    reused = sum(o.reused for o in outcomes)
+    if reused:
+        print(f"resumed: {reused} of {len(jobs)} cases taken from the earlier run in {out}; "
+              f"--no-resume runs every case again", file=sys.stderr)
+    return results, written
+
+
 @contextlib.contextmanager
 def _writing_results(where: Path) -> Iterator[None]:
     """An OSError while the results are written (a full disk, a file size limit): exit 3, one line, no traceback."""
@@ -163,14 +199,6 @@ def _writing_results(where: Path) -> Iterator[None]:
         yield
     except OSError as exc:
         raise ResultsNotWritten(f"cannot write the results in {where}: {exc.strerror or exc}") from None
-
-
-def _failed_case(case, error: CosimError, work: Path):
-    """A sweep case that could not run (a set-up error, a crash before any row): its folder says why."""
-    from cosim.studies.run import RunResult, write_results
-
-    result = RunResult(case, None, None, "partial", str(error), 0.0, error)
-    return result, write_results(result, work)
 
 
 def _stop_if_asked(stops: StopSignals, results: list | None = None) -> None:
@@ -409,6 +437,26 @@ def _add_model_options(parser: argparse.ArgumentParser, fmu_default: Path) -> No
                              "and the monolithic model alike")
 
 
+def _whole(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got {text!r}")
+    return value
+
+
+def _add_study_options(parser: argparse.ArgumentParser) -> None:
+    from cosim.studies.executor import default_workers
+
+    parser.add_argument("--workers", type=_whole, default=default_workers(), metavar="N",
+                        help="cases run at once, each in a process of its own (default: the cores this process may "
+                             "use, %(default)s)")
+    parser.add_argument("--quiet", action="store_true",
+                        help="no progress bar (there is none either when stderr is not a terminal)")
+
+
 def make_parser() -> argparse.ArgumentParser:
     from cosim.fmu_build import DEFAULT_FMU_DIR
 
@@ -446,6 +494,10 @@ def make_parser() -> argparse.ArgumentParser:
     run.add_argument("--coupling", choices=("jacobi", "gauss-seidel"), help="override the coupling")
     run.add_argument("--monolithic", action="store_true",
                      help="solve the closed loop as one ODE instead of co-simulating the FMUs; same files")
+    _add_study_options(run)
+    run.add_argument("--no-resume", action="store_true",
+                     help="a sweep: run every case again, even those an earlier run into --out completed with the "
+                          "same scenario, FMUs and options (by default those are taken, not run)")
     _add_solver_options(run)
     run.set_defaults(func=_run)
 
@@ -478,6 +530,7 @@ def make_parser() -> argparse.ArgumentParser:
     cmp.add_argument("--stable-step-tolerance", type=_fraction, default=0.02,
                      help="relative width at which the bisection stops (default: %(default)g)")
     _add_solver_options(cmp)
+    _add_study_options(cmp)
     cmp.set_defaults(func=_compare)
 
     check = sub.add_parser(
@@ -536,6 +589,7 @@ def make_parser() -> argparse.ArgumentParser:
     report.add_argument("--fmu-dir", help=f"folder with the built FMUs (default: {DEFAULT_FMU_DIR})")
     report.add_argument("--duration", type=float, help="override every scenario's duration [s]")
     _add_solver_options(report)
+    _add_study_options(report)
     report.set_defaults(func=_report)
     return parser
 

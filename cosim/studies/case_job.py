@@ -32,12 +32,13 @@ from cosim.scenario.settings import Scenario
 from cosim.studies.manifest import build_manifest, resolved, software, utc_now
 from cosim.studies.run import RunResult, simulate_monolithic, write_results
 from cosim.studies.stop_signals import StopSignals
+from cosim.studies.supervisor import BLOCK_NAME, run_supervised
 from cosim.studies.worker import portable, rebuilt
 
 #: a case that was stopped before its first step: nothing was computed, it is not in the study's table
 NOT_RUN = "not run"
 #: the run options that change no result (they only change what is logged): left out of ``case_key``
-UNKEYED_OPTIONS = ("fmi_log", "step_timeout", "overwrite", "workers", "quiet", "no_resume")
+UNKEYED_OPTIONS = ("fmi_log", "step_timeout", "overwrite")
 
 
 @dataclass(frozen=True)
@@ -102,11 +103,15 @@ class CaseOutcome:
     error: tuple[str, str, int, dict] | None = None
     #: taken from an earlier run of the study (``resume``), not run again
     reused: bool = False
+    #: column -> unit (timeseries.parquet's field metadata)
+    units: dict[str, str] = field(default_factory=dict)
+    #: an error-controlled run's accepted and rejected steps
+    step_log: pd.DataFrame | None = None
 
     def result(self, job: CaseJob) -> RunResult:
         """The outcome as the ``RunResult`` the studies compute with (the error rebuilt with its exit code)."""
         return RunResult(job.scenario, self.series, self.metrics, self.status, self.reason, self.wall_time,
-                         rebuilt(self.error), self.details)
+                         rebuilt(self.error), self.details, self.step_log, units=self.units)
 
 
 def case_key(job: CaseJob) -> str:
@@ -132,41 +137,31 @@ def _without_fmu_paths(value: Any) -> Any:
 
 
 def run_case(job: CaseJob, stops: StopSignals, on_time: Callable[[float], None] | None = None) -> CaseOutcome:
-    """Run ``job`` here: a supervised worker forked from this process (which must be single-threaded), or the
-    monolithic model in it.  ``on_time(t)``: the simulated time reached, about every 0.1 s.  Never raises for
-    a case that fails: the outcome says why."""
+    """Run ``job`` here (``run_job``) and write its files (``write_case``); never raises for a case that fails:
+    the outcome says why.  The calling process must be single-threaded (the supervised worker is forked from it)."""
     started = utc_now()
     try:
-        result = _run(job, stops, on_time)
+        result = run_job(job, stops, on_time)
     except RunInterrupted as exc:
         return CaseOutcome(job.key, NOT_RUN, str(exc), 0.0, error=portable(exc))
-    except ResultsNotWritten as exc:
-        return CaseOutcome(job.key, "partial", str(exc), 0.0, error=portable(exc))
     except CosimError as exc:                      # set-up error, or a crash before any row: recorded, others go on
         result = RunResult(job.scenario, None, None, "partial", str(exc), 0.0, exc)
-    result.manifest = {**build_manifest(job.scenario, list(job.fmus), job.options, started, utc_now(), result.status),
-                       "case_key": case_key(job)}
     outcome = CaseOutcome(job.key, result.status, result.reason, result.wall_time, result.metrics, result.details,
-                          result.series.rows, error=portable(result.error))
+                          result.series.rows, error=portable(result.error), units=result.units,
+                          step_log=result.step_log)
     if job.out_dir is None:
         outcome.series = result.results
         return outcome
     try:
-        outcome.files = write_results(result, job.out_dir)
-    except OSError as exc:
-        error = ResultsNotWritten(f"cannot write the results in {job.out_dir}: {exc.strerror or exc}")
-        return CaseOutcome(job.key, "partial", str(error), result.wall_time, error=portable(error))
-    finally:
-        from cosim.studies.supervisor import BLOCK_NAME
-
-        (job.out_dir / BLOCK_NAME).unlink(missing_ok=True)      # the supervised run's rows, now in the files
-    if (job.out_dir / "fmu.log").exists():
-        outcome.files.append(job.out_dir / "fmu.log")
+        outcome.files = write_case(job, result, started)
+    except ResultsNotWritten as exc:
+        return CaseOutcome(job.key, "partial", str(exc), result.wall_time, error=portable(exc))
     return outcome
 
 
-def _run(job: CaseJob, stops: StopSignals, on_time: Callable[[float], None] | None) -> RunResult:
-    from cosim.studies.supervisor import run_supervised
+def run_job(job: CaseJob, stops: StopSignals, on_time: Callable[[float], None] | None = None) -> RunResult:
+    """The case's run: a supervised worker forked from this process, or the monolithic model in it.  Set-up errors
+    raise as ``cosim run`` reports them; ``on_time(t)``: the simulated time reached, about every 0.1 s."""
     from cosim.xy.monolithic import SolverSettings
 
     options = job.options
@@ -181,3 +176,19 @@ def _run(job: CaseJob, stops: StopSignals, on_time: Callable[[float], None] | No
         result = run_supervised(job.scenario, job.fmu_dir, Path(workdir), stops, timeout,
                                 bool(options.get("fmi_log")), on_time)
         return dataclasses.replace(result, series=result.results)       # the rows, before their folder goes
+
+
+def write_case(job: CaseJob, result: RunResult, started: str) -> list[Path]:
+    """Write ``result`` into ``job.out_dir`` with its manifest (and ``case_key``); an OSError (a full disk) is
+    ``ResultsNotWritten``.  ``started``: ``utc_now()`` before the run."""
+    result.manifest = {**build_manifest(job.scenario, list(job.fmus), job.options, started, utc_now(), result.status),
+                       "case_key": case_key(job)}
+    try:
+        written = write_results(result, job.out_dir)
+    except OSError as exc:
+        raise ResultsNotWritten(f"cannot write the results in {job.out_dir}: {exc.strerror or exc}") from None
+    finally:
+        (job.out_dir / BLOCK_NAME).unlink(missing_ok=True)      # the supervised run's rows, now in the files
+    if (job.out_dir / "fmu.log").exists():
+        written.append(job.out_dir / "fmu.log")
+    return written

@@ -1,0 +1,87 @@
+"""Progress bars on the terminal (tqdm, on stderr): one for a long run, one for a study.
+
+A run's bar counts simulated seconds and shows the steps per second, from the
+supervisor's heartbeat (the start time of the worker's newest step); it
+appears only once the run has taken ``DELAY`` seconds.  A study's bar counts
+finished cases and shows how many run and how many failed; tqdm's rate gives
+the time left.  Without a terminal on stderr, or with ``--quiet``, there is no
+bar at all: the command prints its final lines only.
+"""
+from __future__ import annotations
+
+import sys
+import time
+from typing import TextIO
+
+from tqdm import tqdm
+
+from cosim.studies.case_job import NOT_RUN
+from cosim.studies.executor import CaseEvent
+
+#: a run's bar appears after this many seconds of wall time
+DELAY = 2.0
+
+
+def wanted(quiet: bool, stream: TextIO | None = None) -> bool:
+    """Bars only on a terminal, and not with ``--quiet``."""
+    stream = sys.stderr if stream is None else stream
+    return not quiet and stream.isatty()
+
+
+class RunProgress:
+    """The bar of one run: ``on_time(t)`` with the simulated time reached."""
+
+    def __init__(self, name: str, duration: float, step: float, enabled: bool) -> None:
+        self.step = step
+        self.bar = tqdm(total=duration, desc=name, unit="s sim", delay=DELAY, disable=not enabled, leave=False,
+                        bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.3g}/{total:g} s [{elapsed}<{remaining}"
+                                   "{postfix}]")
+        self._last = (0.0, time.monotonic())
+
+    def on_time(self, t: float) -> None:
+        if self.bar.disable or t <= self.bar.n:
+            return
+        now = time.monotonic()
+        t0, w0 = self._last
+        if now - w0 >= 0.5:
+            self.bar.set_postfix_str(f"{(t - t0) / self.step / (now - w0):,.0f} steps/s", refresh=False)
+            self._last = (t, now)
+        self.bar.update(t - self.bar.n)
+
+    def __enter__(self) -> "RunProgress":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.bar.close()
+
+
+class StudyProgress:
+    """The bar of a study of ``total`` cases; pass ``report`` to ``executor.run_cases``."""
+
+    def __init__(self, what: str, total: int, enabled: bool) -> None:
+        self.bar = tqdm(total=total, desc=what, unit="case", disable=not enabled, leave=False)
+        self.running: set[str] = set()
+        self.failed = 0
+        self.reused = 0
+
+    def report(self, event: CaseEvent) -> None:
+        if event.kind == "started":
+            self.running.add(event.key)
+        elif event.kind == "finished":
+            self.running.discard(event.key)
+            outcome = event.outcome
+            if outcome is not None and outcome.status == NOT_RUN:
+                return
+            self.failed += outcome is not None and outcome.status != "complete"
+            self.reused += outcome is not None and outcome.reused
+            self.bar.update(1)
+        else:
+            return
+        self.bar.set_postfix_str(f"running {len(self.running)}, failed {self.failed}"
+                                 + (f", reused {self.reused}" if self.reused else ""))
+
+    def __enter__(self) -> "StudyProgress":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.bar.close()

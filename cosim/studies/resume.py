@@ -1,0 +1,64 @@
+"""Resuming a study: the cases an earlier run of it into the same folder completed are taken, not run again.
+
+A sweep's folder is replaced as a whole when the study ends (``RunFolder``),
+and an interrupted study commits the cases that finished (the interrupted one
+partial).  A rerun into the same ``--out`` looks at each case's folder there:
+if its ``run.json`` says complete and its manifest's ``case_key`` equals the
+new job's (the same resolved case, FMUs by SHA-256, result-changing options
+and versions), its files are hard-linked into the new run's folder (the
+earlier folder is untouched until the new run commits) and the case counts
+as done.  Partial cases (interrupted, diverged, crashed) run again.
+"""
+from __future__ import annotations
+
+import json
+import os
+import shutil
+from pathlib import Path
+
+from cosim.studies.case_job import CaseJob, CaseOutcome, case_key
+from cosim.studies.run_folder import RUN_MARKER
+
+#: the files a complete case's folder must hold to be taken
+REQUIRED = ("timeseries.csv", "timeseries.parquet", "metrics.json", RUN_MARKER)
+
+
+class EarlierStudy:
+    """The cases of an earlier run of a sweep in ``folder`` (a sweep's run.json at its top), if any."""
+
+    def __init__(self, folder: Path) -> None:
+        self.folder = Path(folder)
+        self.is_sweep = _read(self.folder / RUN_MARKER).get("kind") == "sweep"
+
+    def reuse(self, job: CaseJob) -> CaseOutcome | None:
+        """The earlier case's outcome, its files linked into ``job.out_dir``; None if it must run again."""
+        if not self.is_sweep or job.out_dir is None:
+            return None
+        earlier = self.folder / job.out_dir.name
+        run = _read(earlier / RUN_MARKER)
+        if run.get("status") != "complete" or run.get("manifest", {}).get("case_key") != case_key(job):
+            return None
+        if not all((earlier / name).is_file() for name in REQUIRED):
+            return None
+        metrics = _read(earlier / "metrics.json")
+        shutil.copytree(earlier, job.out_dir, copy_function=_link, dirs_exist_ok=True)
+        files = sorted(p for p in job.out_dir.iterdir() if p.is_file())
+        details = {k: run[k] for k in ("model", "coupling", "step_control") if k in run}
+        return CaseOutcome(job.key, "complete", None, float(run.get("wall_time_s", 0.0)), metrics.get("eq21"),
+                           details, int(run.get("steps_recorded", 0)), files=files, reused=True)
+
+
+def _link(source: str, target: str) -> None:
+    """A hard link (the files are never changed in place: each is written anew and renamed), else a copy."""
+    try:
+        os.link(source, target)
+    except OSError:
+        shutil.copy2(source, target)
+
+
+def _read(path: Path) -> dict:
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return {}
+    return data if isinstance(data, dict) else {}

@@ -19,8 +19,9 @@ $(FMUS) &: $(STAMP) $(SLAVE_SOURCES)
 
 fmus: $(FMUS)
 
+# the paper's circle under both readings of the gains (as printed, and as exchanged), two cases at once
 demo: $(FMUS)
-	$(BIN)/cosim run scenarios/paper_circle.yaml --out results/paper_circle
+	$(BIN)/cosim run scenarios/paper_circle.yaml scenarios/paper_circle_gains_swapped.yaml --out results/demo
 
 # planted bugs that the suite must catch (about 2 minutes): tests/mutants.py
 mutants: $(FMUS)

@@ -74,8 +74,8 @@ def _run_one(args: argparse.Namespace, scenario, work: Path, stops):
     return result, written
 
 
-def _print_case(scenario, result) -> None:
-    """What a run prints: how it was computed, its eq. 21 beside the paper's."""
+def _print_case(scenario, result, table: bool = True, rows: int | None = None) -> None:
+    """What a run prints: how it was computed, its eq. 21 beside the paper's (a study prints one table of all)."""
     from cosim.xy.metrics import summary_table
 
     if result.details.get("model") == "monolithic":
@@ -86,12 +86,12 @@ def _print_case(scenario, result) -> None:
                f"{control['accepted_steps']} accepted, {control['rejected_steps']} rejected), {scenario.coupling}")
     else:
         how = f"step {scenario.step:g} s, {scenario.coupling}"
-    print(f"{scenario.name}: {scenario.duration:g} s, {how}, {result.series.rows} points, "
+    print(f"{scenario.name}: {scenario.duration:g} s, {how}, {result.series.rows if rows is None else rows} points, "
           f"{result.wall_time:.1f} s wall time")
-    if result.metrics is not None:
+    if table and result.metrics is not None:
         print("eq. 21 tracking error (this run vs. the paper):")
         print(summary_table(result.metrics))
-    elif result.metrics_note:
+    elif table and result.metrics_note:
         print(f"eq. 21 tracking error: none, {result.metrics_note}")
     if "ended_by" in result.details:
         print(f"note: {result.reason}")
@@ -102,11 +102,14 @@ def _run(args: argparse.Namespace) -> int:
         from cosim.scenario.sweep import load_cases
         from cosim.studies.run_folder import check_target
 
-        cases = [_overridden(args, case, args.coupling) for case in load_cases(args.scenario)]   # all checked first
+        if len(args.scenario) > 1 and not args.out:
+            raise CosimError(f"{len(args.scenario)} scenario files are one study: give --out FOLDER for it")
+        cases = [_overridden(args, case, args.coupling)                  # all checked first
+                 for file in args.scenario for case in load_cases(file)]
         suffix = "_monolithic" if args.monolithic else ""
         single = len(cases) == 1 and "[" not in cases[0].name
         out = Path(args.out) if args.out else Path("results") / ((cases[0].name if single else
-                                                                   Path(args.scenario).stem) + suffix)
+                                                                   Path(args.scenario[0]).stem) + suffix)
         check_target(out, args.overwrite)
         if not single:
             from cosim.studies.sweep import check_cases
@@ -133,8 +136,8 @@ def _run_into(args: argparse.Namespace, cases, out: Path, single: bool, stops: S
                 from cosim.studies.sweep import write_study_record, write_sweep_table
 
                 with _writing_results(folder.work):
-                    written += [write_sweep_table(results, folder.work), write_study_record(results, args.scenario,
-                                                                                            folder.work)]
+                    written += [write_sweep_table(results, folder.work), write_study_record(results, ", ".join(
+                        args.scenario), folder.work)]
             folder.commit()
             for path in written:
                 print(f"wrote {folder.path(path)}")
@@ -161,6 +164,7 @@ def _run_study(args: argparse.Namespace, cases, out: Path, work: Path, stops: St
     from cosim.studies.local_pool import LocalPool
     from cosim.studies.progress import StudyProgress, wanted
     from cosim.studies.resume import EarlierStudy
+    from cosim.xy.metrics import side_by_side
 
     jobs = []
     for case in cases:
@@ -182,9 +186,12 @@ def _run_study(args: argparse.Namespace, cases, out: Path, work: Path, stops: St
         if outcome.reused:
             print(f"{result.scenario.name}: complete in the earlier run in {out} (same case_key): taken, not run")
         else:
-            _print_case(result.scenario, result)
+            _print_case(result.scenario, result, table=False, rows=outcome.rows)
         results.append(result)
         written += outcome.files
+    if results:
+        print("eq. 21 tracking error, mean / std (each case beside the paper's):")
+        print(side_by_side([(r.scenario.name, r.metrics) for r in results]))
     reused = sum(o.reused for o in outcomes)
     if reused:
         print(f"resumed: {reused} of {len(jobs)} cases taken from the earlier run in {out}; "
@@ -286,14 +293,18 @@ def _couplings(text: str) -> list[str]:
 
 
 def _compare(args: argparse.Namespace) -> int:
-    from cosim.studies.compare import compare
+    from cosim.studies.compare import DEFAULT_STEP_FACTORS, compare
     from cosim.studies.compare_output import format_table, write_comparison
+    from cosim.studies.local_pool import LocalPool
+    from cosim.studies.progress import StudyProgress, wanted
 
     scenario = _scenario(args)
     out = Path(args.out) if args.out else Path("results") / f"{scenario.name}_compare"
-    comparison = compare(scenario, args.steps, args.coupling, Path(args.fmu_dir) if args.fmu_dir else None,
-                         _solver(args), args.trust_tolerance, args.find_stable_step, args.stable_step_tolerance,
-                         log=lambda line: print(line, file=sys.stderr, flush=True))
+    cases = 2 + len(args.coupling) * len(args.steps or DEFAULT_STEP_FACTORS)
+    with StudyProgress(f"compare on {LocalPool(args.workers).describe()}", cases, wanted(args.quiet)) as bar:
+        comparison = compare(scenario, args.steps, args.coupling, Path(args.fmu_dir) if args.fmu_dir else None,
+                             _solver(args), args.trust_tolerance, args.find_stable_step, args.stable_step_tolerance,
+                             log=bar.log, backend=LocalPool(args.workers), report=bar.report)
     print(format_table(comparison))
     for path in write_comparison(comparison, out):
         print(f"wrote {path}")
@@ -409,10 +420,15 @@ def _schema(args: argparse.Namespace) -> int:
 
 
 def _report(args: argparse.Namespace) -> int:
-    from cosim.studies.report import write_report
+    from cosim.studies.local_pool import LocalPool
+    from cosim.studies.progress import StudyProgress, wanted
+    from cosim.studies.report import report_size, write_report
 
-    path = write_report(Path(args.out), Path(args.scenarios), Path(args.fmu_dir) if args.fmu_dir else None,
-                        _solver(args), args.duration, log=lambda line: print(line, file=sys.stderr, flush=True))
+    backend = LocalPool(args.workers)
+    with StudyProgress(f"report on {backend.describe()}", report_size(Path(args.scenarios)),
+                       wanted(args.quiet)) as bar:
+        path = write_report(Path(args.out), Path(args.scenarios), Path(args.fmu_dir) if args.fmu_dir else None,
+                            _solver(args), args.duration, log=bar.log, backend=backend, report=bar.report)
     print(f"wrote {path}")
     return 0
 
@@ -427,8 +443,12 @@ def _add_solver_options(parser: argparse.ArgumentParser) -> None:
     group.add_argument("--atol", type=float, default=defaults.atol, help="absolute tolerance (default: %(default)g)")
 
 
-def _add_model_options(parser: argparse.ArgumentParser, fmu_default: Path) -> None:
-    parser.add_argument("scenario", help="scenario YAML file")
+def _add_model_options(parser: argparse.ArgumentParser, fmu_default: Path, several: bool = False) -> None:
+    if several:
+        parser.add_argument("scenario", nargs="+", help="scenario YAML file; several files (or a sweep) are one "
+                                                        "study: each case in a folder of its own, one table")
+    else:
+        parser.add_argument("scenario", help="scenario YAML file")
     parser.add_argument("--fmu-dir", help=f"folder with the built FMUs (default: the scenario's fmu_dir, "
                                           f"else {fmu_default})")
     parser.add_argument("--duration", type=float, help="override the duration [s]")
@@ -479,7 +499,7 @@ def make_parser() -> argparse.ArgumentParser:
     run = sub.add_parser("run", help="run a scenario file as a co-simulation (or the monolithic model)",
                          description="Run SCENARIO.yaml; write timeseries.csv, metrics.json, contour.png, "
                                      "axes.png and run.json, and print eq. 21 beside the paper's values.")
-    _add_model_options(run, DEFAULT_FMU_DIR)
+    _add_model_options(run, DEFAULT_FMU_DIR, several=True)
     run.add_argument("--out", help="output folder (default: results/<scenario name>[_monolithic]); it is replaced "
                                    "as a whole, and refused if it holds anything but an earlier run")
     run.add_argument("--overwrite", action="store_true",

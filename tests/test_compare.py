@@ -184,6 +184,7 @@ def test_a_repeated_step_runs_once(fmu_dir):
 
 
 def test_an_interrupted_run_stops_the_study_instead_of_counting_as_unstable(fmu_dir, monkeypatch):
+    """The bisection's probes run here, one at a time, through simulate_or_stop."""
     import cosim.studies.supervisor as module
     from cosim.errors import RunInterrupted
 
@@ -197,6 +198,21 @@ def test_an_interrupted_run_stops_the_study_instead_of_counting_as_unstable(fmu_
     monkeypatch.setattr(module, "run_supervised", interrupted)
     scenario = with_overrides(load_scenario(SCENARIOS / "paper_circle.yaml"), duration=0.2)
     with pytest.raises(RunInterrupted):
-        compare(scenario, [2e-4], ["jacobi"], fmu_dir)
-    with pytest.raises(RunInterrupted):
         find_stable_step(scenario, fmu_dir, stable=2e-4, unstable=None)
+
+
+@pytest.mark.slow
+def test_sigint_stops_compare_with_nothing_written(fmu_dir, tmp_path):
+    """compare's cases run on the executor's processes: a signal stops them all and the study (exit 130)."""
+    import signal
+    import time
+
+    process = subprocess.Popen([sys.executable, "-m", "cosim", "compare", str(SCENARIOS / "paper_circle.yaml"),
+                                "--duration", "4", "--fmu-dir", str(fmu_dir), "--out", "cmp"], cwd=tmp_path,
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(3.0)
+    process.send_signal(signal.SIGINT)
+    out, err = process.communicate(timeout=120)
+    assert process.returncode == 130, err
+    assert err.endswith("error: interrupted by the user (SIGINT): the study stopped, nothing was written\n"), err
+    assert not (tmp_path / "cmp").exists() and out == ""

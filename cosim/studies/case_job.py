@@ -68,7 +68,7 @@ class CaseJob:
     def relocated(self, folder: Path) -> "CaseJob":
         """The job with every FMU read from ``folder``, which holds each under its original file name (a Dask
         worker's copies, found by their SHA-256); the identities, hashes included, stay as they were."""
-        names = [Path(f["path"]).name for f in self.fmus]
+        names = [Path(path).name for path in {f["path"] for f in self.fmus}]     # an FMU of two instances: once
         if len(set(names)) < len(names):
             raise CosimError(f"{self.scenario.path}: two FMUs of case {self.key} share a file name "
                              f"({', '.join(names)}); they cannot be shipped into one folder")

@@ -20,6 +20,7 @@ maximum is reported beside them.
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Sequence
@@ -30,9 +31,14 @@ import pandas as pd
 from cosim.errors import CosimError, RunInterrupted, SimulationDiverged
 from cosim.master.algorithms import events
 from cosim.scenario.settings import COUPLINGS, Scenario, with_overrides
-from cosim.studies.run import RunResult, simulate_monolithic
+from cosim.studies.case_job import CaseJob, CaseOutcome
+from cosim.studies.executor import Backend, Report, default_workers, run_cases
+from cosim.studies.local_pool import LocalPool
+from cosim.studies.manifest import fmu_identity
+from cosim.studies.run import RunResult
 from cosim.studies.stable_step import StableStep, find_stable_step
-from cosim.studies.supervisor import simulate_or_stop
+from cosim.studies.stop_signals import StopSignals
+from cosim.studies.sweep import check_cases
 from cosim.xy import monolithic
 from cosim.xy.metrics import INDEXES
 from cosim.xy.names import POSITIONS
@@ -142,17 +148,38 @@ class Reference:
     trust_tolerance: float
 
 
-def solve_reference(scenario: Scenario, settings: monolithic.SolverSettings, times: np.ndarray | None = None,
-                    trust_tolerance: float = DEFAULT_TRUST_TOLERANCE) -> Reference:
-    """Solve the monolithic model twice (``settings`` and 100x looser) and find the trusted horizon."""
-    results = []
-    for s in (settings, settings.loosened(CHECK_LOOSENING)):
-        result = simulate_monolithic(scenario, s, times)
+def reference_jobs(scenario: Scenario, settings: monolithic.SolverSettings,
+                   times: np.ndarray | None = None) -> list[CaseJob]:
+    """The two monolithic solves of the reference (``settings`` and 100x looser), as jobs for the executor."""
+    return [CaseJob(f"{scenario.name} {label}", scenario, {"monolithic": True, "method": s.method, "rtol": s.rtol,
+                                                           "atol": s.atol}, times=times)
+            for label, s in (("monolithic", settings), ("monolithic check", settings.loosened(CHECK_LOOSENING)))]
+
+
+def cosimulation_job(scenario: Scenario, fmu_dir: Path | None, key: str | None = None) -> CaseJob:
+    """A co-simulation of ``scenario`` as a job whose rows come back (no folder)."""
+    fmus = tuple(fmu_identity(i.name, i.fmu) for i in build_system(scenario, fmu_dir).instances)
+    options = {"monolithic": False, "fmu_dir": os.path.abspath(fmu_dir) if fmu_dir else None}
+    return CaseJob(key or scenario.name, scenario, options, fmus)
+
+
+def results_of(jobs: list[CaseJob], outcomes: list[CaseOutcome], stops: StopSignals) -> dict[str, RunResult]:
+    """Every job's result by key; a signal, or a case interrupted, stops the study (nothing is written)."""
+    if stops.received is not None:
+        raise RunInterrupted(f"{stops.reason}: the study stopped, nothing was written", stops.exit_code)
+    by_key = {job.key: job for job in jobs}
+    results = {o.key: o.result(by_key[o.key]) for o in outcomes}
+    for result in results.values():
         if isinstance(result.error, RunInterrupted):
             raise result.error
+    return results
+
+
+def reference_from(scenario: Scenario, results: list[RunResult], trust_tolerance: float) -> Reference:
+    """The reference from its two solves (``reference_jobs``); a failed solve is a ``MonolithicError``."""
+    for result in results:
         if result.status != "complete":
             raise monolithic.MonolithicError(f"{scenario.path}: the monolithic reference failed: {result.reason}")
-        results.append(result)
     return Reference(results[0], results[1], trusted_horizon(results[0].results, results[1].results, trust_tolerance),
                      trust_tolerance)
 
@@ -200,17 +227,28 @@ def compared_signals(scenario: Scenario, columns: Sequence[str]) -> list[str]:
 def compare(scenario: Scenario, steps: Sequence[float] | None = None, couplings: Sequence[str] = COUPLINGS,
             fmu_dir: Path | None = None, settings: monolithic.SolverSettings = monolithic.SolverSettings(),
             trust_tolerance: float = DEFAULT_TRUST_TOLERANCE, stable_step: bool = False, rel_tol: float = 0.02,
-            log: Callable[[str], None] = lambda _: None) -> Comparison:
+            log: Callable[[str], None] = lambda _: None, backend: Backend | None = None,
+            report: Report = lambda _: None) -> Comparison:
+    """The reference's two solves and every (coupling, step) co-simulation as independent cases on ``backend``
+    (default: a local pool of the usable cores); the stable-step bisection after them, one probe at a time (each
+    probe's step depends on the last's outcome)."""
     by_count = {round(scenario.duration / h): h for h in (steps or default_steps(scenario))}   # one run per step
     steps = tuple(sorted(by_count.values(), reverse=True))
     runs = [with_overrides(scenario, step=h, coupling=c) for c in couplings for h in steps]  # checks each timing
-    log(f"monolithic reference ({settings.method}, rtol {settings.rtol:g}, atol {settings.atol:g}) ...")
-    ref = solve_reference(scenario, settings, union_grid(scenario, steps), trust_tolerance)
+    check_cases([scenario], fmu_dir, monolithic=False)         # a bad parameter: exit 2 before anything runs
+    check_cases([scenario], fmu_dir, monolithic=True)
+    references = reference_jobs(scenario, settings, union_grid(scenario, steps))
+    jobs = references + [cosimulation_job(run, fmu_dir, f"{run.coupling} step {run.step:.6g}") for run in runs]
+    log(f"monolithic reference ({settings.method}, rtol {settings.rtol:g}, atol {settings.atol:g}) and "
+        f"{len(runs)} co-simulations ...")
+    with StopSignals() as stops:
+        results = results_of(jobs, run_cases(jobs, backend or LocalPool(default_workers()), stops, report), stops)
+    ref = reference_from(scenario, [results[j.key] for j in references], trust_tolerance)
     reference, trusted_until = ref.result, ref.trusted_until
-    log(f"  {reference.wall_time + ref.check.wall_time:.1f} s; trusted up to t = {trusted_until:.4g} s")
+    log(f"  reference {reference.wall_time + ref.check.wall_time:.1f} s; trusted up to t = {trusted_until:.4g} s")
     cases = []
-    for run in runs:
-        result = simulate_or_stop(run, fmu_dir)
+    for job, run in zip(jobs[len(references):], runs):
+        result = results[job.key]
         signals = compared_signals(run, result.results.columns)
         cases.append(_case(run, result, reference, signals, trusted_until))
         log(f"{run.coupling} step {run.step:.4g}: {cases[-1].status}, {result.wall_time:.1f} s")

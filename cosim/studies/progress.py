@@ -80,6 +80,11 @@ class StudyProgress:
         self.bar.set_postfix_str(f"running {len(self.running)}, failed {self.failed}"
                                  + (f", reused {self.reused}" if self.reused else ""))
 
+    def log(self, line: str) -> None:
+        """A study's line of progress (``jacobi step 0.0002: complete``): above the bar, or nowhere without one."""
+        if not self.bar.disable:
+            self.bar.write(line, file=sys.stderr)
+
     def __enter__(self) -> "StudyProgress":
         return self
 

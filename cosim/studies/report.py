@@ -9,18 +9,29 @@ reading does to the numbers.  Every number on the page comes from this run.
 """
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
-from cosim.errors import CosimError, RunInterrupted
+from cosim.errors import CosimError
 from cosim.models.signals import Constant
 from cosim.results import write_atomically
 from cosim.scenario.loader import load_scenario
 from cosim.scenario.settings import Scenario, with_overrides, with_stage_parameters
-from cosim.studies.compare import CHECK_LOOSENING, DEFAULT_TRUST_TOLERANCE, solve_reference
-from cosim.studies.run import RunResult, simulate_monolithic, write_results
-from cosim.studies.supervisor import simulate_or_stop
+from cosim.studies.compare import (
+    CHECK_LOOSENING,
+    DEFAULT_TRUST_TOLERANCE,
+    cosimulation_job,
+    reference_from,
+    reference_jobs,
+    results_of,
+)
+from cosim.studies.executor import Backend, Report, default_workers, run_cases
+from cosim.studies.local_pool import LocalPool
+from cosim.studies.run import RunResult, write_results
+from cosim.studies.stop_signals import StopSignals
+from cosim.studies.sweep import check_cases
 from cosim.xy import metrics, monolithic
 
 PAPER_SCENARIOS = "paper*.yaml"
@@ -60,12 +71,6 @@ VARIANTS = (
     Variant("fs_above_fc", "Fs and Fc exchanged (Fs = 0.15 > Fc = 0.09)", "exchanged",
             lambda s: with_stage_parameters(s, _both_axes({"Fs": 0.15, "Fc": 0.09}))),
 )
-
-
-def run_scenario(scenario: Scenario, fmu_dir: Path | None, settings: monolithic.SolverSettings) -> ScenarioRuns:
-    cosim = simulate_or_stop(scenario, fmu_dir)
-    reference = solve_reference(scenario, settings)
-    return ScenarioRuns(scenario, cosim, reference.result, reference.check, reference.trusted_until)
 
 
 def _pair(m: dict | None, key: str) -> str:
@@ -189,28 +194,47 @@ def _ambiguities(by_name: dict[str, ScenarioRuns], variants: dict[str, dict]) ->
     return items
 
 
+def report_size(scenario_dir: Path) -> int:
+    """How many runs ``write_report`` makes (for the progress bar)."""
+    paths = sorted(Path(scenario_dir).glob(PAPER_SCENARIOS))
+    return 3 * len(paths) + (len(VARIANTS) if any(p.stem == BASELINE for p in paths) else 0)
+
+
 def write_report(out_dir: Path, scenario_dir: Path, fmu_dir: Path | None = None,
                  settings: monolithic.SolverSettings = monolithic.SolverSettings(), duration: float | None = None,
-                 log: Callable[[str], None] = lambda _: None) -> Path:
+                 log: Callable[[str], None] = lambda _: None, backend: Backend | None = None,
+                 report: Report = lambda _: None) -> Path:
+    """Every run of the page (each scenario co-simulated, its monolithic reference twice, the variants) as
+    independent cases on ``backend`` (default: a local pool of the usable cores); the page once all are done."""
     out_dir = Path(out_dir)
     paths = sorted(Path(scenario_dir).glob(PAPER_SCENARIOS))
     if not paths:
         raise CosimError(f"{scenario_dir}: no {PAPER_SCENARIOS} scenario files")
+    scenarios = [with_overrides(load_scenario(path), duration=duration) for path in paths]
+    check_cases(scenarios, fmu_dir, monolithic=False)
+    jobs, per_scenario = [], []
+    for scenario in scenarios:
+        mine = [cosimulation_job(scenario, fmu_dir, f"{scenario.name} co-simulation"),
+                *reference_jobs(scenario, settings)]
+        per_scenario.append(mine)
+        jobs += mine
+    base = next((s for s in scenarios if s.name == BASELINE), None)
+    variant_jobs = {} if base is None else {
+        v.key: reference_jobs(v.change(base), settings)[0] for v in VARIANTS}
+    for key, job in variant_jobs.items():
+        variant_jobs[key] = dataclasses.replace(job, key=f"{BASELINE} {key} monolithic")
+    jobs += variant_jobs.values()
+    log(f"{len(scenarios)} scenarios co-simulated and monolithic, {len(variant_jobs)} variants: {len(jobs)} runs ...")
+    with StopSignals() as stops:
+        results = results_of(jobs, run_cases(jobs, backend or LocalPool(default_workers()), stops, report), stops)
     runs = []
-    for path in paths:
-        scenario = with_overrides(load_scenario(path), duration=duration)
-        log(f"{scenario.name}: co-simulation and monolithic ...")
-        runs.append(run_scenario(scenario, fmu_dir, settings))
+    for scenario, (cosim, mono, check) in zip(scenarios, per_scenario):
+        reference = reference_from(scenario, [results[mono.key], results[check.key]], DEFAULT_TRUST_TOLERANCE)
+        runs.append(ScenarioRuns(scenario, results[cosim.key], reference.result, reference.check,
+                                 reference.trusted_until))
         if runs[-1].cosim.status != "complete":
-            log(f"  co-simulation is PARTIAL: {runs[-1].cosim.reason}")
-    variants: dict[str, RunResult] = {}
-    base = next((r.scenario for r in runs if r.scenario.name == BASELINE), None)
-    if base is not None:
-        for variant in VARIANTS:
-            log(f"{BASELINE}, {variant.label} (monolithic) ...")
-            variants[variant.key] = simulate_monolithic(variant.change(base), settings)
-            if isinstance(variants[variant.key].error, RunInterrupted):
-                raise variants[variant.key].error
+            log(f"{scenario.name}: co-simulation is PARTIAL: {runs[-1].cosim.reason}")
+    variants = {key: results[job.key] for key, job in variant_jobs.items()}
     text = render(runs, variants, {v.key: v.label for v in VARIANTS}, settings)
     for r in runs:                       # every run is done: only now is anything written
         write_results(r.cosim, out_dir / r.scenario.name / "cosim")

@@ -107,3 +107,14 @@ def summary_table(metrics: dict[str, dict[str, float]]) -> str:
         pm, ps = PAPER[key]
         lines.append(f"{label:10} {m:9.4f} {pm:9.4f} {s:9.4f} {ps:9.4f}")
     return "\n".join(lines)
+
+
+def side_by_side(rows: list[tuple[str, dict[str, dict[str, float]] | None]]) -> str:
+    """eq. 21 of several runs, one line each (mean / std per axis and contour), under the paper's line."""
+    width = max(len("the paper (reported)"), *(len(name) for name, _ in rows))
+    lines = [f"{'':{width}}  {'X axis':>17}  {'Y axis':>17}  {'contour':>17}"]
+    paper = {k: {"mean": v[0], "std": v[1]} for k, v in PAPER.items()}
+    for name, m in [("the paper (reported)", paper), *rows]:
+        cells = ["-" if m is None else f"{m[k]['mean']:.4f} / {m[k]['std']:.4f}" for k in ("x", "y", "contour")]
+        lines.append(f"{name:{width}}  " + "  ".join(f"{c:>17}" for c in cells))
+    return "\n".join(lines)

@@ -1,0 +1,180 @@
+"""The executor: a study's cases on N local processes give the same table whatever N; an interrupted sweep
+resumes where it stopped; a case process that dies is a partial case; jobs travel by value; progress bars."""
+from __future__ import annotations
+
+import io
+import json
+import os
+import pickle
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pandas as pd
+import pytest
+from conftest import SCENARIOS, load_bench
+
+from cosim.scenario.loader import load_scenario
+from cosim.scenario.settings import with_overrides, with_stage_parameters
+from cosim.studies.case_job import CaseJob, case_key
+from cosim.studies.executor import CaseEvent, run_cases
+from cosim.studies.local_pool import LocalPool
+from cosim.studies.manifest import fmu_identity
+from cosim.studies.progress import StudyProgress, wanted
+from cosim.studies.stop_signals import StopSignals
+from cosim.xy.system import build_system
+
+SWEEP = "\nsweep:\n  controller.k1: [1, 10, 5]\n"
+
+
+def _cosim(*args: str, cwd) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "cosim", *args], capture_output=True, text=True, cwd=cwd, timeout=600)
+
+
+def _sweep(tmp_path: Path, duration: float) -> Path:
+    """paper_circle.yaml for ``duration`` s, named gains, with three values of k1."""
+    text = (SCENARIOS / "paper_circle.yaml").read_text().replace("name: paper_circle\n", "name: gains\n")
+    path = tmp_path / "gains.yaml"
+    path.write_text(text.replace("duration: 10.0\n", f"duration: {duration}\n") + SWEEP)
+    return path
+
+
+def _table(folder: Path) -> pd.DataFrame:
+    return pd.read_csv(folder / "sweep.csv").drop(columns="wall_time_s")
+
+
+def _jobs(fmu_dir, count=2, duration=0.01):
+    scenario = with_overrides(load_scenario(SCENARIOS / "paper_circle.yaml"), duration=duration)
+    fmus = tuple(fmu_identity(i.name, i.fmu) for i in build_system(scenario, fmu_dir).instances)
+    return [CaseJob(f"case {k}", scenario, {"monolithic": False, "fmu_dir": str(fmu_dir)}, fmus) for k in range(count)]
+
+
+@pytest.mark.slow
+def test_a_sweep_on_one_and_on_two_workers_gives_the_same_table(fmu_dir, tmp_path):
+    sweep = _sweep(tmp_path, 0.1)
+    for n in ("1", "2"):
+        done = _cosim("run", str(sweep), "--fmu-dir", str(fmu_dir), "--workers", n, "--out", f"w{n}", cwd=tmp_path)
+        assert done.returncode == 0, done.stderr
+    one, two = _table(tmp_path / "w1"), _table(tmp_path / "w2")
+    assert list(one["case"]) == ["gains[controller.k1=1]", "gains[controller.k1=10]", "gains[controller.k1=5]"]
+    assert (one["status"] == "complete").all()
+    pd.testing.assert_frame_equal(one, two)
+    for case in one["case"]:            # each case's files too: the same rows whatever N
+        assert (tmp_path / "w1" / case / "timeseries.csv").read_bytes() == \
+            (tmp_path / "w2" / case / "timeseries.csv").read_bytes()
+    assert "the paper (reported)" in done.stdout and "gains[controller.k1=10]" in done.stdout
+
+
+@pytest.mark.slow
+def test_an_interrupted_sweep_resumes_running_only_the_missing_cases(fmu_dir, tmp_path):
+    sweep = _sweep(tmp_path, 0.4)
+    full = _cosim("run", str(sweep), "--fmu-dir", str(fmu_dir), "--workers", "1", "--out", "full", cwd=tmp_path)
+    assert full.returncode == 0, full.stderr
+    process = subprocess.Popen([sys.executable, "-m", "cosim", "run", str(sweep), "--fmu-dir", str(fmu_dir),
+                                "--workers", "1", "--out", "study"], cwd=tmp_path, stdout=subprocess.PIPE,
+                               stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120
+    while not list(tmp_path.glob(".study.new-*/gains[[]controller.k1=1]/run.json")):   # the first case written
+        assert process.poll() is None and time.monotonic() < deadline
+        time.sleep(0.02)
+    process.send_signal(signal.SIGINT)
+    _, err = process.communicate(timeout=120)
+    assert process.returncode == 130, err
+    stopped = pd.read_csv(tmp_path / "study" / "sweep.csv")
+    assert stopped["status"].iloc[0] == "complete" and len(stopped) < 3       # the case running then: partial
+    assert all("interrupted by the user (SIGINT)" in r for r in stopped["reason"].iloc[1:])
+    first = (tmp_path / "study" / "gains[controller.k1=1]" / "timeseries.csv").stat().st_ino
+
+    again = _cosim("run", str(sweep), "--fmu-dir", str(fmu_dir), "--workers", "2", "--out", "study", cwd=tmp_path)
+    assert again.returncode == 0, again.stderr
+    assert ("resumed: 1 of 3 cases taken from the earlier run in study; --no-resume runs every case again"
+            in again.stderr)
+    assert ("gains[controller.k1=1]: complete in the earlier run in study (same case_key): taken, not run"
+            in again.stdout)
+    assert (tmp_path / "study" / "gains[controller.k1=1]" / "timeseries.csv").stat().st_ino == first   # linked
+    pd.testing.assert_frame_equal(_table(tmp_path / "study"), _table(tmp_path / "full"))
+    assert pd.read_csv(tmp_path / "study" / "sweep.csv")["wall_time_s"].iloc[0] == stopped["wall_time_s"].iloc[0]
+
+    fresh = _cosim("run", str(sweep), "--fmu-dir", str(fmu_dir), "--no-resume", "--out", "study", cwd=tmp_path)
+    assert fresh.returncode == 0 and "resumed" not in fresh.stderr and "taken, not run" not in fresh.stdout
+
+
+def test_a_case_is_keyed_by_what_it_computes_not_by_where_its_fmus_lie(fmu_dir, tmp_path):
+    job = _jobs(fmu_dir, 1)[0]
+    assert pickle.loads(pickle.dumps(job)) == job                      # by value: no open handle
+    copy = tmp_path / "copies"
+    copy.mkdir()
+    for path in {f["path"] for f in job.fmus}:           # the controller FMU serves two instances
+        os.link(path, copy / Path(path).name)
+    moved = job.relocated(copy)
+    assert {i.fmu.parent for i in build_system(moved.scenario, moved.fmu_dir).instances} == {copy}
+    assert case_key(moved) == case_key(job)
+    changed = CaseJob(job.key, with_stage_parameters(job.scenario, {"x.Fc": 0.2}), job.options, job.fmus)
+    assert case_key(changed) != case_key(job)
+    logged = CaseJob(job.key, job.scenario, {**job.options, "fmi_log": True, "step_timeout": 5.0}, job.fmus)
+    assert case_key(logged) == case_key(job)
+
+
+@pytest.mark.slow
+def test_outcomes_come_in_the_jobs_order_and_a_killed_case_process_is_a_partial_case(fmu_dir):
+    jobs = _jobs(fmu_dir, 3, duration=0.2)
+    events: list[CaseEvent] = []
+
+    def kill_case_1(event: CaseEvent) -> None:
+        events.append(event)
+        if event.kind == "progress" and event.key == "case 1" and not any(e.kind == "killed" for e in events):
+            pid = next(c.process.pid for c in running_pool if c.job.key == "case 1")
+            os.kill(pid, signal.SIGKILL)
+            events.append(CaseEvent("killed", "case 1"))
+
+    running_pool: list = []
+    backend = LocalPool(2)
+    real_start = backend._start
+
+    def start(context, job):
+        case = real_start(context, job)
+        running_pool.append(case)
+        return case
+
+    backend._start = start
+    with StopSignals() as stops:
+        outcomes = run_cases(jobs, backend, stops, kill_case_1)
+    assert [o.key for o in outcomes] == ["case 0", "case 1", "case 2"]
+    assert [o.status for o in outcomes] == ["complete", "partial", "complete"]
+    assert outcomes[1].reason == "the case's process was killed by SIGKILL before it reported an outcome"
+    assert outcomes[0].rows == outcomes[2].rows == 1001 and outcomes[0].series["time"].iloc[-1] == pytest.approx(0.2)
+    kinds = [e.kind for e in events if e.key == "case 0"]
+    assert kinds[0] == "started" and kinds[-1] == "finished" and "progress" in kinds
+
+
+@pytest.mark.slow
+def test_two_scenario_files_are_one_study_that_needs_an_out_folder(tmp_path):
+    done = _cosim("run", str(SCENARIOS / "paper_circle.yaml"), str(SCENARIOS / "paper_circle_gains_swapped.yaml"),
+                  cwd=tmp_path)
+    assert done.returncode == 2
+    assert done.stderr == "error: 2 scenario files are one study: give --out FOLDER for it\n"
+    bad = _cosim("run", str(SCENARIOS / "paper_circle.yaml"), "--workers", "0", cwd=tmp_path)
+    assert bad.returncode == 2 and "--workers: expected a whole number >= 1, got '0'" in bad.stderr
+
+
+def test_no_bar_without_a_terminal_or_with_quiet():
+    class Terminal(io.StringIO):
+        def isatty(self) -> bool:
+            return True
+
+    assert wanted(False, Terminal()) and not wanted(True, Terminal()) and not wanted(False, io.StringIO())
+    with StudyProgress("study", 3, enabled=False) as bar:
+        bar.report(CaseEvent("started", "a"))
+        assert bar.running == {"a"}
+
+
+@pytest.mark.slow
+def test_the_studies_bench_measures_every_figure(fmu_dir):
+    bench = load_bench("studies")
+    figures = bench.measure(str(SCENARIOS / "paper_circle.yaml"), cases=2, duration=0.01, rounds=1, fmu_dir=fmu_dir)
+    json.dumps(figures, allow_nan=False)
+    assert len(figures["one_worker_s"]) == len(figures["two_workers_s"]) == 1
+    assert figures["speedup_median"] == pytest.approx(figures["one_worker_s"][0] / figures["two_workers_s"][0])
+    assert figures["met_on_noisy_machine"] == (figures["speedup_median"] >= 1.6) and figures["pinned"] is False

@@ -52,6 +52,8 @@ def program() -> NoReturn:
                 stream.flush()
             except (OSError, ValueError):             # a closed pipe: nothing more can be said
                 pass
+        if "multiprocessing.util" in sys.modules:     # a study's forkserver: its socket's pymp-* temp folder goes
+            sys.modules["multiprocessing.util"]._exit_function()        # (what atexit would do; os._exit skips it)
         os._exit(code)
 
 

@@ -88,7 +88,7 @@ def run_supervised(scenario: Scenario, fmu_dir: Path | None, workdir: Path, stop
 
 
 def _watch(pid: int, heartbeat: Heartbeat, stops: StopSignals, step_timeout: float,
-           on_time: Callable[[float], None] | None) -> _Ending:
+           on_time: Callable[[float], None] | None = None) -> _Ending:
     started = time.monotonic()
     pidfd = os.pidfd_open(pid)
     try:

@@ -29,11 +29,12 @@ mutants: $(FMUS)
 report: $(FMUS)
 	$(BIN)/cosim report --out results/report
 
-# bench/supervision.py and bench/floor.py pin themselves to core 1 (they re-execute themselves under taskset)
+# bench/supervision.py, bench/floor.py and bench/slaves.py pin themselves to core 1 (they re-execute themselves under taskset)
 bench: $(FMUS)
 	$(BIN)/python bench/stepping.py
 	$(BIN)/python bench/supervision.py
 	$(BIN)/python bench/floor.py
+	$(BIN)/python bench/slaves.py
 
 test: $(FMUS)
 	$(BIN)/python -m pytest

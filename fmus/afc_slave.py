@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
 from afc_slave_lib import support
 from afc_slave_lib.models import adaptive_fuzzy, fuzzy, units
 from pythonfmu import Fmi2Causality, Fmi2Variability, Integer, Real
@@ -46,7 +45,6 @@ class AdaptiveFuzzyController(support.SlaveBase):
     variable_units = {**units.CONTROLLER_UNITS,
                       **{name: units.CURRENT for name in (*adaptive_fuzzy.THETA_START_NAMES, *adaptive_fuzzy.THETA_NAMES)}}
     state_attributes = ("values", "theta_start", "theta")
-    state_arrays = ("theta_start", "theta")
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -54,19 +52,20 @@ class AdaptiveFuzzyController(support.SlaveBase):
         self.values: dict[str, float] = {name: 0.0 for name in INPUTS}
         self.values.update({name: float(getattr(defaults, name)) for name in DESIGN})
         self.values["fuzzy_inputs"] = defaults.fuzzy_inputs
-        self.theta_start = np.zeros(fuzzy.RULE_COUNT)
-        self.theta = self.theta_start.copy()
+        #: plain lists of floats: for 36 values numpy's per-call cost is most of the time
+        self.theta_start = [0.0] * fuzzy.RULE_COUNT
+        self.theta = list(self.theta_start)
         self.law: adaptive_fuzzy.AdaptiveFuzzyLaw | None = None
         self._xi_key: tuple[float, ...] | None = None
-        self._xi = np.zeros(fuzzy.RULE_COUNT)
+        self._xi = [0.0] * fuzzy.RULE_COUNT
         for name, text in INPUTS.items():
             self._register_real(name, Fmi2Causality.input, None, text)
         for name, text in DESIGN.items():
             self._register_real(name, Fmi2Causality.parameter, Fmi2Variability.fixed, text)
-        self.register_variable(Integer(
+        self.register_stored(Integer(
             "fuzzy_inputs", causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed,
-            description="fuzzy inputs z: 0 (x, x') as in section 4, 1 (e, e')",
-            getter=lambda: self.values["fuzzy_inputs"], setter=lambda v: self._set_design("fuzzy_inputs", int(v))))
+            description="fuzzy inputs z: 0 (x, x') as in section 4, 1 (e, e')"),
+            setter=lambda v: self._set_design("fuzzy_inputs", int(v)))
         self.register_variable(Real(
             "i_q", causality=Fmi2Causality.output, initial=Fmi2Initial.calculated,
             description="current command u = theta^T xi(z)", getter=self._control))
@@ -83,10 +82,9 @@ class AdaptiveFuzzyController(support.SlaveBase):
                 getter=lambda i=i: self.theta[i]), nested=False)
 
     def _register_real(self, name, causality, variability, description):
-        setter = (lambda v: self._set_design(name, float(v))) if name in DESIGN else \
-                 (lambda v: self.values.__setitem__(name, float(v)))
-        self.register_variable(Real(name, causality=causality, variability=variability, description=description,
-                                    getter=lambda: self.values[name], setter=setter), nested=False)
+        """An input is stored plainly; a design parameter drops the law built from it."""
+        self.register_stored(Real(name, causality=causality, variability=variability, description=description),
+                             setter=(lambda v: self._set_design(name, float(v))) if name in DESIGN else None)
 
     def _set_design(self, name: str, value: float) -> None:
         self.values[name] = value
@@ -107,7 +105,7 @@ class AdaptiveFuzzyController(support.SlaveBase):
         v = self.values
         return (v["reference_position"], v["reference_velocity"]), (v["position"], v["velocity"])
 
-    def _basis(self) -> np.ndarray:
+    def _basis(self) -> list[float]:
         """xi(z) for the present inputs, cached: the output and the step both need it."""
         reference, state = self._signals()
         key = (*reference, *state, self.values["fuzzy_inputs"])
@@ -125,15 +123,16 @@ class AdaptiveFuzzyController(support.SlaveBase):
 
     def _setup(self) -> None:
         self._current_law()
-        if not np.all(np.isfinite(self.theta_start)):
-            raise ValueError(f"theta_start must be finite, got {self.theta_start.tolist()}")
-        self.theta = self.theta_start.copy()
+        if not all(map(math.isfinite, self.theta_start)):
+            raise ValueError(f"theta_start must be finite, got {self.theta_start}")
+        self.theta = list(self.theta_start)
 
     def _advance(self, current_time: float, step_size: float) -> None:
-        law = self._current_law()
+        xi = self._basis()
         reference, state = self._signals()
-        self.theta = self.theta + step_size * law.theta_rate(reference, state, self._basis())
-        if not np.all(np.isfinite(self.theta)):
+        theta = self.theta = self._current_law().advanced(self.theta, reference, state, xi, step_size)
+        # a finite sum is all finite; only an overflowing sum of finite values needs the second look
+        if not math.isfinite(sum(theta)) and not all(map(math.isfinite, theta)):
             raise FloatingPointError(f"theta became non-finite at t={current_time + step_size!r}")
 
     def _restored(self) -> None:

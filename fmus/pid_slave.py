@@ -36,20 +36,18 @@ class PidController(support.SlaveBase):
             self._register(name, Fmi2Causality.input, None, name.replace("_", " "))
         for name, text in GAINS.items():
             self._register(name, Fmi2Causality.parameter, Fmi2Variability.tunable, text)
-        self.register_variable(Real("integral", causality=Fmi2Causality.local, variability=Fmi2Variability.continuous,
-                                    initial=Fmi2Initial.exact, description="integral of the position error",
-                                    getter=lambda: self.values["integral"],
-                                    setter=lambda v: self.values.__setitem__("integral", float(v))))
+        self.register_stored(Real("integral", causality=Fmi2Causality.local, variability=Fmi2Variability.continuous,
+                                  initial=Fmi2Initial.exact, description="integral of the position error"))
         self.register_variable(Real("i_q", causality=Fmi2Causality.output, initial=Fmi2Initial.calculated,
                                     description="current command", getter=self._control))
 
     def _register(self, name, causality, variability, description):
+        """An input is stored plainly; a gain drops the parameters built from it."""
         def setter(value, name=name):
             self.values[name] = float(value)
-            if name in GAINS:
-                self.params = None
-        self.register_variable(Real(name, causality=causality, variability=variability, description=description,
-                                    getter=lambda: self.values[name], setter=setter), nested=False)
+            self.params = None
+        self.register_stored(Real(name, causality=causality, variability=variability, description=description),
+                             setter=setter if name in GAINS else None)
 
     def _gains(self) -> pid.PidParameters:
         if self.params is None:

@@ -28,6 +28,11 @@ is the model (``tests/test_slave_base.py`` checks pythonfmu's choice).
   no output dependencies.
 * ``add_units``: pythonfmu's ``Real`` takes no unit; the slave's table of
   units is written into the modelDescription with its ``<UnitDefinitions>``.
+* ``get_real``/``set_real`` (and the Integer and Boolean ones): pythonfmu calls
+  one Python getter or setter per variable, checking its type each time.  A
+  variable registered with ``register_stored`` lives in ``self.values[name]``
+  and is read or written there directly; each list of value references a host
+  passes is checked once, as pythonfmu checks it, and its plan kept.
 """
 from __future__ import annotations
 
@@ -39,7 +44,8 @@ from xml.etree.ElementTree import Element, SubElement
 
 import numpy as np
 from pythonfmu import Fmi2Slave
-from pythonfmu.enums import Fmi2Status
+from pythonfmu.enums import Fmi2Status, Fmi2Variability
+from pythonfmu.variables import Boolean, Integer, Real, ScalarVariable
 
 from .models import units as unit_table
 
@@ -113,8 +119,8 @@ def restore_state(slave: Any, state: Mapping[str, Any], arrays: Iterable[str] = 
     for name, value in state.items():
         if name in array_names:
             setattr(slave, name, np.array(value, dtype=float))
-        elif isinstance(value, dict):
-            setattr(slave, name, dict(value))
+        elif isinstance(value, (dict, list)):
+            setattr(slave, name, type(value)(value))
         else:
             setattr(slave, name, value)
 
@@ -183,10 +189,18 @@ def add_units(root: Element, units: Mapping[str, str],
     return root
 
 
-class SlaveBase(Fmi2Slave):
-    """A slave of this project: guarded steps, a complete model structure, its full state saved and serialized.
+#: the Python type of each FMI type's values, as pythonfmu converts them
+_CONVERT = {Real: float, Integer: int, Boolean: bool}
+#: a host that reads or writes ever new lists of value references gets no more plans than this
+_MAX_PLANS = 256
 
-    A subclass declares its variables in ``__init__`` and sets:
+
+class SlaveBase(Fmi2Slave):
+    """A slave of this project: guarded steps, a complete model structure, its full state saved and serialized,
+    its stored variables read and written by value reference without a Python call each.
+
+    A subclass keeps its variables' values in ``self.values`` (a dict by name), declares its variables in
+    ``__init__`` (``register_stored`` for those whose value is ``self.values[name]``) and sets:
 
     * ``output_dependencies``: each output -> the inputs it depends on directly ([]: a state);
     * ``variable_units``: each physical Real variable -> its unit (a name of ``models/units.py``), in the modelDescription;
@@ -207,6 +221,86 @@ class SlaveBase(Fmi2Slave):
     @abstractmethod
     def _advance(self, current_time: float, step_size: float) -> None:
         """One communication step with the inputs held."""
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.values: dict = {}
+        #: value reference -> the name its value is stored under in ``self.values``, if so
+        self._stored: dict[int, str] = {}
+        #: ... and written there by a plain store (no setter of the slave's own)
+        self._plain_writes: set[int] = set()
+        self._read_plans: dict[tuple, list] = {}
+        self._write_plans: dict[tuple, list] = {}
+
+    def register_stored(self, var: ScalarVariable, setter: Callable[[Any], None] | None = None) -> None:
+        """Register ``var`` with its value in ``self.values[var.name]``, read there by its getter.
+
+        ``setter`` is the slave's own (a parameter that must be checked or rebuilt); without one a set stores
+        the value converted to the variable's type, and ``set_real`` does so without a Python call.  A constant
+        has no setter.
+        """
+        name, convert = var.name, _CONVERT[type(var)]
+        plain = setter is None and var.variability != Fmi2Variability.constant
+        var.getter = lambda: self.values[name]
+        if setter is not None:
+            var.setter = setter
+        elif plain:
+            var.setter = lambda v: self.values.__setitem__(name, convert(v))
+        self.register_variable(var, nested=False)
+        self._stored[var.value_reference] = name
+        if plain:
+            self._plain_writes.add(var.value_reference)
+
+    def _plan(self, plans: dict, vrs: Sequence[int], kind: type, write: bool) -> list:
+        """Per value reference: the ``self.values`` key (a str), or the variable's getter or setter.
+
+        Checked as pythonfmu checks each call: an unknown reference is a KeyError, another type a TypeError.
+        """
+        key = tuple(vrs)
+        plan = plans.get(key)
+        if plan is None:
+            plan = []
+            for vr in key:
+                var = self.vars[vr]
+                if not isinstance(var, kind):
+                    raise TypeError(f"Variable with valueReference={vr} is not of type {kind.__name__}!")
+                direct = vr in self._plain_writes if write else vr in self._stored
+                plan.append(self._stored[vr] if direct else (var.setter if write else var.getter))
+            if len(plans) >= _MAX_PLANS:
+                plans.clear()
+            plans[key] = plan
+        return plan
+
+    def _read(self, vrs: Sequence[int], kind: type) -> list:
+        convert, values = _CONVERT[kind], self.values
+        return [convert(values[p] if p.__class__ is str else p())
+                for p in self._plan(self._read_plans, vrs, kind, False)]
+
+    def _write(self, vrs: Sequence[int], new: Sequence[Any], kind: type) -> None:
+        convert, values = _CONVERT[kind], self.values
+        for p, value in zip(self._plan(self._write_plans, vrs, kind, True), new):
+            if p.__class__ is str:
+                values[p] = convert(value)
+            else:
+                p(value)
+
+    def get_real(self, vrs):
+        return self._read(vrs, Real)
+
+    def set_real(self, vrs, values):
+        self._write(vrs, values, Real)
+
+    def get_integer(self, vrs):
+        return self._read(vrs, Integer)
+
+    def set_integer(self, vrs, values):
+        self._write(vrs, values, Integer)
+
+    def get_boolean(self, vrs):
+        return self._read(vrs, Boolean)
+
+    def set_boolean(self, vrs, values):
+        self._write(vrs, values, Boolean)
 
     def _setup(self) -> None:
         """Check the parameters before the first step; raise ValueError with the reason."""

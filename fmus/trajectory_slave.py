@@ -66,18 +66,16 @@ class TrajectoryGenerator(support.SlaveBase):
         self.signals: dict[str, signals.Signal] = {}
         for channel in CHANNELS:
             self.values[f"{channel}.kind"] = CONSTANT
-            self.register_variable(Integer(
+            self.register_stored(Integer(
                 f"{channel}.kind", causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed,
-                description=f"{channel}: 0 constant, 1 sine, 2 step",
-                getter=lambda c=channel: self.values[f"{c}.kind"],
-                setter=lambda v, c=channel: self._set(f"{c}.kind", int(v))))
+                description=f"{channel}: 0 constant, 1 sine, 2 step"),
+                setter=lambda v, c=channel: self._set(f"{c}.kind", int(v)))
             for name, (text, _) in PARAMETERS.items():
                 key = f"{channel}.{name}"
                 self.values[key] = 0.0
-                self.register_variable(Real(
+                self.register_stored(Real(
                     key, causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed,
-                    description=f"{channel}: {text}", getter=lambda k=key: self.values[k],
-                    setter=lambda v, k=key: self._set(k, float(v))), nested=False)
+                    description=f"{channel}: {text}"), setter=lambda v, k=key: self._set(k, float(v)))
         for axis in ("x", "y"):
             for quantity, (kind, derivative, _) in OUTPUTS.items():
                 self.register_variable(Real(

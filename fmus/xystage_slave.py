@@ -43,13 +43,15 @@ class XYStage(support.SlaveBase):
         self.started = False
         self.params_dirty = True
         self.axis_params: dict[str, stage.AxisParameters] = {}
+        #: each axis' names of i_q, T_L, position and velocity in ``values``
+        self.axis_keys = {a: tuple(f"{a}.{q}" for q in ("i_q", "T_L", "position", "velocity")) for a in AXES}
         #: setting one of these rebuilds the axis parameters before the next step
         self.parameter_names = {"integrator", "max_internal_step",
                                 *(f"{a}.{n}" for a in AXES for n in stage.PARAMETER_NAMES)}
-        self.register_variable(Integer(
+        self.register_stored(Integer(
             "integrator", causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed,
-            description="integration method: 1 explicit Euler, 2 Heun, 4 classical Runge-Kutta",
-            getter=lambda: self.values["integrator"], setter=lambda v: self._set("integrator", int(v))))
+            description="integration method: 1 explicit Euler, 2 Heun, 4 classical Runge-Kutta"),
+            setter=lambda v: self._set("integrator", int(v)))
         self._register_real("max_internal_step", Fmi2Causality.parameter, Fmi2Variability.fixed,
                             "longest internal integration step")
         for axis, defaults in AXES.items():
@@ -73,9 +75,10 @@ class XYStage(support.SlaveBase):
                                     f"{axis} axis: {quantity}", initial=Fmi2Initial.calculated)
 
     def _register_real(self, name, causality, variability, description, initial=None):
-        self.register_variable(Real(
-            name, causality=causality, variability=variability, description=description, initial=initial,
-            getter=lambda: self.values[name], setter=lambda v: self._set(name, float(v))), nested=False)
+        """Inputs and outputs are stored plainly; a start value or a parameter has a setter of its own."""
+        own = name.endswith("_start") or name in self.parameter_names
+        self.register_stored(Real(name, causality=causality, variability=variability, description=description,
+                                  initial=initial), setter=(lambda v: self._set(name, float(v))) if own else None)
 
     def _set(self, name: str, value: float) -> None:
         self.values[name] = value
@@ -109,16 +112,13 @@ class XYStage(support.SlaveBase):
         if self.params_dirty:
             self._update_parameters()
         values = self.values
-        for axis in AXES:
-            p = self.axis_params[axis]
-            i_q, load = values[f"{axis}.i_q"], values[f"{axis}.T_L"]
-            position, velocity = integrators.integrate(
-                lambda s: stage.derivative(s, i_q, load, p),
-                (values[f"{axis}.position"], values[f"{axis}.velocity"]),
-                step_size, values["max_internal_step"], values["integrator"])
-            if not (math.isfinite(position) and math.isfinite(velocity)):
+        max_step, method = values["max_internal_step"], values["integrator"]
+        for axis, (i_q, load, position, velocity) in self.axis_keys.items():
+            x, v = integrators.integrate(stage.acceleration_at(self.axis_params[axis], values[i_q], values[load]),
+                                         values[position], values[velocity], step_size, max_step, method)
+            if not (math.isfinite(x) and math.isfinite(v)):
                 raise FloatingPointError(f"{axis} axis state became non-finite at t={current_time + step_size!r}")
-            values[f"{axis}.position"], values[f"{axis}.velocity"] = position, velocity
+            values[position], values[velocity] = x, v
 
     def _restored(self) -> None:
         self.params_dirty = True

@@ -46,14 +46,17 @@ def test_adaptive_law_moves_theta_to_reduce_the_error():
     for _ in range(10):
         xi = law.basis(reference, state)
         before = law.control(theta, xi)
-        theta = theta + 1e-3 * law.theta_rate(reference, state, xi)
+        theta = theta + 1e-3 * np.array(law.theta_rate(reference, state, xi))
         assert law.control(theta, xi) > before
     # and the other way round
     reference, state = state, reference
     xi = law.basis(reference, state)
-    assert law.control(theta + 1e-3 * law.theta_rate(reference, state, xi), xi) < law.control(theta, xi)
+    assert law.control(theta + 1e-3 * np.array(law.theta_rate(reference, state, xi)), xi) < law.control(theta, xi)
     # the rate is r (e^T p_n) xi exactly; here e = (0.1 - 0.6, 0.0 - 0.2)
-    assert law.theta_rate(reference, state, xi) == pytest.approx(50 * (-0.5 * 2.5 - 0.2 * 27.5) * xi, rel=1e-13)
+    assert law.theta_rate(reference, state, xi) == pytest.approx(50 * (-0.5 * 2.5 - 0.2 * 27.5) * np.array(xi), rel=1e-13)
+    # and a step advances theta by h times it
+    assert law.advanced(theta, reference, state, xi, 1e-3) == pytest.approx(
+        theta + 1e-3 * np.array(law.theta_rate(reference, state, xi)), rel=1e-13, abs=1e-15)
 
 
 def test_error_inputs_use_the_tracking_error():

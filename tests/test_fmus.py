@@ -109,7 +109,7 @@ def test_controller_runs_standalone_in_simulate_fmu(controller_fmu):
                           input=table, output=["i_q", "theta[1]"])
     # constant inputs: theta grows linearly, so does u = theta^T xi; u(t) = t r (e^T p_n) xi^T xi
     from cosim.models import fuzzy
-    xi = fuzzy.basis(0.5, 0.0)
+    xi = np.array(fuzzy.basis(0.5, 0.0))
     expected = result["time"] * 50 * (0.5 * 2.5) * float(xi @ xi)
     assert result["i_q"] == pytest.approx(expected, rel=1e-12, abs=1e-15)
 

@@ -22,17 +22,17 @@ def test_memberships_at_two_by_hand():
 def test_sigmoids_do_not_overflow_far_outside_the_universe():
     m = fuzzy.memberships(1e6)
     assert np.all(np.isfinite(m)) and m[-1] == 1.0 and m[0] == 0.0
-    assert fuzzy.basis(-1e6, 1e6).sum() == pytest.approx(1.0)
+    assert sum(fuzzy.basis(-1e6, 1e6)) == pytest.approx(1.0)
 
 
 def test_basis_sums_to_one_and_orders_rules_first_input_major():
     rng = np.random.default_rng(1)
     for z1, z2 in rng.uniform(-4, 4, size=(50, 2)):
-        xi = fuzzy.basis(z1, z2)
+        xi = np.array(fuzzy.basis(z1, z2))
         assert xi.shape == (36,)
         assert xi.sum() == pytest.approx(1.0, abs=1e-14)
         assert np.all(xi > 0)
     m1, m2 = fuzzy.memberships(0.3), fuzzy.memberships(-1.2)
     xi = fuzzy.basis(0.3, -1.2)
     # rule l = 6 (l1 - 1) + l2: l1 = P1 (4th set), l2 = N2 (2nd set) -> l = 20, index 19
-    assert xi[19] == pytest.approx(m1[3] * m2[1] / (m1.sum() * m2.sum()), rel=1e-13)
+    assert xi[19] == pytest.approx(m1[3] * m2[1] / (sum(m1) * sum(m2)), rel=1e-13)

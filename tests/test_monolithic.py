@@ -10,7 +10,6 @@ from fmpy import read_model_description
 
 from cosim.master.algorithms.events import regular_grid
 from cosim.master.system import SystemSpec
-from cosim.models import integrators
 from cosim.models.signals import Step
 from cosim.scenario.loader import load_scenario
 from cosim.scenario.settings import with_overrides, with_stage_parameters
@@ -32,12 +31,19 @@ def _fixed_step_rk4(model: ClosedLoopModel, duration: float, h: float) -> np.nda
     y = tuple(model.initial_state)
     modes = (None,) * len(model.loops)
     n = round(duration / h)
+    y = np.array(y)
+
+    def f(t: float, state: np.ndarray) -> np.ndarray:
+        return np.asarray(model.derivative(t, state, modes))
+
     for k in range(n):
         t = k * h
-        # rk_step integrates an autonomous system; time rides along as the last state.
-        y = integrators.rk_step(
-            lambda s: (*model.derivative(s[-1], np.array(s[:-1]), modes), 1.0), (*y, t), h, integrators.RK4)[:-1]
-    return np.array(y)
+        k1 = f(t, y)
+        k2 = f(t + h / 2, y + h / 2 * k1)
+        k3 = f(t + h / 2, y + h / 2 * k2)
+        k4 = f(t + h, y + h * k3)
+        y = y + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return y
 
 
 @pytest.mark.slow

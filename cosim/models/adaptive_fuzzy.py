@@ -14,6 +14,8 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from operator import mul
+from typing import Sequence
 
 import numpy as np
 
@@ -84,25 +86,38 @@ class AdaptiveFuzzyLaw:
         if np.any(np.linalg.eigvalsh(self.P) <= 0.0):
             raise ValueError(f"P = {self.P.tolist()} is not positive definite")
         self.p_n = self.P[:, -1].copy()
+        #: plain floats of the hot path
+        self.r, self.p_n0, self.p_n1 = float(params.r), float(self.p_n[0]), float(self.p_n[1])
 
     def fuzzy_input(self, error: tuple[float, float], state: tuple[float, float]) -> tuple[float, float]:
         return error if self.params.fuzzy_inputs == FUZZY_INPUTS_ERROR else state
 
-    def basis(self, reference: tuple[float, float], state: tuple[float, float]) -> np.ndarray:
+    def basis(self, reference: tuple[float, float], state: tuple[float, float]) -> list[float]:
         """xi(z) for reference ``(y_m, y_m')`` and measured state ``(x, x')``."""
         error = tracking_error(reference, state)
         return fuzzy.basis(*self.fuzzy_input(error, state))
 
     @staticmethod
-    def control(theta: np.ndarray, xi: np.ndarray) -> float:
-        """u = theta^T xi (eq. 10)."""
-        return float(theta @ xi)
+    def control(theta: Sequence[float], xi: Sequence[float]) -> float:
+        """u = theta^T xi (eq. 10), summed in rule order (plain floats: 36 values are too few for numpy)."""
+        return float(sum(map(mul, theta, xi)))
+
+    def rate_gain(self, reference: tuple[float, float], state: tuple[float, float]) -> float:
+        """r e^T p_n: theta' = rate_gain xi (the adaptive law below eq. 19)."""
+        error = tracking_error(reference, state)
+        return self.r * (error[0] * self.p_n0 + error[1] * self.p_n1)
 
     def theta_rate(self, reference: tuple[float, float], state: tuple[float, float],
-                   xi: np.ndarray) -> np.ndarray:
-        """theta' = r e^T p_n xi (the adaptive law below eq. 19)."""
-        error = tracking_error(reference, state)
-        return (self.params.r * (error[0] * self.p_n[0] + error[1] * self.p_n[1])) * xi
+                   xi: Sequence[float]) -> list[float]:
+        """theta' = r e^T p_n xi."""
+        gain = self.rate_gain(reference, state)
+        return [gain * x for x in xi]
+
+    def advanced(self, theta: Sequence[float], reference: tuple[float, float], state: tuple[float, float],
+                 xi: Sequence[float], h: float) -> list[float]:
+        """theta + h theta' (as theta + (h r e^T p_n) xi): with the inputs held over a step the rate is constant."""
+        step = h * self.rate_gain(reference, state)
+        return [t + step * x for t, x in zip(theta, xi)]
 
 
 def tracking_error(reference: tuple[float, float], state: tuple[float, float]) -> tuple[float, float]:

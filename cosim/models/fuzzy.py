@@ -8,39 +8,37 @@ first input with set ``l2`` of the second, so ``theta[l]`` is the FMU variable
 """
 from __future__ import annotations
 
-import math
-
-import numpy as np
+from math import exp, tanh
 
 SET_NAMES: tuple[str, ...] = ("N3", "N2", "N1", "P1", "P2", "P3")
 SETS_PER_INPUT = len(SET_NAMES)
 RULE_COUNT = SETS_PER_INPUT ** 2
 
 
-def _falling_sigmoid(z: float) -> float:
-    """``1 / (1 + exp(z))`` without overflow for large ``|z|``."""
-    return 0.5 * (1.0 - math.tanh(0.5 * z))
+def memberships(z: float) -> tuple[float, ...]:
+    """Degrees of membership of ``z`` in N3, N2, N1, P1, P2, P3 (section 4).
+
+    The sigmoids ``1 / (1 + exp(+-5 (z -+ 2)))`` are written ``0.5 (1 - tanh(...))`` so that no large ``|z|``
+    overflows.  Plain floats: for six values numpy's per-call cost is most of the time.
+    """
+    return (0.5 * (1.0 - tanh(0.5 * (5.0 * (z + 2.0)))),     # N3 = 1/(1 + exp(5(z + 2)))
+            exp(-((z + 1.5) ** 2)),                          # N2
+            exp(-((z + 0.5) ** 2)),                          # N1
+            exp(-((z - 0.5) ** 2)),                          # P1
+            exp(-((z - 1.5) ** 2)),                          # P2
+            0.5 * (1.0 - tanh(0.5 * (-5.0 * (z - 2.0)))))    # P3 = 1/(1 + exp(-5(z - 2)))
 
 
-def memberships(z: float) -> np.ndarray:
-    """Degrees of membership of ``z`` in N3, N2, N1, P1, P2, P3 (section 4)."""
-    return np.array((
-        _falling_sigmoid(5.0 * (z + 2.0)),       # N3 = 1/(1 + exp(5(z + 2)))
-        math.exp(-((z + 1.5) ** 2)),              # N2
-        math.exp(-((z + 0.5) ** 2)),              # N1
-        math.exp(-((z - 0.5) ** 2)),              # P1
-        math.exp(-((z - 1.5) ** 2)),              # P2
-        _falling_sigmoid(-5.0 * (z - 2.0)),      # P3 = 1/(1 + exp(-5(z - 2)))
-    ))
-
-
-def basis(z1: float, z2: float) -> np.ndarray:
-    """The fuzzy basis functions xi(z) of eq. 11; they sum to one.
+def basis(z1: float, z2: float) -> list[float]:
+    """The fuzzy basis functions xi(z) of eq. 11, rule ``l = 6 (l1 - 1) + l2`` at index ``l - 1``; they sum to one.
 
     The denominator of eq. 11, the sum over all rules of the products, is the
     product of the two membership sums, which is never zero: for any real
-    input either a Gaussian or one of the sigmoids is clearly positive.
+    input either a Gaussian or one of the sigmoids is clearly positive.  Each
+    membership is divided by its own sum (12 divisions, not 36).
     """
     m1 = memberships(z1)
     m2 = memberships(z2)
-    return np.outer(m1, m2).ravel() / (m1.sum() * m2.sum())
+    s1, s2 = sum(m1), sum(m2)
+    n2 = [b / s2 for b in m2]
+    return [a / s1 * b for a in m1 for b in n2]

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, fields, replace
-from typing import Mapping
+from typing import Callable, Mapping
 
 from . import units
 
@@ -68,31 +68,36 @@ def axis_parameters(values: Mapping[str, float], axis: str) -> AxisParameters:
                                          if f"{axis}.{n}" in values})
 
 
-def sign(v: float, epsilon: float) -> float:
-    """sgn(v) for ``epsilon == 0``; the smooth ``tanh(v/epsilon)`` otherwise."""
-    if epsilon > 0.0:
-        return math.tanh(v / epsilon)
-    if v > 0.0:
-        return 1.0
-    if v < 0.0:
-        return -1.0
-    return 0.0
+def acceleration_at(p: AxisParameters, i_q: float, load_torque: float,
+                    direction: float | None = None) -> Callable[[float], float]:
+    """theta''(theta') of eq. 1 with the inputs held: the field-oriented torque ``T_e = Kt i_q`` of eq. 3.1 and
+    the Stribeck friction of eq. 2, where ``sgn(v)`` is sharp for ``sgn_epsilon == 0``, else ``tanh(v/sgn_epsilon)``.
 
-
-def friction_torque(v: float, p: AxisParameters, direction: float | None = None) -> float:
-    """Stribeck friction, eq. 2.
-
-    ``direction`` replaces ``sgn(v)`` when given: an event-located solver
-    integrates each stretch of motion with the sign of the branch it is on.
+    The one place these formulas are written.  It returns a function of ``v`` over plain floats and local
+    constants because the stage's RK4 calls it four times an internal step for each axis.  ``direction``
+    replaces ``sgn(v)`` when given: an event-located solver integrates each stretch of motion with the sign of
+    the branch it is on.
     """
-    s = sign(v, p.sgn_epsilon) if direction is None else direction
-    return p.Fc * s + (p.Fs - p.Fc) * math.exp(-((v / p.vs) ** 2)) * s + p.Kv * v
+    minus_b, torque, fc, stribeck, vs, kv, j, epsilon = (-p.B, p.Kt * i_q, p.Fc, p.Fs - p.Fc, p.vs, p.Kv, p.J,
+                                                         p.sgn_epsilon)
+    exp, tanh = math.exp, math.tanh
+
+    def acceleration(v: float) -> float:
+        if direction is not None:
+            s = direction
+        elif epsilon > 0.0:
+            s = tanh(v / epsilon)
+        else:
+            s = 1.0 if v > 0.0 else -1.0 if v < 0.0 else 0.0
+        return (minus_b * v + torque - load_torque - (fc * s + stribeck * exp(-((v / vs) ** 2)) * s + kv * v)) / j
+
+    return acceleration
 
 
 def acceleration(v: float, i_q: float, load_torque: float, p: AxisParameters,
                  direction: float | None = None) -> float:
-    """theta'' of eq. 1 with the field-oriented torque ``T_e = Kt i_q`` of eq. 3.1."""
-    return (-p.B * v + p.Kt * i_q - load_torque - friction_torque(v, p, direction)) / p.J
+    """theta'' of eq. 1 at one velocity (``acceleration_at``)."""
+    return acceleration_at(p, i_q, load_torque, direction)(v)
 
 
 def derivative(state: tuple[float, float], i_q: float, load_torque: float,

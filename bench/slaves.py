@@ -4,14 +4,14 @@ Issue 12 (part 3): the slaves of this checkout's ``fmus/`` (with ``cosim/models`
 (default 22a4049, before the lean FMUs; its ``fmus/`` and ``cosim/models`` taken with ``git archive``) are
 staged as ``cosim build-fmus`` stages them and imported side by side in one process pinned to one core.  The
 inputs of a closed loop of this checkout's slaves on ``paper_circle`` (stage, controller_x) are recorded, then
-replayed into fresh instances of both, in interleaved rounds (baseline, ours, ours, baseline, ...), each call
-timed with ``perf_counter`` (its cost is in both):
+replayed into fresh instances of both in lockstep (step k of one version, then of the other, which goes first
+alternating), each call timed with ``perf_counter`` (its cost is in both), summed over blocks of 500 steps:
 
 - the stage's ``do_step`` (target at most 0.45x the baseline's);
 - a controller's output and step: ``get_real(i_q)`` and ``do_step`` (target at most 0.5x);
 - pythonfmu's ``set_real`` of the stage's four inputs and ``get_real`` of its four outputs, per call.
 
-Figures are medians of the per-round ratios ours/baseline (``common.paired``); the replays' largest differences
+Figures are medians of the per-block ratios ours/baseline (``common.paired``); the replays' largest differences
 in the stage's positions and the controller's ``i_q`` say whether the order of floating-point operations
 changed.  Printed and written to ``OUT/slaves.json``.
 
@@ -120,70 +120,87 @@ def record_inputs(classes: dict[str, type], steps: int, step: float) -> tuple[li
     return stage_inputs, controller_inputs
 
 
-def replay(classes: dict[str, type], stage_inputs: list, controller_inputs: list, step: float) -> dict:
-    """Fresh instances fed the recorded inputs; microseconds per call of each measured part, and the results."""
-    clock = time.perf_counter
-    stage, svr = opened(classes["XYStage"], "stage")
-    ctrl, cvr = opened(classes["AdaptiveFuzzyController"], controller_name("x"))
-    sin, sout = [svr[n] for n in STAGE_IN], [svr[n] for n in STAGE_OUT]
-    cin, cout = [cvr[n] for n in CONTROLLER_IN], [cvr["i_q"]]
-    spent = dict.fromkeys(("stage_do_step", "controller_output_and_step", "set_real_4", "get_real_4"), 0.0)
-    positions, commands = [], []
-    for k, (s_in, c_in) in enumerate(zip(stage_inputs, controller_inputs)):
-        t = k * step
+class Replay:
+    """A fresh stage and controller_x of one version, fed the recorded inputs one step at a time; the time of each
+    measured part summed per block of steps."""
+
+    PARTS = ("stage_do_step", "controller_output_and_step", "set_real_4", "get_real_4")
+
+    def __init__(self, classes: dict[str, type], step: float) -> None:
+        self.step = step
+        self.stage, svr = opened(classes["XYStage"], "stage")
+        self.ctrl, cvr = opened(classes["AdaptiveFuzzyController"], controller_name("x"))
+        self.sin, self.sout = [svr[n] for n in STAGE_IN], [svr[n] for n in STAGE_OUT]
+        self.cin, self.cout = [cvr[n] for n in CONTROLLER_IN], [cvr["i_q"]]
+        self.spent = dict.fromkeys(self.PARTS, 0.0)
+        self.positions: list[tuple[float, float]] = []
+        self.commands: list[float] = []
+
+    def advance(self, k: int, stage_input: list[float], controller_input: list[float]) -> None:
+        clock, t = time.perf_counter, k * self.step
         t0 = clock()
-        stage.set_real(sin, s_in)
+        self.stage.set_real(self.sin, stage_input)
         t1 = clock()
-        stage.do_step(t, step)
+        self.stage.do_step(t, self.step)
         t2 = clock()
-        out = stage.get_real(sout)
+        out = self.stage.get_real(self.sout)
         t3 = clock()
-        ctrl.set_real(cin, c_in)
+        self.ctrl.set_real(self.cin, controller_input)
         t4 = clock()
-        u = ctrl.get_real(cout)[0]
-        ctrl.do_step(t, step)
+        u = self.ctrl.get_real(self.cout)[0]
+        self.ctrl.do_step(t, self.step)
         t5 = clock()
+        spent = self.spent
         spent["set_real_4"] += t1 - t0
         spent["stage_do_step"] += t2 - t1
         spent["get_real_4"] += t3 - t2
         spent["controller_output_and_step"] += t5 - t4
-        positions.append((out[0], out[2]))
-        commands.append(u)
-    n = len(stage_inputs)
-    return {"us": {key: value / n * US for key, value in spent.items()}, "positions": positions, "commands": commands}
+        self.positions.append((out[0], out[2]))
+        self.commands.append(u)
+
+    def block(self, steps: int) -> dict[str, float]:
+        """Microseconds per call of each part since the last block; starts the next."""
+        figures = {key: value / steps * US for key, value in self.spent.items()}
+        self.spent = dict.fromkeys(self.PARTS, 0.0)
+        return figures
 
 
 def measure(duration: float, rounds: int, baseline: str) -> dict:
+    """``rounds`` replays of both versions in lockstep (step k of one, then of the other, the first alternating),
+    each cut into blocks of 500 steps: a pair of figures per block, so a busy machine's slow spells hit both."""
     step = load_scenario(REPO / "scenarios" / "paper_circle.yaml").step
     steps = round(duration / step)
+    block = min(500, steps)
     with tempfile.TemporaryDirectory(prefix="cosim_bench_slaves_") as folder:
         old = stage_tree(extract(baseline, Path(folder) / "baseline"), Path(folder) / "baseline_staged")
         new = stage_tree(REPO, Path(folder) / "ours_staged")
-        inputs = record_inputs(new, steps, step)
-        runs = {"baseline": [], "ours": []}
+        stage_inputs, controller_inputs = record_inputs(new, steps, step)
+        blocks = {"baseline": [], "ours": []}
         for r in range(rounds + 1):                     # round 0 warms up both
-            order = ("baseline", "ours") if r % 2 else ("ours", "baseline")
-            done = {name: replay(old if name == "baseline" else new, *inputs, step) for name in order}
-            if r:
-                for name in runs:
-                    runs[name].append(done[name])
-    last_old, last_new = runs["baseline"][-1], runs["ours"][-1]
+            pair = {"baseline": Replay(old, step), "ours": Replay(new, step)}
+            for k, inputs in enumerate(zip(stage_inputs, controller_inputs)):
+                for name in (("baseline", "ours") if k % 2 else ("ours", "baseline")):
+                    pair[name].advance(k, *inputs)
+                if (k + 1) % block == 0 and r:
+                    for name in blocks:
+                        blocks[name].append(pair[name].block(block))
     figures = {}
-    for key in last_new["us"]:
-        a, b = [run["us"][key] for run in runs["baseline"]], [run["us"][key] for run in runs["ours"]]
+    for key in Replay.PARTS:
+        a, b = [f[key] for f in blocks["baseline"]], [f[key] for f in blocks["ours"]]
         figures[key] = {"baseline_us": statistics.median(a), "ours_us": statistics.median(b),
                         **paired(a, b), "target_ratio": TARGETS.get(key)}
+    old_run, new_run = pair["baseline"], pair["ours"]
     return {"date": date.today().isoformat(), "machine": machine(), "baseline": baseline, "steps": steps,
-            "rounds": rounds, "figures": figures,
+            "rounds": rounds, "pairs": len(blocks["ours"]), "figures": figures,
             "largest_differences": {
-                "stage_position": max(abs(p - q) for a, b in zip(last_old["positions"], last_new["positions"])
+                "stage_position": max(abs(p - q) for a, b in zip(old_run.positions, new_run.positions)
                                       for p, q in zip(a, b)),
-                "controller_i_q": max(abs(p - q) for p, q in zip(last_old["commands"], last_new["commands"]))}}
+                "controller_i_q": max(abs(p - q) for p, q in zip(old_run.commands, new_run.commands))}}
 
 
 def print_table(result: dict) -> None:
     print(f"the slaves' Python, no FMI: ours against {result['baseline']}, {result['steps']} steps, "
-          f"{result['rounds']} rounds (medians)")
+          f"{result['rounds']} rounds in lockstep, medians of {result['pairs']} paired blocks")
     print(f"{'':28} {'baseline us':>11} {'ours us':>9} {'ratio':>7} {'target':>7}")
     for key, f in result["figures"].items():
         target = "" if f["target_ratio"] is None else f"<= {f['target_ratio']:g}"

@@ -16,7 +16,7 @@ def bench():
 def test_the_slaves_bench_gives_every_figure_against_the_baseline(bench):
     result = bench.measure(duration=0.004, rounds=1, baseline=bench.BASELINE)
     json.dumps(result, allow_nan=False)
-    assert result["steps"] == 20 and result["baseline"] == "22a4049"
+    assert result["steps"] == 20 and result["pairs"] == 1 and result["baseline"] == "22a4049"
     assert set(result["figures"]) == {"stage_do_step", "controller_output_and_step", "set_real_4", "get_real_4"}
     for figure in result["figures"].values():
         assert figure["baseline_us"] > 0 and figure["ours_us"] > 0 and figure["ratio_median"] > 0

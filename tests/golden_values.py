@@ -117,10 +117,17 @@ def main(argv: list[str]) -> int:
         old = json.loads(GOLDEN.read_text()) if GOLDEN.exists() else {}
         GOLDEN.write_text(json.dumps({**old, **fresh}, indent=1) + "\n")
         return 0
-    found = deviations(json.loads(GOLDEN.read_text()), fresh)
+    golden = json.loads(GOLDEN.read_text())
+    found = deviations(golden, fresh)
     limits = {"positions": POSITION_TOLERANCE, "eq21_short": EQ21_TOLERANCE, "eq21_full": EQ21_TOLERANCE}
     for key, value in found.items():
         print(f"{key}: largest deviation {value:.3e} (tolerance {limits[key]:g})")
+    for key in ("eq21_short", "eq21_full"):
+        for case, figures in fresh.get(key, {}).items():
+            worst = max(figures, key=lambda f: abs(figures[f] - golden[key][case][f]))
+            off = abs(figures[worst] - golden[key][case][worst])
+            if off > limits[key]:
+                print(f"  {key} {case}: {worst} {golden[key][case][worst]!r} -> {figures[worst]!r} ({off:.3e})")
     return 0 if all(v <= limits[k] for k, v in found.items()) else 1      # a NaN fails too
 
 

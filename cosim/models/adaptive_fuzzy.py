@@ -115,9 +115,9 @@ class AdaptiveFuzzyLaw:
 
     def advanced(self, theta: Sequence[float], reference: tuple[float, float], state: tuple[float, float],
                  xi: Sequence[float], h: float) -> list[float]:
-        """theta + h theta' (as theta + (h r e^T p_n) xi): with the inputs held over a step the rate is constant."""
-        step = h * self.rate_gain(reference, state)
-        return [t + step * x for t, x in zip(theta, xi)]
+        """theta + h theta': with the inputs held over a step the rate is constant, so this is exact."""
+        gain = self.rate_gain(reference, state)
+        return [t + h * (gain * x) for t, x in zip(theta, xi)]
 
 
 def tracking_error(reference: tuple[float, float], state: tuple[float, float]) -> tuple[float, float]:

@@ -34,11 +34,9 @@ def basis(z1: float, z2: float) -> list[float]:
 
     The denominator of eq. 11, the sum over all rules of the products, is the
     product of the two membership sums, which is never zero: for any real
-    input either a Gaussian or one of the sigmoids is clearly positive.  Each
-    membership is divided by its own sum (12 divisions, not 36).
+    input either a Gaussian or one of the sigmoids is clearly positive.
     """
     m1 = memberships(z1)
     m2 = memberships(z2)
-    s1, s2 = sum(m1), sum(m2)
-    n2 = [b / s2 for b in m2]
-    return [a / s1 * b for a in m1 for b in n2]
+    d = sum(m1) * sum(m2)
+    return [a * b / d for a in m1 for b in m2]

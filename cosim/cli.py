@@ -133,11 +133,11 @@ def _run_into(args: argparse.Namespace, cases, out: Path, single: bool, stops: S
                 written += files
             _stop_if_asked(stops, results)
             if not single:
-                from cosim.studies.sweep import write_study_record, write_sweep_table
+                from cosim.studies.sweep import write_study_record, write_sweep_results
 
                 with _writing_results(folder.work):
-                    written += [write_sweep_table(results, folder.work), write_study_record(results, args.scenario,
-                                                                                            folder.work)]
+                    written += [*write_sweep_results(results, folder.work),
+                                write_study_record(results, args.scenario, folder.work)]
             folder.commit()
             for path in written:
                 print(f"wrote {folder.path(path)}")

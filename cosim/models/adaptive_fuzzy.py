@@ -12,12 +12,12 @@ that reading is the scenario ``paper_gains_swapped.yaml``.
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from . import fuzzy
+from .ranges import POSITIVE, Range, check
 
 #: How the fuzzy inputs ``z`` are formed, as exposed by the FMU parameter ``fuzzy_inputs``.
 FUZZY_INPUTS_STATE = 0   # z = (x, x'), as printed in section 4
@@ -27,6 +27,10 @@ FUZZY_INPUT_NAMES = {FUZZY_INPUTS_STATE: "state", FUZZY_INPUTS_ERROR: "error"}
 #: FMI names of the adaptive parameters theta (the controller's state) and of their start values (parameters)
 THETA_NAMES = tuple(f"theta[{i + 1}]" for i in range(fuzzy.RULE_COUNT))
 THETA_START_NAMES = tuple(f"theta_start[{i + 1}]" for i in range(fuzzy.RULE_COUNT))
+
+
+#: the design parameters' valid values, one at a time (Q must also be positive definite as a whole)
+RANGES: dict[str, Range] = {"k1": POSITIVE, "k2": POSITIVE, "r": POSITIVE}
 
 
 @dataclass(frozen=True)
@@ -42,11 +46,8 @@ class AdaptiveFuzzyParameters:
     fuzzy_inputs: int = FUZZY_INPUTS_STATE
 
     def __post_init__(self) -> None:
-        for name in ("k1", "k2", "r"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0.0):
-                raise ValueError(f"{name} must be a finite number > 0 "
-                                 f"(A must be Hurwitz, r positive), got {value!r}")
+        for name, valid in RANGES.items():
+            check(name, getattr(self, name), valid, "A must be Hurwitz, r positive")
         q = self.Q
         if not np.all(np.isfinite(q)) or np.any(np.linalg.eigvalsh(q) <= 0.0):
             raise ValueError(f"Q = [[q11, q12], [q12, q22]] must be positive definite, got {q.tolist()}")

@@ -8,13 +8,18 @@ needed.  The integral removes the steady error a constant load torque leaves.
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
+
+from .ranges import NON_NEGATIVE, Range, check
 
 #: the gains' units (``units.DEFINITIONS``): each term of i_q is a current (A)
 GAIN_UNITS = {"kp": "A/rad", "ki": "A/(rad.s)", "kd": "A.s/rad"}
 #: the integral of the position error
 INTEGRAL_UNIT = "rad.s"
+
+
+#: the gains' valid values
+RANGES: dict[str, Range] = {"kp": NON_NEGATIVE, "ki": NON_NEGATIVE, "kd": NON_NEGATIVE}
 
 
 @dataclass(frozen=True)
@@ -24,10 +29,8 @@ class PidParameters:
     kd: float = 4.0
 
     def __post_init__(self) -> None:
-        for name in ("kp", "ki", "kd"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value >= 0.0):
-                raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
+        for name, valid in RANGES.items():
+            check(name, getattr(self, name), valid)
 
 
 def command(p: PidParameters, error: tuple[float, float], integral: float) -> float:

@@ -14,6 +14,7 @@ from dataclasses import dataclass, fields, replace
 from typing import Mapping
 
 from . import units
+from .ranges import ANY, NON_NEGATIVE, POSITIVE, Range, check
 
 
 @dataclass(frozen=True)
@@ -30,21 +31,17 @@ class AxisParameters:
     sgn_epsilon: float = 0.0  # 0: sharp sgn(v); > 0: tanh(v / sgn_epsilon)
 
     def __post_init__(self) -> None:
-        for name in ("J", "vs"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0.0):
-                raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
-        for name in ("Kt", "B", "Fc", "Fs", "Kv"):
-            if not math.isfinite(getattr(self, name)):
-                raise ValueError(f"{name} must be finite, got {getattr(self, name)!r}")
-        if not (math.isfinite(self.sgn_epsilon) and self.sgn_epsilon >= 0.0):
-            raise ValueError(f"sgn_epsilon must be a finite number >= 0, got {self.sgn_epsilon!r}")
+        for name in ("J", "vs", "Kt", "B", "Fc", "Fs", "Kv", "sgn_epsilon"):
+            check(name, getattr(self, name), RANGES[name])
 
     def with_values(self, **values: float) -> "AxisParameters":
         return replace(self, **values)
 
 
 PARAMETER_NAMES: tuple[str, ...] = tuple(f.name for f in fields(AxisParameters))
+#: each parameter's valid values (the model refuses others)
+RANGES: dict[str, Range] = {"Kt": ANY, "J": POSITIVE, "B": ANY, "Fc": ANY, "Fs": ANY, "vs": POSITIVE, "Kv": ANY,
+                            "sgn_epsilon": NON_NEGATIVE}
 #: each parameter's unit (``units.DEFINITIONS``); the friction is a torque, its velocities are the axis' (rad/s)
 PARAMETER_UNITS: dict[str, str] = {"Kt": "N.m/A", "J": "kg.m2", "B": "N.m.s/rad", "Fc": units.TORQUE,
                                    "Fs": units.TORQUE, "vs": units.ANGULAR_VELOCITY, "Kv": "N.m.s/rad",

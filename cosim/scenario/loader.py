@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from cosim.errors import ScenarioError
+from cosim.models.ranges import NON_NEGATIVE, POSITIVE, Range
 from cosim.scenario.limits import read_limits
 from cosim.scenario.reader import Reader, describe
 from cosim.scenario.settings import (
@@ -32,6 +33,9 @@ TOP_KEYS = ("name", "description", "duration", "step", "coupling", "order", "sta
             "contour", "disturbances", "metrics", "divergence_limit", "fmu_dir", "record", "instance_steps",
             "approximation", "step_control", "parameters", "measurement_noise", "system", "step_timeout",
             "limits", "output_interval")
+#: the valid values of the top-level numbers (each read with it)
+NUMBER_RANGES: dict[str, Range] = {"duration": POSITIVE, "step": POSITIVE, "output_interval": POSITIVE,
+                                   "divergence_limit": POSITIVE, "step_timeout": NON_NEGATIVE}
 
 
 def load_scenario(path: str | Path) -> Scenario:
@@ -54,8 +58,8 @@ def read_scenario(data: Any, path: Path, case: str | None = None, source: str | 
     every error."""
     r = Reader(path, data, "", case)
     r.check_keys(list(TOP_KEYS))
-    duration = r.number("duration", positive=True)
-    step = r.number("step", positive=True)
+    duration = r.number("duration", valid=NUMBER_RANGES["duration"])
+    step = r.number("step", valid=NUMBER_RANGES["step"])
     problem = timing_problem(duration, step)
     if problem:
         r.fail(problem[1], problem[0])
@@ -70,7 +74,7 @@ def read_scenario(data: Any, path: Path, case: str | None = None, source: str | 
     fmu_dir = r.data.get("fmu_dir")
     if fmu_dir is not None and not isinstance(fmu_dir, str):
         r.fail(f"expected a path (string), found {describe(fmu_dir)}", "fmu_dir")
-    output_interval = r.number("output_interval", positive=True) if r.has("output_interval") else None
+    output_interval = r.number("output_interval", valid=NUMBER_RANGES["output_interval"]) if r.has("output_interval") else None
     if output_interval is not None and output_interval_problem(output_interval, duration, step):
         r.fail(output_interval_problem(output_interval, duration, step), "output_interval")
     name, description = r.text("name", path.stem), r.text("description")
@@ -89,8 +93,9 @@ def read_scenario(data: Any, path: Path, case: str | None = None, source: str | 
         path=path, name=name, description=description, duration=duration, step=step, coupling=coupling,
         order=tuple(order) if order else None,
         metrics_start=metrics.number("start", 0.0, minimum=0.0),
-        divergence_limit=r.number("divergence_limit", 1e6, positive=True), setup=setup, record=tuple(record),
-        step_timeout=r.number("step_timeout", DEFAULT_STEP_TIMEOUT, minimum=0.0), output_interval=output_interval,
+        divergence_limit=r.number("divergence_limit", 1e6, valid=NUMBER_RANGES["divergence_limit"]), setup=setup, record=tuple(record),
+        step_timeout=r.number("step_timeout", DEFAULT_STEP_TIMEOUT,
+                              valid=NUMBER_RANGES["step_timeout"]), output_interval=output_interval,
         step_control=read_step_control(r.child("step_control"), step, duration, own_steps)
         if r.has("step_control") else None,
         source=source, limits=read_limits(r.child("limits")))

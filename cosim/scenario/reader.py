@@ -7,6 +7,7 @@ from pathlib import Path
 from typing import Any
 
 from cosim.errors import ScenarioError
+from cosim.models.ranges import NON_NEGATIVE, POSITIVE, Range
 
 
 class Reader:
@@ -50,7 +51,9 @@ class Reader:
         return name in self.data
 
     def number(self, name: str, default: float | None = None, *, positive: bool = False,
-               minimum: float | None = None) -> float:
+               minimum: float | None = None, valid: Range | None = None) -> float:
+        """The number at ``name`` (``default`` when absent; required when None), in ``valid`` (or > 0 with
+        ``positive``, >= ``minimum``)."""
         if name not in self.data:
             if default is None:
                 self.fail("required key is missing (expected a number)", name)
@@ -61,10 +64,10 @@ class Reader:
         value = float(value)
         if not math.isfinite(value):
             self.fail(f"expected a finite number, found {value}", name)
-        if positive and value <= 0.0:
-            self.fail(f"expected a number > 0, found {value:g}", name)
-        if minimum is not None and value < minimum:
-            self.fail(f"expected a number >= {minimum:g}, found {value:g}", name)
+        valid = valid or (POSITIVE if positive else NON_NEGATIVE if minimum == 0.0
+                          else Range(minimum) if minimum is not None else None)
+        if valid is not None and not valid.contains(value):
+            self.fail(f"expected a number {valid}, found {value:g}", name)
         return value
 
     def string(self, name: str, choices: tuple[str, ...], default: str | None = None) -> str:

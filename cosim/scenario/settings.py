@@ -47,6 +47,8 @@ class Scenario:
     limits: Limits = Limits()
     #: a sweep case's swept key paths and values
     case_values: dict[str, Any] = field(default_factory=dict)
+    #: a Monte Carlo case's number k (from 1; its values are drawn from the seed's k-th child), else None
+    sample: int | None = None
     #: every key path of the file -> its (line, column), for errors found once the FMUs are read
     locations: dict[str, tuple[int, int]] = field(default_factory=dict, repr=False, compare=False)
     #: the wall-clock limit [s] of one FMI call when the run is supervised (0: none)

@@ -4,6 +4,7 @@ from __future__ import annotations
 import pandas as pd
 
 from cosim.errors import close_matches
+from cosim.models.ranges import FRACTION, NON_NEGATIVE, POSITIVE, Range
 from cosim.models.signals import (
     Chirp,
     Constant,
@@ -37,6 +38,13 @@ SIGNAL_KEYS: dict[str, tuple[str, ...]] = {
     "product": ("kind", "factors"),
 }
 SIGNAL_KINDS = tuple(SIGNAL_KEYS)
+#: (kind, key) -> the key's valid values, where not every finite number is (the readers check with it)
+SIGNAL_RANGES: dict[tuple[str, str], Range] = {
+    ("step", "time"): NON_NEGATIVE, ("ramp", "start_time"): NON_NEGATIVE, ("square", "period"): POSITIVE,
+    ("square", "duty"): FRACTION, ("triangle", "period"): POSITIVE, ("chirp", "f0"): NON_NEGATIVE,
+    ("chirp", "f1"): NON_NEGATIVE, ("chirp", "sweep_time"): POSITIVE, ("noise", "std"): NON_NEGATIVE,
+    ("noise", "sample_time"): POSITIVE,
+}
 MAX_TABLE_ROWS = 10_000_000
 
 
@@ -49,6 +57,10 @@ def read_signal(r: Reader) -> Signal:
         r.fail(str(exc))
 
 
+def _number(r: Reader, kind: str, name: str, default: float | None = None) -> float:
+    return r.number(name, default, valid=SIGNAL_RANGES[kind, name])
+
+
 def _constant(r: Reader) -> Signal:
     r.check_keys(SIGNAL_KEYS["constant"])
     return Constant(r.number("value"))
@@ -56,12 +68,12 @@ def _constant(r: Reader) -> Signal:
 
 def _step(r: Reader) -> Signal:
     r.check_keys(SIGNAL_KEYS["step"])
-    return Step(r.number("time", minimum=0.0), r.number("before", 0.0), r.number("after"))
+    return Step(_number(r, "step", "time"), r.number("before", 0.0), r.number("after"))
 
 
 def _ramp(r: Reader) -> Signal:
     r.check_keys(SIGNAL_KEYS["ramp"])
-    return Ramp(r.number("slope"), r.number("start_time", 0.0, minimum=0.0), r.number("initial", 0.0))
+    return Ramp(r.number("slope"), _number(r, "ramp", "start_time", 0.0), r.number("initial", 0.0))
 
 
 def _sinusoid(r: Reader) -> Signal:
@@ -72,23 +84,20 @@ def _sinusoid(r: Reader) -> Signal:
 
 def _square(r: Reader) -> Signal:
     r.check_keys(SIGNAL_KEYS["square"])
-    duty = r.number("duty", 0.5, positive=True)
-    if duty >= 1.0:
-        r.fail(f"expected a number between 0 and 1, found {duty:g}", "duty")
-    return Square(r.number("amplitude"), r.number("period", positive=True), duty, r.number("offset", 0.0),
+    return Square(r.number("amplitude"), _number(r, "square", "period"), _number(r, "square", "duty", 0.5), r.number("offset", 0.0),
                   r.number("delay", 0.0))
 
 
 def _triangle(r: Reader) -> Signal:
     r.check_keys(SIGNAL_KEYS["triangle"])
-    return Triangle(r.number("amplitude"), r.number("period", positive=True), r.number("offset", 0.0),
+    return Triangle(r.number("amplitude"), _number(r, "triangle", "period"), r.number("offset", 0.0),
                     r.number("delay", 0.0))
 
 
 def _chirp(r: Reader) -> Signal:
     r.check_keys(SIGNAL_KEYS["chirp"])
-    return Chirp(r.number("amplitude"), r.number("f0", minimum=0.0), r.number("f1", minimum=0.0),
-                 r.number("sweep_time", positive=True), r.number("phase", 0.0), r.number("offset", 0.0))
+    return Chirp(r.number("amplitude"), _number(r, "chirp", "f0"), _number(r, "chirp", "f1"),
+                 _number(r, "chirp", "sweep_time"), r.number("phase", 0.0), r.number("offset", 0.0))
 
 
 def _points(r: Reader) -> Signal:
@@ -140,7 +149,7 @@ def _noise(r: Reader) -> Signal:
     seed = r.data.get("seed", 0)
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         r.fail(f"expected a whole number >= 0, found {describe(seed)}", "seed")
-    return Noise(r.number("std", minimum=0.0), r.number("sample_time", positive=True), seed, r.number("mean", 0.0))
+    return Noise(_number(r, "noise", "std"), _number(r, "noise", "sample_time"), seed, r.number("mean", 0.0))
 
 
 def _combination(r: Reader) -> Signal:

@@ -1,7 +1,8 @@
-"""Sweeps: a file whose ``sweep`` maps dotted key paths to lists of values is every combination of them.
+"""Sweeps: a file whose ``sweep`` maps dotted key paths to lists of values is every combination of them;
+one whose ``sweep`` has ``samples``, ``seed`` and ``vary`` is a Monte Carlo study (``monte_carlo.py``).
 
-Each case is the file with those values in place, checked like any scenario,
-and named ``<name>[key=value,...]`` (numbered when values print alike).
+Each case is the file with its values in place, checked like any scenario, and named
+``<name>[key=value,...]`` (numbered when values print alike), or ``<name>[#k]`` for the k-th sample.
 """
 from __future__ import annotations
 
@@ -14,6 +15,7 @@ from typing import Any
 
 from cosim.errors import ScenarioError
 from cosim.scenario.loader import TOP_KEYS, read_scenario
+from cosim.scenario.monte_carlo import draw_cases, is_monte_carlo
 from cosim.scenario.reader import Reader, describe
 from cosim.scenario.settings import Scenario
 from cosim.scenario.yaml_source import locate, parse_yaml, read_text
@@ -22,12 +24,12 @@ MAX_CASES = 10_000
 
 
 def load_cases(path: str | Path) -> list[Scenario]:
-    """The scenario, or the cases of its ``sweep``: every combination of the listed values.
+    """The scenario, or the cases of its ``sweep``: every combination of the listed values, or the samples drawn.
 
     ``sweep`` maps dotted key paths of the file (``step``, ``controller.k1``,
-    ``disturbances.x.value``) to lists of values.  Each case is the file with
-    those values in place, checked like any scenario, and named
-    ``<name>[key=value,...]``.
+    ``disturbances.x.value``) to lists of values, or is ``{samples, seed, vary}``
+    with a distribution per key path.  Each case is the file with its values in
+    place, checked like any scenario, and named ``<name>[key=value,...]`` or ``<name>[#k]``.
     """
     path = Path(path)
     return cases_from_text(read_text(path), path)
@@ -48,12 +50,22 @@ def _cases(data: Any, path: Path, text: str) -> list[Scenario]:
     if not (isinstance(data, dict) and "sweep" in data):
         return [read_scenario(data, path, source=text)]
     sweep = Reader(path, data["sweep"], "sweep")
-    if not sweep.data:
-        sweep.fail("expected at least one 'key.path: [values]' entry")
-    keys, lists = [], []
-    for key, values in sweep.data.items():
+    base = {k: v for k, v in data.items() if k != "sweep"}
+    name = base.get("name", path.stem)
+
+    def check_key(key: Any) -> None:
         if not isinstance(key, str) or key.split(".")[0] not in TOP_KEYS or key.split(".")[0] in ("sweep", "name"):
             sweep.fail(f"expected a dotted key path of the scenario (such as step or controller.k1), found {describe(key)}")
+
+    if is_monte_carlo(sweep.data):
+        drawn = draw_cases(sweep, base, check_key, MAX_CASES)
+        return [_case(base, values, f"{name}[#{k}]", f"#{k}", path, text, sample=k)
+                for k, values in enumerate(drawn, start=1)]
+    if not sweep.data:
+        sweep.fail("expected at least one 'key.path: [values]' entry, or samples, seed and vary")
+    keys, lists = [], []
+    for key, values in sweep.data.items():
+        check_key(key)
         if not isinstance(values, list) or not values:
             sweep.fail(f"expected a non-empty list of values, found {describe(values)}", key)
         keys.append(key)
@@ -61,22 +73,24 @@ def _cases(data: Any, path: Path, text: str) -> list[Scenario]:
     count = math.prod(len(v) for v in lists)
     if count > MAX_CASES:
         sweep.fail(f"{count} cases; at most {MAX_CASES} are allowed")
-    base = {k: v for k, v in data.items() if k != "sweep"}
-    name = base.get("name", path.stem)
     combinations = list(itertools.product(*lists))
     labels = [",".join(f"{k}={_label(v)}" for k, v in zip(keys, combination)) for combination in combinations]
     if len(set(labels)) < len(labels):                  # values that print alike: number the cases
         labels = [f"{label},#{i + 1}" for i, label in enumerate(labels)]
-    cases = []
-    for combination, label in zip(combinations, labels):
-        document = copy.deepcopy(base)
-        for key, value in zip(keys, combination):
-            _put(document, key, value, str(path))
-        document["name"] = f"{name}[{label}]"
-        case = read_scenario(document, path, label, source=text)
-        cases.append(dataclasses.replace(case, case_values={k: _label(v) if isinstance(v, dict) else v
-                                                            for k, v in zip(keys, combination)}))
-    return cases
+    return [_case(base, dict(zip(keys, combination)), f"{name}[{label}]", label, path, text)
+            for combination, label in zip(combinations, labels)]
+
+
+def _case(base: dict, values: dict[str, Any], name: str, label: str, path: Path, text: str,
+          sample: int | None = None) -> Scenario:
+    """The file ``base`` with ``values`` (key path -> value) in place, read as the case ``name``."""
+    document = copy.deepcopy(base)
+    for key, value in values.items():
+        _put(document, key, value, str(path))
+    document["name"] = name
+    case = read_scenario(document, path, label, source=text)
+    return dataclasses.replace(case, sample=sample, case_values={k: _label(v) if isinstance(v, dict) else v
+                                                                  for k, v in values.items()})
 
 
 def _label(value: Any) -> str:

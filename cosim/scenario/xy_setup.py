@@ -13,6 +13,7 @@ from typing import Any
 from cosim.master.history import APPROXIMATIONS
 from cosim.master.timebase import whole_ratio
 from cosim.models import adaptive_fuzzy, integrators, pid, stage
+from cosim.models.ranges import POSITIVE
 from cosim.models.signals import Constant, Signal, circle
 from cosim.scenario.reader import Reader, describe
 from cosim.scenario.signals import read_signal
@@ -25,6 +26,8 @@ STAGE_AXIS_KEYS = stage.PARAMETER_NAMES + ("position_start", "velocity_start")
 STAGE_KEYS = ("integrator", "max_internal_step", *STAGE_AXIS_KEYS)
 CONTROLLER_KEYS = ("k1", "k2", "r", "q11", "q12", "q22", "fuzzy_inputs", "theta_start")
 CONTOUR_KEYS = ("kind", "radius", "angular_speed", "angle_step", "sample_time", "phase", "centre")
+#: the valid values of the stage integrator's largest internal step [s]
+MAX_INTERNAL_STEP_RANGE = POSITIVE
 #: the sections that belong to the built-in system (a scenario with ``system:`` has none of them)
 SECTIONS = ("stage", "controller", "references", "contour", "disturbances", "instance_steps", "approximation",
             "parameters", "measurement_noise")
@@ -97,7 +100,7 @@ def _stage_parameters(r: Reader, signals: dict[str, Signal]) -> dict[str, float 
     r.check_keys([*STAGE_KEYS, *AXES])
     params: dict[str, float | int] = {
         "integrator": INTEGRATORS[r.string("integrator", tuple(INTEGRATORS), "rk4")],
-        "max_internal_step": r.number("max_internal_step", 1e-4, positive=True),
+        "max_internal_step": r.number("max_internal_step", 1e-4, valid=MAX_INTERNAL_STEP_RANGE),
     }
     for axis, block in _axis_blocks(r, STAGE_AXIS_KEYS).items():
         sub = r.at(block, r.key(axis))

@@ -1,4 +1,7 @@
-"""The metrics table of a sweep: one row per case, its swept values, eq. 21, status and wall time.
+"""The metrics table of a sweep: one row per case, its swept or drawn values, eq. 21, status and wall time.
+
+As ``sweep.csv`` and ``sweep.parquet``; a Monte Carlo study adds its summary and figures
+(``sample_summary.py``, ``sample_plots.py``).
 
 Every case is checked before the first one runs (``check_cases``), so a bad value in
 the last case does not leave the others' folders behind without a table.
@@ -10,7 +13,7 @@ from typing import Sequence
 
 import pandas as pd
 
-from cosim.results import write_csv
+from cosim.results import write_csv, write_parquet_chunks
 from cosim.studies.run import RunResult
 from cosim.xy.metrics import INDEXES
 
@@ -18,7 +21,8 @@ from cosim.xy.metrics import INDEXES
 def sweep_table(results: Sequence[RunResult]) -> pd.DataFrame:
     rows = []
     for r in results:
-        row = {"case": r.scenario.name, **r.scenario.case_values, "status": r.status, "reason": r.reason,
+        sample = {} if r.scenario.sample is None else {"sample": r.scenario.sample}
+        row = {"case": r.scenario.name, **sample, **r.scenario.case_values, "status": r.status, "reason": r.reason,
                "wall_time_s": round(r.wall_time, 3)}
         for key in INDEXES:
             for stat in ("mean", "std"):
@@ -47,8 +51,25 @@ def check_cases(cases, fmu_dir: Path | None, monolithic: bool) -> None:
             raise type(exc)(f"{case.path} ({case.name}): {exc}") from None
 
 
-def write_sweep_table(results: Sequence[RunResult], out_dir: Path) -> Path:
-    return write_csv(Path(out_dir) / "sweep.csv", sweep_table(results))
+def write_sweep_results(results: Sequence[RunResult], out_dir: Path) -> list[Path]:
+    """The table as ``sweep.csv`` and ``sweep.parquet``; for a Monte Carlo study also its summary and figures."""
+    table = sweep_table(results)
+    written = [write_csv(Path(out_dir) / "sweep.csv", table),
+               write_parquet_chunks(Path(out_dir) / "sweep.parquet", [_one_type_per_column(table)])]
+    if any(r.scenario.sample is not None for r in results):
+        from cosim.studies.sample_plots import write_sample_plots
+        from cosim.studies.sample_summary import write_summary
+
+        written += write_summary(table, out_dir) + write_sample_plots(table, list(results[0].scenario.case_values),
+                                                                      out_dir)
+    return written
+
+
+def _one_type_per_column(table: pd.DataFrame) -> pd.DataFrame:
+    """A column of a grid that mixes kinds of values (``[1, fast]``) as text: Parquet holds one type a column."""
+    mixed = [c for c in table.columns if table[c].dtype == object
+             and len({type(v) for v in table[c] if v is not None}) > 1]
+    return table.assign(**{c: table[c].map(lambda v: None if v is None else str(v)) for c in mixed})
 
 
 def write_study_record(results: Sequence[RunResult], scenario_file: str | Path, out_dir: Path) -> Path:

@@ -1,4 +1,4 @@
-# expect: references.x.duty: expected a number between 0 and 1, found 1.5
+# expect: references.x.duty: expected a number > 0 and < 1, found 1.5
 duration: 1.0
 step: 1.0e-3
 references:

@@ -4,7 +4,9 @@ Kinds: ``uniform: [low, high]``, ``normal: [mean, std]``, ``lognormal: [mu, sigm
 normal with mean ``mu`` and standard deviation ``sigma``, numpy's convention).  ``min`` and ``max``
 truncate by inverse-CDF truncation: each draw is one uniform number ``u`` in [0, 1) mapped through the
 inverse of the distribution's CDF restricted to [min, max].  So every draw costs one random number, never a
-rejection loop, and a case's values do not depend on how many draws other cases needed.
+rejection loop, and a case's values do not depend on how many draws other cases needed.  ``round: 0.001``
+rounds each draw to the nearest multiple of 0.001 inside the support (a random time of a friction step: a
+breakpoint at any float time would need a time base of 1e-9 s; one on a millisecond does not).
 """
 from __future__ import annotations
 
@@ -15,7 +17,7 @@ from cosim.models.ranges import Range
 from cosim.scenario.reader import Reader, describe, is_number
 
 KINDS = ("uniform", "normal", "lognormal")
-DISTRIBUTION_KEYS = (*KINDS, "min", "max")
+DISTRIBUTION_KEYS = (*KINDS, "min", "max", "round")
 
 
 @dataclass(frozen=True)
@@ -27,9 +29,12 @@ class Distribution:
     b: float
     low: float = -math.inf
     high: float = math.inf
+    #: draws are rounded to multiples of this (None: not rounded)
+    round: float | None = None
 
     def __str__(self) -> str:
-        cut = "".join(f", {name}: {value:g}" for name, value in (("min", self.low), ("max", self.high))
+        cut = "".join(f", {name}: {value:g}" for name, value in (("min", self.low), ("max", self.high),
+                                                                 ("round", self.round or math.inf))
                       if math.isfinite(value))
         return f"{self.kind} [{self.a:g}, {self.b:g}]{cut}"
 
@@ -42,7 +47,26 @@ class Distribution:
         return Range(low, high, low_open, high_open)
 
     def draw(self, u: float) -> float:
-        """The value of the uniform number ``u`` in [0, 1): the truncated distribution's inverse CDF at ``u``."""
+        """The value of the uniform number ``u`` in [0, 1): the truncated distribution's inverse CDF at ``u``,
+        rounded when asked."""
+        value = self._inverse_cdf(u)
+        if self.round is None:
+            return value
+        first, last = self.multiples()
+        return float(f"{min(max(round(value / self.round), first), last) * self.round:.15g}")   # 1.255, not ...01
+
+    def multiples(self) -> tuple[float, float]:
+        """The first and last whole multiple of ``round`` in the support (as multiples: -inf, inf when open)."""
+        support = self.support()
+        first = math.ceil(support.low / self.round) if math.isfinite(support.low) else -math.inf
+        last = math.floor(support.high / self.round) if math.isfinite(support.high) else math.inf
+        if support.low_open and first * self.round == support.low:
+            first += 1
+        if support.high_open and last * self.round == support.high:
+            last -= 1
+        return first, last
+
+    def _inverse_cdf(self, u: float) -> float:
         if self.kind == "uniform":
             low, high = max(self.a, self.low), min(self.b, self.high)
             return low + u * (high - low)
@@ -76,8 +100,10 @@ def read_distribution(r: Reader) -> Distribution:
         r.fail(f"expected [{'mean, std' if kind == 'normal' else 'mu, sigma'}] with a standard deviation > 0, "
                f"found [{a:g}, {b:g}]", kind)
     low, high = r.number("min", -math.inf), r.number("max", math.inf)
-    distribution = Distribution(kind, a, b, low, high)
     own = Distribution(kind, a, b).support()
     if not low < high or not (max(low, own.low) < min(high, own.high)):
         r.fail(f"min {low:g} and max {high:g} leave no values of {kind} [{a:g}, {b:g}] to draw")
+    distribution = Distribution(kind, a, b, low, high, r.number("round", positive=True) if r.has("round") else None)
+    if distribution.round is not None and distribution.multiples()[0] > distribution.multiples()[1]:
+        r.fail(f"no multiple of {distribution.round:g} lies in {distribution.support()}", "round")
     return distribution

@@ -43,7 +43,8 @@ def test_every_shipped_scenario_meets_the_schema(path):
                                   "08_step_is_text", "06_missing_duration", "21_boolean_as_number",
                                   "45_points_not_pairs", "59_connection_syntax", "54_parameter_not_a_scalar",
                                   "68_limits_unknown_key", "69_limits_not_positive", "70_limits_bytes_not_whole",
-                                  "71_limits_not_a_number"])
+                                  "71_limits_not_a_number", "94_monte_carlo_two_distributions",
+                                  "98_monte_carlo_with_a_grid"])
 def test_malformed_files_fail_the_schema_too(name):
     document = _document(REPO / "tests" / "bad_scenarios" / f"{name}.yaml")
     assert not VALIDATOR.is_valid(document)

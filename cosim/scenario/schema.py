@@ -1,7 +1,7 @@
 """The JSON Schema of scenario files, for editors that complete and check YAML (``cosim schema``).
 
 It is built from the key tables the readers check against (``loader.py``, ``settings.py``, ``limits.py``,
-``signals.py``, ``xy_setup.py``, ``system_section.py``), so a key the loader takes is in the schema and a key
+``signals.py``, ``xy_setup.py``, ``system_section.py``, ``monte_carlo.py``, ``distributions.py``), so a key the loader takes is in the schema and a key
 it refuses is not.  The schema checks form: keys, types, required keys, the
 signal kinds.  The loader checks the rest: ranges, consistency, the FMUs.
 """
@@ -10,7 +10,8 @@ from __future__ import annotations
 from typing import Any
 
 from cosim.master.history import APPROXIMATIONS
-from cosim.scenario import limits, loader, settings, signals
+from cosim.scenario import distributions, limits, loader, settings, signals
+from cosim.scenario import monte_carlo as mc
 from cosim.scenario import system_section as cs
 from cosim.scenario import xy_setup as xy
 
@@ -83,6 +84,16 @@ def _system() -> dict:
                     "sources": {"type": "array", "items": source}}, ("instances",))
 
 
+def _monte_carlo() -> dict:
+    pair = {"type": "array", "items": NUMBER, "minItems": 2, "maxItems": 2}
+    distribution = _object({key: pair if key in distributions.KINDS else NUMBER
+                            for key in distributions.DISTRIBUTION_KEYS})
+    distribution["oneOf"] = [{"required": [kind]} for kind in distributions.KINDS]
+    return _object({"samples": {"type": "integer", "minimum": 1}, "seed": {"type": "integer", "minimum": 0},
+                    "vary": {"type": "object", "additionalProperties": distribution, "minProperties": 1}},
+                   ("samples", "vary"))
+
+
 def _top() -> dict[str, dict]:
     return {
         "name": TEXT, "description": TEXT, "duration": NUMBER, "step": NUMBER,
@@ -108,7 +119,9 @@ def scenario_schema() -> dict:
     top = _top()
     if set(top) != set(loader.TOP_KEYS):       # a key the loader takes must be in the schema, and no other
         raise AssertionError(f"schema and loader differ: {sorted(set(top) ^ set(loader.TOP_KEYS))}")
-    top["sweep"] = {"type": "object", "additionalProperties": {"type": "array", "minItems": 1}, "minProperties": 1}
+    top["sweep"] = {"oneOf": [{"type": "object", "additionalProperties": {"type": "array", "minItems": 1},
+                               "minProperties": 1, "not": {"anyOf": [{"required": [k]} for k in mc.MONTE_CARLO_KEYS]}},
+                              _monte_carlo()]}
     schema = _object(top, ("duration", "step"))
     return {"$schema": "https://json-schema.org/draft/2020-12/schema",
             "title": "cosim scenario file", **schema,

@@ -74,7 +74,8 @@ def read_scenario(data: Any, path: Path, case: str | None = None, source: str | 
     fmu_dir = r.data.get("fmu_dir")
     if fmu_dir is not None and not isinstance(fmu_dir, str):
         r.fail(f"expected a path (string), found {describe(fmu_dir)}", "fmu_dir")
-    output_interval = r.number("output_interval", valid=NUMBER_RANGES["output_interval"]) if r.has("output_interval") else None
+    output_interval = (r.number("output_interval", valid=NUMBER_RANGES["output_interval"])
+                       if r.has("output_interval") else None)
     if output_interval is not None and output_interval_problem(output_interval, duration, step):
         r.fail(output_interval_problem(output_interval, duration, step), "output_interval")
     name, description = r.text("name", path.stem), r.text("description")
@@ -93,7 +94,8 @@ def read_scenario(data: Any, path: Path, case: str | None = None, source: str | 
         path=path, name=name, description=description, duration=duration, step=step, coupling=coupling,
         order=tuple(order) if order else None,
         metrics_start=metrics.number("start", 0.0, minimum=0.0),
-        divergence_limit=r.number("divergence_limit", 1e6, valid=NUMBER_RANGES["divergence_limit"]), setup=setup, record=tuple(record),
+        divergence_limit=r.number("divergence_limit", 1e6, valid=NUMBER_RANGES["divergence_limit"]), setup=setup,
+        record=tuple(record),
         step_timeout=r.number("step_timeout", DEFAULT_STEP_TIMEOUT,
                               valid=NUMBER_RANGES["step_timeout"]), output_interval=output_interval,
         step_control=read_step_control(r.child("step_control"), step, duration, own_steps)

@@ -1,9 +1,9 @@
 """The JSON Schema of scenario files, for editors that complete and check YAML (``cosim schema``).
 
 It is built from the key tables the readers check against (``loader.py``, ``settings.py``, ``limits.py``,
-``signals.py``, ``xy_setup.py``, ``system_section.py``, ``monte_carlo.py``, ``distributions.py``), so a key the loader takes is in the schema and a key
-it refuses is not.  The schema checks form: keys, types, required keys, the
-signal kinds.  The loader checks the rest: ranges, consistency, the FMUs.
+``signals.py``, ``xy_setup.py``, ``system_section.py``, ``monte_carlo.py``, ``distributions.py``), so a key the
+loader takes is in the schema and a key it refuses is not.  The schema checks form: keys, types, required
+keys, the signal kinds.  The loader checks the rest: ranges, consistency, the FMUs.
 """
 from __future__ import annotations
 

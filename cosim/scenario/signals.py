@@ -84,8 +84,8 @@ def _sinusoid(r: Reader) -> Signal:
 
 def _square(r: Reader) -> Signal:
     r.check_keys(SIGNAL_KEYS["square"])
-    return Square(r.number("amplitude"), _number(r, "square", "period"), _number(r, "square", "duty", 0.5), r.number("offset", 0.0),
-                  r.number("delay", 0.0))
+    return Square(r.number("amplitude"), _number(r, "square", "period"), _number(r, "square", "duty", 0.5),
+                  r.number("offset", 0.0), r.number("delay", 0.0))
 
 
 def _triangle(r: Reader) -> Signal:

@@ -55,7 +55,8 @@ def _cases(data: Any, path: Path, text: str) -> list[Scenario]:
 
     def check_key(key: Any) -> None:
         if not isinstance(key, str) or key.split(".")[0] not in TOP_KEYS or key.split(".")[0] in ("sweep", "name"):
-            sweep.fail(f"expected a dotted key path of the scenario (such as step or controller.k1), found {describe(key)}")
+            sweep.fail(f"expected a dotted key path of the scenario (such as step or controller.k1), "
+                       f"found {describe(key)}")
 
     if is_monte_carlo(sweep.data):
         drawn = draw_cases(sweep, base, check_key, MAX_CASES)

@@ -4,6 +4,8 @@
 #   - each axis' inertia J drawn uniformly within +-20 % of Table 1's,
 #   - each axis' Coulomb friction Fc stepping up from Table 1's 0.15 N m at a random time to a random size,
 #   - the X axis' viscous friction Kv stepping up from 0.02 at a random time of its own to a random size.
+# eq. 21 is taken from 1 s on: over the whole run the start transient (Y starts 1 rad off the circle), the
+# same in every case, hides the friction's effect (0.0875 nominal against 0.0877 with median steps).
 # 5 s at a 4e-4 s step (not paper_circle's 10 s at 2e-4 s) keeps the 200 cases under about 15 min on one
 # core (3 to 4 s a case measured on this shared machine).
 # `cosim run scenarios/robustness.yaml` writes results/robustness/: sweep.csv and sweep.parquet (every drawn
@@ -26,6 +28,7 @@ stage:
     Fc: {kind: step, time: 3.0, before: 0.15, after: 0.5}
 controller: {k1: 10, k2: 1, r: 50, q11: 50, q12: 0, q22: 50, fuzzy_inputs: state, theta_start: 0}
 contour: {kind: circle, radius: 1, angular_speed: 1, phase: 0}
+metrics: {start: 1.0}        # eq. 21 after the start transient (the same in every case: y(0) = 1 off the circle)
 disturbances:
   x: {kind: constant, value: 10}
   y: {kind: constant, value: 10}

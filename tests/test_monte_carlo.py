@@ -159,3 +159,6 @@ def test_a_monte_carlo_study_writes_its_table_summary_and_figures(tmp_path, fmu_
     for name in ("contour_error_histogram.png", "contour_error_scatter.png"):
         assert (out / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert f"wrote {out / 'summary.json'}" in capsys.readouterr().out
+    # a case's manifest holds the file's text: its values are drawn again from the seed, the same bytes
+    assert cli.main(["rerun", str(out / "mc[#2]")]) == 0
+    assert "byte-identical" in capsys.readouterr().out

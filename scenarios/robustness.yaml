@@ -6,8 +6,8 @@
 #   - the X axis' viscous friction Kv stepping up from 0.02 at a random time of its own to a random size.
 # eq. 21 is taken from 1 s on: over the whole run the start transient (Y starts 1 rad off the circle), the
 # same in every case, hides the friction's effect (0.0875 nominal against 0.0877 with median steps).
-# 5 s at a 4e-4 s step (not paper_circle's 10 s at 2e-4 s) keeps the 200 cases under about 15 min on one
-# core (3 to 4 s a case measured on this shared machine).
+# 5 s at a 4e-4 s step (not paper_circle's 10 s at 2e-4 s) keeps the 200 cases at about 12 min on one free
+# core (about 3.5 s a case alone; 26 min on this shared 2-core machine under a load of about 10).
 # `cosim run scenarios/robustness.yaml` writes results/robustness/: sweep.csv and sweep.parquet (every drawn
 # value, eq. 21, status), summary.csv and summary.json (the quantiles of each eq. 21 figure over the
 # complete cases), contour_error_histogram.png and contour_error_scatter.png, and each case's folder.

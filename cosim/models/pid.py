@@ -8,10 +8,10 @@ needed.  The integral removes the steady error a constant load torque leaves.
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 from . import units
+from .ranges import NON_NEGATIVE, Range, check
 
 #: the gains' units (``units.DEFINITIONS``): each term of i_q is a current (A)
 GAIN_UNITS = {"kp": "A/rad", "ki": "A/(rad.s)", "kd": "A.s/rad"}
@@ -21,6 +21,10 @@ INTEGRAL_UNIT = "rad.s"
 VARIABLE_UNITS = {**units.CONTROLLER_UNITS, "integral": INTEGRAL_UNIT, **GAIN_UNITS}
 
 
+#: the gains' valid values
+RANGES: dict[str, Range] = {"kp": NON_NEGATIVE, "ki": NON_NEGATIVE, "kd": NON_NEGATIVE}
+
+
 @dataclass(frozen=True)
 class PidParameters:
     kp: float = 100.0
@@ -28,10 +32,8 @@ class PidParameters:
     kd: float = 4.0
 
     def __post_init__(self) -> None:
-        for name in ("kp", "ki", "kd"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value >= 0.0):
-                raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
+        for name, valid in RANGES.items():
+            check(name, getattr(self, name), valid)
 
 
 def command(p: PidParameters, error: tuple[float, float], integral: float) -> float:

@@ -11,7 +11,7 @@ SLAVE_SOURCES := $(wildcard fmus/*.py) $(wildcard cosim/models/*.py) cosim/fmu_b
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e '.[test,tools]'
+	$(BIN)/python -m pip install --quiet -e '.[test,tools,dask]'
 	touch $(STAMP)
 
 $(FMUS) &: $(STAMP) $(SLAVE_SOURCES)

@@ -59,15 +59,21 @@ class CaseJob:
     out_dir: Path | None = None
     #: a monolithic case only: solve at these times (compare's union of every step's grid); None: its own grid
     times: np.ndarray | None = field(default=None, compare=False)
+    #: where this process reads the built-in system's FMUs instead of ``options["fmu_dir"]`` (set by ``relocated``:
+    #: a Dask worker's copies, gone after the case), so the manifest keeps the ``fmu_dir`` that a rerun can use
+    fmu_folder: Path | None = None
 
     @property
     def fmu_dir(self) -> Path | None:
+        if self.fmu_folder is not None:
+            return self.fmu_folder
         return Path(self.options["fmu_dir"]) if self.options.get("fmu_dir") else None
 
     def relocated(self, folder: Path) -> "CaseJob":
         """The job with every FMU read from ``folder``, which holds each under its original file name (a Dask
         worker's copies, found by their SHA-256); the identities, hashes included, stay as they were."""
-        names = [Path(f["path"]).name for f in self.fmus]
+        files = sorted({(Path(f["path"]).name, f.get("sha256")) for f in self.fmus})   # instances may share one
+        names = [name for name, _ in files]
         if len(set(names)) < len(names):
             raise CosimError(f"{self.scenario.path}: two FMUs of case {self.key} share a file name "
                              f"({', '.join(names)}); they cannot be shipped into one folder")
@@ -75,7 +81,7 @@ class CaseJob:
         if isinstance(scenario.setup, SystemSpec):
             instances = [dataclasses.replace(i, fmu=Path(folder) / Path(i.fmu).name) for i in scenario.setup.instances]
             scenario = dataclasses.replace(scenario, setup=dataclasses.replace(scenario.setup, instances=instances))
-        return dataclasses.replace(self, scenario=scenario, options={**self.options, "fmu_dir": str(folder)})
+        return dataclasses.replace(self, scenario=scenario, fmu_folder=Path(folder))
 
 
 @dataclass

@@ -165,7 +165,12 @@ class LocalPool:
             return case.outcome
         if stops.received is not None:
             return CaseOutcome(case.job.key, NOT_RUN, f"{stops.reason} before the case started", 0.0)
-        code = case.process.exitcode
-        how = (f"was killed by {signal.Signals(-code).name}" if code is not None and code < 0
-               else f"ended with exit code {code}")
-        return CaseOutcome(case.job.key, "partial", f"the case's process {how} before it reported an outcome", 0.0)
+        return ended_without_outcome(case.job.key, case.process.exitcode)
+
+
+def ended_without_outcome(key: str, code: int | None) -> CaseOutcome:
+    """A case whose process ended (``code``: its exit code, or minus the signal that killed it, as both
+    multiprocessing and subprocess give it) before it sent an outcome: partial, naming how it ended."""
+    how = (f"was killed by {signal.Signals(-code).name}" if code is not None and code < 0
+           else f"ended with exit code {code}")
+    return CaseOutcome(key, "partial", f"the case's process {how} before it reported an outcome", 0.0)

@@ -1,0 +1,162 @@
+"""The worker side of the Dask backend: one case per task, in a child process, in a folder of the worker's own.
+
+A task gets the ``CaseJob`` by value and the bytes of its FMUs (Dask moves
+them to the worker once, as data keyed by their SHA-256); it reads nothing
+of the machine that submitted it.  Each FMU is cached in the worker's local
+directory under its SHA-256 (checked once, when it is cached), and the case
+reads hard links to the cached files from a folder of its own
+(``CaseJob.relocated``).  A case that writes files writes them into that
+folder too; the task sends their bytes back with the outcome.
+
+The case runs in a child process (``case_child``), supervised exactly as in
+the local pool: a Dask worker runs tasks in threads of a daemonic process,
+which can neither start multiprocessing children nor fork safely.  The task
+relays the child's "started" and "progress" messages as Dask events under
+the study's topic, and watches the study's stop variable: once it holds a
+signal number, the child gets that signal and stops at its next step boundary.
+"""
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import hashlib
+import multiprocessing.connection
+import os
+import pickle
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from cosim.errors import CosimError
+from cosim.studies.case_job import NOT_RUN, CaseJob, CaseOutcome
+from cosim.studies.local_pool import STOP_GRACE, ended_without_outcome
+from cosim.studies.stop_signals import REASONS
+
+#: the folder of the worker's local directory that holds the FMUs it was sent, each named by its SHA-256
+CACHE = "cosim-fmus"
+#: how often the task looks at the child's pipe and at the stop variable [s]
+POLL = 0.1
+#: the stop variable is read at most this often (each read asks the scheduler) [s]
+STOP_EVERY = 0.25
+
+
+def run_task(job: CaseJob, fmus: dict[str, bytes], stop: str, topic: str) -> tuple[CaseOutcome, dict[str, bytes]]:
+    """Run ``job`` on this Dask worker: its outcome, and the bytes of the files it wrote (by their path relative to
+    its folder) when the job has an ``out_dir``.  ``fmus``: each FMU's bytes by SHA-256; ``stop``: the name of the
+    study's stop variable (0, or the signal to stop with); ``topic``: where the events go."""
+    from distributed import Variable, get_worker
+
+    worker = get_worker()
+    stop_variable = Variable(stop)
+    signum = _stop_signal(stop_variable)
+    if signum:
+        return _not_run(job, signum), {}
+    cache = Path(worker.local_directory) / CACHE
+    with tempfile.TemporaryDirectory(prefix="cosim_case_", dir=worker.local_directory) as folder:
+        here = Path(folder)
+        local = _relocated(job, here, {sha: cached(cache, sha, data) for sha, data in fmus.items()})
+        outcome = _supervise(local, here, lambda *message: worker.log_event(topic, [job.key, *message]),
+                             stop_variable)
+        if local.out_dir is None:
+            return outcome, {}
+        files = {path.relative_to(local.out_dir).as_posix(): path.read_bytes() for path in outcome.files}
+        return outcome, files
+
+
+def cached(cache: Path, sha256: str, data: bytes) -> Path:
+    """The file of the cache that holds ``data``, whose SHA-256 is ``sha256``: written (atomically) the first time."""
+    path = cache / sha256
+    if not path.exists():
+        if hashlib.sha256(data).hexdigest() != sha256:
+            raise CosimError(f"the FMU sent as {sha256} has the SHA-256 {hashlib.sha256(data).hexdigest()}")
+        cache.mkdir(exist_ok=True)
+        partial = path.with_name(f"{sha256}.{os.getpid()}.tmp")
+        partial.write_bytes(data)
+        os.replace(partial, path)
+    return path
+
+
+def _relocated(job: CaseJob, folder: Path, files: dict[str, Path]) -> CaseJob:
+    """The job as it runs here: its FMUs hard-linked from the cache into ``folder/fmus`` under their own file
+    names, its files written into ``folder/out``."""
+    out = None
+    if job.out_dir is not None:
+        out = folder / "out"
+        out.mkdir()
+    if not job.fmus:
+        return dataclasses.replace(job, out_dir=out)
+    fmu_folder = folder / "fmus"
+    fmu_folder.mkdir()
+    for identity in job.fmus:
+        target = fmu_folder / Path(identity["path"]).name
+        if not target.exists():
+            os.link(files[identity["sha256"]], target)
+    return dataclasses.replace(job.relocated(fmu_folder), out_dir=out)
+
+
+def _supervise(job: CaseJob, folder: Path, send, stop_variable) -> CaseOutcome:
+    """Run the job in a ``case_child`` process in ``folder``: relay its messages, pass a stop on, take its outcome."""
+    reading, writing = os.pipe()
+    try:
+        child = subprocess.Popen([sys.executable, "-m", "cosim.studies.case_child", str(writing)],
+                                 stdin=subprocess.PIPE, pass_fds=(writing,), cwd=folder)
+    finally:
+        os.close(writing)
+    conn = multiprocessing.connection.Connection(reading, writable=False)
+    outcome, stopped_at, asked, signum = None, None, 0.0, 0
+    try:
+        with contextlib.suppress(BrokenPipeError), child.stdin:     # one that died at once: its exit code says how
+            child.stdin.write(pickle.dumps(job))
+        while True:
+            if conn.poll(POLL):
+                try:
+                    message = conn.recv()
+                except EOFError:                   # the child and its supervised worker are gone
+                    break
+                if message[0] == "outcome":
+                    outcome = message[1]
+                else:
+                    send(*message)
+            elif child.poll() is not None:
+                break
+            now = time.monotonic()
+            if stopped_at is None and now - asked >= STOP_EVERY:
+                asked = now
+                signum = _stop_signal(stop_variable)
+                if signum:
+                    stopped_at = now
+                    child.send_signal(signum)
+            elif stopped_at is not None and now - stopped_at > STOP_GRACE:
+                _kill(child)
+    finally:
+        conn.close()
+        if child.poll() is None and outcome is None:
+            _kill(child)
+        child.wait()
+    if outcome is not None:
+        return outcome
+    if stopped_at is not None:
+        return _not_run(job, signum)
+    return ended_without_outcome(job.key, child.returncode)
+
+
+def _stop_signal(variable) -> int:
+    """The signal the study's stop variable holds (0: go on); SIGTERM when it is gone (its study ended)."""
+    try:
+        return int(variable.get(timeout=STOP_EVERY * 20))
+    except TimeoutError:
+        return signal.SIGTERM
+
+
+def _not_run(job: CaseJob, signum: int) -> CaseOutcome:
+    return CaseOutcome(job.key, NOT_RUN, f"{REASONS.get(signum, 'stopped')} before the case started", 0.0)
+
+
+def _kill(child: subprocess.Popen) -> None:
+    try:
+        os.killpg(child.pid, signal.SIGKILL)       # it leads its own group: its supervised worker goes too
+    except (ProcessLookupError, PermissionError):
+        child.kill()

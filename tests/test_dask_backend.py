@@ -1,0 +1,189 @@
+"""The Dask backend against the local pool: a LocalCluster of two worker processes gives the same table.
+
+The workers get everything by value: the test deletes the folder that holds
+the scenario and the FMUs as soon as the first case has started, and the
+later cases still run (from the FMUs cached on the workers).
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import re
+import shutil
+import signal
+import time
+from pathlib import Path
+
+import pandas as pd
+import pytest
+from conftest import SCENARIOS
+
+from cosim.errors import CosimError
+from cosim.scenario.sweep import cases_from_text
+from cosim.studies import dask_backend as backend_module
+from cosim.studies.case_job import CaseJob, case_key
+from cosim.studies.dask_backend import DaskBackend
+from cosim.studies.dask_task import cached
+from cosim.studies.executor import run_cases
+from cosim.studies.local_pool import LocalPool
+from cosim.studies.manifest import fmu_identity
+from cosim.studies.stop_signals import REASONS, StopSignals
+from cosim.studies.sweep import sweep_table
+from cosim.xy.system import build_system
+
+pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
+CRASH = "instance faulty_x crashed (SIGSEGV) in fmi2DoStep at t = 0.05 s"
+
+
+@pytest.fixture(scope="module")
+def cluster():
+    with DaskBackend("local") as backend:
+        yield backend
+
+
+def faulty_text(fmu: Path, fault: str, duration: float) -> str:
+    return (f"name: faulty_{fault}\nduration: {duration}\nstep: 0.01\nsystem:\n  instances:\n"
+            f"    - {{name: faulty_x, fmu: {fmu}, parameters: {{fault: {fault}, fault_time: 0.05}}}}\n"
+            "record: [faulty_x.x]\n")
+
+
+def jobs_in(folder: Path, fmu_dir: Path, faulty_fmu: Path, out: Path) -> list[CaseJob]:
+    """Three cases of a short paper_circle sweep (writing their files into ``out``) and a segfaulting FMU, all
+    read from copies in ``folder``."""
+    folder.mkdir()
+    fmus = folder / "fmus"
+    shutil.copytree(fmu_dir, fmus)
+    shutil.copy(faulty_fmu, folder / faulty_fmu.name)
+    text = ((SCENARIOS / "paper_circle.yaml").read_text().replace("duration: 10.0", "duration: 0.3")
+            + "sweep: {controller.k1: [1, 5, 10]}\n")
+    (folder / "sweep.yaml").write_text(text)
+    cases = cases_from_text(text, folder / "sweep.yaml")
+    (folder / "faulty.yaml").write_text(faulty_text(folder / faulty_fmu.name, "segfault", 0.2))
+    crash = cases_from_text((folder / "faulty.yaml").read_text(), folder / "faulty.yaml")[0]
+    jobs = []
+    for case in [*cases[:2], crash, cases[2]]:
+        options = {"fmu_dir": str(fmus), "monolithic": False, "step_timeout": None, "fmi_log": False}
+        identities = tuple(fmu_identity(i.name, i.fmu) for i in build_system(case, fmus).instances)
+        out_dir = None
+        if case.case_values:
+            out_dir = out / case.name
+            out_dir.mkdir(parents=True)
+        jobs.append(CaseJob(case.name, case, options, identities, out_dir))
+    return jobs
+
+
+@pytest.mark.slow
+def test_a_local_cluster_gives_the_local_pools_table_with_nothing_read_from_the_submitting_side(
+        cluster, fmu_dir, faulty_fmu, tmp_path):
+    local_jobs = jobs_in(tmp_path / "local", fmu_dir, faulty_fmu, tmp_path / "local_out")
+    dask_jobs = jobs_in(tmp_path / "dask", fmu_dir, faulty_fmu, tmp_path / "dask_out")
+    events = []
+
+    def report(event):
+        events.append(event)
+        if event.kind == "started" and (tmp_path / "dask").exists():
+            shutil.rmtree(tmp_path / "dask")         # the scenario and every FMU: a worker must not need them
+
+    with StopSignals() as stops:
+        local = run_cases(local_jobs, LocalPool(2), stops)
+        remote = run_cases(dask_jobs, cluster, stops, report)
+
+    assert not (tmp_path / "dask").exists()
+    assert [o.key for o in remote] == [j.key for j in dask_jobs]
+    assert [o.status for o in remote] == ["complete", "complete", "partial", "complete"]
+    assert remote[2].reason == local[2].reason == CRASH
+    for ours, theirs in zip(remote, local):
+        assert (ours.status, ours.reason, ours.metrics, ours.rows) == (theirs.status, theirs.reason, theirs.metrics,
+                                                                       theirs.rows)
+    tables = [sweep_table([o.result(j) for o, j in zip(outcomes, jobs)]).drop(columns="wall_time_s")
+              for outcomes, jobs in ((remote, dask_jobs), (local, local_jobs))]
+    pd.testing.assert_frame_equal(*tables)
+    assert tables[0]["contour.mean"].notna().sum() == 3
+
+    for ours, theirs in zip(dask_jobs, local_jobs):
+        if ours.out_dir is None:
+            continue
+        assert sorted(p.name for p in ours.out_dir.iterdir()) == sorted(p.name for p in theirs.out_dir.iterdir())
+        assert (ours.out_dir / "timeseries.csv").read_bytes() == (theirs.out_dir / "timeseries.csv").read_bytes()
+        manifest = json.loads((ours.out_dir / "run.json").read_text())["manifest"]
+        assert manifest["options"]["fmu_dir"] == str(tmp_path / "dask" / "fmus")     # where a rerun finds them
+        assert manifest["case_key"] == case_key(ours)               # as here, FMU paths aside: a resumed study finds it
+    assert {e.key for e in events if e.kind == "started"} == {j.key for j in dask_jobs}
+    assert re.fullmatch(r"a Dask LocalCluster of 2 worker processes; dashboard: http://127\.0\.0\.1:\d+/status",
+                        cluster.describe())
+    assert any(e.kind == "progress" and e.time > 0 for e in events)
+
+
+@pytest.mark.slow
+def test_a_stop_reaches_the_running_cases_and_starts_no_other(cluster, faulty_fmu, tmp_path):
+    text = faulty_text(faulty_fmu, "none", 1000.0)
+    scenario = cases_from_text(text, tmp_path / "long.yaml")[0]
+    identity = (fmu_identity("faulty_x", faulty_fmu),)
+    jobs = [CaseJob(f"long {i}", scenario, {"fmu_dir": None}, identity) for i in range(3)]
+    stops = StopSignals()
+
+    def report(event):
+        if event.kind == "progress" and stops.received is None:
+            stops.received, stops.at = signal.SIGINT, time.monotonic()
+
+    started = time.monotonic()
+    outcomes = run_cases(jobs, cluster, stops, report)
+    assert time.monotonic() - started < 30
+    assert [o.key for o in outcomes] == ["long 0", "long 1"]          # the third never started
+    for outcome in outcomes:
+        assert outcome.status in ("partial", "not run")
+        assert outcome.reason.startswith(REASONS[signal.SIGINT])
+
+
+@pytest.mark.slow
+def test_a_running_scheduler_is_used_with_the_workers_it_has(cluster, faulty_fmu, tmp_path):
+    address = cluster._cluster.scheduler_address
+    scenario = cases_from_text(faulty_text(faulty_fmu, "none", 0.2), tmp_path / "short.yaml")[0]
+    with DaskBackend(address) as remote, StopSignals() as stops:
+        assert remote.workers == 2
+        assert remote.describe().startswith(f"the Dask scheduler {address} (2 worker threads); dashboard: http://")
+        [outcome] = run_cases([CaseJob("short", scenario, {"fmu_dir": None}, (fmu_identity("faulty_x", faulty_fmu),))],
+                              remote, stops)
+    assert (outcome.status, outcome.rows, outcome.series["faulty_x.x"].iloc[-1]) == ("complete", 21,
+                                                                                    pytest.approx(0.2))
+
+
+@pytest.mark.parametrize("address, workers, message", [
+    ("localhost", None, "--dask localhost: expected 'local' or a scheduler's address such as tcp://HOST:8786"),
+    ("tcp://host:8786", 3, "--workers 3 goes with --dask local: the scheduler at tcp://host:8786 uses the workers "
+                           "started for it (`dask worker tcp://host:8786`)"),
+])
+def test_a_bad_dask_option_is_refused_before_anything_starts(address, workers, message):
+    with pytest.raises(CosimError) as error:
+        DaskBackend(address, workers)
+    assert str(error.value) == message
+
+
+def test_a_scheduler_that_does_not_answer_is_an_error_naming_it(monkeypatch):
+    monkeypatch.setattr(backend_module, "CONNECT_TIMEOUT", 1.0)
+    with pytest.raises(CosimError) as error, DaskBackend("tcp://127.0.0.1:9"):
+        pass
+    assert str(error.value).startswith("--dask tcp://127.0.0.1:9: no Dask scheduler answered: ")
+
+
+def test_the_cache_keeps_each_fmu_once_by_its_sha256_and_refuses_other_bytes(tmp_path):
+    data = b"an FMU's bytes"
+    sha = hashlib.sha256(data).hexdigest()
+    path = cached(tmp_path, sha, data)
+    assert (path, path.read_bytes()) == (tmp_path / sha, data)
+    written = path.stat().st_mtime_ns
+    assert cached(tmp_path, sha, data) == path and path.stat().st_mtime_ns == written
+    with pytest.raises(CosimError) as error:
+        cached(tmp_path, "0" * 64, data)
+    assert str(error.value) == f"the FMU sent as {'0' * 64} has the SHA-256 {sha}"
+    assert sorted(p.name for p in tmp_path.iterdir()) == [sha]
+
+
+def test_a_job_whose_fmus_differ_but_share_a_file_name_is_refused(tmp_path, faulty_fmu):
+    scenario = cases_from_text(faulty_text(faulty_fmu, "none", 0.2), tmp_path / "short.yaml")[0]
+    identity = fmu_identity("faulty_x", faulty_fmu)
+    other = {**identity, "instance": "faulty_y", "path": "/elsewhere/" + faulty_fmu.name, "sha256": "1" * 64}
+    same = CaseJob("k", scenario, {}, (identity, {**identity, "instance": "faulty_y"}))
+    assert same.relocated(tmp_path).scenario.setup.instances[0].fmu == tmp_path / faulty_fmu.name
+    with pytest.raises(CosimError, match="two FMUs of case k share a file name"):
+        CaseJob("k", scenario, {}, (identity, other)).relocated(tmp_path)

@@ -160,8 +160,7 @@ def _run_study(args: argparse.Namespace, cases, out: Path, work: Path, stops: St
     """The cases of a sweep on the executor, each into its folder in ``work``; complete cases of an earlier run
     in ``out`` are taken instead of run again (unless ``--no-resume``).  The results in the cases' order."""
     from cosim.studies.case_job import NOT_RUN
-    from cosim.studies.executor import check_workers, run_cases
-    from cosim.studies.local_pool import LocalPool
+    from cosim.studies.executor import run_cases
     from cosim.studies.progress import StudyProgress, wanted
     from cosim.studies.resume import EarlierStudy
     from cosim.xy.metrics import side_by_side
@@ -172,8 +171,8 @@ def _run_study(args: argparse.Namespace, cases, out: Path, work: Path, stops: St
         jobs.append(_job(args, case, work / case.name.replace("/", "_")))
     earlier = EarlierStudy(out)
     reuse = (lambda job: None) if args.no_resume else earlier.reuse
-    backend = LocalPool(min(check_workers(args.workers), len(jobs)))
-    with StudyProgress(f"{len(jobs)} cases on {backend.describe()}", len(jobs), wanted(args.quiet)) as bar:
+    with _backend(args, len(jobs)) as backend, \
+            StudyProgress(f"{len(jobs)} cases on {backend.describe()}", len(jobs), wanted(args.quiet)) as bar:
         outcomes = run_cases(jobs, backend, stops, bar.report, reuse)
     by_key = {job.key: job for job in jobs}
     results, written = [], []
@@ -295,16 +294,16 @@ def _couplings(text: str) -> list[str]:
 def _compare(args: argparse.Namespace) -> int:
     from cosim.studies.compare import DEFAULT_STEP_FACTORS, compare
     from cosim.studies.compare_output import format_table, write_comparison
-    from cosim.studies.local_pool import LocalPool
     from cosim.studies.progress import StudyProgress, wanted
 
     scenario = _scenario(args)
     out = Path(args.out) if args.out else Path("results") / f"{scenario.name}_compare"
     cases = 2 + len(args.coupling) * len(args.steps or DEFAULT_STEP_FACTORS)
-    with StudyProgress(f"compare on {LocalPool(args.workers).describe()}", cases, wanted(args.quiet)) as bar:
+    with _backend(args) as backend, \
+            StudyProgress(f"compare on {backend.describe()}", cases, wanted(args.quiet)) as bar:
         comparison = compare(scenario, args.steps, args.coupling, Path(args.fmu_dir) if args.fmu_dir else None,
                              _solver(args), args.trust_tolerance, args.find_stable_step, args.stable_step_tolerance,
-                             log=bar.log, backend=LocalPool(args.workers), report=bar.report)
+                             log=bar.log, backend=backend, report=bar.report)
     print(format_table(comparison))
     for path in write_comparison(comparison, out):
         print(f"wrote {path}")
@@ -420,13 +419,11 @@ def _schema(args: argparse.Namespace) -> int:
 
 
 def _report(args: argparse.Namespace) -> int:
-    from cosim.studies.local_pool import LocalPool
     from cosim.studies.progress import StudyProgress, wanted
     from cosim.studies.report import report_size, write_report
 
-    backend = LocalPool(args.workers)
-    with StudyProgress(f"report on {backend.describe()}", report_size(Path(args.scenarios)),
-                       wanted(args.quiet)) as bar:
+    with _backend(args) as backend, StudyProgress(f"report on {backend.describe()}", report_size(Path(args.scenarios)),
+                                                  wanted(args.quiet)) as bar:
         path = write_report(Path(args.out), Path(args.scenarios), Path(args.fmu_dir) if args.fmu_dir else None,
                             _solver(args), args.duration, log=bar.log, backend=backend, report=bar.report)
     print(f"wrote {path}")
@@ -467,12 +464,36 @@ def _whole(text: str) -> int:
     return value
 
 
+@contextlib.contextmanager
+def _backend(args: argparse.Namespace, cases: int | None = None) -> Iterator:
+    """Where a study's cases run: the Dask cluster of ``--dask`` (for as long as the command runs), else
+    ``--workers`` local processes (no more than the study's ``cases``)."""
+    if not args.dask:
+        from cosim.studies.executor import default_workers
+        from cosim.studies.local_pool import LocalPool
+
+        workers = args.workers or default_workers()
+        yield LocalPool(min(workers, cases) if cases else workers)
+        return
+    from cosim.studies.dask_backend import DaskBackend
+
+    with DaskBackend(args.dask, args.workers) as backend:
+        if not args.quiet:
+            print(f"the cases run on {backend.describe()}; its dashboard: {backend.dashboard}", file=sys.stderr)
+        yield backend
+
+
 def _add_study_options(parser: argparse.ArgumentParser) -> None:
+    from cosim.studies.dask_backend import LOCAL_WORKERS
     from cosim.studies.executor import default_workers
 
-    parser.add_argument("--workers", type=_whole, default=default_workers(), metavar="N",
+    parser.add_argument("--workers", type=_whole, metavar="N",
                         help="cases run at once, each in a process of its own (default: the cores this process may "
-                             "use, %(default)s)")
+                             f"use, {default_workers()}); with --dask local: the cluster's worker processes "
+                             f"(default: {LOCAL_WORKERS})")
+    parser.add_argument("--dask", metavar="local|tcp://HOST:8786",
+                        help="run the cases on a Dask cluster: 'local' starts a LocalCluster here, an address uses "
+                             "a running scheduler and its workers (pip install 'cosim[dask]'); prints the dashboard")
     parser.add_argument("--quiet", action="store_true",
                         help="no progress bar (there is none either when stderr is not a terminal)")
 

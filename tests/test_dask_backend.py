@@ -109,8 +109,8 @@ def test_a_local_cluster_gives_the_local_pools_table_with_nothing_read_from_the_
         assert manifest["options"]["fmu_dir"] == str(tmp_path / "dask" / "fmus")     # where a rerun finds them
         assert manifest["case_key"] == case_key(ours)               # as here, FMU paths aside: a resumed study finds it
     assert {e.key for e in events if e.kind == "started"} == {j.key for j in dask_jobs}
-    assert re.fullmatch(r"a Dask LocalCluster of 2 worker processes; dashboard: http://127\.0\.0\.1:\d+/status",
-                        cluster.describe())
+    assert cluster.describe() == "a Dask LocalCluster of 2 worker processes"
+    assert re.fullmatch(r"http://127\.0\.0\.1:\d+/status", cluster.dashboard)
     assert any(e.kind == "progress" and e.time > 0 for e in events)
 
 
@@ -141,7 +141,8 @@ def test_a_running_scheduler_is_used_with_the_workers_it_has(cluster, faulty_fmu
     scenario = cases_from_text(faulty_text(faulty_fmu, "none", 0.2), tmp_path / "short.yaml")[0]
     with DaskBackend(address) as remote, StopSignals() as stops:
         assert remote.workers == 2
-        assert remote.describe().startswith(f"the Dask scheduler {address} (2 worker threads); dashboard: http://")
+        assert remote.describe() == f"the Dask scheduler {address} (2 worker threads)"
+        assert remote.dashboard == cluster.dashboard
         [outcome] = run_cases([CaseJob("short", scenario, {"fmu_dir": None}, (fmu_identity("faulty_x", faulty_fmu),))],
                               remote, stops)
     assert (outcome.status, outcome.rows, outcome.series["faulty_x.x"].iloc[-1]) == ("complete", 21,

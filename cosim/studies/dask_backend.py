@@ -45,6 +45,7 @@ LOCAL_WORKERS = 2
 CONNECT_TIMEOUT = 30.0
 _ADDRESS = re.compile(r"^(tcp|tls|ws|wss)://[^\s/:]+(:\d+)?$")
 _POLL = 0.1
+_DASK_LOGGER = logging.getLogger("distributed")
 
 
 class DaskBackend:
@@ -61,12 +62,16 @@ class DaskBackend:
         self.workers = workers or LOCAL_WORKERS
         self._cluster: Any = None
         self._client: Any = None
+        self._logger_level = logging.NOTSET
 
     def __enter__(self) -> "DaskBackend":
         try:
             from distributed import Client, LocalCluster
         except ImportError:
             raise CosimError("--dask needs Dask's distributed package: pip install 'cosim[dask]'") from None
+        # the scheduler of a LocalCluster logs into this process: its INFO lines only with the command's --verbose
+        self._logger_level = _DASK_LOGGER.level
+        _DASK_LOGGER.setLevel(max(logging.getLogger().getEffectiveLevel(), logging.WARNING))
         try:
             if self.address == "local":
                 self._cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1, processes=True,
@@ -90,6 +95,7 @@ class DaskBackend:
         if self._cluster is not None:
             self._cluster.close()
         self._client = self._cluster = None
+        _DASK_LOGGER.setLevel(self._logger_level)
 
     @property
     def dashboard(self) -> str | None:
@@ -97,9 +103,9 @@ class DaskBackend:
         return self._client.dashboard_link if self._client is not None else None
 
     def describe(self) -> str:
-        where = (f"a Dask LocalCluster of {self.workers} worker process{'es' if self.workers != 1 else ''}"
-                 if self.address == "local" else f"the Dask scheduler {self.address} ({self.workers} worker threads)")
-        return f"{where}; dashboard: {self.dashboard}"
+        if self.address == "local":
+            return f"a Dask LocalCluster of {self.workers} worker process{'es' if self.workers != 1 else ''}"
+        return f"the Dask scheduler {self.address} ({self.workers} worker thread{'s' if self.workers != 1 else ''})"
 
     def run(self, jobs: Sequence[CaseJob], stops: StopSignals, report: Report) -> Iterator[CaseOutcome]:
         from distributed import Variable, wait

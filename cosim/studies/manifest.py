@@ -61,7 +61,7 @@ def run_options(args: argparse.Namespace) -> dict[str, Any]:
 
     Paths are made absolute, so a rerun from another folder finds the same FMUs.
     """
-    skip = {"func", "command", "verbose", "scenario", "out", "workers", "quiet", "no_resume"}   # no result changes
+    skip = {"func", "command", "verbose", "scenario", "out", "workers", "dask", "quiet", "no_resume"}  # no result changes
     options = {k: v for k, v in vars(args).items()
                if k not in skip and (v is None or isinstance(v, (str, int, float, bool)))}
     if options.get("fmu_dir"):

@@ -11,6 +11,8 @@ import json
 import re
 import shutil
 import signal
+import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -188,3 +190,22 @@ def test_a_job_whose_fmus_differ_but_share_a_file_name_is_refused(tmp_path, faul
     assert same.relocated(tmp_path).scenario.setup.instances[0].fmu == tmp_path / faulty_fmu.name
     with pytest.raises(CosimError, match="two FMUs of case k share a file name"):
         CaseJob("k", scenario, {}, (identity, other)).relocated(tmp_path)
+
+
+@pytest.mark.slow
+def test_cosim_run_of_a_sweep_on_a_running_scheduler_writes_the_local_pools_table(cluster, fmu_dir, tmp_path):
+    sweep = tmp_path / "sweep.yaml"
+    sweep.write_text((SCENARIOS / "paper_circle.yaml").read_text().replace("duration: 10.0", "duration: 0.2")
+                     + "sweep: {controller.k1: [1, 10]}\n")
+    address = cluster._cluster.scheduler_address
+    done = {}
+    for name, option in (("local", ["--workers", "2"]), ("dask", ["--dask", address])):
+        done[name] = subprocess.run([sys.executable, "-m", "cosim", "run", str(sweep), "--fmu-dir", str(fmu_dir),
+                                     "--out", str(tmp_path / name), *option], capture_output=True, text=True,
+                                    cwd=tmp_path, timeout=300)
+        assert done[name].returncode == 0, done[name].stderr
+    assert re.fullmatch(rf"the cases run on the Dask scheduler {address} \(2 worker threads\); its dashboard: "
+                        r"http://[\w.]+:\d+/status\n", done["dask"].stderr)
+    tables = [pd.read_csv(tmp_path / name / "sweep.csv").drop(columns="wall_time_s") for name in ("local", "dask")]
+    pd.testing.assert_frame_equal(*tables)
+    assert list(tables[1]["status"]) == ["complete", "complete"]

@@ -35,6 +35,7 @@ bench: $(FMUS)
 	$(BIN)/python bench/stepping.py
 	$(BIN)/python bench/supervision.py
 	$(BIN)/python bench/floor.py
+	$(BIN)/python bench/dask_studies.py
 
 test: $(FMUS)
 	$(BIN)/python -m pytest

@@ -29,7 +29,7 @@ from cosim.results import write_json
 from cosim.scenario.loader import load_scenario
 from cosim.scenario.settings import with_overrides
 from cosim.studies.case_job import CaseJob
-from cosim.studies.executor import run_cases
+from cosim.studies.executor import Backend, run_cases
 from cosim.studies.local_pool import LocalPool
 from cosim.studies.manifest import fmu_identity
 from cosim.studies.stop_signals import StopSignals
@@ -39,8 +39,10 @@ TARGET = 1.8
 MET_ON_NOISY_MACHINE = 1.6
 
 
-def study_time(scenario_file: str, cases: int, duration: float, workers: int, fmu_dir: Path | None) -> float:
-    """Wall time of ``cases`` cases of the scenario (``duration`` s each) on ``workers`` local processes."""
+def study_time(scenario_file: str, cases: int, duration: float, workers: int, fmu_dir: Path | None,
+               backend: Backend | None = None) -> float:
+    """Wall time of ``cases`` cases of the scenario (``duration`` s each) on ``workers`` local processes (or on
+    ``backend``: ``bench/dask_studies.py`` gives a Dask cluster)."""
     scenario = with_overrides(load_scenario(scenario_file), duration=duration)
     fmus = tuple(fmu_identity(i.name, i.fmu) for i in build_system(scenario, fmu_dir).instances)
     options = {"monolithic": False, "fmu_dir": os.path.abspath(fmu_dir) if fmu_dir else None}
@@ -51,7 +53,7 @@ def study_time(scenario_file: str, cases: int, duration: float, workers: int, fm
             jobs.append(CaseJob(f"case {k}", scenario, options, fmus, Path(folder) / f"case{k}"))
         started = time.perf_counter()
         with StopSignals() as stops:
-            outcomes = run_cases(jobs, LocalPool(workers), stops)
+            outcomes = run_cases(jobs, backend or LocalPool(workers), stops)
         wall = time.perf_counter() - started
     failed = [o for o in outcomes if o.status != "complete"]
     if len(outcomes) != cases or failed:

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
-from conftest import SCENARIOS
+from conftest import SCENARIOS, load_bench
 
 from cosim.errors import CosimError
 from cosim.scenario.sweep import cases_from_text
@@ -209,3 +209,15 @@ def test_cosim_run_of_a_sweep_on_a_running_scheduler_writes_the_local_pools_tabl
     tables = [pd.read_csv(tmp_path / name / "sweep.csv").drop(columns="wall_time_s") for name in ("local", "dask")]
     pd.testing.assert_frame_equal(*tables)
     assert list(tables[1]["status"]) == ["complete", "complete"]
+
+
+@pytest.mark.slow
+def test_the_dask_bench_measures_every_figure(fmu_dir):
+    bench = load_bench("dask_studies")
+    figures = bench.measure(str(SCENARIOS / "paper_circle.yaml"), cases=2, duration=0.01, rounds=1, fmu_dir=fmu_dir)
+    json.dumps(figures, allow_nan=False)
+    assert len(figures["local_pool_s"]) == len(figures["dask_s"]) == 1
+    assert figures["ratio_median"] == pytest.approx(figures["dask_s"][0] / figures["local_pool_s"][0])
+    assert figures["ratio_with_start_up"] == pytest.approx((figures["dask_s"][0] + figures["cluster_start_up_s"])
+                                                           / figures["local_pool_s"][0])
+    assert figures["met"] == (figures["ratio_median"] <= 1.2) and figures["cluster_start_up_s"] > 0

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 import re
 import shutil
 import signal
@@ -221,3 +222,26 @@ def test_the_dask_bench_measures_every_figure(fmu_dir):
     assert figures["ratio_with_start_up"] == pytest.approx((figures["dask_s"][0] + figures["cluster_start_up_s"])
                                                            / figures["local_pool_s"][0])
     assert figures["met"] == (figures["ratio_median"] <= 1.2) and figures["cluster_start_up_s"] > 0
+
+
+@pytest.mark.slow
+def test_ctrl_c_to_the_terminals_group_stops_the_cases_of_a_local_cluster_and_leaves_no_process(faulty_fmu, tmp_path):
+    """The workers left the terminal's process group: the command alone gets the SIGINT and stops the cases."""
+    (tmp_path / "long.yaml").write_text(faulty_text(faulty_fmu, "none", 1000.0) + "sweep: {duration: [1000, 1001]}\n")
+    command = subprocess.Popen([sys.executable, "-m", "cosim", "run", "long.yaml", "--out", "out", "--dask", "local"],
+                               cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                               start_new_session=True, env={**os.environ, "TMPDIR": str(tmp_path)})
+    deadline = time.monotonic() + 120
+    while not list((tmp_path / "dask-scratch-space").rglob(".timeseries.block")):      # a case is stepping
+        assert time.monotonic() < deadline and command.poll() is None
+        time.sleep(0.2)
+    os.killpg(command.pid, signal.SIGINT)                      # as a terminal's Ctrl-C does
+    stdout, stderr = command.communicate(timeout=60)
+    assert command.returncode == 130, stderr
+    assert "Traceback" not in stderr
+    assert re.search(r"error: faulty_none\[duration=100[01]\]: run is PARTIAL: interrupted by the user \(SIGINT\) at "
+                     r"t = [\d.]+ s", stderr)
+    assert "wrote out/sweep.csv" in stdout
+    time.sleep(1)
+    left = subprocess.run(["ps", "-o", "stat=,args=", "-s", str(command.pid)], capture_output=True, text=True).stdout
+    assert [line for line in left.splitlines() if not line.startswith("Z")] == []     # an orphan's zombie: not running

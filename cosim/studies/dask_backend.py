@@ -34,7 +34,7 @@ from typing import Any, Iterator, Sequence
 
 from cosim.errors import CosimError
 from cosim.studies.case_job import CaseJob, CaseOutcome
-from cosim.studies.dask_task import run_task
+from cosim.studies.dask_task import leave_terminal_group, run_task
 from cosim.studies.executor import CaseEvent, Report
 from cosim.studies.manifest import sha256_bytes
 from cosim.studies.stop_signals import StopSignals
@@ -77,6 +77,7 @@ class DaskBackend:
                 self._cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1, processes=True,
                                              dashboard_address="127.0.0.1:0", silence_logs=logging.ERROR)
                 self._client = Client(self._cluster)
+                self._client.run(leave_terminal_group)
             else:
                 self._client = Client(self.address, timeout=CONNECT_TIMEOUT)
                 self._client.wait_for_workers(1, timeout=CONNECT_TIMEOUT)
@@ -109,6 +110,7 @@ class DaskBackend:
 
     def run(self, jobs: Sequence[CaseJob], stops: StopSignals, report: Report) -> Iterator[CaseOutcome]:
         from distributed import Variable, wait
+        from distributed.client import FuturesCancelledError
 
         client, study = self._client, uuid.uuid4().hex
         topic, stop = f"cosim-events-{study}", Variable(f"cosim-stop-{study}", client)
@@ -131,11 +133,11 @@ class DaskBackend:
                 if not running:
                     break
                 try:
-                    done = wait(list(running), timeout=_POLL, return_when="FIRST_COMPLETED").done
-                except TimeoutError:
-                    done = set()
+                    wait(list(running), timeout=_POLL, return_when="FIRST_COMPLETED")
+                except (TimeoutError, FuturesCancelledError):     # none ended, or one was lost: seen below
+                    pass
                 _relay(events, report, ended)
-                for future in [f for f in running if f in done]:
+                for future in [f for f in running if f.done()]:
                     job = running.pop(future)
                     ended.add(job.key)
                     yield _collected(future, job)
@@ -160,7 +162,8 @@ class DaskBackend:
             if sha256_bytes(content) != sha256:
                 raise CosimError(f"{path} changed since the study read it (its SHA-256 is no longer {sha256})")
             data[f"cosim-fmu-{sha256}"] = content
-        futures = self._client.scatter(data) if data else {}
+        # on every worker: none holds the only copy (a worker may die)
+        futures = self._client.scatter(data, broadcast=True) if data else {}
         return {key.removeprefix("cosim-fmu-"): future for key, future in futures.items()}
 
 
@@ -180,8 +183,9 @@ def _collected(future: Any, job: CaseJob) -> CaseOutcome:
         error = future.exception()
         return CaseOutcome(job.key, "partial", f"the Dask task of the case failed: {type(error).__name__}: {error}",
                            0.0)
-    if future.status != "finished":
-        return CaseOutcome(job.key, "partial", f"the Dask task of the case was {future.status}", 0.0)
+    if future.status != "finished":             # its worker died, with the FMUs it held
+        return CaseOutcome(job.key, "partial", f"the Dask task of the case was {future.status} (its worker was lost)",
+                           0.0)
     outcome, files = future.result()
     if job.out_dir is not None:
         written = []

@@ -66,6 +66,12 @@ def run_task(job: CaseJob, fmus: dict[str, bytes], stop: str, topic: str) -> tup
         return outcome, files
 
 
+def leave_terminal_group() -> None:
+    """Run on each worker of a LocalCluster: a process group of its own, so that a terminal's Ctrl-C reaches the
+    command only, which stops the cases at a step boundary, and not the workers, which would die with their cases."""
+    os.setpgid(0, 0)
+
+
 def cached(cache: Path, sha256: str, data: bytes) -> Path:
     """The file of the cache that holds ``data``, whose SHA-256 is ``sha256``: written (atomically) the first time."""
     path = cache / sha256
@@ -106,7 +112,7 @@ def _supervise(job: CaseJob, folder: Path, send, stop_variable) -> CaseOutcome:
     finally:
         os.close(writing)
     conn = multiprocessing.connection.Connection(reading, writable=False)
-    outcome, stopped_at, asked, signum = None, None, 0.0, 0
+    outcome, started, stopped_at, asked, signum = None, False, None, 0.0, 0
     try:
         with contextlib.suppress(BrokenPipeError), child.stdin:     # one that died at once: its exit code says how
             child.stdin.write(pickle.dumps(job))
@@ -119,6 +125,7 @@ def _supervise(job: CaseJob, folder: Path, send, stop_variable) -> CaseOutcome:
                 if message[0] == "outcome":
                     outcome = message[1]
                 else:
+                    started = started or message[0] == "started"
                     send(*message)
             elif child.poll() is not None:
                 break
@@ -128,7 +135,10 @@ def _supervise(job: CaseJob, folder: Path, send, stop_variable) -> CaseOutcome:
                 signum = _stop_signal(stop_variable)
                 if signum:
                     stopped_at = now
-                    child.send_signal(signum)
+                    if started:                 # it notes the signal and stops at the next step boundary
+                        child.send_signal(signum)
+                    else:                       # still importing: a signal would be a KeyboardInterrupt
+                        _kill(child)
             elif stopped_at is not None and now - stopped_at > STOP_GRACE:
                 _kill(child)
     finally:

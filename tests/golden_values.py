@@ -44,9 +44,14 @@ POSITION_TOLERANCE = 1e-9
 EQ21_TOLERANCE = 5e-4
 
 
+#: shipped scenario files that e611531 did not have: no golden values (the test lists them, so a new one is seen)
+ADDED_SINCE = ("robustness.yaml",)
+
+
 def scenario_cases() -> list[Scenario]:
-    """Every shipped scenario, each case of a sweep on its own."""
-    return [case for path in sorted((REPO / "scenarios").glob("*.yaml")) for case in load_cases(path)]
+    """Every shipped scenario that e611531 had, each case of a sweep on its own."""
+    return [case for path in sorted((REPO / "scenarios").glob("*.yaml")) if path.name not in ADDED_SINCE
+            for case in load_cases(path)]
 
 
 def positions(fmu_dir: Path) -> dict[str, list[float]]:

@@ -9,7 +9,16 @@ from __future__ import annotations
 import json
 
 import pytest
-from golden_values import EQ21_TOLERANCE, GOLDEN, POSITION_TOLERANCE, SHORT_DURATION, all_figures, positions
+from golden_values import (
+    ADDED_SINCE,
+    EQ21_TOLERANCE,
+    GOLDEN,
+    POSITION_TOLERANCE,
+    REPO,
+    SHORT_DURATION,
+    all_figures,
+    positions,
+)
 
 GOLDEN_VALUES = json.loads(GOLDEN.read_text())
 
@@ -28,7 +37,8 @@ def test_paper_circle_s_positions_up_to_the_first_stick_are_today_s(fmu_dir):
 def test_every_eq21_figure_of_every_shipped_scenario_is_today_s(fmu_dir):
     fresh = all_figures(fmu_dir, SHORT_DURATION)
     golden = GOLDEN_VALUES["eq21_short"]
-    assert sorted(fresh) == sorted(golden)
+    assert sorted(fresh) == sorted(golden)            # every scenario file but those named as added since
+    assert all((REPO / "scenarios" / name).is_file() for name in ADDED_SINCE)
     off = {(case, key): (fresh[case][key], value) for case, figures in golden.items() for key, value in figures.items()
            if not abs(fresh[case][key] - value) <= EQ21_TOLERANCE}
     assert not off

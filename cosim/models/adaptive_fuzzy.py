@@ -13,7 +13,6 @@ that reading is the scenario ``paper_gains_swapped.yaml``.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from operator import mul
 from typing import Sequence
 
 import numpy as np
@@ -103,8 +102,10 @@ class AdaptiveFuzzyLaw:
 
     @staticmethod
     def control(theta: Sequence[float], xi: Sequence[float]) -> float:
-        """u = theta^T xi (eq. 10), summed in rule order (plain floats: 36 values are too few for numpy)."""
-        return float(sum(map(mul, theta, xi)))
+        """u = theta^T xi (eq. 10) by numpy's dot, whose BLAS sums in its own order: a sum in rule order
+        (0.9 us against 2.9 us) moves ``circle_error_controlled``'s 10 s eq. 21 by 2.7e-3, since the step
+        control turns the round-off into other accepted steps; numpy's keeps every result bit for bit."""
+        return float(np.dot(theta, xi))
 
     def rate_gain(self, reference: tuple[float, float], state: tuple[float, float]) -> float:
         """r e^T p_n: theta' = rate_gain xi (the adaptive law below eq. 19)."""

@@ -163,7 +163,7 @@ def _run_study(args: argparse.Namespace, cases, out: Path, work: Path, stops: St
     from cosim.studies.executor import run_cases
     from cosim.studies.progress import StudyProgress, wanted
     from cosim.studies.resume import EarlierStudy
-    from cosim.xy.metrics import side_by_side
+    from cosim.xy.metrics import PAPER, side_by_side
 
     jobs = []
     for case in cases:
@@ -188,7 +188,15 @@ def _run_study(args: argparse.Namespace, cases, out: Path, work: Path, stops: St
             _print_case(result.scenario, result, table=False, rows=outcome.rows)
         results.append(result)
         written += outcome.files
-    if results:
+    if any(r.scenario.sample is not None for r in results):      # drawn cases: their distribution, not each one
+        from cosim.studies.sample_summary import format_summary, summary
+        from cosim.studies.sweep import sweep_table
+
+        table = summary(sweep_table(results))
+        print(f"eq. 21 tracking error over the {int(table['n'][0])} complete of {len(results)} drawn cases "
+              f"(the paper: contour {PAPER['contour'][0]} / {PAPER['contour'][1]}):")
+        print(format_summary(table))
+    elif results:
         print("eq. 21 tracking error, mean / std (each case beside the paper's):")
         print(side_by_side([(r.scenario.name, r.metrics) for r in results]))
     reused = sum(o.reused for o in outcomes)

@@ -158,7 +158,14 @@ def test_a_monte_carlo_study_writes_its_table_summary_and_figures(tmp_path, fmu_
     assert record["complete"] == 3 and record["figures"]["contour.mean"]["p95"] == summary.loc["contour.mean", "p95"]
     for name in ("contour_error_histogram.png", "contour_error_scatter.png"):
         assert (out / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    assert f"wrote {out / 'summary.json'}" in capsys.readouterr().out
+    printed = capsys.readouterr().out
+    assert f"wrote {out / 'summary.json'}" in printed
+    # on screen: the distribution of each figure (the summary's values), not a line per case
+    assert "eq. 21 tracking error over the 3 complete of 3 drawn cases (the paper: contour 0.079 / 0.119):" in printed
+    line = next(x for x in printed.splitlines() if x.startswith("contour.mean "))
+    assert line.split() == ["contour.mean", "3", *(f"{summary.loc['contour.mean', c]:.4f}"
+                                                   for c in ("mean", "std", "p5", "p25", "p50", "p75", "p95"))]
+    assert "each case beside the paper's" not in printed
     # a case's manifest holds the file's text: its values are drawn again from the seed, the same bytes
     assert cli.main(["rerun", str(out / "mc[#2]")]) == 0
     assert "byte-identical" in capsys.readouterr().out

@@ -36,6 +36,16 @@ def summary(table: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
+def format_summary(frame: pd.DataFrame) -> str:
+    """``summary``'s frame as the command prints it: one line per eq. 21 figure, its mean, std and quantiles."""
+    quantiles = [f"p{round(q * 100)}" for q in QUANTILES]
+    lines = [f"{'':14}{'n':>5}" + "".join(f"{c:>9}" for c in ("mean", "std", *quantiles))]
+    for row in frame.to_dict("records"):
+        cells = "".join("        -" if math.isnan(row[c]) else f"{row[c]:9.4f}" for c in ("mean", "std", *quantiles))
+        lines.append(f"{row['figure']:14}{row['n']:5d}{cells}")
+    return "\n".join(lines)
+
+
 def write_summary(table: pd.DataFrame, out_dir: Path) -> list[Path]:
     """``summary.csv`` and ``summary.json`` of the sweep table in ``out_dir``."""
     frame = summary(table)

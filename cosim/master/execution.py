@@ -35,6 +35,7 @@ from cosim.master.feeds import ConnectionFeed, InstanceInputs
 from cosim.master.fmi.loader import FmuLoader
 from cosim.master.fmi.port import doubles
 from cosim.master.history import OutputHistory
+from cosim.master.instance_step import instance_step
 from cosim.master.instances import Instance, InstanceFactory
 from cosim.master.manipulators import ConnectionPerturbations, Manipulator, PinnedInputs, SignalSources
 from cosim.master.observers import Observer
@@ -301,6 +302,12 @@ class Execution:
         except CosimError as exc:
             raise type(exc)(f"at t = {time:.6g} s (step {step_ticks * self.timebase.tick:g} s): {exc}") from None
 
+    def instance_step(self, name: str) -> Callable[[int, int], None]:
+        """``step(tick, ticks)``: ``set_inputs(name, tick, ticks, None)``, ``do_step`` and ``read_outputs`` in
+        one closure (``instance_step.py``), for Gauss-Seidel; made after initialization."""
+        return instance_step(self.instances[name], self._inputs[name], self._output_ports[name],
+                             self._histories[name], self.timebase)
+
     def read_outputs(self, name: str, end_tick: int) -> None:
         self._histories[name].push(end_tick, self._output_ports[name].read())
 
@@ -331,9 +338,9 @@ class Execution:
             if tick % rate == 0:
                 inputs.clear()
         for manipulator in self.manipulators:
-            manipulator.step(self, self.tick)
-        self.algorithm.step(self, self.tick, ticks)
-        self.tick += ticks
+            manipulator.step(self, tick)
+        self.algorithm.step(self, tick, ticks)
+        self.tick = tick + ticks
 
     def communicate(self) -> None:
         """Tell the observers the values at the present tick and check them for divergence."""

@@ -45,8 +45,9 @@ class InstanceInputs:
 
     def __post_init__(self) -> None:
         #: the zero-order holds as (history, (position, column) pairs): the common case, filled inline
-        self._held = [(feed.history, feed.pairs) for feed in self.feeds if feed.order == 0]
-        self._approximated = [feed for feed in self.feeds if feed.order != 0]
+        self.held = [(feed.history, feed.pairs) for feed in self.feeds if feed.order == 0]
+        #: the feeds of order 1 or 2 (``history.approximate``)
+        self.approximated = [feed for feed in self.feeds if feed.order != 0]
         self._sent = bool(self.port.names)
 
     def position(self, variable: str) -> int | None:
@@ -61,16 +62,20 @@ class InstanceInputs:
 
     def fill(self, latest_tick: int | None, start_tick: int, step_ticks: int) -> None:
         """Write the inputs for the step ``[start_tick, start_tick + step_ticks]`` and send them."""
-        if not self._sent:
-            return
+        if self._sent:
+            self.write(latest_tick, start_tick, step_ticks)
+            self.port.flush()
+
+    def write(self, latest_tick: int | None, start_tick: int, step_ticks: int) -> None:
+        """Write the inputs for the step ``[start_tick, start_tick + step_ticks]`` into the port's buffer."""
         values = self.port.values
-        for history, pairs in self._held:
+        for history, pairs in self.held:
             ticks = history.ticks
             sample = history.samples[-1 if latest_tick is None or ticks[-1] <= latest_tick
                                       else history.usable(latest_tick) - 1]
             for position, column in pairs:
                 values[position] = sample[column]
-        for feed in self._approximated:
+        for feed in self.approximated:
             for position, value in zip(feed.positions, approximate(feed.history, feed.columns, feed.order,
                                                                    latest_tick, start_tick, step_ticks)):
                 values[position] = value
@@ -78,4 +83,3 @@ class InstanceInputs:
             values[position] += offset
         for position, value in self.assigned.items():
             values[position] = value
-        self.port.flush()

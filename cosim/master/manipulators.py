@@ -24,7 +24,7 @@ execution builds three from the system, in this order, and takes more after them
 """
 from __future__ import annotations
 
-from typing import Any, Protocol, Sequence
+from typing import Any, Mapping, Protocol, Sequence
 
 from cosim.errors import CosimError
 from cosim.master.feeds import InstanceInputs
@@ -34,6 +34,9 @@ from cosim.models.signals import Signal
 
 class ManipulatorHost(Protocol):
     """The execution as a manipulator sees it (``Execution`` is one)."""
+
+    #: ticks per step of each instance: one is due at a tick that is a multiple of its rate
+    rates: Mapping[str, int]
 
     def inputs(self, name: str) -> InstanceInputs: ...
 
@@ -69,22 +72,23 @@ class SignalSources:
 
     def __init__(self, sources: Sequence[Source]) -> None:
         self._targets = tuple(s.target for s in sources)
-        #: per instance: its ``assigned`` entries and the (input position, source index) pairs it gets
-        self._resolved: tuple[tuple[str, dict[int, float], tuple[tuple[int, int], ...]], ...] = ()
+        #: per instance: its rate, its ``assigned`` entries and the (input position, source index) pairs it gets
+        self._resolved: tuple[tuple[int, dict[int, float], tuple[tuple[int, int], ...]], ...] = ()
 
     def bind(self, host: ManipulatorHost) -> None:
         fed: dict[str, list[tuple[int, int]]] = {}
         for k, ref in enumerate(self._targets):
             fed.setdefault(ref.instance, []).append((host.input_position(ref), k))
-        self._resolved = tuple((name, host.inputs(name).assigned, tuple(pairs)) for name, pairs in fed.items())
+        self._resolved = tuple((host.rates[name], host.inputs(name).assigned, tuple(pairs))
+                               for name, pairs in fed.items())
 
     def initialize(self, host: ManipulatorHost) -> None:
         self.step(host, 0)
 
     def step(self, host: ManipulatorHost, tick: int) -> None:
         values = host.source_values(tick)
-        for instance, assigned, pairs in self._resolved:
-            if host.is_due(instance, tick):
+        for rate, assigned, pairs in self._resolved:
+            if tick % rate == 0:                  # the instance is due
                 for position, k in pairs:
                     assigned[position] = values[k]
 

@@ -1,7 +1,8 @@
 """What a stepping algorithm is, and what it may ask of the execution that runs it.
 
 An algorithm only orders the execution's primitives (set inputs, step, read
-outputs); the execution owns the instances, the exchanged values and time.
+outputs, or the three for one instance at once: ``instance_step``); the
+execution owns the instances, the exchanged values and time.
 The execution calls, in this order:
 
 1. ``bind(host)`` once, after every name is resolved and before any instance
@@ -15,7 +16,7 @@ The execution calls, in this order:
 """
 from __future__ import annotations
 
-from typing import Mapping, Protocol, Sequence
+from typing import Callable, Mapping, Protocol, Sequence
 
 from cosim.master.system import SystemSpec
 
@@ -38,6 +39,9 @@ class AlgorithmHost(Protocol):
     def do_step(self, name: str, start_tick: int, step_ticks: int) -> None: ...
 
     def read_outputs(self, name: str, end_tick: int) -> None: ...
+
+    def instance_step(self, name: str) -> Callable[[int, int], None]:
+        """``step(tick, ticks)``: ``set_inputs`` (newest values), ``do_step`` and ``read_outputs`` at once."""
 
 
 class SteppingAlgorithm(Protocol):

@@ -55,14 +55,12 @@ class GaussSeidel:
         self.order = self.requested
 
     def initialize(self, host: AlgorithmHost) -> None:
-        self._due = tuple(tuple((name, host.rates[name]) for name in due) for due in due_schedule(host, self.order))
+        steps = {name: host.instance_step(name) for name in self.order}
+        self._due = tuple(tuple((steps[name], host.rates[name]) for name in due) for due in due_schedule(host, self.order))
 
     def step(self, host: AlgorithmHost, tick: int, ticks: int) -> None:
-        for name, rate in self._due[tick % host.macro_ticks]:
-            length = rate * ticks
-            host.set_inputs(name, tick, length, None)
-            host.do_step(name, tick, length)
-            host.read_outputs(name, tick + length)
+        for step, rate in self._due[tick % host.macro_ticks]:
+            step(tick, rate * ticks)
 
 
 def make_algorithm(coupling: str, order: Sequence[str] | None = None) -> SteppingAlgorithm:

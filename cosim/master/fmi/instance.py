@@ -232,9 +232,73 @@ class FmuInstance:
         try:
             self._step(time, step, 1)
         except FmuError:
-            if self._status == _DISCARD and self._errors_logged == logged and self._terminated():
-                raise InstanceTerminated(self.name, time) from None
+            self._end_if_terminated(time, logged)
             raise
+
+    def _end_if_terminated(self, time: float, logged: int) -> None:
+        """After a failed fmi2DoStep: a discard with no error logged since ``logged`` by an FMU that says it
+        terminated ends the run (``InstanceTerminated``); otherwise the failure stands."""
+        if self._status == _DISCARD and self._errors_logged == logged and self._terminated():
+            raise InstanceTerminated(self.name, time) from None
+
+    def exchanger(self, inputs: RealPort | TypedPort, outputs: RealPort | TypedPort) -> Callable[[float, float], None] | None:
+        """One step's FMI calls in one Python frame: ``inputs``' buffer sent (fmi2SetReal), fmi2DoStep,
+        ``outputs``' buffer filled (fmi2GetReal), each announced, timed and checked as ``caller``'s and
+        ``do_step`` do theirs.  None where it does not apply (a port that is not all-Real, ``--fmi-log``):
+        the ports and ``do_step`` then make the calls.  Made after ``instantiate`` (the component is fixed)."""
+        if self._functions is None or not (isinstance(inputs, RealPort) and isinstance(outputs, RealPort)):
+            return None
+        functions, heartbeat, statistics, clock = self._functions, self._heartbeat, self.statistics, time.perf_counter
+        component = self.slave.component
+        set_real, set_code = functions["fmi2SetReal"], self._codes["fmi2SetReal"]
+        do_step, step_code = functions["fmi2DoStep"], self._codes["fmi2DoStep"]
+        get_real, get_code = functions["fmi2GetReal"], self._codes["fmi2GetReal"]
+        in_vr, in_n, in_values = inputs.references, len(inputs.names), inputs.values
+        out_vr, out_n, out_values = outputs.references, len(outputs.names), outputs.values
+
+        def exchange(at: float, step: float) -> None:
+            if in_n:
+                heartbeat.call = set_code
+                started = clock()
+                status = set_real(component, in_vr, in_n, in_values)
+                elapsed = clock() - started
+                statistics.calls += 1
+                statistics.total += elapsed
+                if elapsed > statistics.slowest:
+                    statistics.slowest, statistics.slowest_function, statistics.slowest_time = \
+                        elapsed, "fmi2SetReal", heartbeat.time
+                if status > _WARNING:
+                    self._failed("fmi2SetReal", status)
+            heartbeat.time = at
+            logged = self._errors_logged
+            heartbeat.call = step_code
+            started = clock()
+            status = do_step(component, at, step, 1)
+            elapsed = clock() - started
+            statistics.calls += 1
+            statistics.total += elapsed
+            if elapsed > statistics.slowest:
+                statistics.slowest, statistics.slowest_function, statistics.slowest_time = elapsed, "fmi2DoStep", at
+            if status > _WARNING:
+                try:
+                    self._failed("fmi2DoStep", status)
+                except FmuError:
+                    self._end_if_terminated(at, logged)
+                    raise
+            if out_n:
+                heartbeat.call = get_code
+                started = clock()
+                status = get_real(component, out_vr, out_n, out_values)
+                elapsed = clock() - started
+                statistics.calls += 1
+                statistics.total += elapsed
+                if elapsed > statistics.slowest:
+                    statistics.slowest, statistics.slowest_function, statistics.slowest_time = \
+                        elapsed, "fmi2GetReal", at
+                if status > _WARNING:
+                    self._failed("fmi2GetReal", status)
+
+        return exchange
 
     def _terminated(self) -> bool:
         """fmi2GetBooleanStatus(fmi2Terminated); an FMU that cannot say has not ended the run."""

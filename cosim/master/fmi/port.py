@@ -39,7 +39,8 @@ class RealPort:
         self.names = tuple(names)
         refs = [instance.reference(n)[1] for n in self.names] if refs is None else refs
         self._n = len(refs)
-        self._vr = (ctypes.c_uint * self._n)(*refs)
+        #: the value references, as FMI takes them
+        self.references = (ctypes.c_uint * self._n)(*refs)
         #: the buffer that ``read`` fills and ``flush`` sends
         self.values = doubles(self._n)
         self._get = instance.caller("fmi2GetReal")
@@ -48,12 +49,12 @@ class RealPort:
     def read(self) -> ctypes.Array:
         """The current values (the buffer, which the next read overwrites)."""
         if self._n:
-            self._get(self._vr, self._n, self.values)
+            self._get(self.references, self._n, self.values)
         return self.values
 
     def flush(self) -> None:
         if self._n:
-            self._set(self._vr, self._n, self.values)
+            self._set(self.references, self._n, self.values)
 
 
 class _IntegerGroup:

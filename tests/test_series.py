@@ -64,3 +64,24 @@ def test_every_kth_keeps_the_first_and_last_rows_evenly_spaced(tmp_path):
     assert picked["time"].iloc[0] == 0 and picked["time"].iloc[-1] == 100_002 and len(picked) <= 1001
     assert (np.diff(picked["time"].to_numpy()[:-1]) == k).all() and (picked["v"] == 2 * picked["time"]).all()
     assert every_kth(FrameSeries(stage_frame(50)), 1000).equals(stage_frame(50))
+
+
+def test_a_block_holds_each_row_as_observed_whether_the_row_is_reused_or_not(tmp_path):
+    """The execution observes one buffer, changed in place (``observe`` keeps a view of it); a program may
+    give a new array, of other dtype, or one that is not contiguous, every time."""
+    recorder = BlockRecorder(tmp_path / "b.block", 10)
+    recorder.start(["a", "b", "c"])
+    row = np.zeros(3)
+    for k in range(5000):                             # past one window of 4096 rows
+        row[:] = [k, -k, 0.5 * k]
+        recorder.observe(0.1 * k, row)
+        if k == 4999:
+            assert RecordedBlock(tmp_path / "b.block").rows == 5000     # counted as written, before finish
+    recorder.observe(1e3, np.array([1, 2, 3]))                          # integers
+    recorder.observe(2e3, np.arange(6.0)[::2])                          # a strided view
+    recorder.finish()
+    data = RecordedBlock(tmp_path / "b.block").to_dataframe().to_numpy()
+    k = np.arange(5000.0)
+    assert data.shape == (5002, 4)
+    assert (data[:5000] == np.column_stack([0.1 * k, k, -k, 0.5 * k])).all()
+    assert data[5000].tolist() == [1e3, 1.0, 2.0, 3.0] and data[5001].tolist() == [2e3, 0.0, 2.0, 4.0]

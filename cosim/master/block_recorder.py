@@ -9,7 +9,8 @@ whatever kills the process, another process reads every row written so far
 (``RecordedBlock``).  Peak memory is one window, whatever the duration.
 
 Layout: a header page (magic, column count, row count, data offset, the
-column names as JSON), then rows of ``1 + columns`` float64 values.
+column names as JSON), then rows of ``1 + columns`` float64 values, all
+little-endian (the machine's order, which ``observe`` writes: checked at import).
 """
 from __future__ import annotations
 
@@ -17,6 +18,7 @@ import json
 import mmap
 import os
 import struct
+import sys
 from pathlib import Path
 from typing import Iterator, Sequence
 
@@ -30,6 +32,8 @@ MAGIC = b"COSIMBK1"
 _HEADER = struct.Struct("<8sqqqq")         # magic, columns, rows, data offset, names length
 _ROWS_AT = 16                               # byte offset of the row count
 WINDOW_ROWS = 4096
+if sys.byteorder != "little":                   # observe writes native values into a little-endian file
+    raise ImportError("cosim.master.block_recorder writes little-endian blocks: this machine is big-endian")
 
 
 def _page_multiple(size: int) -> int:
@@ -61,27 +65,40 @@ class BlockRecorder:
             raise
         os.pwrite(self._fd, _HEADER.pack(MAGIC, len(self.columns), 0, self._offset, len(names)) + names, 0)
         self._header = mmap.mmap(self._fd, mmap.PAGESIZE)
-        self._rows_word = np.frombuffer(self._header, dtype="<i8", count=1, offset=_ROWS_AT)
+        self._header_words = memoryview(self._header).cast("q")        # the row count is word _ROWS_AT / 8
         self._window_start = 0
+        self._viewed: np.ndarray | None = None                        # the row whose view is cached
         self._map_window()
 
     def observe(self, time: float, values: np.ndarray) -> None:
+        """The row goes into the mapped window, then the row count into the header: a reader (or whoever
+        reads the file after this process is killed) sees only complete rows.  Plain memoryview stores:
+        a third of what NumPy's indexing costs per row."""
         index = self._count - self._window_start
         if index == WINDOW_ROWS:
             self._window_start += WINDOW_ROWS
             self._map_window()
             index = 0
-        row = self._window_rows[index]
-        row[0] = time
-        row[1:] = values
+        first = index * self._width
+        cells = self._cells
+        cells[first] = time
+        cells[first + 1:first + self._width] = self._view if values is self._viewed else self._view_of(values)
         self._count += 1
-        self._rows_word[0] = self._count
+        self._header_words[_ROWS_AT // 8] = self._count
+
+    def _view_of(self, values: np.ndarray) -> memoryview:
+        """``values`` as float64 cells; kept for the next row when it is the execution's row (a float64 array
+        observed again and again), a copy otherwise."""
+        if isinstance(values, np.ndarray) and values.dtype == np.float64 and values.flags.c_contiguous:
+            self._viewed, self._view = values, memoryview(values).cast("B").cast("d")
+            return self._view
+        return memoryview(np.array(values, dtype=np.float64)).cast("B").cast("d")
 
     def finish(self) -> None:
         if self._fd is None:
             return
         self._release_window()
-        del self._rows_word
+        self._header_words.release()
         self._header.close()
         os.ftruncate(self._fd, self._offset + self._count * self._width * 8)   # the unused reserve goes
         os.close(self._fd)
@@ -108,10 +125,10 @@ class BlockRecorder:
         if self._window_start + WINDOW_ROWS > self.expected_rows:
             self._reserve(self._window_start + WINDOW_ROWS)
         self._window = mmap.mmap(self._fd, length, offset=start)
-        self._window_rows = np.frombuffer(self._window, dtype="<f8").reshape(WINDOW_ROWS, self._width)
+        self._cells = memoryview(self._window).cast("d")              # the window's rows, flat
 
     def _release_window(self) -> None:
-        del self._window_rows
+        self._cells.release()
         self._window.close()
         del self._window
 

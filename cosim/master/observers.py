@@ -89,16 +89,19 @@ class OutputInterval:
         self.recorder = recorder
         self.interval = interval
         self._start = start
-        self._next = start
         self._slack = 1e-9 * interval
+        #: the next multiple of ``interval`` less the slack: a time at or after it is passed on
+        self._threshold = start - self._slack
+        self._record = recorder.observe
 
     def start(self, columns: Sequence[str]) -> None:
         self.recorder.start(columns)
 
     def observe(self, time: float, values: np.ndarray) -> None:
-        if time >= self._next - self._slack:
-            self.recorder.observe(time, values)
-            self._next = self._start + (math.floor((time - self._start + self._slack) / self.interval) + 1) * self.interval
+        if time >= self._threshold:
+            self._record(time, values)
+            self._threshold = (self._start + (math.floor((time - self._start + self._slack) / self.interval) + 1)
+                               * self.interval - self._slack)
 
     def finish(self) -> None:
         self.recorder.finish()

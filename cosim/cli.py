@@ -64,14 +64,14 @@ def _run_one(args: argparse.Namespace, scenario, work: Path, stops):
     else:
         timeout = scenario.step_timeout if args.step_timeout is None else args.step_timeout
         result = run_supervised(scenario, Path(args.fmu_dir) if args.fmu_dir else None, work, stops, timeout,
-                                args.fmi_log)
+                                args.fmi_log, meanwhile=_import_writers)
         control = result.details.get("step_control")
         how = (f"error-controlled steps (rtol {control['rtol']:g}, atol {control['atol']:g}: "
                f"{control['accepted_steps']} accepted, {control['rejected_steps']} rejected), {scenario.coupling}"
                if control else f"step {scenario.step:g} s, {scenario.coupling}")
     result.manifest = run_manifest(scenario, args, fmus, started, result.status)
     with _writing_results(work):
-        written = write_results(result, work)
+        written = write_results(result, work, figures_in_child=True)
     (work / BLOCK_NAME).unlink(missing_ok=True)          # the supervised run's rows, now in the files
     if (work / "fmu.log").exists():
         written.append(work / "fmu.log")
@@ -85,6 +85,19 @@ def _run_one(args: argparse.Namespace, scenario, work: Path, stops):
     if "ended_by" in result.details:
         print(f"note: {result.reason}")
     return result, written
+
+
+def _import_writers() -> None:
+    """What writing a run's files imports (pyplot about 0.3 s, pyarrow), done while the worker runs; an import
+    that fails here fails again where the files are written, and is reported there."""
+    try:
+        import pyarrow.parquet  # noqa: F401
+
+        from cosim.xy.plots import pyplot
+
+        pyplot()
+    except Exception:
+        pass
 
 
 def _run(args: argparse.Namespace) -> int:

@@ -43,6 +43,7 @@ from cosim.master.units import column_units
 from cosim.results import write_csv, write_csv_chunks, write_json, write_parquet_chunks
 from cosim.scenario.settings import Scenario
 from cosim.scenario.yaml_source import locate
+from cosim.studies.in_child import in_child
 from cosim.studies.stop_signals import StopSignals
 from cosim.xy import metrics, monolithic, plots
 from cosim.xy.names import FIGURE_COLUMNS
@@ -349,27 +350,38 @@ def _thinned_frame(scenario: Scenario, frame: pd.DataFrame) -> pd.DataFrame:
 PLOT_POINTS = 50_001
 
 
-def write_results(result: RunResult, out_dir: Path) -> list[Path]:
-    """The run's files; the time series is read a chunk at a time, so memory does not grow with the run."""
+def write_results(result: RunResult, out_dir: Path, figures_in_child: bool = False) -> list[Path]:
+    """The run's files; the time series is read a chunk at a time, so memory does not grow with the run.
+
+    ``figures_in_child``: draw the figures in a forked child while this process writes the time series
+    (``in_child.py``; ``cosim run``), the same files; a child that fails leaves them to this process."""
     s, series = result.scenario, result.series
     out_dir = Path(out_dir)
 
     def chunks():
         return series.chunks() if series.rows else iter([pd.DataFrame(columns=list(series.columns))])
 
-    written = [write_csv_chunks(out_dir / "timeseries.csv", chunks()),
-               write_parquet_chunks(out_dir / "timeseries.parquet", chunks(), result.units)]
-    if result.step_log is not None:
-        written.append(write_csv(out_dir / "steps.csv", result.step_log))
-    status = {"status": result.status, "reason": result.reason}
-    if result.metrics is not None or result.metrics_note:
-        note = {"note": result.metrics_note} if result.metrics_note else {}
-        written.append(write_json(out_dir / "metrics.json", {**status, "eq21": result.metrics, **note,
-                                                              "paper": metrics.PAPER}))
-    if series.rows > 1 and set(FIGURE_COLUMNS) <= set(series.columns):
+    def figures() -> list[Path]:
         frame = every_kth(series, PLOT_POINTS)
-        written.append(plots.contour_plot(frame, out_dir / "contour.png", s.name))
-        written.append(plots.axes_plot(frame, out_dir / "axes.png", s.name))
+        return [plots.contour_plot(frame, out_dir / "contour.png", s.name),
+                plots.axes_plot(frame, out_dir / "axes.png", s.name)]
+
+    drawn = series.rows > 1 and set(FIGURE_COLUMNS) <= set(series.columns)
+    drawing = in_child(figures) if drawn and figures_in_child else None
+    try:
+        written = [write_csv_chunks(out_dir / "timeseries.csv", chunks()),
+                   write_parquet_chunks(out_dir / "timeseries.parquet", chunks(), result.units)]
+        if result.step_log is not None:
+            written.append(write_csv(out_dir / "steps.csv", result.step_log))
+        status = {"status": result.status, "reason": result.reason}
+        if result.metrics is not None or result.metrics_note:
+            note = {"note": result.metrics_note} if result.metrics_note else {}
+            written.append(write_json(out_dir / "metrics.json", {**status, "eq21": result.metrics, **note,
+                                                                  "paper": metrics.PAPER}))
+    finally:
+        done = drawing is not None and drawing()        # the child is waited for, whatever happened here
+    if drawn:
+        written += [out_dir / "contour.png", out_dir / "axes.png"] if done else figures()
     written.append(write_json(out_dir / "run.json", {
         **status, "scenario": str(s.path), "name": s.name, "duration": s.duration, "step": s.step,
         **result.details, "steps_recorded": series.rows, "wall_time_s": round(result.wall_time, 3),

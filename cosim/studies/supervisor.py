@@ -25,9 +25,11 @@ import shutil
 import signal
 import sys
 import tempfile
+import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Callable
 
 from cosim.errors import CosimError, RunCrashed, RunInterrupted
 from cosim.master.block_recorder import RecordedBlock
@@ -56,9 +58,14 @@ class _Ending:
 
 
 def run_supervised(scenario: Scenario, fmu_dir: Path | None, workdir: Path, stops: StopSignals,
-                   step_timeout: float = 60.0, log_calls: bool = False) -> RunResult:
+                   step_timeout: float = 60.0, log_calls: bool = False,
+                   meanwhile: Callable[[], None] | None = None) -> RunResult:
     """Co-simulate ``scenario`` in a worker process, in ``workdir``: its fmu.log stays there, and so does the
     block of rows (``BLOCK_NAME``) that the result reads until the caller has written the files and removes it.
+
+    ``meanwhile``: work for this process, idle while the worker runs, done in a thread started at the worker's
+    first fmi2DoStep (so that it does not compete with the FMUs' set-up) and joined when the worker has ended
+    (``cosim run`` imports what writing its files needs).
 
     Set-up errors raise as in-process; a worker that dies or hangs gives a partial result
     (``RunCrashed``), or raises it when nothing was recorded.
@@ -77,7 +84,12 @@ def run_supervised(scenario: Scenario, fmu_dir: Path | None, workdir: Path, stop
         if pid == 0:
             run_worker(scenario, fmu_dir, files, heartbeat, parent)
         _own_group(pid)
-        ending = _watch(pid, heartbeat, stops, step_timeout)
+        helper = threading.Thread(target=meanwhile, daemon=True) if meanwhile is not None else None
+        ending = _watch(pid, heartbeat, stops, step_timeout, helper)
+        if helper is not None:
+            if helper.ident is None:
+                helper.start()               # the worker ended before a step was seen
+            helper.join()
         return _result(scenario, fmu_dir, ending, files, stops)
     except BaseException:
         files.block.unlink(missing_ok=True)
@@ -88,7 +100,9 @@ def run_supervised(scenario: Scenario, fmu_dir: Path | None, workdir: Path, stop
             leftover.unlink(missing_ok=True)
 
 
-def _watch(pid: int, heartbeat: Heartbeat, stops: StopSignals, step_timeout: float) -> _Ending:
+def _watch(pid: int, heartbeat: Heartbeat, stops: StopSignals, step_timeout: float,
+           helper: threading.Thread | None = None) -> _Ending:
+    """Wait for the worker: pass stop requests on, kill it when it hangs; ``helper`` is started when it steps."""
     started = time.monotonic()
     pidfd = os.pidfd_open(pid)
     try:
@@ -104,6 +118,8 @@ def _watch(pid: int, heartbeat: Heartbeat, stops: StopSignals, step_timeout: flo
                 _kill(pid)
             if (heartbeat.call, heartbeat.time) != beat:
                 beat, changed = (heartbeat.call, heartbeat.time), now
+                if helper is not None and helper.ident is None and _stepping(heartbeat):
+                    helper.start()
             elif killed is None and step_timeout > 0 and heartbeat.call > 0 and now - changed > step_timeout:
                 killed = f"did not return within {step_timeout:g} s (step_timeout)"
                 _kill(pid)
@@ -111,6 +127,11 @@ def _watch(pid: int, heartbeat: Heartbeat, stops: StopSignals, step_timeout: flo
         os.close(pidfd)
     _, status = os.waitpid(pid, 0)
     return _Ending(status, time.monotonic() - started, killed, heartbeat.where())
+
+
+def _stepping(heartbeat: Heartbeat) -> bool:
+    """Whether the worker has begun to step: only fmi2DoStep sets the heartbeat's time (0 before)."""
+    return heartbeat.time != 0.0 or (heartbeat.call > 0 and heartbeat.where().function == "fmi2DoStep")
 
 
 def _own_group(pid: int) -> None:

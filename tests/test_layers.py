@@ -95,7 +95,7 @@ MASTER_LAYERS: tuple[tuple[str, ...], ...] = (
      "cosim.master.algorithms.dependencies", "cosim.master.algorithms.events", "cosim.master.units",
      "cosim.master.series", "cosim.master.texts"),
     ("cosim.master.feeds", "cosim.master.connections", "cosim.master.manipulators", "cosim.master.algorithms.base",
-     "cosim.master.algorithms.fixed_step"),
+     "cosim.master.algorithms.fixed_step", "cosim.master.instance_step"),
     ("cosim.master.execution",),
     ("cosim.master.algorithms.step_control", "cosim.master.preflight", "cosim.master", "cosim.master.algorithms"),
 )

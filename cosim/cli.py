@@ -68,8 +68,8 @@ def _run_one(args: argparse.Namespace, scenario, work: Path, stops):
     job = _job(args, scenario, work)            # the FMUs identified for the run manifest, before the run
     started = utc_now()
     with RunProgress(scenario.name, scenario.duration, scenario.step, wanted(args.quiet)) as bar:
-        result = run_job(job, stops, bar.on_time)
-    written = write_case(job, result, started)
+        result = run_job(job, stops, bar.on_time, meanwhile=_import_writers)
+    written = write_case(job, result, started, figures_in_child=True)
     _print_case(scenario, result)
     return result, written
 
@@ -95,6 +95,19 @@ def _print_case(scenario, result, table: bool = True, rows: int | None = None) -
         print(f"eq. 21 tracking error: none, {result.metrics_note}")
     if "ended_by" in result.details:
         print(f"note: {result.reason}")
+
+
+def _import_writers() -> None:
+    """What writing a run's files imports (pyplot about 0.3 s, pyarrow), done while the worker runs; an import
+    that fails here fails again where the files are written, and is reported there."""
+    try:
+        import pyarrow.parquet  # noqa: F401
+
+        from cosim.xy.plots import pyplot
+
+        pyplot()
+    except Exception:
+        pass
 
 
 def _run(args: argparse.Namespace) -> int:

@@ -164,9 +164,11 @@ def run_case(job: CaseJob, stops: StopSignals, on_time: Callable[[float], None] 
     return outcome
 
 
-def run_job(job: CaseJob, stops: StopSignals, on_time: Callable[[float], None] | None = None) -> RunResult:
+def run_job(job: CaseJob, stops: StopSignals, on_time: Callable[[float], None] | None = None,
+            meanwhile: Callable[[], None] | None = None) -> RunResult:
     """The case's run: a supervised worker forked from this process, or the monolithic model in it.  Set-up errors
-    raise as ``cosim run`` reports them; ``on_time(t)``: the simulated time reached, about every 0.1 s."""
+    raise as ``cosim run`` reports them; ``on_time(t)``: the simulated time reached, about every 0.1 s;
+    ``meanwhile``: work for this process while the worker steps (``run_supervised``)."""
     from cosim.xy.monolithic import SolverSettings
 
     options = job.options
@@ -176,20 +178,21 @@ def run_job(job: CaseJob, stops: StopSignals, on_time: Callable[[float], None] |
     timeout = job.scenario.step_timeout if options.get("step_timeout") is None else options["step_timeout"]
     if job.out_dir is not None:
         return run_supervised(job.scenario, job.fmu_dir, job.out_dir, stops, timeout, bool(options.get("fmi_log")),
-                              on_time)
+                              on_time, meanwhile)
     with tempfile.TemporaryDirectory(prefix="cosim_case_") as workdir:
         result = run_supervised(job.scenario, job.fmu_dir, Path(workdir), stops, timeout,
-                                bool(options.get("fmi_log")), on_time)
+                                bool(options.get("fmi_log")), on_time, meanwhile)
         return dataclasses.replace(result, series=result.results)       # the rows, before their folder goes
 
 
-def write_case(job: CaseJob, result: RunResult, started: str) -> list[Path]:
+def write_case(job: CaseJob, result: RunResult, started: str, figures_in_child: bool = False) -> list[Path]:
     """Write ``result`` into ``job.out_dir`` with its manifest (and ``case_key``); an OSError (a full disk) is
-    ``ResultsNotWritten``.  ``started``: ``utc_now()`` before the run."""
+    ``ResultsNotWritten``.  ``started``: ``utc_now()`` before the run; ``figures_in_child``: as ``write_results``
+    (a single run, whose second core is idle; a study's cases keep the cores busy already)."""
     result.manifest = {**build_manifest(job.scenario, list(job.fmus), job.options, started, utc_now(), result.status),
                        "case_key": case_key(job)}
     try:
-        written = write_results(result, job.out_dir)
+        written = write_results(result, job.out_dir, figures_in_child=figures_in_child)
     except OSError as exc:
         raise ResultsNotWritten(f"cannot write the results in {job.out_dir}: {exc.strerror or exc}") from None
     finally:

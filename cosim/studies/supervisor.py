@@ -25,6 +25,7 @@ import shutil
 import signal
 import sys
 import tempfile
+import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -58,10 +59,15 @@ class _Ending:
 
 def run_supervised(scenario: Scenario, fmu_dir: Path | None, workdir: Path, stops: StopSignals,
                    step_timeout: float = 60.0, log_calls: bool = False,
-                   on_time: Callable[[float], None] | None = None) -> RunResult:
+                   on_time: Callable[[float], None] | None = None,
+                   meanwhile: Callable[[], None] | None = None) -> RunResult:
     """Co-simulate ``scenario`` in a worker process, in ``workdir``: its fmu.log stays there, and so does the
     block of rows (``BLOCK_NAME``) that the result reads until the caller has written the files and removes it.
     ``on_time(t)`` is called every ``POLL`` seconds with the start time of the worker's newest step (progress).
+
+    ``meanwhile``: work for this process, idle while the worker runs, done in a thread started at the worker's
+    first fmi2DoStep (so that it does not compete with the FMUs' set-up) and joined when the worker has ended
+    (``cosim run`` imports what writing its files needs).
 
     Set-up errors raise as in-process; a worker that dies or hangs gives a partial result
     (``RunCrashed``), or raises it when nothing was recorded.
@@ -80,7 +86,12 @@ def run_supervised(scenario: Scenario, fmu_dir: Path | None, workdir: Path, stop
         if pid == 0:
             run_worker(scenario, fmu_dir, files, heartbeat, parent)
         _own_group(pid)
-        ending = _watch(pid, heartbeat, stops, step_timeout, on_time)
+        helper = threading.Thread(target=meanwhile, daemon=True) if meanwhile is not None else None
+        ending = _watch(pid, heartbeat, stops, step_timeout, on_time, helper)
+        if helper is not None:
+            if helper.ident is None:
+                helper.start()               # the worker ended before a step was seen
+            helper.join()
         return _result(scenario, fmu_dir, ending, files, stops)
     except BaseException:
         files.block.unlink(missing_ok=True)
@@ -92,7 +103,9 @@ def run_supervised(scenario: Scenario, fmu_dir: Path | None, workdir: Path, stop
 
 
 def _watch(pid: int, heartbeat: Heartbeat, stops: StopSignals, step_timeout: float,
-           on_time: Callable[[float], None] | None = None) -> _Ending:
+           on_time: Callable[[float], None] | None = None, helper: threading.Thread | None = None) -> _Ending:
+    """Wait for the worker: pass stop requests on, kill it when it hangs, tell ``on_time`` the simulated time;
+    ``helper`` is started when the worker steps."""
     started = time.monotonic()
     pidfd = os.pidfd_open(pid)
     try:
@@ -110,6 +123,8 @@ def _watch(pid: int, heartbeat: Heartbeat, stops: StopSignals, step_timeout: flo
                 _kill(pid)
             if (heartbeat.call, heartbeat.time) != beat:
                 beat, changed = (heartbeat.call, heartbeat.time), now
+                if helper is not None and helper.ident is None and _stepping(heartbeat):
+                    helper.start()
             elif killed is None and step_timeout > 0 and heartbeat.call > 0 and now - changed > step_timeout:
                 killed = f"did not return within {step_timeout:g} s (step_timeout)"
                 _kill(pid)
@@ -117,6 +132,11 @@ def _watch(pid: int, heartbeat: Heartbeat, stops: StopSignals, step_timeout: flo
         os.close(pidfd)
     _, status = os.waitpid(pid, 0)
     return _Ending(status, time.monotonic() - started, killed, heartbeat.where())
+
+
+def _stepping(heartbeat: Heartbeat) -> bool:
+    """Whether the worker has begun to step: only fmi2DoStep sets the heartbeat's time (0 before)."""
+    return heartbeat.time != 0.0 or (heartbeat.call > 0 and heartbeat.where().function == "fmi2DoStep")
 
 
 def _own_group(pid: int) -> None:

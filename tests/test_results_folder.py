@@ -221,11 +221,11 @@ def test_a_sweep_into_another_sweeps_folder_keeps_only_its_own_cases(fmu_dir, tm
     done = paper_run(out, fmu_dir, tmpdir_, "pid_vs_fuzzy.yaml")
     assert done.returncode == 0, done.stderr
     old_cases = [case.name for case in load_cases(SCENARIOS / "pid_vs_fuzzy.yaml")]
-    assert names(out) == sorted([*old_cases, "run.json", "sweep.csv"])
+    assert names(out) == sorted([*old_cases, "run.json", "sweep.csv", "sweep.parquet"])
     done = paper_run(out, fmu_dir, tmpdir_, "sweep_gains.yaml")
     assert done.returncode == 0, done.stderr
     cases = [case.name for case in load_cases(SCENARIOS / "sweep_gains.yaml")]
-    assert len(cases) == 8 and names(out) == sorted([*cases, "run.json", "sweep.csv"])
+    assert len(cases) == 8 and names(out) == sorted([*cases, "run.json", "sweep.csv", "sweep.parquet"])
     assert len(pd.read_csv(out / "sweep.csv")) == 8
     record = json.loads((out / "run.json").read_text())
     assert record["status"] == "complete" and "sweep_gains.yaml" in json.dumps(record)

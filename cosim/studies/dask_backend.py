@@ -4,7 +4,8 @@
 worker processes, two by default, one thread each); ``--dask
 tcp://HOST:8786`` uses a running scheduler and the workers it has.  Either
 way a case runs as on the local pool (``dask_task.run_task``: a supervised
-case process started by the task) and comes back as the same
+case process forked by the worker's case server, which the backend starts on
+each worker as soon as it is connected) and comes back as the same
 ``CaseOutcome``, so a study's table is the same.
 
 Nothing travels by path: the FMUs go to the cluster once per study as data
@@ -34,7 +35,7 @@ from typing import Any, Iterator, Sequence
 
 from cosim.errors import CosimError
 from cosim.studies.case_job import CaseJob, CaseOutcome
-from cosim.studies.dask_task import leave_terminal_group, run_task
+from cosim.studies.dask_task import leave_terminal_group, run_task, start_case_server
 from cosim.studies.executor import CaseEvent, Report
 from cosim.studies.manifest import sha256_bytes
 from cosim.studies.stop_signals import StopSignals
@@ -77,11 +78,12 @@ class DaskBackend:
                 self._cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1, processes=True,
                                              dashboard_address="127.0.0.1:0", silence_logs=logging.ERROR)
                 self._client = Client(self._cluster)
-                self._client.run(leave_terminal_group)
+                self._client.run(leave_terminal_group)      # first: the case servers go with the workers' groups
             else:
                 self._client = Client(self.address, timeout=CONNECT_TIMEOUT)
                 self._client.wait_for_workers(1, timeout=CONNECT_TIMEOUT)
                 self.workers = sum(self._client.nthreads().values())
+            self._client.run(start_case_server)
         except (OSError, TimeoutError) as exc:
             self.__exit__()
             what = ("no Dask scheduler answered" if self._client is None

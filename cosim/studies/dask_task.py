@@ -8,30 +8,29 @@ reads hard links to the cached files from a folder of its own
 (``CaseJob.relocated``).  A case that writes files writes them into that
 folder too; the task sends their bytes back with the outcome.
 
-The case runs in a child process (``case_child``), supervised exactly as in
-the local pool: a Dask worker runs tasks in threads of a daemonic process,
-which can neither start multiprocessing children nor fork safely.  The task
-relays the child's "started" and "progress" messages as Dask events under
-the study's topic, and watches the study's stop variable: once it holds a
-signal number, the child gets that signal and stops at its next step boundary.
+The case runs in a child process forked by the worker's case server
+(``case_server``: one single-threaded process per worker, started once with
+everything imported), supervised exactly as in the local pool: a Dask worker
+runs tasks in threads of a daemonic process, which can neither start
+multiprocessing children nor fork safely.  The task relays the child's
+"started" and "progress" messages as Dask events under the study's topic, and
+watches the study's stop variable: once it holds a signal number, the child
+gets that signal and stops at its next step boundary.
 """
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 import hashlib
-import multiprocessing.connection
 import os
-import pickle
 import signal
-import subprocess
-import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 
 from cosim.errors import CosimError
 from cosim.studies.case_job import NOT_RUN, CaseJob, CaseOutcome
+from cosim.studies.case_server import CaseServer
 from cosim.studies.local_pool import STOP_GRACE, ended_without_outcome
 from cosim.studies.stop_signals import REASONS
 
@@ -41,6 +40,8 @@ CACHE = "cosim-fmus"
 POLL = 0.1
 #: the stop variable is read at most this often (each read asks the scheduler) [s]
 STOP_EVERY = 0.25
+_server: CaseServer | None = None
+_server_lock = threading.Lock()
 
 
 def run_task(job: CaseJob, fmus: dict[str, bytes], stop: str, topic: str) -> tuple[CaseOutcome, dict[str, bytes]]:
@@ -103,54 +104,71 @@ def _relocated(job: CaseJob, folder: Path, files: dict[str, Path]) -> CaseJob:
     return dataclasses.replace(job.relocated(fmu_folder), out_dir=out)
 
 
+def case_server() -> CaseServer:
+    """This worker's case server, started if it has none (or it died)."""
+    global _server
+    with _server_lock:
+        if _server is None or not _server.alive:
+            _server = CaseServer()
+        return _server
+
+
+def start_case_server() -> int:
+    """Run on each worker by the backend ahead of the first case (``Client.run``), so that the server's imports
+    overlap the cluster's start-up: the server's pid."""
+    return case_server().process.pid
+
+
 def _supervise(job: CaseJob, folder: Path, send, stop_variable) -> CaseOutcome:
-    """Run the job in a ``case_child`` process in ``folder``: relay its messages, pass a stop on, take its outcome."""
-    reading, writing = os.pipe()
+    """Run the job as a case of the worker's case server in ``folder``: relay its messages, pass a stop on, take
+    its outcome."""
     try:
-        child = subprocess.Popen([sys.executable, "-m", "cosim.studies.case_child", str(writing)],
-                                 stdin=subprocess.PIPE, pass_fds=(writing,), cwd=folder)
-    finally:
-        os.close(writing)
-    conn = multiprocessing.connection.Connection(reading, writable=False)
-    outcome, started, stopped_at, asked, signum = None, False, None, 0.0, 0
+        conn = case_server().open()
+        conn.send((job, str(folder)))
+    except OSError as exc:                          # the server died just now
+        return CaseOutcome(job.key, "partial", f"the worker's case server is gone: {exc}", 0.0)
+    outcome, code, started, stopped_at, asked, signum = None, None, False, None, 0.0, 0
     try:
-        with contextlib.suppress(BrokenPipeError), child.stdin:     # one that died at once: its exit code says how
-            child.stdin.write(pickle.dumps(job))
         while True:
             if conn.poll(POLL):
                 try:
                     message = conn.recv()
-                except EOFError:                   # the child and its supervised worker are gone
+                except (EOFError, OSError):          # the child has ended (and ``code`` says how), or the server
                     break
                 if message[0] == "outcome":
                     outcome = message[1]
+                elif message[0] == "exited":
+                    code = message[1]
                 else:
                     started = started or message[0] == "started"
                     send(*message)
-            elif child.poll() is not None:
-                break
             now = time.monotonic()
             if stopped_at is None and now - asked >= STOP_EVERY:
                 asked = now
                 signum = _stop_signal(stop_variable)
                 if signum:
                     stopped_at = now
-                    if started:                 # it notes the signal and stops at the next step boundary
-                        child.send_signal(signum)
-                    else:                       # still importing: a signal would be a KeyboardInterrupt
-                        _kill(child)
+                    # once started it notes the signal and stops at the next step boundary; before, it is killed
+                    _send(conn, ("signal", signum if started else signal.SIGKILL))
             elif stopped_at is not None and now - stopped_at > STOP_GRACE:
-                _kill(child)
+                _send(conn, ("signal", signal.SIGKILL))
     finally:
-        conn.close()
-        if child.poll() is None and outcome is None:
-            _kill(child)
-        child.wait()
+        conn.close()                                # a case still running is killed by the server
     if outcome is not None:
         return outcome
     if stopped_at is not None:
         return _not_run(job, signum)
-    return ended_without_outcome(job.key, child.returncode)
+    if code is None:
+        return CaseOutcome(job.key, "partial", "the worker's case server ended before the case reported an outcome",
+                           0.0)
+    return ended_without_outcome(job.key, code)
+
+
+def _send(conn, message: tuple) -> None:
+    try:
+        conn.send(message)
+    except OSError:                                 # the case has ended: its outcome or exit code is on the way
+        pass
 
 
 def _stop_signal(variable) -> int:
@@ -164,9 +182,3 @@ def _stop_signal(variable) -> int:
 def _not_run(job: CaseJob, signum: int) -> CaseOutcome:
     return CaseOutcome(job.key, NOT_RUN, f"{REASONS.get(signum, 'stopped')} before the case started", 0.0)
 
-
-def _kill(child: subprocess.Popen) -> None:
-    try:
-        os.killpg(child.pid, signal.SIGKILL)       # it leads its own group: its supervised worker goes too
-    except (ProcessLookupError, PermissionError):
-        child.kill()

@@ -26,7 +26,7 @@ from cosim.scenario.sweep import cases_from_text
 from cosim.studies import dask_backend as backend_module
 from cosim.studies.case_job import CaseJob, case_key
 from cosim.studies.dask_backend import DaskBackend
-from cosim.studies.dask_task import cached
+from cosim.studies.dask_task import cached, start_case_server
 from cosim.studies.executor import run_cases
 from cosim.studies.local_pool import LocalPool
 from cosim.studies.manifest import fmu_identity
@@ -136,6 +136,35 @@ def test_a_stop_reaches_the_running_cases_and_starts_no_other(cluster, faulty_fm
     for outcome in outcomes:
         assert outcome.status in ("partial", "not run")
         assert outcome.reason.startswith(REASONS[signal.SIGINT])
+
+
+@pytest.mark.slow
+def test_one_case_server_per_worker_forks_its_cases_and_outlives_a_case_killed_from_outside(faulty_fmu, tmp_path):
+    """Two cases on one worker: the first is a child of the worker's case server, killed as the OOM killer would;
+    the same server, still alive, runs the second."""
+    import psutil
+
+    identity = (fmu_identity("faulty_x", faulty_fmu),)
+    jobs = [CaseJob(name, cases_from_text(faulty_text(faulty_fmu, "none", duration), tmp_path / f"{name}.yaml")[0],
+                    {"fmu_dir": None}, identity) for name, duration in (("long", 1000.0), ("short", 0.2))]
+    killed = []
+
+    def report(event):
+        if event.kind == "progress" and event.key == "long" and not killed:
+            [case] = psutil.Process(server).children()
+            case.kill()
+            killed.append(case.pid)
+
+    with DaskBackend("local", 1) as one, StopSignals() as stops:
+        [server] = one._client.run(start_case_server).values()      # started by the backend, before any case
+        outcomes = run_cases(jobs, one, stops, report)
+        assert list(one._client.run(start_case_server).values()) == [server]
+        assert psutil.Process(server).children() == []               # every case reaped
+    assert len(killed) == 1 and killed[0] != server
+    assert [(o.key, o.status, o.reason) for o in outcomes] == [
+        ("long", "partial", "the case's process was killed by SIGKILL before it reported an outcome"),
+        ("short", "complete", None)]
+    assert outcomes[1].rows == 21
 
 
 @pytest.mark.slow

@@ -35,8 +35,9 @@ bench: $(FMUS)
 	$(BIN)/python bench/supervision.py
 	$(BIN)/python bench/floor.py
 
+# on every core (pytest-xdist); tests that share one expensive run are kept on one worker by xdist_group marks
 test: $(FMUS)
-	$(BIN)/python -m pytest
+	$(BIN)/python -m pytest -n auto --dist loadgroup
 
 # the tests that take under 2 s each (under a minute in all): `make test` runs every one
 test-fast: $(FMUS)

@@ -51,25 +51,25 @@ def controller_fmu(fmu_dir) -> Path:
 
 #: a test that takes longer than this (call, set-up and tear-down) belongs in `make test` only: mark it slow
 SLOW_SECONDS = 2.0
-_unmarked_slow: list[tuple[str, float]] = []
+_elapsed: dict[str, float] = {}
+_unmarked: set[str] = set()
 
 
-@pytest.hookimpl(hookwrapper=True)
-def pytest_runtest_protocol(item, nextitem):
-    import time
-
-    started = time.perf_counter()
-    yield
-    elapsed = time.perf_counter() - started
-    if elapsed > SLOW_SECONDS and item.get_closest_marker("slow") is None:
-        _unmarked_slow.append((item.nodeid, elapsed))
+def pytest_runtest_logreport(report):
+    """Add up each test's phases from its reports: under pytest-xdist the reports reach the controller, which
+    prints the summary, while the tests run in the workers."""
+    _elapsed[report.nodeid] = _elapsed.get(report.nodeid, 0.0) + report.duration
+    if "slow" not in report.keywords:
+        _unmarked.add(report.nodeid)
 
 
 def pytest_terminal_summary(terminalreporter):
     """Name the tests that took over SLOW_SECONDS without the slow mark, so the fast loop stays fast."""
-    if _unmarked_slow:
+    unmarked_slow = sorted(((n, t) for n, t in _elapsed.items() if t > SLOW_SECONDS and n in _unmarked),
+                           key=lambda item: -item[1])
+    if unmarked_slow:
         terminalreporter.section("tests over 2 s without @pytest.mark.slow")
-        for nodeid, elapsed in sorted(_unmarked_slow, key=lambda item: -item[1]):
+        for nodeid, elapsed in unmarked_slow:
             terminalreporter.line(f"{elapsed:6.2f} s  {nodeid}")
 
 

@@ -99,11 +99,11 @@ def test_200000_off_grid_points_load_and_schedule_in_seconds(tmp_path):
     path = _write(tmp_path, "duration: 10.0\nstep: 2.0e-4\nreferences:\n"
                             "  y: {kind: cosine, amplitude: 1, angular_frequency: 1}\n"
                             "  x:\n    kind: points\n    points:\n" + body + "\n")
-    started = time.perf_counter()
+    started = time.process_time()           # this process's CPU time: other processes on the machine do not count
     scenario = load_scenario(path)
     split = events.schedule(scenario.duration, scenario.step, events.breakpoints(build_system(scenario), 10.0))
-    elapsed = time.perf_counter() - started
-    assert elapsed < 30.0, f"{elapsed:.1f} s"         # 4-6 s measured; the bound leaves room for a loaded machine
+    elapsed = time.process_time() - started
+    assert elapsed < 30.0, f"{elapsed:.1f} s"         # 4-6 s measured; a quadratic step in either takes minutes
     points = list(split.points())
     assert split.tick == 1e-8 and points[-1] == 10 ** 9 and len(points) == 200_000 + 50_000
     at = split.times()

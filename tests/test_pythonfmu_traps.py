@@ -121,7 +121,10 @@ def test_exit_time_double_release_is_reproduced_and_avoided(stage_fmu, tmp_path)
     """
     def invalid_reads_in_finalizer(mode: str) -> int:
         log = tmp_path / f"{mode}.log"
-        proc = subprocess.run(["valgrind", f"--log-file={log}", sys.executable, "-c", EXIT_HOST, str(stage_fmu), mode],
+        # --undef-value-errors=no: a read of freed memory is an addressability error, which memcheck still
+        # reports; not tracking undefined values makes each run about twice as fast
+        proc = subprocess.run(["valgrind", "--undef-value-errors=no", f"--log-file={log}", sys.executable, "-c",
+                               EXIT_HOST, str(stage_fmu), mode],
                               capture_output=True, text=True, timeout=300, env={**os.environ, "PYTHONMALLOC": "malloc"})
         assert proc.returncode == 0, proc.stderr
         return log.read_text().count("finalizePythonInterpreter")

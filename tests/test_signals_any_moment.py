@@ -1,7 +1,8 @@
 """SIGINT and SIGTERM at any moment of `cosim run` end it cleanly: 130 or 143, one line, consistent files.
 
 The slow test sends real signals at seeded random delays over the whole of a
-0.5 s run of paper_circle, from the moment the command's handlers are in place
+0.5 s run of paper_circle (one delay in each of TRIALS equal slices of the run, so
+that no stretch of it goes unprobed), from the moment the command's handlers are in place
 (the imports, loading the scenario, loading and
 initializing the FMUs in the worker, stepping, writing the CSV and the plots,
 swapping the folder in) and checks every outcome.  Half the trials run into a
@@ -21,11 +22,11 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
-from conftest import REPO, SCENARIOS
-from test_supervised_run import cosim, run_json, start
+from conftest import SCENARIOS
+from test_supervised_run import run_json, start
 
 SEED = 20240611
-TRIALS = 36
+TRIALS = 24
 CODES = {signal.SIGINT: 130, signal.SIGTERM: 143}
 REASONS = {signal.SIGINT: "interrupted by the user (SIGINT)", signal.SIGTERM: "stopped by SIGTERM"}
 #: a file of the earlier run in the folder: it must vanish with the run, or stay with it
@@ -109,14 +110,22 @@ def test_sigint_and_sigterm_at_random_moments_end_every_run_cleanly(fmu_dir, tmp
     tmpdir.mkdir()
     args = ["run", str(SCENARIOS / "paper_circle.yaml"), "--duration", "0.5", "--fmu-dir", str(fmu_dir)]
     reference = tmp_path / "reference"
-    started = time.monotonic()
-    done = cosim(*args, "--out", str(reference), tmpdir=tmpdir, cwd=REPO)
-    whole_run = time.monotonic() - started
-    assert done.returncode == 0, done.stderr
+    # the length of a run as the trials see it: two at a time, from the handlers in place to the end
+    calibration = [start([*args, "--out", str(out)], tmpdir) for out in (reference, tmp_path / "reference2")]
+    began = [wait_for_handlers(process) for process in calibration]
+    for process in calibration:
+        _, stderr = process.communicate(timeout=60)
+        assert process.returncode == 0, stderr
+    whole_run = time.monotonic() - min(began)
+    shutil.rmtree(tmp_path / "reference2")
     (reference / OLD_MARK).write_text("an earlier run's file\n")
-    # delays from the moment the command's handlers are in place (wait_for_handlers) to the end of a run
+    # one delay in each slice [k, k + 1) * whole_run / TRIALS, from the moment the command's handlers are in place
+    # (wait_for_handlers): 24 such delays leave no gap over 2/24 of the run, while 36 uniform ones leave a gap of
+    # about ln(36)/36 = 0.10 of it
     rng = random.Random(SEED)
-    trials = [(k, rng.uniform(0.0, whole_run), rng.choice(list(CODES)), rng.random() < 0.5) for k in range(TRIALS)]
+    trials = [(k, (k + rng.random()) * whole_run / TRIALS, rng.choice(list(CODES)), rng.random() < 0.5)
+              for k in range(TRIALS)]
+    rng.shuffle(trials)                                   # the slices in a random order, two runs at a time
     failures, seen = [], {"nothing was written": 0, "partial": 0, "complete": 0, "finished": 0}
     for pair in range(0, TRIALS, 2):                      # two runs at a time: the machine has two cores
         running = []

@@ -35,9 +35,9 @@ bench: $(FMUS)
 	$(BIN)/python bench/supervision.py
 	$(BIN)/python bench/floor.py
 
-# on every core (pytest-xdist); tests that share one expensive run are kept on one worker by xdist_group marks
+# on every core (pytest-xdist), a test file per worker at a time, so that a file's module fixtures are made once
 test: $(FMUS)
-	$(BIN)/python -m pytest -n auto --dist loadgroup
+	$(BIN)/python -m pytest -n auto --dist loadfile
 
 # the tests that take under 2 s each (under a minute in all): `make test` runs every one
 test-fast: $(FMUS)

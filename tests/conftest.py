@@ -40,6 +40,16 @@ def fmu_dir(tmp_path_factory) -> Path:
 
 
 @pytest.fixture(scope="session")
+def paper_circle_run(fmu_dir):
+    """The whole 10 s paper_circle co-simulation as shipped (about 8 s), for every test that reads it: run once per
+    pytest process (once per xdist worker that runs such a test)."""
+    from cosim.scenario.loader import load_scenario
+    from cosim.studies.run import simulate
+
+    return simulate(load_scenario(SCENARIOS / "paper_circle.yaml"), fmu_dir)
+
+
+@pytest.fixture(scope="session")
 def stage_fmu(fmu_dir) -> Path:
     return fmu_path("XYStage", fmu_dir)
 

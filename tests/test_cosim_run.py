@@ -65,14 +65,9 @@ def test_recording_a_connected_output_again_gives_one_column_not_a_traceback(fmu
     assert run.metrics is not None and {p.name for p in write_results(run, tmp_path / "out")} >= {"timeseries.csv"}
 
 
-@pytest.fixture(scope="module")
-def circle_run(fmu_dir):
-    return simulate(load_scenario(SCENARIOS / "paper_circle.yaml"), fmu_dir)
-
-
 @pytest.mark.slow
-def test_paper_circle_runs_end_to_end_and_tracks(circle_run):
-    r = circle_run
+def test_paper_circle_runs_end_to_end_and_tracks(paper_circle_run):
+    r = paper_circle_run
     assert r.status == "complete" and len(r.results) == 50_001
     e = r.results
     ex = (e["reference.x.position"] - e["stage.x.position"]).abs()
@@ -88,19 +83,19 @@ def test_paper_circle_runs_end_to_end_and_tracks(circle_run):
 
 
 @pytest.mark.slow
-def test_time_is_exact_multiples_of_the_step(circle_run):
-    t = circle_run.results["time"].to_numpy()
+def test_time_is_exact_multiples_of_the_step(paper_circle_run):
+    t = paper_circle_run.results["time"].to_numpy()
     assert np.array_equal(t, np.arange(len(t)) * 2e-4)
 
 
 @pytest.mark.slow
-def test_every_connected_signal_and_source_is_recorded(circle_run):
-    assert list(circle_run.results.columns) == [
+def test_every_connected_signal_and_source_is_recorded(paper_circle_run):
+    assert list(paper_circle_run.results.columns) == [
         "time", "stage.x.position", "stage.x.velocity", "stage.y.position", "stage.y.velocity",
         "controller_x.i_q", "controller_y.i_q",
         "reference.x.position", "reference.x.velocity", "disturbance.x",
         "reference.y.position", "reference.y.velocity", "disturbance.y"]
-    r = circle_run.results
+    r = paper_circle_run.results
     assert r["reference.y.velocity"].to_numpy() == pytest.approx(np.cos(r["time"].to_numpy()), abs=1e-12)
 
 

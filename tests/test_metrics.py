@@ -72,12 +72,15 @@ def readme_results() -> dict[str, dict[str, tuple[float, float]]]:
 
 @pytest.mark.slow
 @pytest.mark.parametrize("name", ["paper", "paper_circle", "paper_circle_gains_swapped", "paper_circle_error_inputs"])
-def test_the_readme_results_table_is_what_the_scenarios_give(name, fmu_dir):
+def test_the_readme_results_table_is_what_the_scenarios_give(name, fmu_dir, request):
     from cosim.scenario.loader import load_scenario
     from cosim.studies.run import simulate
 
     printed = readme_results()[name]
-    metrics = simulate(load_scenario(SCENARIOS / f"{name}.yaml"), fmu_dir).metrics
+    if name == "paper_circle":                                    # the shipped scenario, run once for the session
+        metrics = request.getfixturevalue("paper_circle_run").metrics
+    else:
+        metrics = simulate(load_scenario(SCENARIOS / f"{name}.yaml"), fmu_dir).metrics
     for key, (mean, std) in printed.items():
         assert (f"{metrics[key]['mean']:.4f}", f"{metrics[key]['std']:.4f}") == (f"{mean:.4f}", f"{std:.4f}"), key
 

@@ -16,6 +16,7 @@ import os
 import random
 import shutil
 import signal
+import statistics
 import subprocess
 import time
 from pathlib import Path
@@ -26,7 +27,7 @@ from conftest import SCENARIOS
 from test_supervised_run import run_json, start
 
 SEED = 20240611
-TRIALS = 24
+TRIALS = 36
 CODES = {signal.SIGINT: 130, signal.SIGTERM: 143}
 REASONS = {signal.SIGINT: "interrupted by the user (SIGINT)", signal.SIGTERM: "stopped by SIGTERM"}
 #: a file of the earlier run in the folder: it must vanish with the run, or stay with it
@@ -119,30 +120,38 @@ def test_sigint_and_sigterm_at_random_moments_end_every_run_cleanly(fmu_dir, tmp
     whole_run = time.monotonic() - min(began)
     shutil.rmtree(tmp_path / "reference2")
     (reference / OLD_MARK).write_text("an earlier run's file\n")
-    # one delay in each slice [k, k + 1) * whole_run / TRIALS, from the moment the command's handlers are in place
-    # (wait_for_handlers): 24 such delays leave no gap over 2/24 of the run, while 36 uniform ones leave a gap of
-    # about ln(36)/36 = 0.10 of it
+    # one moment in each slice [k, k + 1) / TRIALS of a run, from the moment the command's handlers are in place
+    # (wait_for_handlers): no gap between two moments is over 2/36 of the run, while 36 uniform ones leave one of
+    # about ln(36)/36 = 0.10 of it, and the stepping (about a sixth of the run) gets its share.  The length of a run follows the machine's load (other tests run beside this
+    # one): the median of the last whole runs seen (the calibration's and the trials' that ran to their end)
     rng = random.Random(SEED)
-    trials = [(k, (k + rng.random()) * whole_run / TRIALS, rng.choice(list(CODES)), rng.random() < 0.5)
-              for k in range(TRIALS)]
+    trials = [(k, (k + rng.random()) / TRIALS, rng.choice(list(CODES)), rng.random() < 0.5) for k in range(TRIALS)]
     rng.shuffle(trials)                                   # the slices in a random order, two runs at a time
+    lengths = [whole_run]
     failures, seen = [], {"nothing was written": 0, "partial": 0, "complete": 0, "finished": 0}
     for pair in range(0, TRIALS, 2):                      # two runs at a time: the machine has two cores
+        run_length = statistics.median(lengths[-4:])
         running = []
-        for k, delay, signum, over_old in trials[pair:pair + 2]:
+        for k, fraction, signum, over_old in trials[pair:pair + 2]:
             out = tmp_path / f"out{k}"
             old = None
             if over_old:
                 shutil.copytree(reference, out)
                 old = fingerprint(out)
             process = start([*args, "--out", str(out)], tmpdir)
-            running.append((k, delay, signum, out, old, process, wait_for_handlers(process)))
+            running.append((k, fraction * run_length, signum, out, old, process, wait_for_handlers(process)))
         alive = {}
         for k, delay, signum, out, old, process, began in sorted(running, key=lambda r: r[1]):
             time.sleep(max(0.0, began + delay - time.monotonic()))
             alive[k] = process.poll() is None
             if alive[k]:
                 process.send_signal(signum)
+        ended = {}
+        while len(ended) < len(running):
+            for k, *_, process, began in running:
+                if k not in ended and process.poll() is not None:
+                    ended[k] = time.monotonic() - began
+            time.sleep(0.002)
         for k, delay, signum, out, old, process, began in running:
             _, stderr = process.communicate(timeout=60)
             problems = outcome_problems(process.returncode, stderr, out, old, signum, alive[k])
@@ -151,10 +160,14 @@ def test_sigint_and_sigterm_at_random_moments_end_every_run_cleanly(fmu_dir, tmp
                                 f"exit {process.returncode}: {'; '.join(problems)}; stderr: {stderr[-400:]!r}")
             elif not alive[k]:
                 seen["finished"] += 1
+                lengths.append(ended[k])
             elif not (out / "run.json").is_file() or (old is not None and fingerprint(out) == old):
                 seen["nothing was written"] += 1
             else:
-                seen[run_json(out)["status"]] += 1
+                status = run_json(out)["status"]
+                seen[status] += 1
+                if status == "complete":                  # stopped while writing: it ran to its end
+                    lengths.append(ended[k])
     assert not failures, "\n".join(failures)
     assert sorted(os.listdir(tmpdir)) == []                       # every temp folder was removed
     # the delays spread over the phases: some trials stopped before a step, some with rows, some while writing

@@ -39,8 +39,9 @@ bench: $(FMUS)
 	$(BIN)/python bench/slaves.py
 	$(BIN)/python bench/dask_studies.py
 
+# on every core (pytest-xdist), a test file per worker at a time, so that a file's module fixtures are made once
 test: $(FMUS)
-	$(BIN)/python -m pytest
+	$(BIN)/python -m pytest -n auto --dist loadfile
 
 # the tests that take under 2 s each (under a minute in all): `make test` runs every one
 test-fast: $(FMUS)

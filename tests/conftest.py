@@ -40,6 +40,16 @@ def fmu_dir(tmp_path_factory) -> Path:
 
 
 @pytest.fixture(scope="session")
+def paper_circle_run(fmu_dir):
+    """The whole 10 s paper_circle co-simulation as shipped (about 8 s), for every test that reads it: run once per
+    pytest process (once per xdist worker that runs such a test)."""
+    from cosim.scenario.loader import load_scenario
+    from cosim.studies.run import simulate
+
+    return simulate(load_scenario(SCENARIOS / "paper_circle.yaml"), fmu_dir)
+
+
+@pytest.fixture(scope="session")
 def stage_fmu(fmu_dir) -> Path:
     return fmu_path("XYStage", fmu_dir)
 
@@ -51,25 +61,25 @@ def controller_fmu(fmu_dir) -> Path:
 
 #: a test that takes longer than this (call, set-up and tear-down) belongs in `make test` only: mark it slow
 SLOW_SECONDS = 2.0
-_unmarked_slow: list[tuple[str, float]] = []
+_elapsed: dict[str, float] = {}
+_unmarked: set[str] = set()
 
 
-@pytest.hookimpl(hookwrapper=True)
-def pytest_runtest_protocol(item, nextitem):
-    import time
-
-    started = time.perf_counter()
-    yield
-    elapsed = time.perf_counter() - started
-    if elapsed > SLOW_SECONDS and item.get_closest_marker("slow") is None:
-        _unmarked_slow.append((item.nodeid, elapsed))
+def pytest_runtest_logreport(report):
+    """Add up each test's phases from its reports: under pytest-xdist the reports reach the controller, which
+    prints the summary, while the tests run in the workers."""
+    _elapsed[report.nodeid] = _elapsed.get(report.nodeid, 0.0) + report.duration
+    if "slow" not in report.keywords:
+        _unmarked.add(report.nodeid)
 
 
 def pytest_terminal_summary(terminalreporter):
     """Name the tests that took over SLOW_SECONDS without the slow mark, so the fast loop stays fast."""
-    if _unmarked_slow:
+    unmarked_slow = sorted(((n, t) for n, t in _elapsed.items() if t > SLOW_SECONDS and n in _unmarked),
+                           key=lambda item: -item[1])
+    if unmarked_slow:
         terminalreporter.section("tests over 2 s without @pytest.mark.slow")
-        for nodeid, elapsed in sorted(_unmarked_slow, key=lambda item: -item[1]):
+        for nodeid, elapsed in unmarked_slow:
             terminalreporter.line(f"{elapsed:6.2f} s  {nodeid}")
 
 

@@ -68,6 +68,21 @@ def test_a_sweep_on_one_and_on_two_workers_gives_the_same_table(fmu_dir, tmp_pat
 
 
 @pytest.mark.slow
+def test_a_temp_dir_too_deep_for_a_unix_socket_still_runs_the_study_and_leaves_nothing(fmu_dir, tmp_path):
+    """multiprocessing puts the forkserver's socket under TMPDIR; under a deep one Python 3.11 failed with
+    a traceback ("AF_UNIX path too long"): the socket's folder goes under /tmp, and is removed at exit."""
+    deep = tmp_path / ("d" * 60) / ("e" * 40)
+    deep.mkdir(parents=True)
+    before = set(Path("/tmp").glob("pymp-*"))
+    done = subprocess.run([sys.executable, "-m", "cosim", "run", str(_sweep(tmp_path, 0.01)), "--fmu-dir",
+                           str(fmu_dir), "--workers", "2", "--out", "w"], capture_output=True, text=True,
+                          cwd=tmp_path, timeout=600, env={**os.environ, "TMPDIR": str(deep)})
+    assert done.returncode == 0, done.stderr
+    assert (_table(tmp_path / "w")["status"] == "complete").all() and len(_table(tmp_path / "w")) == 3
+    assert list(deep.iterdir()) == [] and set(Path("/tmp").glob("pymp-*")) <= before
+
+
+@pytest.mark.slow
 def test_an_interrupted_sweep_resumes_running_only_the_missing_cases(fmu_dir, tmp_path):
     sweep = _sweep(tmp_path, 0.4)
     full = _cosim("run", str(sweep), "--fmu-dir", str(fmu_dir), "--workers", "1", "--out", "full", cwd=tmp_path)

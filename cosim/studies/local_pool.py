@@ -21,12 +21,14 @@ import multiprocessing
 import multiprocessing.connection
 import os
 import signal
+import tempfile
 import time
 import traceback
 from collections import deque
 from dataclasses import dataclass
 from typing import Iterator, Sequence
 
+from cosim.errors import CosimError
 from cosim.studies.case_job import NOT_RUN, CaseJob, CaseOutcome, run_case
 from cosim.studies.executor import CaseEvent, Report
 from cosim.studies.stop_signals import StopSignals
@@ -40,10 +42,35 @@ STOP_GRACE = KILL_AFTER + 10.0
 _POLL = 0.1
 
 
+#: the longest path a Unix socket can have (``sun_path``, 108 bytes with its NUL)
+_SOCKET_PATH_MAX = 107
+#: what multiprocessing adds to the temp dir for the forkserver's socket: ``/pymp-XXXXXXXX/listener-XXXXXXXX``
+_SOCKET_SUFFIX = len("/pymp-xxxxxxxx/listener-xxxxxxxx")
+
+
 def _context() -> multiprocessing.context.BaseContext:
     context = multiprocessing.get_context("forkserver")
     context.set_forkserver_preload(["cosim.studies.local_pool"])
+    _start_forkserver()
     return context
+
+
+def _start_forkserver() -> None:
+    """Start the forkserver now.  multiprocessing puts its socket under the temp dir, and a ``TMPDIR`` deeper
+    than a Unix socket's path allows fails with "AF_UNIX path too long" (Python 3.11): the socket's folder then
+    goes under ``/tmp`` (removed at exit as it would be under ``TMPDIR``)."""
+    from multiprocessing import forkserver
+
+    saved = tempfile.tempdir
+    if len(tempfile.gettempdir()) + _SOCKET_SUFFIX > _SOCKET_PATH_MAX:
+        tempfile.tempdir = "/tmp"
+    try:
+        forkserver.ensure_running()
+    except OSError as exc:
+        raise CosimError(f"cannot start the local worker processes' forkserver in {tempfile.gettempdir()}: "
+                         f"{exc.strerror or exc}") from None
+    finally:
+        tempfile.tempdir = saved
 
 
 def case_process(job: CaseJob, conn: multiprocessing.connection.Connection) -> None:

@@ -505,13 +505,12 @@ def _backend(args: argparse.Namespace, cases: int | None = None) -> Iterator:
 
 
 def _add_study_options(parser: argparse.ArgumentParser) -> None:
-    from cosim.studies.dask_backend import LOCAL_WORKERS
-    from cosim.studies.executor import default_workers
+    from cosim.studies.executor import DASK_LOCAL_WORKERS, default_workers
 
     parser.add_argument("--workers", type=_whole, metavar="N",
                         help="cases run at once, each in a process of its own (default: the cores this process may "
                              f"use, {default_workers()}); with --dask local: the cluster's worker processes "
-                             f"(default: {LOCAL_WORKERS})")
+                             f"(default: {DASK_LOCAL_WORKERS})")
     parser.add_argument("--dask", metavar="local|tcp://HOST:8786",
                         help="run the cases on a Dask cluster: 'local' starts a LocalCluster here, an address uses "
                              "a running scheduler and its workers (pip install 'cosim[dask]'); prints the dashboard")

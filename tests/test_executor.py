@@ -97,14 +97,17 @@ def test_an_interrupted_sweep_resumes_running_only_the_missing_cases(fmu_dir, tm
     process.send_signal(signal.SIGINT)
     _, err = process.communicate(timeout=120)
     assert process.returncode == 130, err
-    stopped = pd.read_csv(tmp_path / "study" / "sweep.csv")
-    assert stopped["status"].iloc[0] == "complete" and len(stopped) < 3       # the case running then: partial
-    assert all("interrupted by the user (SIGINT)" in r for r in stopped["reason"].iloc[1:])
+    stopped = pd.read_csv(tmp_path / "study" / "sweep.csv", keep_default_na=False)
+    # the case running then is partial; a fast machine may have finished the second before the signal came
+    done = int((stopped["status"] == "complete").sum())
+    assert stopped["status"].iloc[0] == "complete" and len(stopped) < 3 and done < 3
+    assert list(stopped["status"]) == ["complete"] * done + ["partial"] * (len(stopped) - done)
+    assert all("interrupted by the user (SIGINT)" in r for r in stopped["reason"].iloc[done:])
     first = (tmp_path / "study" / "gains[controller.k1=1]" / "timeseries.csv").stat().st_ino
 
     again = _cosim("run", str(sweep), "--fmu-dir", str(fmu_dir), "--workers", "2", "--out", "study", cwd=tmp_path)
     assert again.returncode == 0, again.stderr
-    assert ("resumed: 1 of 3 cases taken from the earlier run in study; --no-resume runs every case again"
+    assert (f"resumed: {done} of 3 cases taken from the earlier run in study; --no-resume runs every case again"
             in again.stderr)
     assert ("gains[controller.k1=1]: complete in the earlier run in study (same case_key): taken, not run"
             in again.stdout)

@@ -36,12 +36,10 @@ from typing import Any, Iterator, Sequence
 from cosim.errors import CosimError
 from cosim.studies.case_job import CaseJob, CaseOutcome
 from cosim.studies.dask_task import leave_terminal_group, run_task, start_case_server
-from cosim.studies.executor import CaseEvent, Report
+from cosim.studies.executor import DASK_LOCAL_WORKERS, CaseEvent, Report
 from cosim.studies.manifest import sha256_bytes
 from cosim.studies.stop_signals import StopSignals
 
-#: ``--dask local`` without ``--workers``: two worker processes (this machine's cores, as the local pool's default)
-LOCAL_WORKERS = 2
 #: how long to wait for a scheduler to answer, and for a scheduler with no worker to get one [s]
 CONNECT_TIMEOUT = 30.0
 _ADDRESS = re.compile(r"^(tcp|tls|ws|wss)://[^\s/:]+(:\d+)?$")
@@ -60,7 +58,7 @@ class DaskBackend:
             raise CosimError(f"--workers {workers} goes with --dask local: the scheduler at {address} uses the "
                              "workers started for it (`dask worker " + address + "`)")
         self.address = address
-        self.workers = workers or LOCAL_WORKERS
+        self.workers = workers or DASK_LOCAL_WORKERS
         self._cluster: Any = None
         self._client: Any = None
         self._logger_level = logging.NOTSET

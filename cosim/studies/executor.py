@@ -20,11 +20,16 @@ from __future__ import annotations
 
 import os
 from dataclasses import dataclass
-from typing import Callable, Iterator, Protocol, Sequence
+from typing import TYPE_CHECKING, Callable, Iterator, Protocol, Sequence
 
 from cosim.errors import CosimError
-from cosim.studies.case_job import CaseJob, CaseOutcome
-from cosim.studies.stop_signals import StopSignals
+
+if TYPE_CHECKING:                  # annotations only: the CLI builds its help from this module without pandas
+    from cosim.studies.case_job import CaseJob, CaseOutcome
+    from cosim.studies.stop_signals import StopSignals
+
+#: the worker processes of a Dask LocalCluster (``--dask local``) without ``--workers``
+DASK_LOCAL_WORKERS = 2
 
 
 @dataclass(frozen=True)

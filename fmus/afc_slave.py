@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 from afc_slave_lib import support
 from afc_slave_lib.models import adaptive_fuzzy, fuzzy
 from pythonfmu import Fmi2Causality, Fmi2Variability, Integer, Real
@@ -35,6 +36,8 @@ DESIGN = {
     "q22": "Q[2,2] of A^T P + P A = -Q",
 }
 
+_ONES = np.ones(fuzzy.RULE_COUNT)
+
 
 class AdaptiveFuzzyController(support.SlaveBase):
     author = "cosim project"
@@ -43,6 +46,7 @@ class AdaptiveFuzzyController(support.SlaveBase):
     output_dependencies = {"i_q": list(INPUTS)}
     variable_units = adaptive_fuzzy.VARIABLE_UNITS
     state_attributes = ("values", "theta_start", "theta")
+    state_arrays = ("theta",)
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -50,12 +54,13 @@ class AdaptiveFuzzyController(support.SlaveBase):
         self.values: dict[str, float] = {name: 0.0 for name in INPUTS}
         self.values.update({name: float(getattr(defaults, name)) for name in DESIGN})
         self.values["fuzzy_inputs"] = defaults.fuzzy_inputs
-        #: plain lists of floats: for 36 values numpy's per-call cost is most of the time
         self.theta_start = [0.0] * fuzzy.RULE_COUNT
-        self.theta = list(self.theta_start)
+        #: an array between steps, as the basis is: numpy's dot and the adaptation then convert nothing
+        self.theta = np.zeros(fuzzy.RULE_COUNT)
         self.law: adaptive_fuzzy.AdaptiveFuzzyLaw | None = None
-        self._xi_key: tuple[float, ...] | None = None
-        self._xi = [0.0] * fuzzy.RULE_COUNT
+        #: the inputs ``(reference, state)`` that ``self._xi`` was computed from
+        self._xi_key: tuple[tuple[float, float], tuple[float, float]] | None = None
+        self._xi = np.zeros(fuzzy.RULE_COUNT)
         for name, text in INPUTS.items():
             self._register_real(name, Fmi2Causality.input, None, text)
         for name, text in DESIGN.items():
@@ -64,9 +69,10 @@ class AdaptiveFuzzyController(support.SlaveBase):
             "fuzzy_inputs", causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed,
             description="fuzzy inputs z: 0 (x, x') as in section 4, 1 (e, e')"),
             setter=lambda v: self._set_design("fuzzy_inputs", int(v)))
-        self.register_variable(Real(
-            "i_q", causality=Fmi2Causality.output, initial=Fmi2Initial.calculated,
-            description="current command u = theta^T xi(z)", getter=self._control))
+        i_q = Real("i_q", causality=Fmi2Causality.output, initial=Fmi2Initial.calculated,
+                   description="current command u = theta^T xi(z)", getter=self._control)
+        self.register_variable(i_q)
+        self._i_q_alone = [i_q.value_reference]
         for i, name in enumerate(adaptive_fuzzy.THETA_START_NAMES):
             self.register_variable(Real(
                 name, causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed,
@@ -87,6 +93,7 @@ class AdaptiveFuzzyController(support.SlaveBase):
     def _set_design(self, name: str, value: float) -> None:
         self.values[name] = value
         self.law = None
+        self._xi_key = None         # fuzzy_inputs may have changed what z is
 
     def _set_theta_start(self, i: int, value: float) -> None:
         self.theta_start[i] = float(value)
@@ -99,18 +106,20 @@ class AdaptiveFuzzyController(support.SlaveBase):
             self.law = adaptive_fuzzy.AdaptiveFuzzyLaw(params)
         return self.law
 
-    def _signals(self) -> tuple[tuple[float, float], tuple[float, float]]:
-        v = self.values
-        return (v["reference_position"], v["reference_velocity"]), (v["position"], v["velocity"])
-
-    def _basis(self) -> list[float]:
+    def _basis(self) -> np.ndarray:
         """xi(z) for the present inputs, cached: the output and the step both need it."""
-        reference, state = self._signals()
-        key = (*reference, *state, self.values["fuzzy_inputs"])
+        v = self.values
+        key = (v["reference_position"], v["reference_velocity"]), (v["position"], v["velocity"])
         if key != self._xi_key:
-            self._xi = self._current_law().basis(reference, state)
+            self._xi = (self.law or self._current_law()).basis(*key)
             self._xi_key = key
         return self._xi
+
+    def get_real(self, vrs):
+        """i_q alone, what a master reads every step, without the generic path's plan and getter."""
+        if vrs == self._i_q_alone:
+            return [self._control()]
+        return super().get_real(vrs)
 
     def _control(self) -> float:
         try:
@@ -123,14 +132,14 @@ class AdaptiveFuzzyController(support.SlaveBase):
         self._current_law()
         if not all(map(math.isfinite, self.theta_start)):
             raise ValueError(f"theta_start must be finite, got {self.theta_start}")
-        self.theta = list(self.theta_start)
+        self.theta = np.array(self.theta_start)
 
     def _advance(self, current_time: float, step_size: float) -> None:
-        xi = self._basis()
-        reference, state = self._signals()
-        theta = self.theta = self._current_law().advanced(self.theta, reference, state, xi, step_size)
-        # a finite sum is all finite; only an overflowing sum of finite values needs the second look
-        if not math.isfinite(sum(theta)) and not all(map(math.isfinite, theta)):
+        xi = self._basis()          # first: it also sets self._xi_key, the inputs (reference, state)
+        theta = self.theta = (self.law or self._current_law()).advanced(self.theta, *self._xi_key, xi, step_size)
+        # a finite sum is all finite; only an overflowing sum of finite values needs the second look (the sum as
+        # a dot with ones: a third of the cost of theta.sum())
+        if not math.isfinite(theta.dot(_ONES)) and not np.all(np.isfinite(theta)):
             raise FloatingPointError(f"theta became non-finite at t={current_time + step_size!r}")
 
     def _restored(self) -> None:

@@ -13,8 +13,6 @@ that reading is the scenario ``paper_gains_swapped.yaml``.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Sequence
-
 import numpy as np
 
 from . import fuzzy, units
@@ -91,38 +89,37 @@ class AdaptiveFuzzyLaw:
         self.p_n = self.P[:, -1].copy()
         #: plain floats of the hot path
         self.r, self.p_n0, self.p_n1 = float(params.r), float(self.p_n[0]), float(self.p_n[1])
+        self.error_inputs = params.fuzzy_inputs == FUZZY_INPUTS_ERROR
 
-    def fuzzy_input(self, error: tuple[float, float], state: tuple[float, float]) -> tuple[float, float]:
-        return error if self.params.fuzzy_inputs == FUZZY_INPUTS_ERROR else state
-
-    def basis(self, reference: tuple[float, float], state: tuple[float, float]) -> list[float]:
-        """xi(z) for reference ``(y_m, y_m')`` and measured state ``(x, x')``."""
-        error = tracking_error(reference, state)
-        return fuzzy.basis(*self.fuzzy_input(error, state))
+    def basis(self, reference: tuple[float, float], state: tuple[float, float]) -> np.ndarray:
+        """xi(z) for reference ``(y_m, y_m')`` and measured state ``(x, x')``, z the state or the error ``e``
+        (written out: this runs twice per macro step of each controller)."""
+        if self.error_inputs:
+            return fuzzy.basis(reference[0] - state[0], reference[1] - state[1])
+        return fuzzy.basis(state[0], state[1])
 
     @staticmethod
-    def control(theta: Sequence[float], xi: Sequence[float]) -> float:
+    def control(theta: np.ndarray, xi: np.ndarray) -> float:
         """u = theta^T xi (eq. 10) by numpy's dot, whose BLAS sums in its own order: a sum in rule order
-        (0.9 us against 2.9 us) moves ``circle_error_controlled``'s 10 s eq. 21 by 2.7e-3, since the step
-        control turns the round-off into other accepted steps; numpy's keeps every result bit for bit."""
-        return float(np.dot(theta, xi))
+        moves ``circle_error_controlled``'s 10 s eq. 21 by 2.7e-3, since the step control turns the round-off
+        into other accepted steps; numpy's keeps every result bit for bit.  Both arrays: ``ndarray.dot`` is the
+        same product as ``np.dot`` at half its call cost, and nothing is converted."""
+        return float(theta.dot(xi))
 
     def rate_gain(self, reference: tuple[float, float], state: tuple[float, float]) -> float:
         """r e^T p_n: theta' = rate_gain xi (the adaptive law below eq. 19)."""
-        error = tracking_error(reference, state)
-        return self.r * (error[0] * self.p_n0 + error[1] * self.p_n1)
+        return self.r * ((reference[0] - state[0]) * self.p_n0 + (reference[1] - state[1]) * self.p_n1)
 
     def theta_rate(self, reference: tuple[float, float], state: tuple[float, float],
-                   xi: Sequence[float]) -> list[float]:
+                   xi: np.ndarray) -> np.ndarray:
         """theta' = r e^T p_n xi."""
-        gain = self.rate_gain(reference, state)
-        return [gain * x for x in xi]
+        return self.rate_gain(reference, state) * xi
 
-    def advanced(self, theta: Sequence[float], reference: tuple[float, float], state: tuple[float, float],
-                 xi: Sequence[float], h: float) -> list[float]:
-        """theta + h theta': with the inputs held over a step the rate is constant, so this is exact."""
-        gain = self.rate_gain(reference, state)
-        return [t + h * (gain * x) for t, x in zip(theta, xi)]
+    def advanced(self, theta: np.ndarray, reference: tuple[float, float], state: tuple[float, float],
+                 xi: np.ndarray, h: float) -> np.ndarray:
+        """theta + h theta': with the inputs held over a step the rate is constant, so this is exact.  Numpy's
+        elementwise ``theta + h * (gain * xi)``, each element rounded as ``t + h * (gain * x)`` in a loop."""
+        return theta + h * (self.rate_gain(reference, state) * xi)
 
 
 def tracking_error(reference: tuple[float, float], state: tuple[float, float]) -> tuple[float, float]:

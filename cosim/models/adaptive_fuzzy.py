@@ -13,6 +13,7 @@ that reading is the scenario ``paper_gains_swapped.yaml``.
 from __future__ import annotations
 
 from dataclasses import dataclass
+
 import numpy as np
 
 from . import fuzzy, units

@@ -104,7 +104,7 @@ class AdaptiveFuzzyLaw:
         """u = theta^T xi (eq. 10) by numpy's dot, whose BLAS sums in its own order: a sum in rule order
         moves ``circle_error_controlled``'s 10 s eq. 21 by 2.7e-3, since the step control turns the round-off
         into other accepted steps; numpy's keeps every result bit for bit.  Both arrays: ``ndarray.dot`` is the
-        same product as ``np.dot`` at half its call cost, and nothing is converted."""
+        same product as ``np.dot`` at two thirds of its call cost, and nothing is converted."""
         return float(theta.dot(xi))
 
     def rate_gain(self, reference: tuple[float, float], state: tuple[float, float]) -> float:

@@ -14,7 +14,6 @@ need two cores.  Everything goes to ``OUT/dask_studies.json``.
 """
 from __future__ import annotations
 
-import argparse
 import os
 import statistics
 import sys
@@ -23,7 +22,7 @@ from datetime import date
 from pathlib import Path
 
 from common import machine
-from studies import study_time
+from studies import study_arguments, study_time
 
 from cosim.results import write_json
 from cosim.studies.dask_backend import DaskBackend
@@ -57,13 +56,7 @@ def measure(scenario_file: str, cases: int = 8, duration: float = 2.0, rounds: i
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--scenario", default="scenarios/paper_circle.yaml")
-    parser.add_argument("--cases", type=int, default=8)
-    parser.add_argument("--duration", type=float, default=2.0, help="simulated seconds per case (default 2)")
-    parser.add_argument("--rounds", type=int, default=3)
-    parser.add_argument("--out", default="results/bench")
-    args = parser.parse_args(argv)
+    args = study_arguments(__doc__.split("\n")[0], argv)
     figures = measure(args.scenario, args.cases, args.duration, args.rounds)
     path = write_json(Path(args.out) / "dask_studies.json", figures)
     print(f"{args.cases} cases of {Path(args.scenario).stem} ({args.duration:g} s each) on 2 workers: local pool "

@@ -78,14 +78,19 @@ def measure(scenario_file: str, cases: int = 8, duration: float = 2.0, rounds: i
             "pinned": False, "why_not_pinned": "two workers need two cores"}
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+def study_arguments(description: str, argv: list[str] | None) -> argparse.Namespace:
+    """The options of both study benches (this one and ``dask_studies.py``)."""
+    parser = argparse.ArgumentParser(description=description)
     parser.add_argument("--scenario", default="scenarios/paper_circle.yaml")
     parser.add_argument("--cases", type=int, default=8)
     parser.add_argument("--duration", type=float, default=2.0, help="simulated seconds per case (default 2)")
     parser.add_argument("--rounds", type=int, default=3)
     parser.add_argument("--out", default="results/bench")
-    args = parser.parse_args(argv)
+    return parser.parse_args(argv)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = study_arguments(__doc__.split("\n")[0], argv)
     figures = measure(args.scenario, args.cases, args.duration, args.rounds)
     path = write_json(Path(args.out) / "studies.json", figures)
     print(f"{args.cases} cases of {Path(args.scenario).stem} ({args.duration:g} s each): 1 worker "

@@ -26,13 +26,15 @@ PAPER_SCENARIOS = sorted(SCENARIOS.glob("paper*.yaml"))
 def test_co_simulation_converges_to_the_monolithic_result_at_first_order(fmu_dir, coupling):
     """A zero-order hold on the exchanged values and the controller's explicit update of theta are both O(h).
 
-    Observed on these steps: 0.98 to 1.04 (the O(h^2) remainder is a few per cent
+    Observed on these steps over 0.25 s: 0.97 to 1.04 (the O(h^2) remainder is a few per cent
     at 1e-4 s).  A coupling error of another order (a lost half step: 0, a
-    derivative-corrected hold: 2) would be outside [0.9, 1.1].
+    derivative-corrected hold: 2) would be outside [0.9, 1.1].  The largest differences come in the first
+    0.25 s, while Y closes its initial gap of 1: over 1 s they are the same to 1 % (Jacobi's to every digit),
+    and so are the orders (0.98 to 1.04), at four times the cost.
     """
-    scenario = with_overrides(load_scenario(SCENARIOS / "paper_circle.yaml"), duration=1.0)
+    scenario = with_overrides(load_scenario(SCENARIOS / "paper_circle.yaml"), duration=0.25)
     comparison = compare(scenario, [2e-4, 1e-4, 5e-5], [coupling], fmu_dir)
-    assert comparison.trusted_until == 1.0
+    assert comparison.trusted_until == 0.25
     cases = sorted(comparison.cases, key=lambda c: -c.step)
     assert [c.status for c in cases] == ["complete"] * 3
     for signal in POSITIONS:
@@ -40,7 +42,8 @@ def test_co_simulation_converges_to_the_monolithic_result_at_first_order(fmu_dir
         assert errors[0] > errors[1] > errors[2]
         for c in cases[1:]:
             assert 0.9 < c.order[signal] < 1.1, (signal, c.step, c.order[signal])
-    # The step halves, the difference halves: at 5e-5 s it is below 1.5e-4 (GS) or 6e-4 (Jacobi).
+    # The step halves, the difference halves: at 5e-5 s it is below 1.5e-4 (GS, measured 1.07e-4) or 6e-4
+    # (Jacobi, measured 4.98e-4).
     assert max(cases[-1].errors[s][0] for s in POSITIONS) < (6e-4 if coupling == "jacobi" else 1.5e-4)
 
 

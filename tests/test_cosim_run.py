@@ -101,7 +101,9 @@ def test_every_connected_signal_and_source_is_recorded(paper_circle_run):
 
 @pytest.mark.slow
 def test_jacobi_and_gauss_seidel_agree_to_first_order(fmu_dir):
-    base = with_overrides(load_scenario(SCENARIOS / "paper_circle.yaml"), duration=1.0)
+    """Their largest difference comes at 5.8 ms, as the loop starts: over 0.25 s it is the same as over 1 s to
+    every digit (2.115e-3 and 1.021e-3, a ratio of 2.07) at a quarter of the cost."""
+    base = with_overrides(load_scenario(SCENARIOS / "paper_circle.yaml"), duration=0.25)
     diffs = []
     for h in (2e-4, 1e-4):
         runs = [simulate(with_overrides(base, step=h, coupling=c), fmu_dir).results for c in ("jacobi", "gauss-seidel")]

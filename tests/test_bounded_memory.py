@@ -35,11 +35,12 @@ def integrator_scenario(tmp_path: Path, fmu: Path, duration: float, extra: str =
 
 
 @pytest.mark.slow
-def test_peak_memory_of_a_run_ten_times_longer_is_within_10_mib(faulty_fmu, tmp_path):
-    """40,000 and 400,000 steps at 1e-4 s, five columns: every row goes to the files, none stays in memory
-    (the whole run held in memory would be 16 MB more, twice over for its DataFrame)."""
+def test_peak_memory_of_a_run_six_times_longer_is_within_5_mib(faulty_fmu, tmp_path):
+    """40,000 and 240,000 steps at 1e-4 s, five columns: every row goes to the files, none stays in memory.
+    The longer run's 200,000 more rows held in memory would be 8.0 MB (7.6 MiB) more, once as bare float64
+    (twice over for a DataFrame), 2.6 MiB past the bound; measured, the peaks differ by -0.4 to +1.2 MiB."""
     peaks = {}
-    for duration in (4.0, 40.0):
+    for duration in (4.0, 24.0):
         done = subprocess.run([sys.executable, "-c", PEAK_RSS, "run", str(integrator_scenario(tmp_path, faulty_fmu,
                                                                                                 duration)),
                                "--out", str(tmp_path / f"out_{duration:g}")], capture_output=True, text=True,
@@ -48,8 +49,8 @@ def test_peak_memory_of_a_run_ten_times_longer_is_within_10_mib(faulty_fmu, tmp_
         line = next(line for line in done.stderr.splitlines() if line.startswith("peak-rss"))
         peaks[duration] = [int(v) for v in line.split()[1:]]
         assert len(pd.read_csv(tmp_path / f"out_{duration:g}" / "timeseries.csv")) == int(duration * 1e4) + 1
-    for short, long in zip(peaks[4.0], peaks[40.0]):         # the supervising process, then the worker
-        assert long - short < 10 * 1024, peaks
+    for short, long in zip(peaks[4.0], peaks[24.0]):         # the supervising process, then the worker
+        assert long - short < 5 * 1024, peaks
 
 
 def test_output_interval_records_the_full_runs_points_on_its_grid(faulty_fmu, tmp_path):
@@ -106,11 +107,12 @@ def _peak_of_the_files(tmp_path: Path, block) -> int:
 
 
 @pytest.mark.slow
-def test_the_files_of_a_run_ten_times_longer_take_no_more_memory(tmp_path):
-    """40,000 and 400,000 rows of 7 columns (the longer run's rows are 22 MB): the CSV, the Parquet file and
-    eq. 21 are made a chunk at a time, so their peaks differ by far less than the data."""
-    short, long = (_peak_of_the_files(tmp_path, _block(tmp_path, rows)) for rows in (40_000, 400_000))
-    assert long - short < 10 * 2**20, (short, long)
+def test_the_files_of_a_run_five_times_longer_take_no_more_memory(tmp_path):
+    """40,000 and 200,000 rows of 7 columns: the CSV, the Parquet file and eq. 21 are made a chunk at a time, so
+    their peaks differ by far less than the data.  The 160,000 more rows are 9.0 MB (8.5 MiB): holding them
+    at once would be over four times the bound; traced (exact, not the noisy RSS), the peaks differ by 0.07 MB."""
+    short, long = (_peak_of_the_files(tmp_path, _block(tmp_path, rows)) for rows in (40_000, 200_000))
+    assert long - short < 2 * 2**20, (short, long)
 
 
 def test_a_figure_of_a_long_run_draws_a_bounded_number_of_points(tmp_path, monkeypatch):

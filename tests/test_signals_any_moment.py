@@ -1,7 +1,8 @@
 """SIGINT and SIGTERM at any moment of `cosim run` end it cleanly: 130 or 143, one line, consistent files.
 
 The slow test sends real signals at seeded random delays over the whole of a
-0.5 s run of paper_circle (one delay in each of TRIALS equal slices of the run, so
+1.5 s run of paper_circle (long enough that stepping is a third of the command: at 0.5 s,
+after the master became twice as fast, one trial in 36 landed in it) (one delay in each of TRIALS equal slices of the run, so
 that no stretch of it goes unprobed), from the moment the command's handlers are in place
 (the imports, loading the scenario, loading and
 initializing the FMUs in the worker, stepping, writing the CSV and the plots,
@@ -98,8 +99,8 @@ def outcome_problems(code: int, stderr: str, out: Path, old: dict[str, str] | No
     elif record["status"] == "complete":
         if lines != [f"{REASONS[signum]} while the results were written; they were written in full"]:
             problems.append(f"complete: stderr {lines}")
-        if len(frame) != 2501:
-            problems.append(f"complete with {len(frame)} rows, not 2501")
+        if len(frame) != 7501:
+            problems.append(f"complete with {len(frame)} rows, not 7501")
     else:
         problems.append(f"status {record['status']!r}")
     return problems
@@ -109,7 +110,7 @@ def outcome_problems(code: int, stderr: str, out: Path, old: dict[str, str] | No
 def test_sigint_and_sigterm_at_random_moments_end_every_run_cleanly(fmu_dir, tmp_path):
     tmpdir = tmp_path / "tmp"
     tmpdir.mkdir()
-    args = ["run", str(SCENARIOS / "paper_circle.yaml"), "--duration", "0.5", "--fmu-dir", str(fmu_dir)]
+    args = ["run", str(SCENARIOS / "paper_circle.yaml"), "--duration", "1.5", "--fmu-dir", str(fmu_dir)]
     reference = tmp_path / "reference"
     # the length of a run as the trials see it: two at a time, from the handlers in place to the end
     calibration = [start([*args, "--out", str(out)], tmpdir) for out in (reference, tmp_path / "reference2")]
@@ -122,7 +123,7 @@ def test_sigint_and_sigterm_at_random_moments_end_every_run_cleanly(fmu_dir, tmp
     (reference / OLD_MARK).write_text("an earlier run's file\n")
     # one moment in each slice [k, k + 1) / TRIALS of a run, from the moment the command's handlers are in place
     # (wait_for_handlers): no gap between two moments is over 2/36 of the run, while 36 uniform ones leave one of
-    # about ln(36)/36 = 0.10 of it, and the stepping (about a sixth of the run) gets its share.  The length of a run follows the machine's load (other tests run beside this
+    # about ln(36)/36 = 0.10 of it, and the stepping (about a third of the run) gets its share.  The length of a run follows the machine's load (other tests run beside this
     # one): the median of the last whole runs seen (the calibration's and the trials' that ran to their end)
     rng = random.Random(SEED)
     trials = [(k, (k + rng.random()) / TRIALS, rng.choice(list(CODES)), rng.random() < 0.5) for k in range(TRIALS)]

@@ -57,7 +57,8 @@ def jobs_in(folder: Path, fmu_dir: Path, faulty_fmu: Path, out: Path) -> list[Ca
     fmus = folder / "fmus"
     shutil.copytree(fmu_dir, fmus)
     shutil.copy(faulty_fmu, folder / faulty_fmu.name)
-    text = ((SCENARIOS / "paper_circle.yaml").read_text().replace("duration: 10.0", "duration: 0.3")
+    # 1 s: long enough that a case reports progress (0.3 s ran in 0.1 s once the master was twice as fast)
+    text = ((SCENARIOS / "paper_circle.yaml").read_text().replace("duration: 10.0", "duration: 1.0")
             + "sweep: {controller.k1: [1, 5, 10]}\n")
     (folder / "sweep.yaml").write_text(text)
     cases = cases_from_text(text, folder / "sweep.yaml")

@@ -137,7 +137,7 @@ def test_a_case_is_keyed_by_what_it_computes_not_by_where_its_fmus_lie(fmu_dir, 
 
 @pytest.mark.slow
 def test_outcomes_come_in_the_jobs_order_and_a_killed_case_process_is_a_partial_case(fmu_dir):
-    jobs = _jobs(fmu_dir, 3, duration=0.2)
+    jobs = _jobs(fmu_dir, 3, duration=1.0)        # long enough to report progress (0.2 s runs in 0.08 s now)
     events: list[CaseEvent] = []
 
     def kill_case_1(event: CaseEvent) -> None:
@@ -162,7 +162,7 @@ def test_outcomes_come_in_the_jobs_order_and_a_killed_case_process_is_a_partial_
     assert [o.key for o in outcomes] == ["case 0", "case 1", "case 2"]
     assert [o.status for o in outcomes] == ["complete", "partial", "complete"]
     assert outcomes[1].reason == "the case's process was killed by SIGKILL before it reported an outcome"
-    assert outcomes[0].rows == outcomes[2].rows == 1001 and outcomes[0].series["time"].iloc[-1] == pytest.approx(0.2)
+    assert outcomes[0].rows == outcomes[2].rows == 5001 and outcomes[0].series["time"].iloc[-1] == pytest.approx(1.0)
     kinds = [e.kind for e in events if e.key == "case 0"]
     assert kinds[0] == "started" and kinds[-1] == "finished" and "progress" in kinds
 

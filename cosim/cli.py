@@ -176,12 +176,14 @@ def _run_study(args: argparse.Namespace, cases, out: Path, work: Path, stops: St
     from cosim.studies.executor import run_cases
     from cosim.studies.progress import StudyProgress, wanted
     from cosim.studies.resume import EarlierStudy
+    from cosim.studies.sweep import case_folder
     from cosim.xy.metrics import PAPER, side_by_side
 
     jobs = []
     for case in cases:
-        (work / case.name.replace("/", "_")).mkdir()
-        jobs.append(_job(args, case, work / case.name.replace("/", "_")))
+        folder = work / case_folder(case.name)
+        folder.mkdir()
+        jobs.append(_job(args, case, folder))
     earlier = EarlierStudy(out)
     reuse = (lambda job: None) if args.no_resume else earlier.reuse
     with _backend(args, len(jobs)) as backend, \

@@ -51,6 +51,11 @@ def check_cases(cases, fmu_dir: Path | None, monolithic: bool) -> None:
             raise type(exc)(f"{case.path} ({case.name}): {exc}") from None
 
 
+def case_folder(name: str) -> str:
+    """A case's folder in its study's folder: its name, with no path separator."""
+    return name.replace("/", "_")
+
+
 def write_sweep_results(results: Sequence[RunResult], out_dir: Path) -> list[Path]:
     """The table as ``sweep.csv`` and ``sweep.parquet``; for a Monte Carlo study also its summary and figures."""
     table = sweep_table(results)
@@ -81,5 +86,5 @@ def write_study_record(results: Sequence[RunResult], scenario_file: str | Path, 
         "status": "partial" if partial else "complete",
         "reason": f"{len(partial)} of {len(results)} cases partial" if partial else None,
         "kind": "sweep", "scenario": str(scenario_file),
-        "cases": [{"name": r.scenario.name, "folder": r.scenario.name.replace("/", "_"), "status": r.status,
+        "cases": [{"name": r.scenario.name, "folder": case_folder(r.scenario.name), "status": r.status,
                    "reason": r.reason} for r in results]})

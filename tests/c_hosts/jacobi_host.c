@@ -20,6 +20,7 @@
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
+#include <unistd.h>
 #include <string.h>
 #include "fmi2FunctionTypes.h"
 
@@ -248,5 +249,8 @@ int main(int argc, char **argv) {
         check(instances[i].terminate(instances[i].component), &instances[i], "fmi2Terminate");
         instances[i].free_instance(instances[i].component);
     }
-    return 0;
+    /* pythonfmu 0.7.0 releases its interpreter state twice at process exit (README, "pythonfmu 0.7.0's
+       traps"), which corrupts the heap after all the work is done in some runs: leave without exit handlers. */
+    fflush(NULL);
+    _exit(0);
 }

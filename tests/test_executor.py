@@ -79,7 +79,24 @@ def test_a_temp_dir_too_deep_for_a_unix_socket_still_runs_the_study_and_leaves_n
                           cwd=tmp_path, timeout=600, env={**os.environ, "TMPDIR": str(deep)})
     assert done.returncode == 0, done.stderr
     assert (_table(tmp_path / "w")["status"] == "complete").all() and len(_table(tmp_path / "w")) == 3
-    assert list(deep.iterdir()) == [] and set(Path("/tmp").glob("pymp-*")) <= before
+    assert list(deep.iterdir()) == [] and not _left_socket_folders(before)
+
+
+def _left_socket_folders(before: set[Path]) -> list[Path]:
+    """multiprocessing's folders under /tmp made since ``before`` whose socket no live process has bound: another
+    test's study running meanwhile (the other xdist worker's) has its own folder, live, or gone a moment later."""
+    def dead() -> list[Path]:
+        bound = {line.split()[-1] for line in Path("/proc/net/unix").read_text().splitlines()[1:]}
+        found = []
+        for folder in set(Path("/tmp").glob("pymp-*")) - before:
+            try:
+                if not any(str(entry) in bound for entry in folder.iterdir()):
+                    found.append(folder)
+            except FileNotFoundError:       # removed meanwhile by its process
+                pass
+        return found
+
+    return dead() and (time.sleep(1.0) or dead())
 
 
 @pytest.mark.slow

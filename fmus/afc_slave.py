@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
 from afc_slave_lib import support
 from afc_slave_lib.models import adaptive_fuzzy, fuzzy
 from pythonfmu import Fmi2Causality, Fmi2Variability, Integer, Real
@@ -36,9 +35,6 @@ DESIGN = {
     "q22": "Q[2,2] of A^T P + P A = -Q",
 }
 
-_ONES = np.ones(fuzzy.RULE_COUNT)
-
-
 class AdaptiveFuzzyController(support.SlaveBase):
     author = "cosim project"
     description = "Direct adaptive fuzzy controller (L.X. Wang), 6x6 rules, one axis"
@@ -46,7 +42,6 @@ class AdaptiveFuzzyController(support.SlaveBase):
     output_dependencies = {"i_q": list(INPUTS)}
     variable_units = adaptive_fuzzy.VARIABLE_UNITS
     state_attributes = ("values", "theta_start", "theta")
-    state_arrays = ("theta",)
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -55,12 +50,11 @@ class AdaptiveFuzzyController(support.SlaveBase):
         self.values.update({name: float(getattr(defaults, name)) for name in DESIGN})
         self.values["fuzzy_inputs"] = defaults.fuzzy_inputs
         self.theta_start = [0.0] * fuzzy.RULE_COUNT
-        #: an array between steps, as the basis is: numpy's dot and the adaptation then convert nothing
-        self.theta = np.zeros(fuzzy.RULE_COUNT)
+        self.theta = [0.0] * fuzzy.RULE_COUNT
         self.law: adaptive_fuzzy.AdaptiveFuzzyLaw | None = None
         #: the inputs ``(reference, state)`` that ``self._xi`` was computed from
         self._xi_key: tuple[tuple[float, float], tuple[float, float]] | None = None
-        self._xi = np.zeros(fuzzy.RULE_COUNT)
+        self._xi = [0.0] * fuzzy.RULE_COUNT
         for name, text in INPUTS.items():
             self._register_real(name, Fmi2Causality.input, None, text)
         for name, text in DESIGN.items():
@@ -106,7 +100,7 @@ class AdaptiveFuzzyController(support.SlaveBase):
             self.law = adaptive_fuzzy.AdaptiveFuzzyLaw(params)
         return self.law
 
-    def _basis(self) -> np.ndarray:
+    def _basis(self) -> list[float]:
         """xi(z) for the present inputs, cached: the output and the step both need it."""
         v = self.values
         key = (v["reference_position"], v["reference_velocity"]), (v["position"], v["velocity"])
@@ -132,14 +126,13 @@ class AdaptiveFuzzyController(support.SlaveBase):
         self._current_law()
         if not all(map(math.isfinite, self.theta_start)):
             raise ValueError(f"theta_start must be finite, got {self.theta_start}")
-        self.theta = np.array(self.theta_start)
+        self.theta = list(self.theta_start)
 
     def _advance(self, current_time: float, step_size: float) -> None:
         xi = self._basis()          # first: it also sets self._xi_key, the inputs (reference, state)
         theta = self.theta = (self.law or self._current_law()).advanced(self.theta, *self._xi_key, xi, step_size)
-        # a finite sum is all finite; only an overflowing sum of finite values needs the second look (the sum as
-        # a dot with ones: a third of the cost of theta.sum())
-        if not math.isfinite(theta.dot(_ONES)) and not np.all(np.isfinite(theta)):
+        # a finite sum is all finite; only an overflowing sum of finite values needs the second look
+        if not math.isfinite(sum(theta)) and not all(map(math.isfinite, theta)):
             raise FloatingPointError(f"theta became non-finite at t={current_time + step_size!r}")
 
     def _restored(self) -> None:

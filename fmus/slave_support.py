@@ -22,7 +22,7 @@ is the model (``tests/test_slave_base.py`` checks pythonfmu's choice).
   escaped so that the text arrives as written.
 * ``capture_state``/``restore_state``/``state_to_bytes``/``state_from_bytes``:
   the default FMU state holds only registered variables and keeps references
-  to mutable objects; these copy the full state (numpy arrays included) and
+  to mutable objects; these copy the full state (lists and dicts included) and
   serialize it.
 * ``complete_model_structure``: pythonfmu writes no ``<InitialUnknowns>`` and
   no output dependencies.
@@ -42,7 +42,6 @@ from abc import abstractmethod
 from typing import Any, Callable, Iterable, Mapping, Sequence
 from xml.etree.ElementTree import Element, SubElement
 
-import numpy as np
 from pythonfmu import Fmi2Slave
 from pythonfmu.enums import Fmi2Status, Fmi2Variability
 from pythonfmu.variables import Boolean, Integer, Real, ScalarVariable
@@ -96,15 +95,11 @@ def guarded_step(slave: Any, advance: Callable[[float, float], None],
 
 
 def _plain(value: Any) -> Any:
-    """A deep, JSON-able copy: numpy arrays become lists of floats."""
-    if isinstance(value, np.ndarray):
-        return value.tolist()
+    """A deep, JSON-able copy (a tuple becomes a list)."""
     if isinstance(value, dict):
         return {k: _plain(v) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
         return [_plain(v) for v in value]
-    if isinstance(value, np.generic):
-        return value.item()
     return value
 
 
@@ -113,13 +108,10 @@ def capture_state(attributes: Mapping[str, Any]) -> dict[str, Any]:
     return {name: _plain(value) for name, value in attributes.items()}
 
 
-def restore_state(slave: Any, state: Mapping[str, Any], arrays: Iterable[str] = ()) -> None:
+def restore_state(slave: Any, state: Mapping[str, Any]) -> None:
     """Set attributes from a captured state, copying again so the state stays reusable."""
-    array_names = set(arrays)
     for name, value in state.items():
-        if name in array_names:
-            setattr(slave, name, np.array(value, dtype=float))
-        elif isinstance(value, (dict, list)):
+        if isinstance(value, (dict, list)):
             setattr(slave, name, type(value)(value))
         else:
             setattr(slave, name, value)
@@ -204,8 +196,8 @@ class SlaveBase(Fmi2Slave):
 
     * ``output_dependencies``: each output -> the inputs it depends on directly ([]: a state);
     * ``variable_units``: each physical Real variable -> its unit (a name of ``models/units.py``), in the modelDescription;
-    * ``state_attributes``: the attributes that make up its state (``state_arrays``: those that are
-      numpy arrays), copied whole by fmi2GetFMUstate and fmi2SetFMUstate;
+    * ``state_attributes``: the attributes that make up its state, copied whole by fmi2GetFMUstate and
+      fmi2SetFMUstate;
     * ``_advance(current_time, step_size)``: one communication step with the inputs held; an
       exception refuses the step (fmi2Discard, the traceback logged), never fmi2Fatal;
     * optionally ``_setup()``: checks at fmi2ExitInitializationMode (a ValueError fails it as
@@ -216,7 +208,6 @@ class SlaveBase(Fmi2Slave):
     output_dependencies: Mapping[str, Sequence[str]] = {}
     variable_units: Mapping[str, str] = {}
     state_attributes: tuple[str, ...] = ()
-    state_arrays: tuple[str, ...] = ()
 
     @abstractmethod
     def _advance(self, current_time: float, step_size: float) -> None:
@@ -322,7 +313,7 @@ class SlaveBase(Fmi2Slave):
         return capture_state({name: getattr(self, name) for name in self.state_attributes})
 
     def _set_fmu_state(self, state):
-        restore_state(self, state, self.state_arrays)
+        restore_state(self, state)
         self._restored()
 
     _fmu_state_to_bytes = staticmethod(state_to_bytes)

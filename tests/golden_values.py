@@ -1,6 +1,13 @@
-"""The golden values of issue 12 part 4 (results unchanged by the speed-ups), computed by today's code.
+"""The golden values of issue 12 part 4 (results unchanged by the speed-ups).
 
-``tests/golden.json`` holds them, written by this script from the code of e611531 (before the lean FMUs):
+``tests/golden.json`` holds them, written by this script from the code of the commit that made the controller's
+``u = theta^T xi`` an exactly rounded sum (``math.fsum``) instead of numpy's dot, so that they are the same on every
+CPU.  Until then they were e611531's (before the lean FMUs), with numpy's dot, whose OpenBLAS kernel depends on the
+CPU: e611531's figures are reproduced by the exact sum within 2.2e-16 for the positions and the 1 s runs, and within
+5e-4 at full length but for ``circle_error_controlled`` (x std 2.66e-3 off), whose 10 s figures e611531's own code
+gives 2.67e-3 apart on two CPUs (the Intel host that wrote them and an AMD EPYC) — the step control turns
+round-off into other accepted steps.
+
 
     .venv/bin/python tests/golden_values.py write            # short runs: what tests/test_results_unchanged.py checks
     .venv/bin/python tests/golden_values.py write --full     # adds every scenario at its own duration (~4 min)

@@ -1,3 +1,5 @@
+import math
+
 import numpy as np
 import pytest
 from scipy.linalg import solve_continuous_lyapunov
@@ -23,12 +25,15 @@ def test_P_solves_the_lyapunov_equation_and_is_positive_definite(k1, k2, q):
     assert P == pytest.approx(solve_continuous_lyapunov(A.T, -Q), rel=1e-10)
 
 
-def test_solve_lyapunov_is_general():
+def test_the_closed_form_p_solves_the_lyapunov_equation_for_random_designs():
+    """Against scipy's solver, over designs far from the paper's (any Hurwitz A, any positive definite Q)."""
     rng = np.random.default_rng(3)
-    A = -np.eye(3) * 2 + 0.3 * rng.standard_normal((3, 3))
-    Q = np.eye(3)
-    P = solve_lyapunov(A, Q)
-    assert A.T @ P + P @ A == pytest.approx(-Q, abs=1e-12)
+    for _ in range(200):
+        k1, k2 = 10.0 ** rng.uniform(-2, 2, size=2)
+        q11, q22 = 10.0 ** rng.uniform(-2, 2, size=2)
+        q12 = rng.uniform(-0.99, 0.99) * np.sqrt(q11 * q22)
+        params = AdaptiveFuzzyParameters(k1=k1, k2=k2, q11=q11, q12=q12, q22=q22)
+        assert solve_lyapunov(params) == pytest.approx(solve_continuous_lyapunov(params.A.T, -params.Q), rel=1e-9)
 
 
 @pytest.mark.parametrize("bad", [dict(k1=0), dict(k2=-1), dict(r=0), dict(q11=1, q12=2, q22=1),
@@ -63,3 +68,23 @@ def test_error_inputs_use_the_tracking_error():
     law = AdaptiveFuzzyLaw(AdaptiveFuzzyParameters(fuzzy_inputs=FUZZY_INPUTS_ERROR))
     from cosim.models import fuzzy
     assert law.basis((1.0, 0.5), (0.25, 0.0)) == pytest.approx(fuzzy.basis(0.75, 0.5))
+
+
+def test_the_control_sum_depends_on_no_order_of_the_rules():
+    """u = theta^T xi is exactly rounded, so any order of the 36 products gives the same bits (a BLAS dot or a
+    loop does not: their rounding depends on the order, and OpenBLAS's order on the CPU)."""
+    law = AdaptiveFuzzyLaw(AdaptiveFuzzyParameters())
+    rng = np.random.default_rng(5)
+    orders_differ = False
+    for _ in range(200):
+        theta = rng.normal(scale=rng.uniform(0.1, 100.0), size=36).tolist()
+        xi = law.basis((rng.uniform(-3, 3), rng.uniform(-3, 3)), (rng.uniform(-3, 3), rng.uniform(-3, 3)))
+        u = law.control(theta, xi)
+        assert u == math.fsum(t * x for t, x in zip(theta, xi))
+        perm = rng.permutation(36)
+        assert law.control([theta[i] for i in perm], [xi[i] for i in perm]) == u
+        looped = 0.0
+        for i in perm:
+            looped += theta[i] * xi[i]
+        orders_differ |= looped != u
+    assert orders_differ          # the test's data can tell an ordered sum from an exact one

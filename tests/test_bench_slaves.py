@@ -1,5 +1,6 @@
 """`bench/slaves.py` (part of `make bench`) still measures what it says: both versions of the slaves side by side,
-fed the same inputs, give every figure and the same results bit for bit."""
+fed the same inputs, give every figure and the same results (the stage bit for bit, the controller's i_q to
+round-off: theta^T xi is now an exactly rounded sum where 22a4049 used numpy's dot)."""
 from __future__ import annotations
 
 import json
@@ -22,8 +23,10 @@ def test_the_slaves_bench_gives_every_figure_against_the_baseline(bench):
         assert figure["baseline_us"] > 0 and figure["ours_us"] > 0 and figure["ratio_median"] > 0
     assert result["figures"]["stage_do_step"]["target_ratio"] == 0.45
     assert result["figures"]["controller_output_and_step"]["target_ratio"] == 0.5
-    # the same physics in the same order of floating-point operations (theta^T xi by numpy's dot, as before)
-    assert result["largest_differences"] == {"stage_position": 0.0, "controller_i_q": 0.0}
+    # the same physics: the stage's operations in the same order; the controller's theta identical (the same
+    # elementwise adaptation), its i_q = theta^T xi summed exactly rather than by BLAS, so off by round-off only
+    differences = result["largest_differences"]
+    assert differences["stage_position"] == 0.0 and differences["controller_i_q"] < 1e-12
 
 
 def test_the_slaves_bench_stages_the_two_trees_apart(bench, tmp_path):

@@ -1,6 +1,7 @@
 """Issue 12 part 4: the speed-ups change no result.
 
-``tests/golden.json`` holds what the code of e611531 computed (``tests/golden_values.py`` writes it and says how):
+``tests/golden.json`` holds what the code computed when ``u = theta^T xi`` became an exact sum, the same on every CPU
+(``tests/golden_values.py`` writes it, says how, and how those values compare with e611531's):
 paper_circle's positions up to its first stick within 1e-9, every eq. 21 figure of every shipped scenario (1 s
 runs) within 5e-4 absolute.  ``golden_values.py check --full`` compares the full-length runs too (about 4 min).
 """

@@ -12,7 +12,10 @@ that reading is the scenario ``paper_gains_swapped.yaml``.
 """
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
+from math import fsum
+from operator import mul
 
 import numpy as np
 
@@ -67,16 +70,18 @@ class AdaptiveFuzzyParameters:
         return np.array([[self.q11, self.q12], [self.q12, self.q22]])
 
 
-def solve_lyapunov(A: np.ndarray, Q: np.ndarray) -> np.ndarray:
-    """Solve ``A^T P + P A = -Q`` for ``P`` (Kronecker form; numpy only).
+def solve_lyapunov(params: AdaptiveFuzzyParameters) -> np.ndarray:
+    """``P`` of ``A^T P + P A = -Q`` for ``A = [[0, 1], [-k2, -k1]]``, in closed form.
 
-    With column-major vec, ``vec(A^T P + P A) = (I kron A^T + A^T kron I) vec(P)``.
+    The three distinct entries of the equation give ``-2 k2 p12 = -q11``, ``2 (p12 - k1 p22) = -q22`` and
+    ``p11 - k1 p12 - k2 p22 = -q12``.  Plain arithmetic rather than a linear solve: LAPACK's kernels, chosen
+    for the CPU, may round differently, and ``p_n`` feeds every step of the adaptation.
     """
-    n = A.shape[0]
-    eye = np.eye(n)
-    lhs = np.kron(eye, A.T) + np.kron(A.T, eye)
-    p = np.linalg.solve(lhs, -Q.reshape(-1, order="F")).reshape((n, n), order="F")
-    return 0.5 * (p + p.T)
+    k1, k2 = params.k1, params.k2
+    p12 = params.q11 / (2.0 * k2)
+    p22 = (p12 + 0.5 * params.q22) / k1
+    p11 = k1 * p12 + k2 * p22 - params.q12
+    return np.array([[p11, p12], [p12, p22]])
 
 
 class AdaptiveFuzzyLaw:
@@ -84,7 +89,7 @@ class AdaptiveFuzzyLaw:
 
     def __init__(self, params: AdaptiveFuzzyParameters) -> None:
         self.params = params
-        self.P = solve_lyapunov(params.A, params.Q)
+        self.P = solve_lyapunov(params)
         if np.any(np.linalg.eigvalsh(self.P) <= 0.0):
             raise ValueError(f"P = {self.P.tolist()} is not positive definite")
         self.p_n = self.P[:, -1].copy()
@@ -92,7 +97,7 @@ class AdaptiveFuzzyLaw:
         self.r, self.p_n0, self.p_n1 = float(params.r), float(self.p_n[0]), float(self.p_n[1])
         self.error_inputs = params.fuzzy_inputs == FUZZY_INPUTS_ERROR
 
-    def basis(self, reference: tuple[float, float], state: tuple[float, float]) -> np.ndarray:
+    def basis(self, reference: tuple[float, float], state: tuple[float, float]) -> list[float]:
         """xi(z) for reference ``(y_m, y_m')`` and measured state ``(x, x')``, z the state or the error ``e``
         (written out: this runs twice per macro step of each controller)."""
         if self.error_inputs:
@@ -100,27 +105,30 @@ class AdaptiveFuzzyLaw:
         return fuzzy.basis(state[0], state[1])
 
     @staticmethod
-    def control(theta: np.ndarray, xi: np.ndarray) -> float:
-        """u = theta^T xi (eq. 10) by numpy's dot, whose BLAS sums in its own order: a sum in rule order
-        moves ``circle_error_controlled``'s 10 s eq. 21 by 2.7e-3, since the step control turns the round-off
-        into other accepted steps; numpy's keeps every result bit for bit.  Both arrays: ``ndarray.dot`` is the
-        same product as ``np.dot`` at two thirds of its call cost, and nothing is converted."""
-        return float(theta.dot(xi))
+    def control(theta: Sequence[float], xi: Sequence[float]) -> float:
+        """u = theta^T xi (eq. 10), the exactly rounded sum of the 36 products (``math.fsum``).
+
+        Not numpy's dot: OpenBLAS picks its dot kernel for the CPU it runs on, and the kernels sum in different
+        orders, so the same run gave other numbers on another CPU (``circle_error_controlled``'s 10 s eq. 21 by
+        2.7e-3, a Jacobi divergence 2.8 ms later, since the step control and the stick-slip bursts turn round-off
+        into other trajectories).  An exactly rounded sum depends on no order, CPU or library."""
+        return fsum(map(mul, theta, xi))
 
     def rate_gain(self, reference: tuple[float, float], state: tuple[float, float]) -> float:
         """r e^T p_n: theta' = rate_gain xi (the adaptive law below eq. 19)."""
         return self.r * ((reference[0] - state[0]) * self.p_n0 + (reference[1] - state[1]) * self.p_n1)
 
     def theta_rate(self, reference: tuple[float, float], state: tuple[float, float],
-                   xi: np.ndarray) -> np.ndarray:
+                   xi: Sequence[float]) -> list[float]:
         """theta' = r e^T p_n xi."""
-        return self.rate_gain(reference, state) * xi
+        gain = self.rate_gain(reference, state)
+        return [gain * x for x in xi]
 
-    def advanced(self, theta: np.ndarray, reference: tuple[float, float], state: tuple[float, float],
-                 xi: np.ndarray, h: float) -> np.ndarray:
-        """theta + h theta': with the inputs held over a step the rate is constant, so this is exact.  Numpy's
-        elementwise ``theta + h * (gain * xi)``, each element rounded as ``t + h * (gain * x)`` in a loop."""
-        return theta + h * (self.rate_gain(reference, state) * xi)
+    def advanced(self, theta: Sequence[float], reference: tuple[float, float], state: tuple[float, float],
+                 xi: Sequence[float], h: float) -> list[float]:
+        """theta + h theta': with the inputs held over a step the rate is constant, so this is exact."""
+        gain = self.rate_gain(reference, state)
+        return [t + h * (gain * x) for t, x in zip(theta, xi)]
 
 
 def tracking_error(reference: tuple[float, float], state: tuple[float, float]) -> tuple[float, float]:

@@ -10,8 +10,6 @@ from __future__ import annotations
 
 from math import exp, tanh
 
-import numpy as np
-
 SET_NAMES: tuple[str, ...] = ("N3", "N2", "N1", "P1", "P2", "P3")
 SETS_PER_INPUT = len(SET_NAMES)
 RULE_COUNT = SETS_PER_INPUT ** 2
@@ -31,12 +29,12 @@ def memberships(z: float) -> tuple[float, ...]:
             0.5 * (1.0 - tanh(0.5 * (-5.0 * (z - 2.0)))))    # P3 = 1/(1 + exp(-5(z - 2)))
 
 
-def basis(z1: float, z2: float) -> np.ndarray:
+def basis(z1: float, z2: float) -> list[float]:
     """The fuzzy basis functions xi(z) of eq. 11, rule ``l = 6 (l1 - 1) + l2`` at index ``l - 1``; they sum to one.
 
-    An array, since ``u = theta^T xi`` is numpy's dot and the adaptation numpy's elementwise arithmetic: built
-    from the plain-float memberships by one outer product and one division (each element ``a * b / d`` as in a
-    loop over the rules, bit for bit), it costs less than a list that each of them would convert again.
+    Plain floats, each ``a * b / d``: for 36 values a list costs less than numpy's per-call overhead, and the
+    control law's sum over them (``adaptive_fuzzy.AdaptiveFuzzyLaw.control``) is exactly rounded, which no
+    BLAS dot is.
 
     The denominator of eq. 11, the sum over all rules of the products, is the
     product of the two membership sums, which is never zero: for any real
@@ -45,4 +43,4 @@ def basis(z1: float, z2: float) -> np.ndarray:
     m1 = memberships(z1)
     m2 = memberships(z2)
     d = sum(m1) * sum(m2)
-    return np.multiply.outer(m1, m2).ravel() / d
+    return [a * b / d for a in m1 for b in m2]

@@ -69,7 +69,7 @@ class AdaptiveFuzzyModel:
 
     def evaluate(self, reference: Reference, measured: Measured, state: np.ndarray) -> tuple[float, np.ndarray]:
         xi = self.law.basis(reference, measured)
-        return self.law.control(state, xi), self.law.theta_rate(reference, measured, xi)
+        return self.law.control(state.tolist(), xi), self.law.theta_rate(reference, measured, xi)
 
 
 @dataclass(frozen=True)

@@ -8,6 +8,7 @@ computed up to that point.
 from __future__ import annotations
 
 import csv
+import functools
 import json
 import os
 import tempfile
@@ -86,11 +87,74 @@ def _all_floats(frame: pd.DataFrame) -> bool:
 
 def _write_floats(file: IO[str], frame: pd.DataFrame, header: bool) -> None:
     """A frame of float64 columns as pandas' ``to_csv`` writes it with ``format_float`` and ``na_rep="nan"``
-    (``repr`` of a float is ``format_float``'s text, ``nan`` included), a tenth of its time: pandas calls the
-    formatter once per value through its own machinery."""
+    (``repr`` of a float is ``format_float``'s text, ``nan`` included), the same bytes: pandas calls the formatter
+    once per value through its own machinery, ten times as long as joining the ``repr``s, which ``float_rows``
+    cuts to a third."""
     if header:
         csv.writer(file, lineterminator="\n").writerow(frame.columns)
-    file.write("".join([",".join(map(float.__repr__, row)) + "\n" for row in frame.to_numpy().tolist()]))
+    file.write(float_rows(frame.to_numpy()))
+
+
+ARROW_FROM = 64
+
+
+def float_rows(values: np.ndarray) -> str:
+    """The rows of a 2-D float64 array as CSV lines, each value as ``repr`` writes it (``format_float``).
+
+    ``repr`` costs about 0.6 us a value (0.4 s for a 10 s run's 650,000).  Arrow's cast to text is C++ and gives
+    the same shortest digits, which read back bit for bit, laid out as ``repr`` lays them out for
+    1e-4 <= |x| < 1e9 (decimals; ``repr`` adds ``.0`` to a whole number: added here), for 0, inf and nan; the few
+    values outside that range (``repr`` and Arrow switch to exponents at other magnitudes) are ``repr``'s.  Arrow
+    is used only if its text is ``repr``'s at the edges of that range (``_arrow_writes_repr``), and for at least
+    ``ARROW_FROM`` values (below, its fixed cost of about 0.1 ms a call is more than the ``repr``s')."""
+    values = np.asarray(values, dtype=np.float64)
+    return _arrow_rows(values) if values.size >= ARROW_FROM and _arrow_writes_repr() else _repr_rows(values)
+
+
+def _repr_rows(values: np.ndarray) -> str:
+    return "".join([",".join(map(float.__repr__, row)) + "\n" for row in values.tolist()])
+
+
+def _arrow_rows(values: np.ndarray) -> str:
+    import pyarrow as pa
+    import pyarrow.compute as pc
+
+    flat = np.ascontiguousarray(values).ravel()
+    texts = pa.large_string()                                  # 64-bit offsets: a chunk of any size
+    text = pc.cast(pa.array(flat), texts)
+    size = np.abs(flat)
+    other = ((size < 1e-4) & (size != 0)) | ((size >= 1e9) & (size != np.inf))
+    with np.errstate(invalid="ignore"):                                # trunc of inf and nan
+        whole = (flat == np.trunc(flat)) & (size != np.inf) & ~other
+    if whole.any():
+        text = pc.if_else(pa.array(whole), pc.binary_join_element_wise(text, pa.scalar(".0", texts), pa.scalar("", texts)), text)
+    if other.any():
+        text = pc.replace_with_mask(text, pa.array(other),
+                                    pa.array(map(float.__repr__, flat[other].tolist()), texts))
+    _, offsets_buffer, data_buffer = text.buffers()
+    offsets = np.frombuffer(offsets_buffer, np.int64, len(flat) + 1, offset=text.offset * 8)
+    data = np.frombuffer(data_buffer, np.uint8, offsets[-1] - offsets[0], offset=offsets[0])
+    ends = offsets[1:] - offsets[0] + np.arange(1, len(flat) + 1)       # one past each value's separator
+    out = np.empty(len(data) + len(flat), np.uint8)
+    is_text = np.ones(len(out), bool)
+    is_text[ends - 1] = False
+    out[is_text] = data
+    separators = np.full(values.shape, ord(","), np.uint8)
+    separators[:, -1] = ord("\n")
+    out[ends - 1] = separators.ravel()
+    return out.tobytes().decode("ascii")
+
+
+#: values at the edges of the range where ``float_rows`` takes Arrow's text, and beyond
+_EDGES = np.array([[1e-4, -1e-4, 0.00010000000000000002, 9.999999999999999e-05, 999999999.9999999, 1e9,
+                    -999999999.9999999, 123456789.0, 1.0, 0.0, -0.0, 0.1, 0.30000000000000004, 2.5e-3,
+                    1e-5, 1.5e300, np.inf, -np.inf, np.nan]])
+
+
+@functools.cache
+def _arrow_writes_repr() -> bool:
+    """Whether ``_arrow_rows`` writes ``repr``'s text at ``_EDGES`` with this pyarrow (checked once a process)."""
+    return _arrow_rows(_EDGES) == _repr_rows(_EDGES)
 
 
 def write_parquet_chunks(path: Path, chunks: Iterable[pd.DataFrame], units: Mapping[str, str] | None = None) -> Path:

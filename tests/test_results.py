@@ -12,7 +12,8 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 from cosim.master.observers import CsvStreamObserver
-from cosim.results import format_float, write_atomically, write_csv, write_csv_chunks, write_json
+from cosim import results
+from cosim.results import float_rows, format_float, write_atomically, write_csv, write_csv_chunks, write_json
 
 
 def test_a_result_file_gets_the_umask_permissions_and_no_temporary_is_left(tmp_path):
@@ -72,3 +73,45 @@ def test_every_float_reads_back_bit_for_bit_and_every_writer_writes_the_same_byt
         stream.observe(row[0], row[1:])
     stream.finish()
     assert stream.path.read_bytes() == whole.read_bytes().replace(b"c0", b"time", 1)
+
+
+def _hard_floats() -> np.ndarray:
+    """Random bit patterns (every magnitude, subnormals, NaNs with payloads), decimals of every decade from 1e-12
+    to 1e21, whole numbers, the powers of ten and their neighbours: where the layouts of texts differ."""
+    rng = np.random.default_rng(12)
+    powers = 10.0 ** np.arange(-323, 309)
+    return np.concatenate([rng.integers(0, 2**64, 150_000, dtype=np.uint64).view(np.float64),
+                           rng.uniform(-1, 1, 150_000) * 10.0 ** rng.integers(-12, 22, 150_000),
+                           np.round(rng.uniform(-2e9, 2e9, 20_000)), powers, -powers,
+                           np.nextafter(powers, 0), np.nextafter(powers, np.inf),
+                           [0.0, -0.0, np.inf, -np.inf, np.nan, 5e-324, 2.2250738585072014e-308]])
+
+
+def test_the_fast_float_rows_are_repr_s_text_and_read_back_bit_for_bit(tmp_path):
+    """``float_rows`` takes Arrow's text, fixed where its layout is not ``repr``'s: the text is ``repr``'s, byte
+    for byte, on 300,000 values where the layouts differ, and reads back as the same bits."""
+    assert results._arrow_writes_repr()              # the fast path is the one measured here
+    values = _hard_floats()
+    values = values[:len(values) // 7 * 7].reshape(-1, 7)
+    text = float_rows(values)
+    assert text == "".join(",".join(map(repr, row)) + "\n" for row in values.tolist())
+    path = tmp_path / "floats.csv"
+    path.write_text("a,b,c,d,e,f,g\n" + text)
+    back = pd.read_csv(path).to_numpy(dtype=np.float64)
+    nan = np.isnan(values)
+    assert np.array_equal(np.isnan(back), nan) and np.array_equal(back.view(np.uint64)[~nan],
+                                                                  values.view(np.uint64)[~nan])
+    assert results._arrow_rows(np.array([[1.0, -0.0, np.nan]])) == "1.0,-0.0,nan\n"
+    assert float_rows(np.zeros((0, 3))) == ""
+
+
+def test_without_arrow_s_text_the_rows_are_joined_reprs(monkeypatch):
+    """A pyarrow whose text at the edges is not ``repr``'s after the fixes: ``float_rows`` writes the ``repr``s."""
+    values = np.array([[1e-4, 123456789.0, 1e-5], [0.1, -0.0, np.nan]] * results.ARROW_FROM)
+    monkeypatch.setattr(results, "_arrow_rows", lambda v: "1e-4,123456789,1e-5\n0.1,-0,nan\n")
+    results._arrow_writes_repr.cache_clear()
+    try:
+        assert not results._arrow_writes_repr()
+        assert float_rows(values) == "0.0001,123456789.0,1e-05\n0.1,-0.0,nan\n" * results.ARROW_FROM
+    finally:
+        results._arrow_writes_repr.cache_clear()

@@ -7,16 +7,23 @@ paired differences and ratios, with their quartiles.
 from __future__ import annotations
 
 import argparse
+import io
 import os
 import platform
 import shutil
 import statistics
+import subprocess
 import sys
+import tarfile
+from pathlib import Path
 from typing import Sequence
 
 import numpy as np
 
 PIN_CORE = 1
+REPO = Path(__file__).resolve().parents[1]
+#: the commit the benches compare with: before the lean FMUs and the master at its floor (issue 12)
+BASELINE = "22a4049"
 
 
 def pin_to_core(core: int) -> None:
@@ -67,3 +74,12 @@ def paired(a: Sequence[float], b: Sequence[float]) -> dict:
     ratios = [y / x for x, y in zip(a, b)]
     return {"difference_median": statistics.median(differences), "difference_quartiles": quartiles(differences),
             "ratio_median": statistics.median(ratios), "ratio_quartiles": quartiles(ratios)}
+
+
+def extract(commit: str, folder: Path, paths: Sequence[str]) -> Path:
+    """``paths`` (folders or files) of ``commit`` of this repository into ``folder``, with ``git archive``."""
+    archive = subprocess.run(["git", "-C", str(REPO), "archive", "--format=tar", commit, *paths],
+                             check=True, capture_output=True).stdout
+    with tarfile.open(fileobj=io.BytesIO(archive)) as tar:
+        tar.extractall(folder, filter="data")
+    return folder

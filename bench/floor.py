@@ -19,14 +19,18 @@ itself under ``taskset -c CORE``), on ``paper_circle`` at its step (2e-4 s):
 - the monolithic run's wall time;
 - ``cosim run`` as a command: a 1-step run and the whole 10 s run, each beside
   the same command with timestamps (start-up, FMU set-up, steps, writing and
-  plots), and ``python -X importtime`` of the 1-step run;
+  plots), and ``python -X importtime`` of the 1-step run; the whole run against
+  the ``cosim run`` of ``--baseline`` (default 22a4049, before issue 12's work:
+  its ``cosim/`` and ``fmus/`` staged with ``git archive``, run from that tree
+  with the FMUs its own ``build-fmus`` built), in interleaved pairs (baseline,
+  ours, then ours timestamped);
 - a cProfile of a ``simulate`` (``--profile N``: the top N functions by own time).
 
 Comparisons are medians of the paired differences or ratios.  The figures are
 printed beside the issue's targets (master above the ctypes loop at most 5 us
 per instance per macro step, 15 us for the paper loop; at most 0.5x libcosim's
-wall time; the whole ``cosim run`` at most 3.5 s, its start-up at most 0.7 s,
-writing and plots at most 0.5 s) and written to ``OUT/floor.json``.
+wall time; the whole ``cosim run`` at most 0.4x the baseline's, its start-up at
+most 0.7 s, writing and plots at most 0.5 s) and written to ``OUT/floor.json``.
 
     .venv/bin/python bench/floor.py [--scenario FILE] [--durations S S] [--rounds N] [--out DIR] ...
 """
@@ -38,6 +42,7 @@ import cProfile
 import ctypes
 import dataclasses
 import importlib
+import os
 import pstats
 import statistics
 import subprocess
@@ -50,7 +55,7 @@ from datetime import date
 from pathlib import Path
 from typing import Callable, Iterator, Sequence
 
-from common import add_pin_arguments, machine, paired, pin_as_asked, quartiles
+from common import BASELINE, add_pin_arguments, extract, machine, paired, pin_as_asked, quartiles
 from fmpy import calloc, free, read_model_description
 from fmpy.fmi2 import (
     fmi2CallbackAllocateMemoryTYPE,
@@ -75,8 +80,8 @@ from cosim.xy.system import build_system
 
 #: master above the ctypes loop, per instance and macro step [us]
 PER_INSTANCE_TARGET_US = 5.0
-TARGETS = {"master_above_loop_us": 3 * PER_INSTANCE_TARGET_US, "ours_over_libcosim": 0.5, "cosim_run_s": 3.5,
-           "startup_s": 0.7, "writing_and_plots_s": 0.5}
+TARGETS = {"master_above_loop_us": 3 * PER_INSTANCE_TARGET_US, "ours_over_libcosim": 0.5,
+           "cosim_run_over_baseline": 0.4, "startup_s": 0.7, "writing_and_plots_s": 0.5}
 #: the loops' stage positions agree with the master's within this [rad]
 AGREEMENT = 1e-9
 US = 1e6
@@ -93,8 +98,12 @@ class Settings:
     monolithic_duration: float = 2.0
     monolithic_runs: int = 5
     startup_pairs: int = 5
-    #: pairs of the scenario's whole `cosim run` (0: none)
+    #: pairs of the scenario's whole `cosim run` and the baseline's (0: none)
     whole_pairs: int = 3
+    #: the whole run's duration (None: the scenario's)
+    whole_duration: float | None = None
+    #: the commit whose `cosim run` the whole run is compared with
+    baseline: str = BASELINE
     profile_duration: float = 2.0
     #: the top functions of the profile (0: no profile)
     profile_top: int = 15
@@ -501,14 +510,46 @@ PHASES = (("interpreter", "interpreter start-up"), ("imported", "imports of cosi
           ("writing", "steps, rows read back, eq. 21"), ("written", "writing and plots"), ("exit", "exit"))
 
 
+@dataclass(frozen=True)
+class Baseline:
+    """A commit's own ``cosim`` (its source tree, ``tree``) and the FMUs that its ``build-fmus`` built."""
+
+    commit: str
+    tree: Path
+    fmu_dir: Path
+
+    def where(self) -> dict:
+        """``subprocess.run``'s ``env`` and ``cwd`` for a command of this commit: in its tree (``python -c`` and
+        ``-m`` put the working directory first on ``sys.path``: a checkout's own ``cosim`` would win)."""
+        return {"env": {**os.environ, "PYTHONPATH": str(self.tree)}, "cwd": self.tree}
+
+
+@contextlib.contextmanager
+def staged_baseline(commit: str) -> Iterator[Baseline]:
+    """``commit``'s ``cosim/`` and ``fmus/`` in a temporary folder, with its FMUs built there by its own code."""
+    with tempfile.TemporaryDirectory(prefix="bench_floor_baseline_") as folder:
+        baseline = Baseline(commit, extract(commit, Path(folder) / "tree", ("cosim", "fmus")), Path(folder) / "fmus")
+        imported = subprocess.run([sys.executable, "-c", "import cosim; print(cosim.__file__)"], **baseline.where(),
+                                  capture_output=True, text=True, check=True).stdout.strip()
+        if not Path(imported).is_relative_to(baseline.tree):
+            raise SystemExit(f"error: the baseline's cosim is imported from {imported}, not from its staged tree")
+        built = subprocess.run([sys.executable, "-m", "cosim", "build-fmus", "--dest", str(baseline.fmu_dir)],
+                               **baseline.where(), capture_output=True, text=True)
+        if built.returncode != 0:
+            raise SystemExit(f"error: {commit}'s build-fmus exited with {built.returncode}:\n{built.stderr[-2000:]}")
+        yield baseline
+
+
 def cosim_command() -> list[str]:
     script = Path(sys.executable).with_name("cosim")
     return [str(script)] if script.is_file() else [sys.executable, "-m", "cosim"]
 
 
-def _run_command(command: list[str], out: Path) -> tuple[float, str]:
+def _run_command(command: list[str], out: Path, baseline: Baseline | None = None) -> tuple[float, str]:
+    """Run ``command`` writing into ``out``; with ``baseline``, in its tree with its environment."""
     started = time.monotonic()
-    done = subprocess.run([*command, "--out", str(out)], capture_output=True, text=True)
+    done = subprocess.run([*command, "--out", str(out)], capture_output=True, text=True,
+                          **(baseline.where() if baseline else {}))
     wall = time.monotonic() - started
     if done.returncode != 0:
         raise SystemExit(f"error: {' '.join(command)} exited with {done.returncode}:\n{done.stderr[-2000:]}")
@@ -535,23 +576,35 @@ def _run_arguments(scenario_path: str, duration: float | None, fmu_dir: Path | N
             *(["--fmu-dir", str(fmu_dir)] if fmu_dir is not None else [])]
 
 
-def command_pairs(scenario_path: str, duration: float | None, pairs: int, fmu_dir: Path | None = None) -> dict:
-    """``pairs`` interleaved runs of ``cosim run`` (the command) and of the same with timestamps (``DRIVER``)."""
+def command_pairs(scenario_path: str, duration: float | None, pairs: int, fmu_dir: Path | None = None,
+                  baseline: Baseline | None = None) -> dict:
+    """``pairs`` interleaved runs of ``cosim run`` (the command) and of the same with timestamps (``DRIVER``);
+    with ``baseline``, each pair begins with the baseline's ``cosim run`` (on its FMUs), in the same folder."""
     arguments = _run_arguments(scenario_path, duration, fmu_dir)
     command, driver = [*cosim_command(), *arguments], [sys.executable, "-c", DRIVER, *arguments]
-    walls, driven, phases = [], [], []
+    walls, driven, phases, theirs = [], [], [], []
     with tempfile.TemporaryDirectory(prefix="bench_floor_") as folder:
         for i in range(pairs):
+            if baseline is not None:
+                theirs.append(_run_command([*cosim_command(), *_run_arguments(str(Path(scenario_path).resolve()),
+                                                                               duration, baseline.fmu_dir)],
+                                           Path(folder) / f"baseline{i}", baseline)[0])
             walls.append(_run_command(command, Path(folder) / f"plain{i}")[0])
             launched = time.monotonic()
             wall, stderr = _run_command(driver, Path(folder) / f"marked{i}")
             driven.append(wall)
             phases.append(_phases(launched, launched + wall, stderr))
     labels = [label for label, _ in PHASES] + ["startup"]
-    return {"duration_s": duration, "pairs": pairs, "command": " ".join(["cosim", *arguments]),
-            "wall_s": walls, "wall_median_s": statistics.median(walls), "timestamped_wall_s": driven,
-            "timestamped_over_plain": paired(walls, driven)["ratio_median"],
-            "phases_median_s": {label: statistics.median(p[label] for p in phases) for label in labels}}
+    figures = {"duration_s": duration, "pairs": pairs, "command": " ".join(["cosim", *arguments]),
+               "wall_s": walls, "wall_median_s": statistics.median(walls), "timestamped_wall_s": driven,
+               "timestamped_over_plain": paired(walls, driven)["ratio_median"],
+               "phases_median_s": {label: statistics.median(p[label] for p in phases) for label in labels}}
+    if baseline is not None:
+        compared = paired(theirs, walls)
+        figures["baseline"] = {"commit": baseline.commit, "wall_s": theirs, "wall_median_s": statistics.median(theirs),
+                               "ours_over_baseline": compared["ratio_median"],
+                               "ours_over_baseline_quartiles": compared["ratio_quartiles"]}
+    return figures
 
 
 def top_level_imports(stderr: str, top: int) -> dict:
@@ -628,11 +681,13 @@ def measure(scenario_path: str, settings: Settings = Settings(), fmu_dir: Path |
     figures["monolithic"] = monolithic_runs(base, settings.monolithic_duration, settings.monolithic_runs)
     figures["one_step_run"] = command_pairs(scenario_path, base.step, settings.startup_pairs, fmu_dir)
     figures["imports"] = import_times(scenario_path, base.step, fmu_dir)
-    figures["whole_run"] = (command_pairs(scenario_path, None, settings.whole_pairs, fmu_dir) if settings.whole_pairs
-                            else None)
-    if figures["whole_run"]:
+    figures["whole_run"] = None
+    if settings.whole_pairs:
+        with staged_baseline(settings.baseline) as baseline:
+            figures["whole_run"] = command_pairs(scenario_path, settings.whole_duration, settings.whole_pairs, fmu_dir,
+                                                 baseline)
         whole, one = figures["whole_run"], figures["one_step_run"]
-        extra_steps = round(base.duration / base.step) - 1
+        extra_steps = round((settings.whole_duration or base.duration) / base.step) - 1
         whole["per_step_us"] = (whole["wall_median_s"] - one["wall_median_s"]) / extra_steps * US
     figures["profile"] = (profile(base, settings.profile_duration, fmu_dir, settings.profile_top)
                           if settings.profile_top else None)
@@ -645,7 +700,8 @@ def verdicts(figures: dict) -> dict:
     whole = figures["whole_run"] or figures["one_step_run"]
     measured = {"master_above_loop_us": figures["per_step"]["master_above_loop_us"],
                 "ours_over_libcosim": figures["libcosim"]["ours_over_libcosim"],
-                "cosim_run_s": figures["whole_run"]["wall_median_s"] if figures["whole_run"] else None,
+                "cosim_run_over_baseline": (figures["whole_run"]["baseline"]["ours_over_baseline"]
+                                            if figures["whole_run"] else None),
                 "startup_s": figures["one_step_run"]["phases_median_s"]["startup"],
                 "writing_and_plots_s": whole["phases_median_s"]["written"]}
     return {key: {"target": target, "measured": measured[key],
@@ -696,8 +752,12 @@ def print_table(figures: dict) -> None:
             continue
         phases = run["phases_median_s"]
         print(f"`{run['command']}` ({title}): {run['wall_median_s']:.2f} s wall (median of {run['pairs']}; "
-              f"timestamped / plain {run['timestamped_over_plain']:.2f})"
-              + (f", {verdict('cosim_run_s')}" if key == "whole_run" else ""))
+              f"timestamped / plain {run['timestamped_over_plain']:.2f})")
+        if "baseline" in run:
+            b = run["baseline"]
+            q1, q3 = b["ours_over_baseline_quartiles"]
+            print(f"  {b['commit']}'s `cosim run` {b['wall_median_s']:.2f} s; ours / {b['commit']} "
+                  f"{b['ours_over_baseline']:.3f} [{q1:.3f}, {q3:.3f}] ({verdict('cosim_run_over_baseline')})")
         print("  " + ", ".join(f"{text} {phases[label]:.3f}" for label, text in PHASES))
         if "per_step_us" in run:
             print(f"  per step, from the whole and the 1-step command: {run['per_step_us']:.1f} us")
@@ -734,7 +794,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--startup-pairs", type=int, default=defaults.startup_pairs,
                         help=f"pairs of 1-step `cosim run` commands (default: {defaults.startup_pairs})")
     parser.add_argument("--whole-pairs", type=int, default=defaults.whole_pairs,
-                        help=f"pairs of the scenario's whole `cosim run` (default: {defaults.whole_pairs}; 0: none)")
+                        help=f"pairs of the scenario's whole `cosim run` and the baseline's (default: "
+                             f"{defaults.whole_pairs}; 0: none)")
+    parser.add_argument("--baseline", default=defaults.baseline,
+                        help=f"the commit whose `cosim run` the whole run is compared with (default: "
+                             f"{defaults.baseline})")
     parser.add_argument("--profile", type=int, default=defaults.profile_top, metavar="N",
                         help=f"print the top N functions of a profiled simulate() (default: {defaults.profile_top}; "
                              f"0: no profile)")
@@ -749,7 +813,7 @@ def main(argv: list[str] | None = None) -> int:
     settings = dataclasses.replace(defaults, durations=tuple(args.durations), rounds=args.rounds,
                                    libcosim_pairs=args.libcosim_pairs, monolithic_runs=args.monolithic_runs,
                                    startup_pairs=args.startup_pairs, whole_pairs=args.whole_pairs,
-                                   profile_top=args.profile)
+                                   baseline=args.baseline, profile_top=args.profile)
     figures = measure(args.scenario, settings)
     print_table(figures)
     print(f"wrote {write_json(Path(args.out) / 'floor.json', figures)}")

@@ -21,27 +21,24 @@ from __future__ import annotations
 
 import argparse
 import importlib
-import io
 import json
 import shutil
 import statistics
-import subprocess
 import sys
-import tarfile
 import tempfile
 import time
 from datetime import date
 from pathlib import Path
 
-from common import add_pin_arguments, machine, paired, pin_as_asked
+from common import BASELINE, REPO, add_pin_arguments, extract, machine, paired, pin_as_asked
 
 from cosim.fmu_build import FMU_SOURCES
 from cosim.scenario.loader import load_scenario
 from cosim.xy.names import controller_name, disturbance, reference, reference_velocity
 from cosim.xy.system import build_system
 
-REPO = Path(__file__).resolve().parents[1]
-BASELINE = "22a4049"
+#: what of the baseline commit the slaves need
+SLAVE_PATHS = ("fmus", "cosim/models")
 TARGETS = {"stage_do_step": 0.45, "controller_output_and_step": 0.5}
 MODELS = ("XYStage", "AdaptiveFuzzyController")
 STAGE_IN = ("x.i_q", "y.i_q", "x.T_L", "y.T_L")
@@ -73,15 +70,6 @@ def stage_tree(root: Path, staging: Path) -> dict[str, type]:
                      {Path(s.slave_file).stem for s in FMU_SOURCES}]:
             del sys.modules[name]
     return classes
-
-
-def extract(commit: str, folder: Path) -> Path:
-    """``fmus/`` and ``cosim/models`` of ``commit`` into ``folder``."""
-    archive = subprocess.run(["git", "-C", str(REPO), "archive", "--format=tar", commit, "fmus", "cosim/models"],
-                             check=True, capture_output=True).stdout
-    with tarfile.open(fileobj=io.BytesIO(archive)) as tar:
-        tar.extractall(folder, filter="data")
-    return folder
 
 
 def opened(cls: type, name: str):
@@ -172,7 +160,7 @@ def measure(duration: float, rounds: int, baseline: str) -> dict:
     steps = round(duration / step)
     block = min(500, steps)
     with tempfile.TemporaryDirectory(prefix="cosim_bench_slaves_") as folder:
-        old = stage_tree(extract(baseline, Path(folder) / "baseline"), Path(folder) / "baseline_staged")
+        old = stage_tree(extract(baseline, Path(folder) / "baseline", SLAVE_PATHS), Path(folder) / "baseline_staged")
         new = stage_tree(REPO, Path(folder) / "ours_staged")
         stage_inputs, controller_inputs = record_inputs(new, steps, step)
         blocks = {"baseline": [], "ours": []}

@@ -68,8 +68,8 @@ def test_the_import_times_are_the_top_level_ones(bench):
 @pytest.mark.slow
 def test_the_floor_bench_measures_every_figure(bench, fmu_dir):
     settings = bench.Settings(durations=(0.004, 0.008), rounds=2, libcosim_duration=0.004, libcosim_pairs=1,
-                              monolithic_duration=0.004, monolithic_runs=1, startup_pairs=1, whole_pairs=0,
-                              profile_duration=0.004, profile_top=5, warm_up=False)
+                              monolithic_duration=0.004, monolithic_runs=1, startup_pairs=1, whole_pairs=2,
+                              whole_duration=0.004, profile_duration=0.004, profile_top=5, warm_up=False)
     figures = bench.measure(str(PAPER), settings, fmu_dir)
     json.dumps(figures, allow_nan=False)              # what write_json needs
     assert set(figures) == {"date", "machine", "scenario", "step_s", "coupling", "settings", "agreement",
@@ -95,11 +95,19 @@ def test_the_floor_bench_measures_every_figure(bench, fmu_dir):
     assert 0 < one["phases_median_s"]["startup"] < one["timestamped_wall_s"][0]
     assert figures["imports"]["total_s"] > 0 and len(figures["imports"]["top"]) == 8
     assert len(figures["profile"]["top"]) == 5 and figures["monolithic"]["wall_median_s"] > 0
+    whole = figures["whole_run"]
+    assert "--duration 0.004" in whole["command"] and len(whole["wall_s"]) == len(whole["timestamped_wall_s"]) == 2
+    baseline = whole["baseline"]
+    assert baseline["commit"] == "22a4049" and len(baseline["wall_s"]) == 2
+    ratios = sorted(ours / theirs for ours, theirs in zip(whole["wall_s"], baseline["wall_s"]))
+    assert baseline["ours_over_baseline"] == pytest.approx(sum(ratios) / 2)        # the median of two paired ratios
+    assert whole["per_step_us"] == pytest.approx((whole["wall_median_s"] - one["wall_median_s"]) / 19 * 1e6)
     targets = figures["targets"]
     assert {key: t["target"] for key, t in targets.items()} == {
-        "master_above_loop_us": 15.0, "ours_over_libcosim": 0.5, "cosim_run_s": 3.5, "startup_s": 0.7,
+        "master_above_loop_us": 15.0, "ours_over_libcosim": 0.5, "cosim_run_over_baseline": 0.4, "startup_s": 0.7,
         "writing_and_plots_s": 0.5}
-    assert targets["cosim_run_s"] == {"target": 3.5, "measured": None, "met": None}       # no whole run asked
+    assert targets["cosim_run_over_baseline"]["measured"] == baseline["ours_over_baseline"]
+    assert targets["writing_and_plots_s"]["measured"] == whole["phases_median_s"]["written"]
     assert targets["startup_s"]["measured"] == one["phases_median_s"]["startup"]
     for t in targets.values():
         assert t["met"] is None or t["met"] == (t["measured"] <= t["target"])
@@ -111,4 +119,6 @@ def test_the_floor_bench_explains_itself(bench, capsys):
     assert exit_.value.code == 0
     help_text = capsys.readouterr().out
     assert "at most 5 us per instance per macro step" in " ".join(help_text.split())
-    assert "--rounds" in help_text and "--libcosim-pairs" in help_text
+    assert "--rounds" in help_text and "--libcosim-pairs" in help_text and "--baseline" in help_text
+    assert "at most 0.4x the baseline's" in " ".join(help_text.split())
+

@@ -27,7 +27,7 @@ def test_the_slaves_bench_gives_every_figure_against_the_baseline(bench):
 
 
 def test_the_slaves_bench_stages_the_two_trees_apart(bench, tmp_path):
-    old = bench.stage_tree(bench.extract(bench.BASELINE, tmp_path / "old"), tmp_path / "old_staged")
+    old = bench.stage_tree(bench.extract(bench.BASELINE, tmp_path / "old", bench.SLAVE_PATHS), tmp_path / "old_staged")
     new = bench.stage_tree(bench.REPO, tmp_path / "new_staged")
     assert old["XYStage"] is not new["XYStage"]
     assert "register_stored" in dir(new["XYStage"]) and "register_stored" not in dir(old["XYStage"])

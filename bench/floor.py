@@ -477,14 +477,14 @@ def monolithic_runs(base: Scenario, duration: float, runs: int) -> dict:
 
 
 # -- `cosim run` as a command ------------------------------------------------------------------
-#: the `cosim` command (its entry point calls cosim.cli.main), with a timestamp on stderr at each milestone;
-#: the supervised worker is forked, so the patches and the marks reach it too
+#: the `cosim` command (its entry point, cosim.__main__.program, which leaves without Python's own exit), with a
+#: timestamp on stderr at each milestone; the supervised worker is forked, so the patches and the marks reach it too
 DRIVER = r"""
-import os, sys, time
+import os, time
 def mark(label):
     os.write(2, f"@@ {label} {time.monotonic()!r}\n".encode())
 mark("interpreter")
-import cosim.cli
+from cosim.__main__ import program
 from cosim.master.execution import Execution
 from cosim.studies import run
 mark("imported")
@@ -502,10 +502,10 @@ def write_marked(*args, **kwargs):
     mark("written")
     return written
 Execution.initialize, Execution.advance, run.write_results = initialize_marked, advance_marked, write_marked
-sys.exit(cosim.cli.main(sys.argv[1:]))
+program()
 """
 #: the milestones, in order, and the phase that ends at each
-PHASES = (("interpreter", "interpreter start-up"), ("imported", "imports of cosim.cli and the run"),
+PHASES = (("interpreter", "interpreter start-up"), ("imported", "imports of the command and the run"),
           ("fmus", "scenario, folder, worker fork"), ("first_step", "FMUs unpacked, instantiated, initialized"),
           ("writing", "steps, rows read back, eq. 21"), ("written", "writing and plots"), ("exit", "exit"))
 

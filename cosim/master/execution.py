@@ -302,11 +302,11 @@ class Execution:
         except CosimError as exc:
             raise type(exc)(f"at t = {time:.6g} s (step {step_ticks * self.timebase.tick:g} s): {exc}") from None
 
-    def instance_step(self, name: str) -> Callable[[int, int], None]:
-        """``step(tick, ticks)``: ``set_inputs(name, tick, ticks, None)``, ``do_step`` and ``read_outputs`` in
-        one closure (``instance_step.py``), for Gauss-Seidel; made after initialization."""
+    def instance_step(self, name: str, from_start: bool = False) -> Callable[[int, int], None]:
+        """``step(tick, ticks)``: ``set_inputs(name, tick, ticks, tick if from_start else None)``, ``do_step``
+        and ``read_outputs`` in one closure (``instance_step.py``); made after initialization."""
         return instance_step(self.instances[name], self._inputs[name], self._output_ports[name],
-                             self._histories[name], self.timebase)
+                             self._histories[name], self.timebase, from_start)
 
     def read_outputs(self, name: str, end_tick: int) -> None:
         self._histories[name].push(end_tick, self._output_ports[name].read())

@@ -1,4 +1,4 @@
-"""One instance's whole Gauss-Seidel step as one closure: inputs written, FMI calls, outputs into its history.
+"""One instance's whole step as one closure: inputs written, FMI calls, outputs into its history.
 
 The execution's primitives (``set_inputs``, ``do_step``, ``read_outputs``) cost a dozen Python frames per
 instance and step, as much as the FMI calls themselves.  ``instance_step`` resolves everything once and does
@@ -6,7 +6,8 @@ the same work in one frame (two with the FMI calls):
 
 * the inputs: the zero-order holds copied from the producers' newest samples inline (the common case), any
   linear or quadratic feed through ``InstanceInputs.write``; then the offsets and assigned values, as
-  ``InstanceInputs.write`` applies them;
+  ``InstanceInputs.write`` applies them.  Gauss-Seidel takes the newest samples; Jacobi (``from_start``) those
+  at or before the step's start, as ``set_inputs`` with ``latest_tick`` the start;
 * the FMI calls: the instance's ``exchanger`` where it offers one (``FmuInstance``: fmi2SetReal, fmi2DoStep
   and fmi2GetReal in one frame), else the port's ``flush``, ``do_step`` and the outputs' ``read``;
 * the outputs pushed into the instance's history, as ``OutputHistory.push`` does.
@@ -42,9 +43,10 @@ def exchange_of(instance: Instance, inputs: Port, outputs: Port) -> Callable[[fl
 
 
 def instance_step(instance: Instance, inputs: InstanceInputs, outputs: Port, history: OutputHistory,
-                  timebase: TimeBase) -> Callable[[int, int], None]:
-    """``step(tick, ticks)``: the instance steps ``[tick, tick + ticks]`` with the newest values (Gauss-Seidel);
-    a CosimError names the step's time and length."""
+                  timebase: TimeBase, from_start: bool = False) -> Callable[[int, int], None]:
+    """``step(tick, ticks)``: the instance steps ``[tick, tick + ticks]`` with the newest values (Gauss-Seidel),
+    or with ``from_start`` with the newest at or before ``tick`` (Jacobi); a CosimError names the step's time
+    and length."""
     exchange = exchange_of(instance, inputs.port, outputs)
     values, held, offsets, assigned = inputs.port.values, inputs.held, inputs.offsets, inputs.assigned
     write = inputs.write if inputs.approximated else None
@@ -55,6 +57,8 @@ def instance_step(instance: Instance, inputs: InstanceInputs, outputs: Port, his
         if write is None:
             for producer, pairs in held:
                 sample = producer.samples[-1]
+                if from_start and producer.ticks[-1] > tick:       # a slower producer's sample ahead of the start
+                    sample = producer.samples[producer.usable(tick) - 1]
                 for position, column in pairs:
                     values[position] = sample[column]
             if offsets:
@@ -64,7 +68,7 @@ def instance_step(instance: Instance, inputs: InstanceInputs, outputs: Port, his
                 for position, value in assigned.items():
                     values[position] = value
         else:
-            write(None, tick, length)
+            write(tick if from_start else None, tick, length)
         at = time_at(tick)
         try:
             exchange(at, length * tick_length)

@@ -1,4 +1,4 @@
-"""master/instance_step.py: one instance's fused Gauss-Seidel step against the primitives it replaces."""
+"""master/instance_step.py: one instance's fused step (Gauss-Seidel or Jacobi) against the primitives it replaces."""
 import pytest
 
 from cosim.errors import FmuError
@@ -31,12 +31,13 @@ class Instance:
         self.log.append(("step", time, step))
 
 
-def _step(feeds, fail=False):
+def _step(feeds, fail=False, from_start=False):
     log = []
     inputs = InstanceInputs(Port(["u", "v", "w"], log, fail), feeds)
     outputs, history = Port(["y", "z"], log), OutputHistory(2)
     history.push(0, [0.0, 0.0])
-    return log, inputs, history, instance_step(Instance(log), inputs, outputs, history, TimeBase(0.5, 1.0))
+    return log, inputs, history, instance_step(Instance(log), inputs, outputs, history, TimeBase(0.5, 1.0),
+                                               from_start)
 
 
 def test_held_inputs_offsets_and_assigned_values_then_the_step_then_the_outputs_into_the_history():
@@ -62,6 +63,21 @@ def test_a_linear_feed_goes_through_the_general_writer():
     log, _, _, step = _step([ConnectionFeed(producer, LINEAR, (0,), (0,))])
     step(1, 1)
     assert log[0] == ("sent", [2.5, 0.0, 0.0])           # the line's mean over [1, 2]
+
+
+@pytest.mark.parametrize("from_start, sent", [(False, [3.0, 30.0, 2.5]), (True, [1.0, 10.0, 1.0])])
+def test_jacobi_takes_the_samples_at_or_before_the_step_start_gauss_seidel_the_newest(from_start, sent):
+    """As ``set_inputs`` with ``latest_tick`` the start: a producer that already stepped past it (sample at
+    tick 2) feeds its sample of tick 0; the linear feed (the line's mean over [1, 2] from both samples) drops to
+    a hold with one usable sample."""
+    producer = OutputHistory(2)
+    producer.push(0, [1.0, 10.0])
+    producer.push(2, [3.0, 30.0])
+    log, _, _, step = _step([ConnectionFeed(producer, 0, (0, 1), (0, 1))], from_start=from_start)
+    step(1, 1)
+    linear_step = _step([ConnectionFeed(producer, LINEAR, (2,), (0,))], from_start=from_start)
+    linear_step[3](1, 1)
+    assert log[0] == ("sent", sent[:2] + [0.0]) and linear_step[0][0] == ("sent", [0.0, 0.0, sent[2]])
 
 
 def test_a_failing_call_of_the_step_names_its_time_and_length():

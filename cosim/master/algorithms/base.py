@@ -40,8 +40,9 @@ class AlgorithmHost(Protocol):
 
     def read_outputs(self, name: str, end_tick: int) -> None: ...
 
-    def instance_step(self, name: str) -> Callable[[int, int], None]:
-        """``step(tick, ticks)``: ``set_inputs`` (newest values), ``do_step`` and ``read_outputs`` at once."""
+    def instance_step(self, name: str, from_start: bool = False) -> Callable[[int, int], None]:
+        """``step(tick, ticks)``: ``set_inputs`` (the newest values, or with ``from_start`` the newest at or
+        before ``tick``), ``do_step`` and ``read_outputs`` at once."""
 
 
 class SteppingAlgorithm(Protocol):

@@ -1,8 +1,10 @@
 """The fixed-step algorithms: Jacobi and Gauss-Seidel, both multi-rate (``base.py`` has the protocol).
 
 * Jacobi: every due instance gets its inputs from samples at or before the
-  step's start, then all step.  A connection acts with the delay of one
-  producer step, and the instances could step in parallel.
+  step's start.  A connection acts with the delay of one producer step, and
+  the instances could step in parallel.  They step one after another, each
+  fed, stepped and read at once (``host.instance_step``): as none sees the
+  samples another has just computed, the order changes no value.
 * Gauss-Seidel: due instances step one after another in ``order``; each gets
   the newest values, including those of instances that already stepped.  The
   default order comes from the dependency graph (``dependencies.py``).
@@ -16,26 +18,31 @@ from cosim.master.algorithms.base import AlgorithmHost, SteppingAlgorithm, due_s
 from cosim.master.algorithms.dependencies import declared_dependencies, gauss_seidel_order
 
 
-class Jacobi:
+class _InstanceSteps:
+    """Steps the due instances in ``order``, each with its ``host.instance_step`` (inputs from the step's
+    start if ``from_start``, else the newest)."""
+
+    order: Sequence[str]
+    from_start = False
+
+    def initialize(self, host: AlgorithmHost) -> None:
+        steps = {name: host.instance_step(name, self.from_start) for name in self.order}
+        self._due = tuple(tuple((steps[name], host.rates[name]) for name in due) for due in due_schedule(host, self.order))
+
+    def step(self, host: AlgorithmHost, tick: int, ticks: int) -> None:
+        for step, rate in self._due[tick % host.macro_ticks]:
+            step(tick, rate * ticks)
+
+
+class Jacobi(_InstanceSteps):
     name = "jacobi"
+    from_start = True
 
     def bind(self, host: AlgorithmHost) -> None:
         self.order = host.instance_names()
 
-    def initialize(self, host: AlgorithmHost) -> None:
-        self._due = due_schedule(host, self.order)
 
-    def step(self, host: AlgorithmHost, tick: int, ticks: int) -> None:
-        due = self._due[tick % host.macro_ticks]
-        for name in due:
-            host.set_inputs(name, tick, host.rates[name] * ticks, latest_tick=tick)
-        for name in due:
-            host.do_step(name, tick, host.rates[name] * ticks)
-        for name in due:
-            host.read_outputs(name, tick + host.rates[name] * ticks)
-
-
-class GaussSeidel:
+class GaussSeidel(_InstanceSteps):
     name = "gauss-seidel"
 
     def __init__(self, order: Sequence[str] | None = None) -> None:
@@ -53,14 +60,6 @@ class GaussSeidel:
             raise CosimError(f"Gauss-Seidel order {list(self.requested)} must name every instance "
                              f"exactly once: {list(names)}{strangers}")
         self.order = self.requested
-
-    def initialize(self, host: AlgorithmHost) -> None:
-        steps = {name: host.instance_step(name) for name in self.order}
-        self._due = tuple(tuple((steps[name], host.rates[name]) for name in due) for due in due_schedule(host, self.order))
-
-    def step(self, host: AlgorithmHost, tick: int, ticks: int) -> None:
-        for step, rate in self._due[tick % host.macro_ticks]:
-            step(tick, rate * ticks)
 
 
 def make_algorithm(coupling: str, order: Sequence[str] | None = None) -> SteppingAlgorithm:

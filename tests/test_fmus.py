@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import hashlib
 import math
+import time
 import zipfile
 from pathlib import Path
 
@@ -138,6 +139,47 @@ def _controller_inputs(instance: FmuInstance, values=(1.0, 0.5, 0.2, -0.1)) -> N
 
 
 THETA = [f"theta[{i}]" for i in range(1, 37)]
+
+
+def test_an_exchange_counts_every_call_and_names_the_slowest_and_when(controller_fmu, open_instance):
+    """The fused SetReal, DoStep and GetReal are timed back to back and counted once for the three; the
+    slowest call is still told apart, and a failing call is counted with the ones before it."""
+    ctrl = open_instance(controller_fmu, "c")
+    inputs, outputs = ctrl.port(["reference_position", "reference_velocity", "position", "velocity"]), ctrl.port(["i_q"])
+    delays: dict[tuple[str, float], float] = {("fmi2GetReal", 2e-3): 0.05, ("fmi2SetReal", 4e-3): 0.1,
+                                               ("fmi2DoStep", 5e-3): 0.06}
+    now = {"t": 0.0}
+    functions = dict(ctrl._functions)
+
+    def delayed(name):
+        real = functions[name]
+
+        def call(*args):
+            time.sleep(delays.get((name, now["t"]), 0.0))
+            return 3 if (name, now["t"]) == ("fmi2DoStep", 7e-3) else real(*args)
+        return call
+
+    ctrl._functions = {**functions, **{name: delayed(name) for name in ("fmi2SetReal", "fmi2DoStep", "fmi2GetReal")}}
+    exchange = ctrl.exchanger(inputs, outputs)
+    statistics = ctrl.statistics
+    calls, total = statistics.calls, statistics.total
+    for k in range(3):
+        now["t"] = k * 1e-3
+        exchange(now["t"], 1e-3)
+    assert statistics.calls == calls + 9
+    assert (statistics.slowest_function, statistics.slowest_time) == ("fmi2GetReal", 2e-3)
+    assert 0.05 <= statistics.slowest < 0.09 and statistics.slowest <= statistics.total - total < statistics.slowest + 0.03
+    for k in range(3, 7):
+        now["t"] = k * 1e-3
+        exchange(now["t"], 1e-3)
+    # a SetReal is announced with the previous step's time (the heartbeat's), as outside an exchange
+    assert (statistics.slowest_function, statistics.slowest_time) == ("fmi2SetReal", 3e-3)
+    assert 0.1 <= statistics.slowest < 0.14 and statistics.calls == calls + 21
+    assert 0.21 <= statistics.total - total < 0.27
+    now["t"] = 7e-3
+    with pytest.raises(FmuError, match="fmi2DoStep failed with status 3"):
+        exchange(now["t"], 1e-3)
+    assert statistics.calls == calls + 23                    # the SetReal and the failed DoStep
 
 
 @pytest.mark.parametrize("serialize", [False, True])

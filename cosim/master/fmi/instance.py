@@ -243,9 +243,14 @@ class FmuInstance:
 
     def exchanger(self, inputs: RealPort | TypedPort, outputs: RealPort | TypedPort) -> Callable[[float, float], None] | None:
         """One step's FMI calls in one Python frame: ``inputs``' buffer sent (fmi2SetReal), fmi2DoStep,
-        ``outputs``' buffer filled (fmi2GetReal), each announced, timed and checked as ``caller``'s and
-        ``do_step`` do theirs.  None where it does not apply (a port that is not all-Real, ``--fmi-log``):
-        the ports and ``do_step`` then make the calls.  Made after ``instantiate`` (the component is fixed)."""
+        ``outputs``' buffer filled (fmi2GetReal), each announced and checked as ``caller``'s and ``do_step``
+        do theirs.  None where it does not apply (a port that is not all-Real, ``--fmi-log``): the ports and
+        ``do_step`` then make the calls.  Made after ``instantiate`` (the component is fixed).
+
+        The calls are timed back to back, one clock reading between two calls (four for the three, not six),
+        so each call's time also holds the status check and heartbeat write before it, a few tenths of a
+        microsecond; the statistics are updated once for the three, and split per call only when the three
+        together took longer than the slowest call so far (none of them can be slower otherwise)."""
         if self._functions is None or not (isinstance(inputs, RealPort) and isinstance(outputs, RealPort)):
             return None
         functions, heartbeat, statistics, clock = self._functions, self._heartbeat, self.statistics, time.perf_counter
@@ -255,31 +260,35 @@ class FmuInstance:
         get_real, get_code = functions["fmi2GetReal"], self._codes["fmi2GetReal"]
         in_vr, in_n, in_values = inputs.references, len(inputs.names), inputs.values
         out_vr, out_n, out_values = outputs.references, len(outputs.names), outputs.values
+        calls = bool(in_n) + 1 + bool(out_n)
+
+        def each(started: float, sent: float, stepped: float | None, ended: float | None, before: float,
+                 at: float) -> None:
+            """Add the calls made (a later one's clock None: not made) one by one, the slowest among them."""
+            if in_n:
+                statistics.add("fmi2SetReal", sent - started, before)
+            if stepped is not None:
+                statistics.add("fmi2DoStep", stepped - sent, at)
+            if out_n and ended is not None:
+                statistics.add("fmi2GetReal", ended - stepped, at)
 
         def exchange(at: float, step: float) -> None:
+            before = heartbeat.time                   # the previous step's: a SetReal's time, as ``caller``'s
+            started = sent = clock()
             if in_n:
                 heartbeat.call = set_code
-                started = clock()
                 status = set_real(component, in_vr, in_n, in_values)
-                elapsed = clock() - started
-                statistics.calls += 1
-                statistics.total += elapsed
-                if elapsed > statistics.slowest:
-                    statistics.slowest, statistics.slowest_function, statistics.slowest_time = \
-                        elapsed, "fmi2SetReal", heartbeat.time
+                sent = clock()
                 if status > _WARNING:
+                    each(started, sent, None, None, before, at)
                     self._failed("fmi2SetReal", status)
             heartbeat.time = at
             logged = self._errors_logged
             heartbeat.call = step_code
-            started = clock()
             status = do_step(component, at, step, 1)
-            elapsed = clock() - started
-            statistics.calls += 1
-            statistics.total += elapsed
-            if elapsed > statistics.slowest:
-                statistics.slowest, statistics.slowest_function, statistics.slowest_time = elapsed, "fmi2DoStep", at
+            ended = stepped = clock()
             if status > _WARNING:
+                each(started, sent, stepped, None, before, at)
                 try:
                     self._failed("fmi2DoStep", status)
                 except FmuError:
@@ -287,16 +296,17 @@ class FmuInstance:
                     raise
             if out_n:
                 heartbeat.call = get_code
-                started = clock()
                 status = get_real(component, out_vr, out_n, out_values)
-                elapsed = clock() - started
-                statistics.calls += 1
-                statistics.total += elapsed
-                if elapsed > statistics.slowest:
-                    statistics.slowest, statistics.slowest_function, statistics.slowest_time = \
-                        elapsed, "fmi2GetReal", at
+                ended = clock()
                 if status > _WARNING:
+                    each(started, sent, stepped, ended, before, at)
                     self._failed("fmi2GetReal", status)
+            elapsed = ended - started
+            if elapsed > statistics.slowest:          # one of the three may be the slowest call yet
+                each(started, sent, stepped, ended, before, at)
+            else:
+                statistics.calls += calls
+                statistics.total += elapsed
 
         return exchange
 

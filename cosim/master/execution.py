@@ -24,7 +24,7 @@ from __future__ import annotations
 import math
 import sys
 from dataclasses import dataclass
-from typing import Any, Callable, Iterable, NoReturn, Sequence
+from typing import Any, Callable, Iterable, Sequence
 
 import numpy as np
 
@@ -358,16 +358,18 @@ class Execution:
         bound = self._bound
         if self._numeric_positions is not None:
             values = [values[k] for k in self._numeric_positions]
-        for value in values:
-            if not -bound <= value <= bound:       # NaN fails too
-                self._diverged(time, values)
+        # at once: a NaN makes the sum NaN, which fails the test; ``_diverged`` looks at each value
+        if values and not (-bound <= min(values) and max(values) <= bound and -math.inf < sum(values) < math.inf):
+            self._diverged(time, values)
 
-    def _diverged(self, time: float, values: list[float]) -> NoReturn:
-        """``values``: the numeric columns' values (all columns' when none is a String)."""
+    def _diverged(self, time: float, values: list[float]) -> None:
+        """Raise for the first value outside the bound, if any; ``values``: the numeric columns' values (all
+        columns' when none is a String)."""
         columns = self.columns if self._numeric_positions is None else [self.columns[k]
                                                                         for k in self._numeric_positions]
-        k = next(k for k, value in enumerate(values) if not -self._bound <= value <= self._bound)
-        raise SimulationDiverged(time, columns[k], float(values[k]), self.divergence_limit)
+        k = next((k for k, value in enumerate(values) if not -self._bound <= value <= self._bound), None)
+        if k is not None:                    # else every value is within the bound: their sum overflowed
+            raise SimulationDiverged(time, columns[k], float(values[k]), self.divergence_limit)
 
     # -- between steps ---------------------------------------------------------------------
     def get(self, ref: VariableRef | str) -> float | str:

@@ -51,7 +51,7 @@ def instance_step(instance: Instance, inputs: InstanceInputs, outputs: Port, his
     values, held, offsets, assigned = inputs.port.values, inputs.held, inputs.offsets, inputs.assigned
     write = inputs.write if inputs.approximated else None
     out_values, ticks, samples = outputs.values, history.ticks, history.samples
-    time_at, tick_length = timebase.time, timebase.tick
+    time_at, tick_length, start, exact = timebase.time, timebase.tick, timebase.start, bool(timebase.exact)
 
     def step(tick: int, length: int) -> None:
         if write is None:
@@ -69,7 +69,7 @@ def instance_step(instance: Instance, inputs: InstanceInputs, outputs: Port, his
                     values[position] = value
         else:
             write(tick if from_start else None, tick, length)
-        at = time_at(tick)
+        at = time_at(tick) if exact else start + tick * tick_length     # ``TimeBase.time``, without its frame
         try:
             exchange(at, length * tick_length)
         except CosimError as exc:

@@ -164,6 +164,21 @@ def test_divergence_stops_the_run_naming_the_time_and_the_signal():
             ex.run_until(100.0)
 
 
+@pytest.mark.parametrize("limit, diverges", [(float("inf"), False), (1.7e308, True)])
+def test_values_whose_sum_overflows_diverge_only_beyond_the_limit(limit, diverges):
+    """The check looks at the values' sum, minimum and maximum at once: a sum that overflows while every value is
+    within the limit is no divergence; a value beyond it is one."""
+    fmu = Path("Integrator.fmu")
+    system = SystemSpec(tuple(InstanceSpec(name, fmu, {"x_start": 1.75e308}) for name in ("p", "q")), (), ())
+    if diverges:
+        with pytest.raises(SimulationDiverged, match=r"at t = 0 s: p\.x = 1\.75e\+308"):
+            run(system, 0.1, Jacobi(), 0.2, record=[VariableRef("p", "x")], divergence_limit=limit)
+    else:
+        frame = run(system, 0.1, Jacobi(), 0.2, record=[VariableRef(n, "x") for n in ("p", "q")],
+                    divergence_limit=limit)
+        assert len(frame) == 3 and (frame[["p.x", "q.x"]] == 1.75e308).all().all()
+
+
 def test_a_multi_rate_run_advances_one_tick_at_a_time():
     with mock_execution(oscillator(v_step=0.02), 0.01, Jacobi(), stop_time=1.0) as ex:
         with pytest.raises(CosimError, match="advance one base tick at a time"):

@@ -39,9 +39,10 @@ bench: $(FMUS)
 	$(BIN)/python bench/slaves.py
 	$(BIN)/python bench/dask_studies.py
 
-# on every core (pytest-xdist), a test file per worker at a time, so that a file's module fixtures are made once
+# on every core (pytest-xdist), a test file per worker at a time, so that a file's module fixtures are made once;
+# the longest files first (tests/conftest.py: LONGEST_FIRST), not in xdist's default order (by number of tests)
 test: $(FMUS)
-	$(BIN)/python -m pytest -n auto --dist loadfile
+	$(BIN)/python -m pytest -n auto --dist loadfile --no-loadscope-reorder
 
 # the tests that take under 2 s each (under a minute in all): `make test` runs every one
 test-fast: $(FMUS)

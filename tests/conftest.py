@@ -1,7 +1,10 @@
 """Shared fixtures: the FMUs are built once per test session from the current sources."""
 from __future__ import annotations
 
+import fcntl
 import importlib.util
+import os
+import pickle
 import sys
 from pathlib import Path
 from types import ModuleType
@@ -40,13 +43,25 @@ def fmu_dir(tmp_path_factory) -> Path:
 
 
 @pytest.fixture(scope="session")
-def paper_circle_run(fmu_dir):
-    """The whole 10 s paper_circle co-simulation as shipped (about 8 s), for every test that reads it: run once per
-    pytest process (once per xdist worker that runs such a test)."""
+def paper_circle_run(fmu_dir, tmp_path_factory):
+    """The whole 10 s paper_circle co-simulation as shipped (about 5 s of CPU), for every test that reads it (none
+    changes it): run once per test session.  Under pytest-xdist the first worker to need it runs it and pickles it
+    into the folder its session's workers share (their temp folders' parent), the others wait on the lock and
+    read it."""
     from cosim.scenario.loader import load_scenario
     from cosim.studies.run import simulate
 
-    return simulate(load_scenario(SCENARIOS / "paper_circle.yaml"), fmu_dir)
+    def run():
+        return simulate(load_scenario(SCENARIOS / "paper_circle.yaml"), fmu_dir)
+
+    if "PYTEST_XDIST_WORKER" not in os.environ:           # one process: its session fixture is the sharing
+        return run()
+    shared = tmp_path_factory.getbasetemp().parent / "paper_circle_run.pickle"
+    with open(shared.with_suffix(".lock"), "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if not shared.exists():
+            shared.write_bytes(pickle.dumps(run()))
+        return pickle.loads(shared.read_bytes())
 
 
 @pytest.fixture(scope="session")

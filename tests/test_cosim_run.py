@@ -10,6 +10,7 @@ import numpy as np
 import pandas as pd
 import pytest
 from conftest import SCENARIOS
+from test_supervised_run import wait_for_block
 
 from cosim.errors import SimulationDiverged
 from cosim.scenario.loader import load_scenario
@@ -180,7 +181,11 @@ def test_an_interrupted_run_keeps_its_results_marked_partial(fmu_dir, tmp_path):
     proc = subprocess.Popen([sys.executable, "-m", "cosim", "run", str(SCENARIOS / "paper_circle.yaml"),
                              "--duration", "60", "--fmu-dir", str(fmu_dir), "--out", str(tmp_path)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    time.sleep(8.0)   # well past start-up (about 2 s), so SIGINT lands while stepping
+    # SIGINT while stepping: once the worker records rows (wait_for_block), 1 s more (thousands of steps here,
+    # hundreds on a loaded machine; under 2 % of the 60 s run, so still stepping).  The fixed 8 s wait it replaces
+    # stepped 8 s of CPU for nothing and still depended on the load.
+    wait_for_block(tmp_path, proc)
+    time.sleep(1.0)
     proc.send_signal(signal.SIGINT)
     out, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, err

@@ -1,7 +1,10 @@
 """Shared fixtures: the FMUs are built once per test session from the current sources."""
 from __future__ import annotations
 
+import fcntl
 import importlib.util
+import os
+import pickle
 import sys
 from pathlib import Path
 from types import ModuleType
@@ -40,13 +43,25 @@ def fmu_dir(tmp_path_factory) -> Path:
 
 
 @pytest.fixture(scope="session")
-def paper_circle_run(fmu_dir):
-    """The whole 10 s paper_circle co-simulation as shipped (about 8 s), for every test that reads it: run once per
-    pytest process (once per xdist worker that runs such a test)."""
+def paper_circle_run(fmu_dir, tmp_path_factory):
+    """The whole 10 s paper_circle co-simulation as shipped (about 5 s of CPU), for every test that reads it (none
+    changes it): run once per test session.  Under pytest-xdist the first worker to need it runs it and pickles it
+    into the folder its session's workers share (their temp folders' parent), the others wait on the lock and
+    read it."""
     from cosim.scenario.loader import load_scenario
     from cosim.studies.run import simulate
 
-    return simulate(load_scenario(SCENARIOS / "paper_circle.yaml"), fmu_dir)
+    def run():
+        return simulate(load_scenario(SCENARIOS / "paper_circle.yaml"), fmu_dir)
+
+    if "PYTEST_XDIST_WORKER" not in os.environ:           # one process: its session fixture is the sharing
+        return run()
+    shared = tmp_path_factory.getbasetemp().parent / "paper_circle_run.pickle"
+    with open(shared.with_suffix(".lock"), "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if not shared.exists():
+            shared.write_bytes(pickle.dumps(run()))
+        return pickle.loads(shared.read_bytes())
 
 
 @pytest.fixture(scope="session")
@@ -57,6 +72,24 @@ def stage_fmu(fmu_dir) -> Path:
 @pytest.fixture(scope="session")
 def controller_fmu(fmu_dir) -> Path:
     return fmu_path("AdaptiveFuzzyController", fmu_dir)
+
+
+#: the test files that take longest, longest first (each file's tests added up, `make test` of 2026-12-19 on the
+#: 2-core machine).  `make test` gives pytest-xdist one whole file at a time (--dist loadfile) in collection order
+#: (--no-loadscope-reorder), so these go first and the short files fill in at the end: by default xdist orders the
+#: files by their number of tests, which sent test_signals_any_moment.py (3 tests, a minute) out last, while the
+#: other core had run out of work.  Only the order matters: a file missing here runs after these, as collected.
+LONGEST_FIRST = ("test_signals_any_moment.py", "test_results_folder.py", "test_dask_backend.py",
+                 "test_pythonfmu_traps.py", "test_supervised_run.py", "test_executor.py", "test_results_unchanged.py",
+                 "test_compare.py", "test_report.py", "test_bounded_memory.py", "test_cosim_run.py",
+                 "test_controllers.py", "test_monolithic.py", "test_master_fmus.py", "test_fmu_capabilities.py",
+                 "test_fmu_strings.py", "test_metrics.py", "test_reference_fmus.py", "test_limits.py")
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """Run the files of LONGEST_FIRST first, in its order; every file's tests stay together and in their order."""
+    rank = {REPO / "tests" / name: k for k, name in enumerate(LONGEST_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path, len(rank)))            # a stable sort
 
 
 #: a test that takes longer than this (call, set-up and tear-down) belongs in `make test` only: mark it slow

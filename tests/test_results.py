@@ -11,8 +11,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from cosim.master.observers import CsvStreamObserver
 from cosim import results
+from cosim.master.observers import CsvStreamObserver
 from cosim.results import float_rows, format_float, write_atomically, write_csv, write_csv_chunks, write_json
 
 

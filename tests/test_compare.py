@@ -5,6 +5,7 @@ import json
 import math
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -213,7 +214,12 @@ def test_sigint_stops_compare_with_nothing_written(fmu_dir, tmp_path):
     process = subprocess.Popen([sys.executable, "-m", "cosim", "compare", str(SCENARIOS / "paper_circle.yaml"),
                                 "--duration", "4", "--fmu-dir", str(fmu_dir), "--out", "cmp"], cwd=tmp_path,
                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    time.sleep(3.0)
+    children = Path(f"/proc/{process.pid}/task/{process.pid}/children")
+    deadline = time.monotonic() + 60
+    while not children.read_text().split():          # the study has started its worker processes
+        assert process.poll() is None and time.monotonic() < deadline, process.communicate()
+        time.sleep(0.05)
+    time.sleep(1.0)
     process.send_signal(signal.SIGINT)
     out, err = process.communicate(timeout=120)
     assert process.returncode == 130, err

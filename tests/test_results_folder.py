@@ -180,7 +180,8 @@ def test_a_read_only_parent_is_refused_within_a_second(fmu_dir, read_only, tmpdi
 @pytest.mark.slow
 def test_a_second_run_into_the_same_folder_is_refused_while_the_first_runs(faulty_fmu, tmp_path, tmpdir_):
     out = tmp_path / "out"
-    scenario = faulty_scenario(tmp_path, faulty_fmu, "sleep", seconds=3.0)
+    # the first run must outlast the second command's start-up, several seconds on a loaded machine
+    scenario = faulty_scenario(tmp_path, faulty_fmu, "sleep", seconds=3.0 + 2.0 * start_up())
     first = start(["run", str(scenario), "--out", str(out)], tmpdir_)
     wait_for_block(out, first)
     second = cosim("run", str(scenario), "--out", str(out), tmpdir=tmpdir_)

@@ -98,13 +98,17 @@ def _print_case(scenario, result, table: bool = True, rows: int | None = None) -
 
 
 def _import_writers() -> None:
-    """What writing a run's files imports (pyplot about 0.3 s, pyarrow), done while the worker runs; an import
-    that fails here fails again where the files are written, and is reported there."""
+    """What reading the rows and writing a run's files import (pandas and pyarrow about 0.5 s, pyplot 0.3 s), done
+    while the worker runs; an import that fails here fails again where the files are written, and is reported
+    there."""
     try:
-        import pyarrow.parquet  # noqa: F401
+        import importlib
 
+        from cosim.studies.case_job import WRITING_IMPORTS
         from cosim.xy.plots import pyplot
 
+        for module in WRITING_IMPORTS:
+            importlib.import_module(module)
         pyplot()
     except Exception:
         pass

@@ -13,10 +13,12 @@ import json
 import os
 import tempfile
 from pathlib import Path
-from typing import IO, Any, Callable, Iterable, Mapping
+from typing import IO, TYPE_CHECKING, Any, Callable, Iterable, Mapping
 
 import numpy as np
-import pandas as pd
+
+if TYPE_CHECKING:                  # imported where a frame is written: the folder of a run needs umask, not pandas
+    import pandas as pd
 
 
 def write_atomically(path: Path, write: Callable[[Path], None]) -> Path:
@@ -59,6 +61,8 @@ def write_csv(path: Path, frame: pd.DataFrame) -> Path:
 
 
 def _csv_ready(frame: pd.DataFrame) -> pd.DataFrame:
+    import pandas as pd
+
     text = [c for c in frame.columns if not pd.api.types.is_numeric_dtype(frame[c])]
     if text:
         frame = frame.assign(**{c: frame[c].astype(object).where(frame[c].notna(), "") for c in text})

@@ -6,7 +6,7 @@ import pandas as pd
 import pytest
 
 from cosim.master.block_recorder import BlockRecorder, RecordedBlock
-from cosim.master.series import FrameSeries, every_kth
+from cosim.master.series import FrameSeries, as_series, every_kth
 from cosim.results import write_csv, write_csv_chunks, write_parquet_chunks
 from cosim.xy.metrics import eq21
 from cosim.xy.names import position, reference
@@ -64,6 +64,21 @@ def test_every_kth_keeps_the_first_and_last_rows_evenly_spaced(tmp_path):
     assert picked["time"].iloc[0] == 0 and picked["time"].iloc[-1] == 100_002 and len(picked) <= 1001
     assert (np.diff(picked["time"].to_numpy()[:-1]) == k).all() and (picked["v"] == 2 * picked["time"]).all()
     assert every_kth(FrameSeries(stage_frame(50)), 1000).equals(stage_frame(50))
+
+
+def test_as_series_wraps_a_frame_and_passes_a_series_through(tmp_path):
+    frame = stage_frame(30)
+    wrapped = as_series(frame)
+    assert isinstance(wrapped, FrameSeries) and wrapped.frame is frame and wrapped.rows == 30
+    recorder = BlockRecorder(tmp_path / "b.block", 10)
+    recorder.start(["rows", "chunks"])                # a frame with these columns is still a frame
+    recorder.observe(0.0, np.array([1.0, 2.0]))
+    recorder.finish()
+    block = RecordedBlock(tmp_path / "b.block")
+    assert as_series(block) is block and as_series(wrapped) is wrapped
+    assert isinstance(as_series(block.to_dataframe()), FrameSeries)
+    empty = as_series(None)
+    assert isinstance(empty, FrameSeries) and empty.rows == 0 and empty.columns == ()
 
 
 def test_a_block_holds_each_row_as_observed_whether_the_row_is_reused_or_not(tmp_path):

@@ -20,13 +20,15 @@ import os
 import struct
 import sys
 from pathlib import Path
-from typing import Iterator, Sequence
+from typing import TYPE_CHECKING, Iterator, Sequence
 
 import numpy as np
-import pandas as pd
 
 from cosim.errors import CosimError, ResultsNotWritten
 from cosim.master.series import CHUNK_ROWS
+
+if TYPE_CHECKING:                  # the worker records without pandas; the supervisor reads the rows as frames
+    import pandas as pd
 
 MAGIC = b"COSIMBK1"
 _HEADER = struct.Struct("<8sqqqq")         # magic, columns, rows, data offset, names length
@@ -154,6 +156,8 @@ class RecordedBlock:
         self.rows = min(rows, complete_rows)
 
     def chunks(self, rows: int = CHUNK_ROWS) -> Iterator[pd.DataFrame]:
+        import pandas as pd
+
         for first in range(0, self.rows, rows):
             count = min(rows, self.rows - first)
             data = np.fromfile(self.path, dtype="<f8", count=count * self._width,
@@ -161,5 +165,7 @@ class RecordedBlock:
             yield pd.DataFrame(data, columns=list(self.columns), index=pd.RangeIndex(first, first + count))
 
     def to_dataframe(self) -> pd.DataFrame:
+        import pandas as pd
+
         frames = list(self.chunks())
         return pd.concat(frames) if frames else pd.DataFrame(columns=list(self.columns))

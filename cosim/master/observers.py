@@ -14,12 +14,14 @@ import csv
 import math
 import os
 from pathlib import Path
-from typing import Protocol, Sequence
+from typing import TYPE_CHECKING, Protocol, Sequence
 
 import numpy as np
-import pandas as pd
 
 from cosim.results import format_float
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 
 class Observer(Protocol):
@@ -75,6 +77,8 @@ class RecordingObserver:
         return self._count
 
     def to_dataframe(self) -> pd.DataFrame:
+        import pandas as pd
+
         frame = pd.DataFrame(self._rows[: self._count].copy(), columns=list(self.columns))
         frame.insert(0, "time", self._times[: self._count].copy())
         return frame

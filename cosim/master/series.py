@@ -8,9 +8,11 @@ bounded number of rows for a figure.
 """
 from __future__ import annotations
 
-from typing import Iterator, Protocol
+import sys
+from typing import TYPE_CHECKING, Iterator, Protocol
 
-import pandas as pd
+if TYPE_CHECKING:                  # a run records and steps without pandas; its frames are made after the steps
+    import pandas as pd
 
 CHUNK_ROWS = 16384
 
@@ -52,8 +54,21 @@ class FrameSeries:
         return self.frame
 
 
+def as_series(data: TimeSeries | pd.DataFrame | None) -> TimeSeries:
+    """``data`` as a ``TimeSeries``: a DataFrame wrapped, ``None`` an empty one.  pandas is imported only for
+    ``None``: a DataFrame exists only once pandas has been imported, and a recorder's series is no DataFrame."""
+    if data is None:
+        import pandas as pd
+
+        return FrameSeries(pd.DataFrame())
+    pandas = sys.modules.get("pandas")
+    return FrameSeries(data) if pandas is not None and isinstance(data, pandas.DataFrame) else data
+
+
 def every_kth(series: TimeSeries, most: int) -> pd.DataFrame:
     """At most about ``most`` rows, evenly spaced, the first and the last included: for figures."""
+    import pandas as pd
+
     if series.rows <= most:
         return series.to_dataframe()
     k = -(-series.rows // (most - 1))

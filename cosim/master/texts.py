@@ -20,12 +20,14 @@ from __future__ import annotations
 import json
 import os
 from pathlib import Path
-from typing import Any, Iterator, Mapping, Sequence
+from typing import TYPE_CHECKING, Any, Iterator, Mapping, Sequence
 
 import numpy as np
-import pandas as pd
 
 from cosim.master.series import CHUNK_ROWS, TimeSeries
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 
 class TextTable:

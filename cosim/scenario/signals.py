@@ -1,8 +1,6 @@
 """The signal readers: a ``kind`` and its keys (``SIGNAL_KEYS``, which the JSON Schema uses too) into a ``Signal``."""
 from __future__ import annotations
 
-import pandas as pd
-
 from cosim.errors import close_matches
 from cosim.models.ranges import FRACTION, NON_NEGATIVE, POSITIVE, Range
 from cosim.models.signals import (
@@ -111,7 +109,10 @@ def _points(r: Reader) -> Signal:
 
 
 def _table(r: Reader) -> Signal:
-    """A column of a CSV file (path relative to the scenario file): a ``time`` column and value columns."""
+    """A column of a CSV file (path relative to the scenario file): a ``time`` column and value columns.  pandas is
+    imported here, not with the module: a scenario without a table loads without it (0.4 s)."""
+    import pandas as pd
+
     r.check_keys(SIGNAL_KEYS["table"])
     name = r.text("file")
     if not name:

@@ -21,10 +21,9 @@ import json
 import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable
+from typing import TYPE_CHECKING, Any, Callable
 
 import numpy as np
-import pandas as pd
 
 from cosim.errors import CosimError, ResultsNotWritten, RunInterrupted
 from cosim.master.system import SystemSpec
@@ -35,10 +34,16 @@ from cosim.studies.stop_signals import StopSignals
 from cosim.studies.supervisor import BLOCK_NAME, run_supervised
 from cosim.studies.worker import portable, rebuilt
 
+if TYPE_CHECKING:
+    import pandas as pd
+
 #: a case that was stopped before its first step: nothing was computed, it is not in the study's table
 NOT_RUN = "not run"
 #: the run options that change no result (they only change what is logged): left out of ``case_key``
 UNKEYED_OPTIONS = ("fmi_log", "step_timeout", "overwrite")
+#: what reading a run's rows and writing its files import (0.5 s), which its steps do not need: a process that
+#: forks many cases (the forkserver, a Dask worker's case server) imports them once, not each case after its steps
+WRITING_IMPORTS = ("pandas", "pyarrow.parquet")
 
 
 @dataclass(frozen=True)

@@ -29,7 +29,7 @@ from dataclasses import dataclass
 from typing import Iterator, Sequence
 
 from cosim.errors import CosimError
-from cosim.studies.case_job import NOT_RUN, CaseJob, CaseOutcome, run_case
+from cosim.studies.case_job import NOT_RUN, WRITING_IMPORTS, CaseJob, CaseOutcome, run_case
 from cosim.studies.executor import CaseEvent, Report
 from cosim.studies.stop_signals import StopSignals
 from cosim.studies.supervisor import KILL_AFTER
@@ -50,7 +50,7 @@ _SOCKET_SUFFIX = len("/pymp-xxxxxxxx/listener-xxxxxxxx")
 
 def _context() -> multiprocessing.context.BaseContext:
     context = multiprocessing.get_context("forkserver")
-    context.set_forkserver_preload(["cosim.studies.local_pool"])
+    context.set_forkserver_preload(["cosim.studies.local_pool", *WRITING_IMPORTS])
     _start_forkserver()
     return context
 

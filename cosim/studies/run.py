@@ -21,10 +21,9 @@ import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Iterator
+from typing import TYPE_CHECKING, Iterator
 
 import numpy as np
-import pandas as pd
 
 from cosim.errors import CosimError, RunInterrupted, ScenarioError
 from cosim.master.algorithms import events
@@ -37,7 +36,7 @@ from cosim.master.fmi.loader import FmuLoader
 from cosim.master.instances import InstanceTerminated
 from cosim.master.observers import OutputInterval, Recorder, RecordingObserver
 from cosim.master.parameters import check_parameters
-from cosim.master.series import FrameSeries, TimeSeries, every_kth
+from cosim.master.series import TimeSeries, as_series, every_kth
 from cosim.master.texts import TextTable, text_columns, with_texts
 from cosim.master.units import column_units
 from cosim.results import write_csv, write_csv_chunks, write_json, write_parquet_chunks
@@ -48,6 +47,9 @@ from cosim.studies.stop_signals import StopSignals
 from cosim.xy import metrics, monolithic, plots
 from cosim.xy.names import FIGURE_COLUMNS
 from cosim.xy.system import build_system
+
+if TYPE_CHECKING:                  # the steps need no pandas: a run's frames are made after them
+    import pandas as pd
 
 
 @dataclass
@@ -72,8 +74,7 @@ class RunResult:
     units: dict[str, str] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        if self.series is None or isinstance(self.series, pd.DataFrame):
-            self.series = FrameSeries(pd.DataFrame() if self.series is None else self.series)
+        self.series = as_series(self.series)
 
     @property
     def results(self) -> pd.DataFrame:
@@ -180,9 +181,7 @@ def simulate(scenario: Scenario, fmu_dir: Path | None = None) -> RunResult:
 def result_of(scenario: Scenario, outcome: Outcome, series: TimeSeries | pd.DataFrame | None,
               texts: list[str] | tuple[str, ...] = ()) -> RunResult:
     """The run's result; ``texts``: the run's String values in code order, which decode its String columns."""
-    if series is None or isinstance(series, pd.DataFrame):
-        series = FrameSeries(pd.DataFrame() if series is None else series)
-    series = with_texts(series, outcome.text_columns, texts)
+    series = with_texts(as_series(series), outcome.text_columns, texts)
     details = {**outcome.details, "fmi_calls": outcome.fmi_calls}
     return RunResult(scenario, series, _eq21(scenario, series), outcome.status, outcome.reason, outcome.wall_time,
                      outcome.error, details, outcome.step_log, units=outcome.units)
@@ -359,6 +358,8 @@ def write_results(result: RunResult, out_dir: Path, figures_in_child: bool = Fal
     out_dir = Path(out_dir)
 
     def chunks():
+        import pandas as pd
+
         return series.chunks() if series.rows else iter([pd.DataFrame(columns=list(series.columns))])
 
     def figures() -> list[Path]:

@@ -7,13 +7,16 @@ recorded points and ``E_s`` its standard deviation with divisor ``n`` (eq. 21.2)
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
-import pandas as pd
 
-from cosim.master.series import FrameSeries, TimeSeries
+from cosim.master.series import TimeSeries, as_series
 from cosim.scenario.xy_setup import AXES
 from cosim.xy.names import position, reference
+
+if TYPE_CHECKING:                  # eq. 21 reads the frames a series gives; it makes one only in tracking_errors
+    import pandas as pd
 
 #: Section 4 of the paper: (mean, standard deviation).
 PAPER = {"x": (0.0488, 0.0647), "y": (0.0530, 0.1347), "contour": (0.079, 0.119)}
@@ -22,6 +25,8 @@ INDEXES = tuple(PAPER)
 
 def tracking_errors(results: pd.DataFrame) -> pd.DataFrame:
     """e = reference - position per axis, from the recorded columns."""
+    import pandas as pd
+
     return pd.DataFrame({"time": results["time"],
                          **{axis: results[reference(axis)] - results[position(axis)] for axis in AXES}})
 
@@ -49,10 +54,6 @@ class _Moments:
         return {"mean": self.mean, "std": math.sqrt(self.m2 / self.n)}
 
 
-def _series(results: pd.DataFrame | TimeSeries) -> TimeSeries:
-    return FrameSeries(results) if isinstance(results, pd.DataFrame) else results
-
-
 def eq21(results: pd.DataFrame | TimeSeries, start: float = 0.0, end: float = math.inf) -> dict[str, dict[str, float]]:
     """Mean and standard deviation (divisor n) of the tracking error per axis and of the contour error.
 
@@ -60,7 +61,7 @@ def eq21(results: pd.DataFrame | TimeSeries, start: float = 0.0, end: float = ma
     """
     moments = {key: _Moments() for key in INDEXES}
     first = last = None
-    for chunk in _series(results).chunks():
+    for chunk in as_series(results).chunks():
         errors = tracking_errors(chunk)
         errors = errors[(errors["time"] >= start) & (errors["time"] <= end)]
         if errors.empty:
@@ -88,7 +89,7 @@ def eq21_or_none(results: pd.DataFrame | TimeSeries, start: float = 0.0, end: fl
 def no_eq21_reason(results: pd.DataFrame | TimeSeries, start: float) -> str | None:
     """Why the built-in system's run has no eq. 21: no recorded point at or after ``start``; None when it has
     points there, or when it is not the built-in system (no reference and position columns)."""
-    series = _series(results)
+    series = as_series(results)
     if not series.rows or not {reference(a) for a in AXES} | {position(a) for a in AXES} <= set(series.columns):
         return None
     end = start

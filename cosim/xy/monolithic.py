@@ -26,10 +26,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Callable, Mapping
+from typing import TYPE_CHECKING, Callable, Mapping
 
 import numpy as np
-import pandas as pd
 
 from cosim.errors import CosimError
 from cosim.master.system import Source, SystemSpec, VariableRef
@@ -38,6 +37,9 @@ from cosim.models.signals import Signal
 from cosim.scenario.xy_setup import AXES
 from cosim.xy.controller_models import ControllerModel, controller_model, refuse_unknown
 from cosim.xy.names import MEASURED, STAGE, controller_name, position
+
+if TYPE_CHECKING:                  # the command line's parser reads SOLVER_METHODS: no pandas for it (0.4 s)
+    import pandas as pd
 
 #: Settings of the stage FMU's own integration, which the monolithic model does not need.
 STAGE_NUMERICS = ("integrator", "max_internal_step")
@@ -408,6 +410,8 @@ def _solution(out_t, out_y, complete, reason, events, evaluations) -> Monolithic
 
 def to_dataframe(model: ClosedLoopModel, solution: MonolithicSolution, record: tuple[str, ...] = ()) -> pd.DataFrame:
     """The solution with the co-simulation's column names, at the solution's times."""
+    import pandas as pd
+
     columns = model.columns(record)
     functions = [model.signal(c) for c in columns]
     data = np.array([[f(t, y) for f in functions] for t, y in zip(solution.times, solution.states)])

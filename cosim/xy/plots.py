@@ -2,12 +2,14 @@
 from __future__ import annotations
 
 from pathlib import Path
-
-import pandas as pd
+from typing import TYPE_CHECKING
 
 from cosim.results import write_atomically
 from cosim.xy.metrics import tracking_errors
 from cosim.xy.names import position, reference
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 
 def pyplot():

@@ -23,11 +23,12 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Callable
 
 import numpy as np
-import pandas as pd
 
 from cosim.errors import CosimError, RunInterrupted
 
 if TYPE_CHECKING:
+    import pandas as pd
+
     from cosim.master.execution import Execution
 
 MIN_FACTOR, MAX_FACTOR = 0.2, 5.0
@@ -83,6 +84,8 @@ class StepLog:
         self.rows.append((time, step, error, accepted, at_min_step))
 
     def to_dataframe(self) -> pd.DataFrame:
+        import pandas as pd
+
         return pd.DataFrame(self.rows, columns=["time", "step", "error", "accepted", "at_min_step"])
 
     @property

@@ -69,10 +69,13 @@ def test_cosim_check_imports_none_of_them(tmp_path, fmu_dir):
 
 
 @pytest.mark.slow
-def test_the_worker_of_cosim_run_steps_without_them_and_the_command_imports_them(tmp_path, fmu_dir):
-    seen = late_imports(tmp_path, "run", str(SCENARIOS / "paper_circle.yaml"), "--duration", "0.01",
+@pytest.mark.parametrize("name, duration", [("paper_circle", "0.01"),
+                                            ("circle_error_controlled", "0.005")])     # its worker sends a step log
+def test_the_worker_of_cosim_run_steps_without_them_and_the_command_imports_them(tmp_path, fmu_dir, name, duration):
+    seen = late_imports(tmp_path, "run", str(SCENARIOS / f"{name}.yaml"), "--duration", duration,
                         "--fmu-dir", str(fmu_dir), "--out", str(tmp_path / "run"))
     assert seen["command before a fork"] == set(), seen       # the worker forked (and stepping) before any
     assert "fork1" not in seen, seen                   # the worker: none of them, in its whole life
     assert {"pandas", "pyarrow", "matplotlib"} <= seen["command"] and "scipy" not in seen["command"]
     assert (tmp_path / "run" / "timeseries.parquet").is_file()
+    assert (tmp_path / "run" / "steps.csv").is_file() == (name == "circle_error_controlled")

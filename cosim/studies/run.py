@@ -144,7 +144,9 @@ class Outcome:
     error: CosimError | None
     wall_time: float
     details: dict
-    step_log: pd.DataFrame | None
+    #: an error-controlled run's steps, as rows: the supervised worker pickles them without pandas (``result_of``
+    #: makes the frame)
+    step_log: StepLog | None
     #: per instance: FMI calls, their total and slowest wall time, and when the slowest was
     fmi_calls: dict
     #: base ticks stepped (0: stopped before the first step, whatever ``output_interval`` recorded)
@@ -183,8 +185,9 @@ def result_of(scenario: Scenario, outcome: Outcome, series: TimeSeries | pd.Data
     """The run's result; ``texts``: the run's String values in code order, which decode its String columns."""
     series = with_texts(as_series(series), outcome.text_columns, texts)
     details = {**outcome.details, "fmi_calls": outcome.fmi_calls}
+    step_log = None if outcome.step_log is None else outcome.step_log.to_dataframe()
     return RunResult(scenario, series, _eq21(scenario, series), outcome.status, outcome.reason, outcome.wall_time,
-                     outcome.error, details, outcome.step_log, units=outcome.units)
+                     outcome.error, details, step_log, units=outcome.units)
 
 
 def cosimulate(scenario: Scenario, fmu_dir: Path | None, recorder: Recorder, loader: FmuLoader,
@@ -257,7 +260,7 @@ def cosimulate(scenario: Scenario, fmu_dir: Path | None, recorder: Recorder, loa
         details["step_control"] = {**dataclasses.asdict(control), "accepted_steps": step_log.accepted,
                                    "rejected_steps": step_log.rejected}
     calls = {name: instance.statistics.as_dict() for name, instance in loader.instances.items()}
-    return Outcome(status, reason, error, wall, details, step_log.to_dataframe() if control else None, calls,
+    return Outcome(status, reason, error, wall, details, step_log if control else None, calls,
                    execution.tick, column_units(system, descriptions), execution.text_columns)
 
 

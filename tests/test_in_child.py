@@ -37,3 +37,18 @@ def test_a_failing_child_leaves_the_figures_to_this_process(tmp_path, monkeypatc
     result = simulate_monolithic(with_overrides(load_scenario(SCENARIOS / "paper_circle.yaml"), duration=0.05))
     written = write_results(result, tmp_path, figures_in_child=True)
     assert (tmp_path / "contour.png").stat().st_size > 1000 and (tmp_path / "axes.png") in written
+
+
+def test_the_child_draws_the_axes_figure_while_this_process_writes_the_files_and_the_contour(tmp_path, monkeypatch):
+    """The longer figure (axes) beside the files and the shorter one (contour): on two cores, the longer half."""
+    import cosim.studies.run as run
+
+    children = []
+    monkeypatch.setattr(run, "in_child", lambda work: children.append(work) or (lambda: True))   # not run yet
+    result = simulate_monolithic(with_overrides(load_scenario(SCENARIOS / "paper_circle.yaml"), duration=0.05))
+    written = write_results(result, tmp_path, figures_in_child=True)
+    assert (tmp_path / "contour.png").is_file() and not (tmp_path / "axes.png").exists()
+    assert [p.name for p in written][-3:] == ["contour.png", "axes.png", "run.json"]
+    (work,) = children
+    work()                                           # what the child would have drawn
+    assert (tmp_path / "axes.png").stat().st_size > 1000

@@ -1,5 +1,6 @@
-"""Work done in a forked child while the parent goes on: ``cosim run`` draws its figures while it writes its
-time series (the figures take about as long as the CSV and Parquet files, and the machine has a second core).
+"""Work done in a forked child while the parent goes on: ``cosim run`` draws its axes figure there while it
+writes its time series and draws the contour figure (the two halves take about as long, and the machine has a
+second core).
 
 The child shares the parent's memory as it was at the fork (the rows, imported modules), does its work and
 leaves with ``os._exit``: none of the parent's clean-up (``finally`` blocks, ``atexit``) runs twice.  The

@@ -355,8 +355,10 @@ PLOT_POINTS = 50_001
 def write_results(result: RunResult, out_dir: Path, figures_in_child: bool = False) -> list[Path]:
     """The run's files; the time series is read a chunk at a time, so memory does not grow with the run.
 
-    ``figures_in_child``: draw the figures in a forked child while this process writes the time series
-    (``in_child.py``; ``cosim run``), the same files; a child that fails leaves them to this process."""
+    ``figures_in_child``: draw the axes figure in a forked child while this process writes the time series and
+    draws the contour figure (``in_child.py``; ``cosim run``), the same files; a child that fails leaves its
+    figure to this process.  The axes figure takes about what the files and the contour take together (0.38 s of
+    CPU against 0.23 and 0.18 for 50,001 rows), so on two cores the writing lasts the longer of the two halves."""
     s, series = result.scenario, result.series
     out_dir = Path(out_dir)
 
@@ -365,13 +367,15 @@ def write_results(result: RunResult, out_dir: Path, figures_in_child: bool = Fal
 
         return series.chunks() if series.rows else iter([pd.DataFrame(columns=list(series.columns))])
 
-    def figures() -> list[Path]:
-        frame = every_kth(series, PLOT_POINTS)
-        return [plots.contour_plot(frame, out_dir / "contour.png", s.name),
-                plots.axes_plot(frame, out_dir / "axes.png", s.name)]
+    def contour() -> Path:
+        return plots.contour_plot(every_kth(series, PLOT_POINTS), out_dir / "contour.png", s.name)
+
+    def axes() -> Path:
+        return plots.axes_plot(every_kth(series, PLOT_POINTS), out_dir / "axes.png", s.name)
 
     drawn = series.rows > 1 and set(FIGURE_COLUMNS) <= set(series.columns)
-    drawing = in_child(figures) if drawn and figures_in_child else None
+    drawing = in_child(axes) if drawn and figures_in_child else None
+    figures: list[Path] = []
     try:
         written = [write_csv_chunks(out_dir / "timeseries.csv", chunks()),
                    write_parquet_chunks(out_dir / "timeseries.parquet", chunks(), result.units)]
@@ -382,10 +386,13 @@ def write_results(result: RunResult, out_dir: Path, figures_in_child: bool = Fal
             note = {"note": result.metrics_note} if result.metrics_note else {}
             written.append(write_json(out_dir / "metrics.json", {**status, "eq21": result.metrics, **note,
                                                                   "paper": metrics.PAPER}))
+        if drawn:
+            figures.append(contour())
     finally:
         done = drawing is not None and drawing()        # the child is waited for, whatever happened here
     if drawn:
-        written += [out_dir / "contour.png", out_dir / "axes.png"] if done else figures()
+        figures.append(out_dir / "axes.png" if done else axes())
+    written += figures
     written.append(write_json(out_dir / "run.json", {
         **status, "scenario": str(s.path), "name": s.name, "duration": s.duration, "step": s.step,
         **result.details, "steps_recorded": series.rows, "wall_time_s": round(result.wall_time, 3),

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import functools
 import math
 import signal
 import threading
@@ -367,11 +368,16 @@ def write_results(result: RunResult, out_dir: Path, figures_in_child: bool = Fal
 
         return series.chunks() if series.rows else iter([pd.DataFrame(columns=list(series.columns))])
 
+    @functools.cache
+    def plotted() -> pd.DataFrame:
+        """The rows the figures draw, read once in each process that draws."""
+        return every_kth(series, PLOT_POINTS)
+
     def contour() -> Path:
-        return plots.contour_plot(every_kth(series, PLOT_POINTS), out_dir / "contour.png", s.name)
+        return plots.contour_plot(plotted(), out_dir / "contour.png", s.name)
 
     def axes() -> Path:
-        return plots.axes_plot(every_kth(series, PLOT_POINTS), out_dir / "axes.png", s.name)
+        return plots.axes_plot(plotted(), out_dir / "axes.png", s.name)
 
     drawn = series.rows > 1 and set(FIGURE_COLUMNS) <= set(series.columns)
     drawing = in_child(axes) if drawn and figures_in_child else None

@@ -12,6 +12,12 @@ if TYPE_CHECKING:
     import pandas as pd
 
 
+#: fixed margins (fractions of the figure), wide enough for the tick labels of these axes (signed values to four
+#: places on the error axis): ``tight_layout`` measured every text first, which cost a third of each figure's time
+CONTOUR_MARGINS = {"left": 0.15, "right": 0.96, "bottom": 0.1, "top": 0.93}
+AXES_MARGINS = {"left": 0.11, "right": 0.97, "bottom": 0.07, "top": 0.95, "hspace": 0.1}
+
+
 def pyplot():
     import matplotlib
 
@@ -32,7 +38,7 @@ def contour_plot(results: pd.DataFrame, path: Path, title: str) -> Path:
     ax.set_title(f"{title}: contour tracking (Fig. 1(a))")
     ax.legend(loc="upper right")
     ax.grid(True, alpha=0.3)
-    fig.tight_layout()
+    fig.subplots_adjust(**CONTOUR_MARGINS)
     write_atomically(path, lambda p: fig.savefig(p, dpi=120, format="png"))
     plt.close(fig)
     return path
@@ -56,7 +62,7 @@ def axes_plot(results: pd.DataFrame, path: Path, title: str) -> Path:
     axes[2].legend(loc="upper right")
     axes[2].grid(True, alpha=0.3)
     axes[0].set_title(f"{title}: X and Y axes (Fig. 1(b))")
-    fig.tight_layout()
+    fig.subplots_adjust(**AXES_MARGINS)
     write_atomically(path, lambda p: fig.savefig(p, dpi=120, format="png"))
     plt.close(fig)
     return path

@@ -74,16 +74,16 @@ def controller_fmu(fmu_dir) -> Path:
     return fmu_path("AdaptiveFuzzyController", fmu_dir)
 
 
-#: the test files that take longest, longest first (each file's tests added up, `make test` of 2026-12-19 on the
+#: the test files that take longest, longest first (each file's tests added up, `make test` of 2026-12-20 on the
 #: 2-core machine).  `make test` gives pytest-xdist one whole file at a time (--dist loadfile) in collection order
 #: (--no-loadscope-reorder), so these go first and the short files fill in at the end: by default xdist orders the
 #: files by their number of tests, which sent test_signals_any_moment.py (3 tests, a minute) out last, while the
 #: other core had run out of work.  Only the order matters: a file missing here runs after these, as collected.
-LONGEST_FIRST = ("test_signals_any_moment.py", "test_results_folder.py", "test_dask_backend.py",
-                 "test_pythonfmu_traps.py", "test_supervised_run.py", "test_executor.py", "test_results_unchanged.py",
-                 "test_compare.py", "test_report.py", "test_bounded_memory.py", "test_cosim_run.py",
-                 "test_controllers.py", "test_monolithic.py", "test_master_fmus.py", "test_fmu_capabilities.py",
-                 "test_fmu_strings.py", "test_metrics.py", "test_reference_fmus.py", "test_limits.py")
+LONGEST_FIRST = ("test_signals_any_moment.py", "test_compare.py", "test_dask_backend.py", "test_results_folder.py",
+                 "test_executor.py", "test_bounded_memory.py", "test_supervised_run.py", "test_results_unchanged.py",
+                 "test_cosim_run.py", "test_master_fmus.py", "test_monolithic.py", "test_bench_floor.py",
+                 "test_pythonfmu_traps.py", "test_report.py", "test_metrics.py", "test_controllers.py",
+                 "test_rerun.py", "test_limits.py", "test_start_up.py", "test_other_tools.py")
 
 
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:

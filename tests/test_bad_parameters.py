@@ -19,6 +19,7 @@ import textwrap
 from pathlib import Path
 
 import pytest
+import warm_command
 from conftest import SCENARIOS
 
 from cosim.interop.export import standalone_system, write_osp, write_ssp
@@ -77,9 +78,8 @@ def test_fmpy_simulate_fmu_raises_and_the_fmus_log_has_the_reason(stage_fmu):
 
 @pytest.mark.slow
 def test_cosim_run_exits_2_with_the_fmus_reason(bad_scenario, fmu_dir, tmp_path):
-    done = subprocess.run([sys.executable, "-m", "cosim", "run", str(bad_scenario), "--duration", "0.1",
-                           "--fmu-dir", str(fmu_dir), "--out", str(tmp_path / "out")],
-                          capture_output=True, text=True, timeout=120)
+    done = warm_command.run(["run", str(bad_scenario), "--duration", "0.1",
+                             "--fmu-dir", str(fmu_dir), "--out", str(tmp_path / "out")], timeout=120)
     assert done.returncode == 2, done.stderr
     assert done.stderr == (f"error: {bad_scenario}: instance 'stage' reported errors during initialization:\n"
                            f"  stage: {REASON}\n")

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import warm_command
 from c_fmus.build import compiler
 from c_hosts.host import build_host, read_points, write_system
 
@@ -106,9 +107,9 @@ def test_the_c_host_runs_the_paper_loop_bit_for_bit_like_cosim_run_jacobi(host, 
     assert done.returncode == 0, done.stderr
     points = np.array(read_points(out))
 
-    run = subprocess.run([sys.executable, "-m", "cosim", "run", str(SCENARIO), "--coupling", "jacobi",
-                          "--duration", str(DURATION), "--fmu-dir", str(fmu_dir), "--out", str(tmp_path / "run")],
-                         capture_output=True, text=True, timeout=120)
+    run = warm_command.run(["run", str(SCENARIO), "--coupling", "jacobi",
+                            "--duration", str(DURATION), "--fmu-dir", str(fmu_dir), "--out", str(tmp_path / "run")],
+                           timeout=120)
     assert run.returncode == 0, run.stderr
     with open(tmp_path / "run" / "timeseries.csv", newline="") as file:      # float(): exact for the shortest repr
         rows = list(csv.DictReader(file))

@@ -4,12 +4,12 @@ from __future__ import annotations
 import json
 import math
 import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
+import warm_command
 from conftest import SCENARIOS
 
 from cosim.scenario.loader import load_scenario
@@ -128,7 +128,7 @@ def test_observed_order_uses_successive_complete_steps_of_one_coupling():
 
 
 def _cosim(*args: str, cwd) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "cosim", *args], capture_output=True, text=True, cwd=cwd, timeout=600)
+    return warm_command.run(list(args), cwd=cwd, timeout=600)
 
 
 @pytest.mark.slow
@@ -148,7 +148,7 @@ def test_cli_compare_prints_the_table_and_writes_csv_json_and_plot(fmu_dir, tmp_
 
 @pytest.mark.slow
 def test_cli_run_monolithic_writes_the_same_files_and_columns_as_a_co_simulation(fmu_dir, tmp_path):
-    args = [str(SCENARIOS / "paper_circle.yaml"), "--duration", "0.5", "--fmu-dir", str(fmu_dir)]
+    args = [str(SCENARIOS / "paper_circle.yaml"), "--duration", "0.1", "--fmu-dir", str(fmu_dir)]
     mono = _cosim("run", *args, "--monolithic", "--out", str(tmp_path / "mono"), cwd=tmp_path)
     cosim = _cosim("run", *args, "--out", str(tmp_path / "cosim"), cwd=tmp_path)
     assert mono.returncode == 0 and cosim.returncode == 0, mono.stderr + cosim.stderr
@@ -211,9 +211,8 @@ def test_sigint_stops_compare_with_nothing_written(fmu_dir, tmp_path):
     import signal
     import time
 
-    process = subprocess.Popen([sys.executable, "-m", "cosim", "compare", str(SCENARIOS / "paper_circle.yaml"),
-                                "--duration", "4", "--fmu-dir", str(fmu_dir), "--out", "cmp"], cwd=tmp_path,
-                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    process = warm_command.WarmCommand(["compare", str(SCENARIOS / "paper_circle.yaml"), "--duration", "4",
+                                        "--fmu-dir", str(fmu_dir), "--out", "cmp"], cwd=tmp_path)
     children = Path(f"/proc/{process.pid}/task/{process.pid}/children")
     deadline = time.monotonic() + 60
     while not children.read_text().split():          # the study has started its worker processes

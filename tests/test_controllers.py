@@ -14,6 +14,7 @@ from cosim.scenario.loader import load_scenario
 from cosim.scenario.settings import with_overrides
 from cosim.scenario.sweep import load_cases
 from cosim.studies.compare import compare
+from cosim.xy.monolithic import SolverSettings
 
 PID_CIRCLE = """
 duration: 1.0
@@ -24,6 +25,13 @@ disturbances:
   x: {kind: constant, value: 10}
   y: {kind: constant, value: 10}
 """
+
+#: the monolithic reference's solver, 100x looser than its default (rtol 1e-10): the positions move by at most
+#: 1.7e-9 (measured, the noisy case), five orders of magnitude below the errors asserted (1.2e-4 and 1.2e-3
+#: against 1.5e-3; the orders unchanged to six digits), and compare's check solve, 100x looser again, still
+#: trusts the whole run (at 1e-6 it would not).  The noise's breakpoint every millisecond restarts the solver
+#: hundreds of times: at 1e-10 the references took 2.5x as long
+REFERENCE = SolverSettings(rtol=1e-8, atol=1e-10)
 
 
 def test_the_pid_fmu_runs_alone_and_integrates_the_error_exactly(fmu_dir):
@@ -47,7 +55,7 @@ def test_pid_co_simulation_converges_to_the_monolithic_model(fmu_dir, tmp_path, 
     path = tmp_path / "pid.yaml"
     path.write_text(textwrap.dedent(PID_CIRCLE) + extra)
     scenario = with_overrides(load_scenario(path), duration=0.5)
-    comparison = compare(scenario, [2e-4, 1e-4], ["gauss-seidel"], fmu_dir)
+    comparison = compare(scenario, [2e-4, 1e-4], ["gauss-seidel"], fmu_dir, settings=REFERENCE)
     coarse, fine = comparison.cases
     for signal in ("stage.x.position", "stage.y.position"):
         assert 0.9 < fine.order[signal] < 1.1
@@ -66,7 +74,7 @@ def test_measurement_noise_reaches_the_controller_in_both(fmu_dir, tmp_path):
     runs = {}
     for name, path in (("quiet", quiet), ("noisy", noisy)):
         scenario = with_overrides(load_scenario(path), duration=0.2)
-        runs[name] = (simulate(scenario, fmu_dir).results, simulate_monolithic(scenario).results)
+        runs[name] = (simulate(scenario, fmu_dir).results, simulate_monolithic(scenario, REFERENCE).results)
     effect = {}
     for k, model in enumerate(("cosim", "mono")):
         effect[model] = (runs["noisy"][k]["stage.x.position"] - runs["quiet"][k]["stage.x.position"]).to_numpy()

@@ -3,12 +3,11 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import subprocess
-import sys
 
 import numpy as np
 import pandas as pd
 import pytest
+import warm_command
 from conftest import SCENARIOS
 from test_supervised_run import wait_for_block
 
@@ -144,9 +143,8 @@ def test_gauss_seidel_order_is_checked(fmu_dir):
 
 @pytest.mark.slow
 def test_cli_run_writes_results_and_prints_the_paper_table(fmu_dir, tmp_path):
-    proc = subprocess.run([sys.executable, "-m", "cosim", "run", str(SCENARIOS / "paper_circle.yaml"),
-                           "--duration", "0.5", "--fmu-dir", str(fmu_dir), "--out", str(tmp_path)],
-                          capture_output=True, text=True, timeout=120)
+    proc = warm_command.run(["run", str(SCENARIOS / "paper_circle.yaml"),
+                             "--duration", "0.5", "--fmu-dir", str(fmu_dir), "--out", str(tmp_path)], timeout=120)
     assert proc.returncode == 0, proc.stderr
     assert "contour" in proc.stdout and "0.0790" in proc.stdout and "0.1190" in proc.stdout
     for name in ("timeseries.csv", "metrics.json", "contour.png", "axes.png", "run.json"):
@@ -158,9 +156,9 @@ def test_cli_run_writes_results_and_prints_the_paper_table(fmu_dir, tmp_path):
 
 @pytest.mark.slow
 def test_cli_exit_code_3_for_a_diverged_run(fmu_dir, tmp_path):
-    proc = subprocess.run([sys.executable, "-m", "cosim", "run", str(SCENARIOS / "paper_circle.yaml"),
-                           "--duration", "4", "--step", "1e-3", "--fmu-dir", str(fmu_dir), "--out", str(tmp_path)],
-                          capture_output=True, text=True, timeout=120)
+    proc = warm_command.run(["run", str(SCENARIOS / "paper_circle.yaml"),
+                             "--duration", "4", "--step", "1e-3", "--fmu-dir", str(fmu_dir), "--out", str(tmp_path)],
+                            timeout=120)
     assert proc.returncode == 3 and "Traceback" not in proc.stderr
     assert "PARTIAL" in proc.stderr and "diverged at t =" in proc.stderr
 
@@ -178,9 +176,8 @@ def test_an_interrupted_run_keeps_its_results_marked_partial(fmu_dir, tmp_path):
     import signal
     import time
 
-    proc = subprocess.Popen([sys.executable, "-m", "cosim", "run", str(SCENARIOS / "paper_circle.yaml"),
-                             "--duration", "60", "--fmu-dir", str(fmu_dir), "--out", str(tmp_path)],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = warm_command.WarmCommand(["run", str(SCENARIOS / "paper_circle.yaml"),
+                                     "--duration", "60", "--fmu-dir", str(fmu_dir), "--out", str(tmp_path)])
     # SIGINT while stepping: once the worker records rows (wait_for_block), 1 s more (thousands of steps here,
     # hundreds on a loaded machine; under 2 % of the 60 s run, so still stepping).  The fixed 8 s wait it replaces
     # stepped 8 s of CPU for nothing and still depended on the load.

@@ -19,6 +19,7 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
+import warm_command
 from conftest import SCENARIOS, load_bench
 
 from cosim.errors import CosimError
@@ -194,7 +195,8 @@ def test_a_bad_dask_option_is_refused_before_anything_starts(address, workers, m
 
 
 def test_a_scheduler_that_does_not_answer_is_an_error_naming_it(monkeypatch):
-    monkeypatch.setattr(backend_module, "CONNECT_TIMEOUT", 1.0)
+    # the message is the claim, not the wait: 0.2 s times out the same way as the 30 s of the product
+    monkeypatch.setattr(backend_module, "CONNECT_TIMEOUT", 0.2)
     with pytest.raises(CosimError) as error, DaskBackend("tcp://127.0.0.1:9"):
         pass
     assert str(error.value).startswith("--dask tcp://127.0.0.1:9: no Dask scheduler answered: ")
@@ -231,9 +233,8 @@ def test_cosim_run_of_a_sweep_on_a_running_scheduler_writes_the_local_pools_tabl
     address = cluster._cluster.scheduler_address
     done = {}
     for name, option in (("local", ["--workers", "2"]), ("dask", ["--dask", address])):
-        done[name] = subprocess.run([sys.executable, "-m", "cosim", "run", str(sweep), "--fmu-dir", str(fmu_dir),
-                                     "--out", str(tmp_path / name), *option], capture_output=True, text=True,
-                                    cwd=tmp_path, timeout=300)
+        done[name] = warm_command.run(["run", str(sweep), "--fmu-dir", str(fmu_dir), "--out", str(tmp_path / name),
+                                       *option], cwd=tmp_path, timeout=300)
         assert done[name].returncode == 0, done[name].stderr
     assert re.fullmatch(rf"the cases run on the Dask scheduler {address} \(2 worker threads\); its dashboard: "
                         r"http://[\w.]+:\d+/status\n", done["dask"].stderr)
@@ -245,7 +246,9 @@ def test_cosim_run_of_a_sweep_on_a_running_scheduler_writes_the_local_pools_tabl
 @pytest.mark.slow
 def test_the_dask_bench_measures_every_figure(fmu_dir):
     bench = load_bench("dask_studies")
-    figures = bench.measure(str(SCENARIOS / "paper_circle.yaml"), cases=2, duration=0.01, rounds=1, fmu_dir=fmu_dir)
+    # one case per study: every figure and every line of the script run as with 8 (a case costs about a second,
+    # its files and figures written, on each of the two backends)
+    figures = bench.measure(str(SCENARIOS / "paper_circle.yaml"), cases=1, duration=0.01, rounds=1, fmu_dir=fmu_dir)
     json.dumps(figures, allow_nan=False)
     assert len(figures["local_pool_s"]) == len(figures["dask_s"]) == 1
     assert figures["ratio_median"] == pytest.approx(figures["dask_s"][0] / figures["local_pool_s"][0])
@@ -264,7 +267,7 @@ def test_ctrl_c_to_the_terminals_group_stops_the_cases_of_a_local_cluster_and_le
     deadline = time.monotonic() + 120
     while not list((tmp_path / "dask-scratch-space").rglob(".timeseries.block")):      # a case is stepping
         assert time.monotonic() < deadline and command.poll() is None
-        time.sleep(0.2)
+        time.sleep(0.05)
     os.killpg(command.pid, signal.SIGINT)                      # as a terminal's Ctrl-C does
     stdout, stderr = command.communicate(timeout=60)
     assert command.returncode == 130, stderr
@@ -272,6 +275,14 @@ def test_ctrl_c_to_the_terminals_group_stops_the_cases_of_a_local_cluster_and_le
     assert re.search(r"error: faulty_none\[duration=100[01]\]: run is PARTIAL: interrupted by the user \(SIGINT\) at "
                      r"t = [\d.]+ s", stderr)
     assert "wrote out/sweep.csv" in stdout
-    time.sleep(1)
-    left = subprocess.run(["ps", "-o", "stat=,args=", "-s", str(command.pid)], capture_output=True, text=True).stdout
-    assert [line for line in left.splitlines() if not line.startswith("Z")] == []     # an orphan's zombie: not running
+    deadline = time.monotonic() + 1.0      # the processes left get 1 s to end; polled, so none left is seen at once
+    while (left := _running_in_session(command.pid)) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert left == []
+
+
+def _running_in_session(leader: int) -> list[str]:
+    """The processes of ``leader``'s session that still run (``ps``'s state and command line); an orphan's zombie
+    runs nothing and is left out."""
+    found = subprocess.run(["ps", "-o", "stat=,args=", "-s", str(leader)], capture_output=True, text=True).stdout
+    return [line for line in found.splitlines() if not line.startswith("Z")]

@@ -8,12 +8,12 @@ import os
 import pickle
 import signal
 import subprocess
-import sys
 import time
 from pathlib import Path
 
 import pandas as pd
 import pytest
+import warm_command
 from conftest import SCENARIOS, load_bench
 
 from cosim.scenario.loader import load_scenario
@@ -30,7 +30,7 @@ SWEEP = "\nsweep:\n  controller.k1: [1, 10, 5]\n"
 
 
 def _cosim(*args: str, cwd) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "cosim", *args], capture_output=True, text=True, cwd=cwd, timeout=600)
+    return warm_command.run(list(args), cwd=cwd, timeout=600)
 
 
 def _sweep(tmp_path: Path, duration: float) -> Path:
@@ -74,9 +74,8 @@ def test_a_temp_dir_too_deep_for_a_unix_socket_still_runs_the_study_and_leaves_n
     deep = tmp_path / ("d" * 60) / ("e" * 40)
     deep.mkdir(parents=True)
     before = set(Path("/tmp").glob("pymp-*"))
-    done = subprocess.run([sys.executable, "-m", "cosim", "run", str(_sweep(tmp_path, 0.01)), "--fmu-dir",
-                           str(fmu_dir), "--workers", "2", "--out", "w"], capture_output=True, text=True,
-                          cwd=tmp_path, timeout=600, env={**os.environ, "TMPDIR": str(deep)})
+    done = warm_command.run(["run", str(_sweep(tmp_path, 0.01)), "--fmu-dir", str(fmu_dir), "--workers", "2",
+                             "--out", "w"], cwd=tmp_path, timeout=600, env={**os.environ, "TMPDIR": str(deep)})
     assert done.returncode == 0, done.stderr
     assert (_table(tmp_path / "w")["status"] == "complete").all() and len(_table(tmp_path / "w")) == 3
     assert list(deep.iterdir()) == [] and not _left_socket_folders(before)
@@ -101,12 +100,11 @@ def _left_socket_folders(before: set[Path]) -> list[Path]:
 
 @pytest.mark.slow
 def test_an_interrupted_sweep_resumes_running_only_the_missing_cases(fmu_dir, tmp_path):
+    """The resumed table equals an uninterrupted run's: the ``--no-resume`` run at the end, which runs every case
+    again into the same folder, is that run (one command fewer than a separate reference run)."""
     sweep = _sweep(tmp_path, 0.4)
-    full = _cosim("run", str(sweep), "--fmu-dir", str(fmu_dir), "--workers", "1", "--out", "full", cwd=tmp_path)
-    assert full.returncode == 0, full.stderr
-    process = subprocess.Popen([sys.executable, "-m", "cosim", "run", str(sweep), "--fmu-dir", str(fmu_dir),
-                                "--workers", "1", "--out", "study"], cwd=tmp_path, stdout=subprocess.PIPE,
-                               stderr=subprocess.PIPE, text=True)
+    process = warm_command.WarmCommand(["run", str(sweep), "--fmu-dir", str(fmu_dir), "--workers", "1", "--out",
+                                        "study"], cwd=tmp_path)
     deadline = time.monotonic() + 120
     while not list(tmp_path.glob(".study.new-*/gains[[]controller.k1=1]/run.json")):   # the first case written
         assert process.poll() is None and time.monotonic() < deadline
@@ -129,11 +127,12 @@ def test_an_interrupted_sweep_resumes_running_only_the_missing_cases(fmu_dir, tm
     assert ("gains[controller.k1=1]: complete in the earlier run in study (same case_key): taken, not run"
             in again.stdout)
     assert (tmp_path / "study" / "gains[controller.k1=1]" / "timeseries.csv").stat().st_ino == first   # linked
-    pd.testing.assert_frame_equal(_table(tmp_path / "study"), _table(tmp_path / "full"))
+    resumed = _table(tmp_path / "study")
     assert pd.read_csv(tmp_path / "study" / "sweep.csv")["wall_time_s"].iloc[0] == stopped["wall_time_s"].iloc[0]
 
     fresh = _cosim("run", str(sweep), "--fmu-dir", str(fmu_dir), "--no-resume", "--out", "study", cwd=tmp_path)
     assert fresh.returncode == 0 and "resumed" not in fresh.stderr and "taken, not run" not in fresh.stdout
+    pd.testing.assert_frame_equal(resumed, _table(tmp_path / "study"))
 
 
 def test_a_case_is_keyed_by_what_it_computes_not_by_where_its_fmus_lie(fmu_dir, tmp_path):
@@ -208,7 +207,9 @@ def test_no_bar_without_a_terminal_or_with_quiet():
 @pytest.mark.slow
 def test_the_studies_bench_measures_every_figure(fmu_dir):
     bench = load_bench("studies")
-    figures = bench.measure(str(SCENARIOS / "paper_circle.yaml"), cases=2, duration=0.01, rounds=1, fmu_dir=fmu_dir)
+    # one case per study: every figure and every line of the script run as with 8 (a case costs about a second,
+    # its files and figures written, on one and on two workers)
+    figures = bench.measure(str(SCENARIOS / "paper_circle.yaml"), cases=1, duration=0.01, rounds=1, fmu_dir=fmu_dir)
     json.dumps(figures, allow_nan=False)
     assert len(figures["one_worker_s"]) == len(figures["two_workers_s"]) == 1
     assert figures["speedup_median"] == pytest.approx(figures["one_worker_s"][0] / figures["two_workers_s"][0])

@@ -7,12 +7,12 @@ from __future__ import annotations
 
 import json
 import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
+import warm_command
 from c_fmus.build import build_stair, compiler
 
 pytestmark = [pytest.mark.skipif(compiler() is None, reason="no C compiler (cc or gcc) on this machine"),
@@ -36,7 +36,7 @@ def scenario(tmp_path: Path, fmu: Path, parameters: str, source: str, instances:
 
 
 def cosim(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "cosim", *args], capture_output=True, text=True, timeout=120)
+    return warm_command.run(list(args), timeout=120)
 
 
 def test_an_fmu_that_ends_its_run_ends_it_normally_as_fmpy_does(stairs, tmp_path):

@@ -13,7 +13,6 @@ import json
 import os
 import signal
 import subprocess
-import sys
 import time
 import zipfile
 from pathlib import Path
@@ -24,6 +23,7 @@ import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
+import warm_command
 from c_fmus.build import build_stair, compiler
 
 from cosim.master.system import Connection, InstanceSpec, SystemSpec, VariableRef
@@ -50,9 +50,8 @@ WIRED = "  connections: [a.label -> b.note]\nrecord: [b.heard, a.counter]\n"
 def run(tmp_path: Path, text: str, *args: str) -> subprocess.CompletedProcess:
     path = tmp_path / "strings.yaml"
     path.write_text(text)
-    return subprocess.run([sys.executable, "-m", "cosim", *args, str(path), *(["--out", str(tmp_path / "out")]
-                                                                          if args == ("run",) else [])],
-                          capture_output=True, text=True, timeout=120)
+    return warm_command.run([*args, str(path), *(["--out", str(tmp_path / "out")]
+                                                                            if args == ("run",) else [])], timeout=120)
 
 
 def by_hand(stair: Path, stop: float, step: float) -> dict[str, list]:
@@ -175,8 +174,7 @@ def test_a_killed_worker_s_partial_results_keep_their_texts_and_units(stair, sta
         "record: [", "record: [stage.x.position, "), duration=100000).replace("coupling:", "step_timeout: 0\ncoupling:")
     path = tmp_path / "strings.yaml"
     path.write_text(text)
-    process = subprocess.Popen([sys.executable, "-m", "cosim", "run", str(path), "--out", str(tmp_path / "out")],
-                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    process = warm_command.WarmCommand(["run", str(path), "--out", str(tmp_path / "out")])
     try:
         worker = _worker_of(process)
         time.sleep(1.5)

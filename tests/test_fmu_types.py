@@ -7,12 +7,12 @@ output); the inputs ``level`` (Integer) and ``enable`` (Boolean) are latched by 
 from __future__ import annotations
 
 import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
+import warm_command
 from c_fmus.build import build_stair, compiler
 
 pytestmark = [pytest.mark.skipif(compiler() is None, reason="no C compiler (cc or gcc) on this machine"),
@@ -27,8 +27,7 @@ def stair(tmp_path_factory) -> Path:
 def run(tmp_path: Path, body: str) -> subprocess.CompletedProcess:
     path = tmp_path / "types.yaml"
     path.write_text("name: types\nduration: 4\nstep: 0.5\ncoupling: jacobi\n" + body)
-    return subprocess.run([sys.executable, "-m", "cosim", "run", str(path), "--out", str(tmp_path / "out")],
-                          capture_output=True, text=True, timeout=120)
+    return warm_command.run(["run", str(path), "--out", str(tmp_path / "out")], timeout=120)
 
 
 def test_integer_and_boolean_values_flow_through_connections_sources_and_record(stair, tmp_path):

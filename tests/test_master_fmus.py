@@ -26,8 +26,14 @@ from cosim.scenario.loader import load_scenario
 from cosim.scenario.settings import with_overrides
 from cosim.studies.compare import differences
 from cosim.studies.run import simulate, simulate_monolithic, write_results
+from cosim.xy.monolithic import SolverSettings
 from cosim.xy.names import POSITIONS
 from cosim.xy.system import build_system
+
+#: the monolithic references' solver, 100x looser than its default (rtol 1e-10), in half the time: the positions
+#: move by at most 2e-9 (measured on 1 and 2 s of paper_circle), five orders of magnitude below the errors
+#: compared here (1.5e-4 to 1e-3) and four below the narrowest margin asserted (1.5e-5)
+REFERENCE = SolverSettings(rtol=1e-8, atol=1e-10)
 
 
 @pytest.fixture(scope="session")
@@ -70,7 +76,7 @@ def test_linear_extrapolation_on_the_stage_loop_cuts_the_jacobi_error_against_th
     linear extrapolation still cuts Jacobi's position error about 3.5 times (measured 1.01e-3 -> 2.89e-4)."""
     scenario = with_overrides(load_scenario(SCENARIOS / "paper_circle.yaml"), duration=1.0, step=1e-4,
                               coupling="jacobi")
-    reference = simulate_monolithic(scenario).results
+    reference = simulate_monolithic(scenario, REFERENCE).results
     error = {}
     for kind in ("zoh", "linear"):
         run = simulate(scenario.with_xy(approximation={"default": kind}), fmu_dir)
@@ -108,12 +114,12 @@ def test_error_control_meets_its_tolerance_with_fewer_steps_than_a_fixed_step(fm
     run = simulate(dataclasses.replace(scenario, step_control=control), fmu_dir)
     assert run.status == "complete"
     log = run.step_log
-    reference = simulate_monolithic(scenario, times=run.results["time"].to_numpy()).results
+    reference = simulate_monolithic(scenario, REFERENCE, times=run.results["time"].to_numpy()).results
     error = max(e[0] for e in differences(run.results, reference, POSITIONS).values())
     assert error < 1.53e-4 * 1.1                     # measured 1.53e-4 (10 % margin); the tolerance asked is local
     fixed = simulate(with_overrides(scenario, step=1e-4), fmu_dir)
-    fixed_error = max(e[0] for e in differences(fixed.results, simulate_monolithic(with_overrides(scenario, step=1e-4)).results,
-                                                POSITIONS).values())
+    fixed_reference = simulate_monolithic(with_overrides(scenario, step=1e-4), REFERENCE).results
+    fixed_error = max(e[0] for e in differences(fixed.results, fixed_reference, POSITIONS).values())
     assert error < fixed_error                       # 1e-4 s is not enough: the equal-error step is smaller
     accepted = int(log["accepted"].sum())
     assert accepted == len(run.results) - 1 and accepted < (len(fixed.results) - 1) / 4

@@ -12,6 +12,7 @@ from xml.etree import ElementTree as ET
 
 import numpy as np
 import pytest
+import warm_command
 from conftest import SCENARIOS
 from fmpy import read_model_description, simulate_fmu
 from fmpy.ssp.ssd import read_ssd
@@ -211,15 +212,15 @@ def test_export_refuses_what_the_generator_cannot_produce(fmu_dir, tmp_path):
 @pytest.mark.slow
 def test_cli_export_and_crosscheck(fmu_dir, tmp_path):
     args = [str(SCENARIOS / "paper_circle.yaml"), "--duration", "0.2", "--fmu-dir", str(fmu_dir)]
-    done = subprocess.run([sys.executable, "-m", "cosim", "export", *args, "--ssp", str(tmp_path / "s.ssp"),
-                           "--osp", str(tmp_path / "osp")], capture_output=True, text=True, timeout=300)
+    done = warm_command.run(["export", *args, "--ssp", str(tmp_path / "s.ssp"),
+                             "--osp", str(tmp_path / "osp")], timeout=300)
     assert done.returncode == 0, done.stderr
     assert (tmp_path / "s.ssp").is_file() and (tmp_path / "osp" / "OspSystemStructure.xml").is_file()
-    done = subprocess.run([sys.executable, "-m", "cosim", "crosscheck", *args, "--tools", "libcosim",
-                           "--out", str(tmp_path / "cc")], capture_output=True, text=True, timeout=300)
+    done = warm_command.run(["crosscheck", *args, "--tools", "libcosim",
+                             "--out", str(tmp_path / "cc")], timeout=300)
     assert done.returncode == 0, done.stderr
     assert "libcosim" in done.stdout and "fmpy-ssp" not in done.stdout
-    done = subprocess.run([sys.executable, "-m", "cosim", "export", *args], capture_output=True, text=True, timeout=60)
+    done = warm_command.run(["export", *args], timeout=60)
     assert done.returncode == 2 and "nothing to export" in done.stderr and "Traceback" not in done.stderr
 
 

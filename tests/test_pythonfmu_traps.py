@@ -15,6 +15,7 @@ from pathlib import Path
 import pytest
 
 from cosim.fmu_build import FmuSource, build_fmu
+from cosim.master.fmi.archive import FmuArchive
 
 SLAVES = Path(__file__).parent / "slaves"
 
@@ -101,11 +102,32 @@ def test_same_module_name_in_two_fmus_runs_the_first_ones_code(tmp_path):
     assert proc.stdout.strip().splitlines()[-1] == "[1.0, 1.0]"   # the second FMU ran the first one's helper
 
 
+#: the smallest host that shows the trap: one pythonfmu instance made and freed through ctypes, then exit (or
+#: release first).  It imports nothing but ctypes (and pythonfmu_exit): under valgrind every import is slow, and
+#: a host running the stage FMU through fmpy.simulate_fmu (numpy and all) took three times as long (15 s a run
+#: against 5 s).  The test extracts the FMU, outside valgrind.
 EXIT_HOST = textwrap.dedent("""
-    import sys
-    from fmpy import simulate_fmu
-    simulate_fmu(sys.argv[1], stop_time=0.001, step_size=0.001, output=["x.position"])
-    if sys.argv[2] == "released":
+    import ctypes, sys
+    library, resources, guid, mode = sys.argv[1:]
+    LOGGER = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_char_p, ctypes.c_int, ctypes.c_char_p, ctypes.c_char_p)
+    ALLOCATE = ctypes.CFUNCTYPE(ctypes.c_void_p, ctypes.c_size_t, ctypes.c_size_t)
+    FREE = ctypes.CFUNCTYPE(None, ctypes.c_void_p)
+    class Callbacks(ctypes.Structure):
+        _fields_ = [("logger", LOGGER), ("allocateMemory", ALLOCATE), ("freeMemory", FREE),
+                    ("stepFinished", ctypes.c_void_p), ("componentEnvironment", ctypes.c_void_p)]
+    libc = ctypes.CDLL(None)
+    libc.calloc.restype, libc.calloc.argtypes = ctypes.c_void_p, [ctypes.c_size_t, ctypes.c_size_t]
+    libc.free.argtypes = [ctypes.c_void_p]
+    callbacks = Callbacks(LOGGER(lambda *_: None), ALLOCATE(libc.calloc), FREE(libc.free), None, None)
+    fmu = ctypes.CDLL(library)
+    fmu.fmi2Instantiate.restype = ctypes.c_void_p
+    fmu.fmi2Instantiate.argtypes = [ctypes.c_char_p, ctypes.c_int, ctypes.c_char_p, ctypes.c_char_p,
+                                    ctypes.POINTER(Callbacks), ctypes.c_int, ctypes.c_int]
+    fmu.fmi2FreeInstance.argtypes = [ctypes.c_void_p]
+    instance = fmu.fmi2Instantiate(b"probe", 1, guid.encode(), resources.encode(), ctypes.byref(callbacks), 0, 0)
+    assert instance, "fmi2Instantiate failed"
+    fmu.fmi2FreeInstance(instance)
+    if mode == "released":
         from cosim.master.fmi import pythonfmu_exit
         assert pythonfmu_exit.release_all() == 1
 """)
@@ -113,18 +135,24 @@ EXIT_HOST = textwrap.dedent("""
 
 @pytest.mark.slow
 @pytest.mark.skipif(shutil.which("valgrind") is None, reason="needs valgrind to see the use after free")
-def test_exit_time_double_release_is_reproduced_and_avoided(stage_fmu, tmp_path):
+def test_exit_time_double_release_is_reproduced_and_avoided(probe_fmu, tmp_path):
     """pythonfmu 0.7.0 frees its interpreter state twice at process exit; cosim resets it first.
 
     The corruption aborts only some runs ("corrupted double-linked list"), so the test
     looks at it directly: valgrind sees finalizePythonInterpreter read freed memory.
+    Every pythonfmu FMU carries the same export library, so the trap probe's instance shows it.
     """
+    archive = FmuArchive.open(probe_fmu, tmp_path)
+    host_arguments = [str(archive.unzip_dir / archive.binary), (archive.unzip_dir / "resources").as_uri(),
+                      archive.model_description.guid]
+
     def invalid_reads_in_finalizer(mode: str) -> int:
         log = tmp_path / f"{mode}.log"
         # --undef-value-errors=no: a read of freed memory is an addressability error, which memcheck still
-        # reports; not tracking undefined values makes each run about twice as fast
-        proc = subprocess.run(["valgrind", "--undef-value-errors=no", f"--log-file={log}", sys.executable, "-c",
-                               EXIT_HOST, str(stage_fmu), mode],
+        # reports; not tracking undefined values makes each run about twice as fast.  --leak-check=no: no
+        # leak search of the whole heap at exit, which the count does not read
+        proc = subprocess.run(["valgrind", "--undef-value-errors=no", "--leak-check=no", f"--log-file={log}",
+                               sys.executable, "-c", EXIT_HOST, *host_arguments, mode],
                               capture_output=True, text=True, timeout=300, env={**os.environ, "PYTHONMALLOC": "malloc"})
         assert proc.returncode == 0, proc.stderr
         return log.read_text().count("finalizePythonInterpreter")

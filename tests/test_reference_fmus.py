@@ -3,13 +3,12 @@ the Modelica Association's Reference-FMUs project) in this master, against ``fmp
 nobody here wrote, Integer, Boolean and Enumeration variables included."""
 from __future__ import annotations
 
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
+import warm_command
 
 REFERENCE = Path(__file__).resolve().parents[2] / "shared" / "fixtures" / "reference-fmus"
 pytestmark = [pytest.mark.skipif(not REFERENCE.is_dir(), reason=f"needs the Reference FMUs ({REFERENCE})"),
@@ -21,8 +20,7 @@ def run(tmp_path: Path, name: str, duration: float, step: float, record: list[st
     path.write_text(f"name: {name}\nduration: {duration}\nstep: {step}\nsystem:\n  instances:\n"
                     f"    - {{name: m, fmu: {REFERENCE / (name + '.fmu')}}}\n{sources}"
                     f"record: [{', '.join('m.' + r for r in record)}]\n")
-    done = subprocess.run([sys.executable, "-m", "cosim", "run", str(path), "--out", str(tmp_path / name)],
-                          capture_output=True, text=True, timeout=120)
+    done = warm_command.run(["run", str(path), "--out", str(tmp_path / name)], timeout=120)
     assert done.returncode == 0, done.stderr
     return pd.read_csv(tmp_path / name / "timeseries.csv")
 

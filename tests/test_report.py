@@ -12,7 +12,7 @@ from conftest import SCENARIOS
 from cosim.studies.report import VARIANTS, write_report
 from cosim.xy.metrics import PAPER
 
-#: every test here reads the page of one report run (about 8 s)
+#: every test here reads the page of one report run (about 9 s here)
 pytestmark = pytest.mark.slow
 
 PAPER_SCENARIOS = sorted(p.stem for p in SCENARIOS.glob("paper*.yaml"))
@@ -20,8 +20,11 @@ PAPER_SCENARIOS = sorted(p.stem for p in SCENARIOS.glob("paper*.yaml"))
 
 @pytest.fixture(scope="module")
 def report(fmu_dir, tmp_path_factory):
+    """Every paper scenario run for 0.1 s: what the page shows of its runs does not depend on their length, and
+    at 0.1 s each eq. 21 figure still tells the runs apart (co-simulation and monolithic differ in the fourth
+    decimal, as over 0.4 s); 0.4 s took a third more CPU time, mostly in the monolithic solves."""
     out = tmp_path_factory.mktemp("report")
-    return write_report(out, SCENARIOS, fmu_dir, duration=0.4)
+    return write_report(out, SCENARIOS, fmu_dir, duration=0.1)
 
 
 def _row(text: str, label: str) -> list[str]:

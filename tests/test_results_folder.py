@@ -1,6 +1,6 @@
 """A results folder holds exactly one run: `cosim run` replaces it as a whole, refuses what is not a run, locks it.
 
-Each test runs the command line as a user does, with a TMPDIR of its own, and
+Each test runs the command line as a user does (forked warm: ``warm_command.py``), with a TMPDIR of its own, and
 checks the exit code, the exact message, the files left and that no
 temporary folder (``.X.new-*``, ``.X.old-*``, ``cosim_*``) is left behind.
 A full disk is a file size limit (``RLIMIT_FSIZE``: Python ignores SIGXFSZ,
@@ -11,17 +11,17 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-import resource
 import signal
 import subprocess
-import sys
+import tempfile
 import time
 from pathlib import Path
 
 import pandas as pd
 import pytest
 from conftest import SCENARIOS
-from test_supervised_run import cosim, faulty_scenario, run_json, start, wait_for_block
+from test_supervised_run import faulty_scenario, run_json, wait_for_block
+from warm_command import cosim, start
 
 from cosim.scenario.sweep import load_cases
 
@@ -105,10 +105,10 @@ def not_a_run(tmp_path: Path) -> Path:
 
 
 def start_up() -> float:
-    """The wall time of `cosim run --help` on this machine now: the interpreter, the imports, the parser (the
-    machine may be loaded, so "within a second" is measured from what a command costs here anyway)."""
+    """The wall time of `cosim run --help` (forked warm, as the tests' commands) on this machine now: the parser
+    (the machine may be loaded, so "within a second" is measured from what a command costs here anyway)."""
     started = time.monotonic()
-    subprocess.run([sys.executable, "-m", "cosim", "run", "--help"], capture_output=True, check=True)
+    assert cosim("run", "--help", tmpdir=Path(tempfile.gettempdir())).returncode == 0
     return time.monotonic() - started
 
 
@@ -223,13 +223,19 @@ def test_a_sweep_into_another_sweeps_folder_keeps_only_its_own_cases(fmu_dir, tm
     assert done.returncode == 0, done.stderr
     old_cases = [case.name for case in load_cases(SCENARIOS / "pid_vs_fuzzy.yaml")]
     assert names(out) == sorted([*old_cases, "run.json", "sweep.csv", "sweep.parquet"])
-    done = paper_run(out, fmu_dir, tmpdir_, "sweep_gains.yaml")
+    # another sweep, of three cases (sweep_gains.yaml's 8 showed the same at twice the cost): none of the first's
+    sweep = tmp_path / "sweep_k1.yaml"
+    text = (SCENARIOS / "sweep_gains.yaml").read_text()
+    sweep.write_text(text[:text.index("\nsweep:") + 1].replace("name: sweep_gains", "name: sweep_k1")
+                     + "sweep:\n  controller.k1: [1, 5, 10]\n")
+    done = cosim("run", str(sweep), "--duration", "0.05", "--fmu-dir", str(fmu_dir), "--out", str(out), tmpdir=tmpdir_)
     assert done.returncode == 0, done.stderr
-    cases = [case.name for case in load_cases(SCENARIOS / "sweep_gains.yaml")]
-    assert len(cases) == 8 and names(out) == sorted([*cases, "run.json", "sweep.csv", "sweep.parquet"])
-    assert len(pd.read_csv(out / "sweep.csv")) == 8
+    cases = [case.name for case in load_cases(sweep)]
+    assert len(cases) == 3 and not set(cases) & set(old_cases)
+    assert names(out) == sorted([*cases, "run.json", "sweep.csv", "sweep.parquet"])
+    assert len(pd.read_csv(out / "sweep.csv")) == 3
     record = json.loads((out / "run.json").read_text())
-    assert record["status"] == "complete" and "sweep_gains.yaml" in json.dumps(record)
+    assert record["status"] == "complete" and "sweep_k1.yaml" in json.dumps(record)
     assert all(run_json(out / case)["status"] == "complete" for case in cases)
     assert_no_leftovers(out, tmpdir_)
 
@@ -261,12 +267,6 @@ def test_the_next_run_removes_the_folders_of_a_killed_supervisor(faulty_fmu, tmp
 
 # -- a full disk ---------------------------------------------------------------------------------------------------
 
-def file_size_limit(limit: int):
-    def apply() -> None:
-        resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
-    return apply
-
-
 #: paper_circle for 2 s: a block of 1.0 MiB for its rows, a 2.2 MB timeseries.csv; the FMU's library is 0.35 MB
 FULL_DISK = {
     "the rows' block": (600_000, "error: {scenario}: cannot reserve 1.0 MiB for the results in {out}: "
@@ -286,7 +286,7 @@ def test_a_disk_that_fills_gives_exit_3_one_line_and_no_file_claiming_complete(f
         assert paper_run(out, fmu_dir, tmpdir_).returncode == 0
         message += ", the earlier run there is as it was"
     before = fingerprint(out) if earlier else None
-    done = paper_run(out, fmu_dir, tmpdir_, "paper_circle.yaml", "2", preexec_fn=file_size_limit(limit))
+    done = paper_run(out, fmu_dir, tmpdir_, "paper_circle.yaml", "2", limits={"RLIMIT_FSIZE": limit})
     assert done.returncode == 3, done.stderr
     assert done.stderr == message.format(scenario=SCENARIOS / "paper_circle.yaml", out=out) + "\n"
     if earlier:

@@ -2,11 +2,10 @@
 from __future__ import annotations
 
 import math
-import subprocess
-import sys
 import textwrap
 
 import pytest
+import warm_command
 from conftest import SCENARIOS
 
 from cosim.errors import ScenarioError
@@ -117,8 +116,7 @@ def test_overrides_are_checked_like_the_file():
 def test_cli_reports_bad_input_without_traceback_and_writes_nothing(tmp_path):
     path = _write(tmp_path, MINIMAL + "stepp: 1\n")
     out = tmp_path / "out"
-    proc = subprocess.run([sys.executable, "-m", "cosim", "run", str(path), "--out", str(out)],
-                          capture_output=True, text=True, timeout=60)
+    proc = warm_command.run(["run", str(path), "--out", str(out)], timeout=60)
     assert proc.returncode == 2
     assert "Traceback" not in proc.stderr
     assert f"error: {path}: line 7, column 1: stepp: unknown key; did you mean 'step'?" in proc.stderr
@@ -126,9 +124,8 @@ def test_cli_reports_bad_input_without_traceback_and_writes_nothing(tmp_path):
 
 
 def test_cli_reports_a_missing_fmu(tmp_path):
-    proc = subprocess.run([sys.executable, "-m", "cosim", "run", str(SCENARIOS / "paper.yaml"),
-                           "--fmu-dir", str(tmp_path), "--out", str(tmp_path / "out")],
-                          capture_output=True, text=True, timeout=60)
+    proc = warm_command.run(["run", str(SCENARIOS / "paper.yaml"),
+                             "--fmu-dir", str(tmp_path), "--out", str(tmp_path / "out")], timeout=60)
     assert proc.returncode == 2 and "Traceback" not in proc.stderr
     assert "FMU not found" in proc.stderr and "cosim build-fmus" in proc.stderr
 
@@ -171,8 +168,8 @@ def test_cli_check_of_an_error_controlled_scenario_shows_the_step_bounds_and_the
 
 @pytest.mark.slow
 def test_cli_check_validates_and_prints_the_preflight_report(fmu_dir, tmp_path):
-    proc = subprocess.run([sys.executable, "-m", "cosim", "check", str(SCENARIOS / "paper_circle.yaml"),
-                           "--fmu-dir", str(fmu_dir)], capture_output=True, text=True, timeout=120)
+    proc = warm_command.run(["check", str(SCENARIOS / "paper_circle.yaml"),
+                             "--fmu-dir", str(fmu_dir)], timeout=120)
     assert proc.returncode == 0, proc.stderr
     out = proc.stdout
     assert "valid; 10 s, step 0.0002 s, gauss-seidel" in out
@@ -183,8 +180,7 @@ def test_cli_check_validates_and_prints_the_preflight_report(fmu_dir, tmp_path):
     assert "gauss-seidel: yes, order stage, controller_x, controller_y" in out
     assert "error-controlled steps: yes (round trip reproduces every output exactly)" in out
     bad = _write(tmp_path, MINIMAL + "approximation: {stage.x.T_L: linear}\n")
-    proc = subprocess.run([sys.executable, "-m", "cosim", "check", str(bad), "--fmu-dir", str(fmu_dir)],
-                          capture_output=True, text=True, timeout=120)
+    proc = warm_command.run(["check", str(bad), "--fmu-dir", str(fmu_dir)], timeout=120)
     assert proc.returncode == 2 and "approximation.stage.x.T_L: no connection feeds this input" in proc.stderr
     assert "Traceback" not in proc.stderr
 
@@ -216,8 +212,8 @@ def test_cli_runs_a_sweep_and_writes_one_table(fmu_dir, tmp_path):
 
     path = _write(tmp_path, MINIMAL + "sweep:\n  controller.k2: [10, 1]\n")
     out = tmp_path / "out"
-    proc = subprocess.run([sys.executable, "-m", "cosim", "run", str(path), "--duration", "0.05", "--out", str(out),
-                           "--fmu-dir", str(fmu_dir)], capture_output=True, text=True, timeout=300)
+    proc = warm_command.run(["run", str(path), "--duration", "0.05", "--out", str(out),
+                             "--fmu-dir", str(fmu_dir)], timeout=300)
     assert proc.returncode == 0, proc.stderr
     table = pd.read_csv(out / "sweep.csv")
     assert list(table["case"]) == ["s[controller.k2=10]", "s[controller.k2=1]"]
@@ -229,8 +225,8 @@ def test_cli_runs_a_sweep_and_writes_one_table(fmu_dir, tmp_path):
 def test_a_sweep_is_checked_whole_before_any_case_runs_and_names_the_bad_case(fmu_dir, tmp_path):
     path = _write(tmp_path, MINIMAL + 'sweep:\n  parameters.controller_x.k2: [3.0, "abc"]\n')
     out = tmp_path / "out"
-    proc = subprocess.run([sys.executable, "-m", "cosim", "run", str(path), "--duration", "0.01", "--out", str(out),
-                           "--fmu-dir", str(fmu_dir)], capture_output=True, text=True, timeout=300)
+    proc = warm_command.run(["run", str(path), "--duration", "0.01", "--out", str(out),
+                             "--fmu-dir", str(fmu_dir)], timeout=300)
     assert proc.returncode == 2 and "Traceback" not in proc.stderr
     assert "(s[parameters.controller_x.k2=abc])" in proc.stderr and "k2 is Real; expected a finite number" in proc.stderr
     assert not out.exists()
@@ -258,8 +254,8 @@ def test_error_control_refusals_are_bad_input_with_nothing_written(fmu_dir, tmp_
              "the duration 1 s must be a whole number of min_step 0.003 s")):
         path = _write(tmp_path, MINIMAL + extra)
         out = tmp_path / "out"
-        proc = subprocess.run([sys.executable, "-m", "cosim", "run", str(path), "--out", str(out),
-                               "--fmu-dir", str(fmu_dir)], capture_output=True, text=True, timeout=300)
+        proc = warm_command.run(["run", str(path), "--out", str(out),
+                                 "--fmu-dir", str(fmu_dir)], timeout=300)
         assert proc.returncode == 2 and message in proc.stderr and "Traceback" not in proc.stderr, proc.stderr
         assert not out.exists()
 

@@ -2,11 +2,10 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 
 import jsonschema
 import pytest
+import warm_command
 import yaml
 from conftest import REPO, SCENARIOS
 
@@ -24,7 +23,7 @@ def _document(path):
 
 def test_the_schema_is_valid_and_printed_by_the_command_line():
     jsonschema.Draft202012Validator.check_schema(SCHEMA)
-    done = subprocess.run([sys.executable, "-m", "cosim", "schema"], capture_output=True, text=True, timeout=60)
+    done = warm_command.run(["schema"], timeout=60)
     assert done.returncode == 0 and json.loads(done.stdout) == SCHEMA
 
 

@@ -1,14 +1,13 @@
 """SIGINT and SIGTERM at any moment of `cosim run` end it cleanly: 130 or 143, one line, consistent files.
 
-The slow test sends real signals at seeded random delays over the whole of a
-1.5 s run of paper_circle (long enough that stepping is a third of the command: at 0.5 s,
-after the master became twice as fast, one trial in 36 landed in it) (one delay in each of TRIALS equal slices of the run, so
-that no stretch of it goes unprobed), from the moment the command's handlers are in place
-(the imports, loading the scenario, loading and
-initializing the FMUs in the worker, stepping, writing the CSV and the plots,
-swapping the folder in) and checks every outcome.  Half the trials run into a
-folder that holds an earlier run, which must either stay as it was or be
-replaced as a whole.
+The slow test sends real signals at seeded random delays over the whole of a 1.5 s run of paper_circle (long
+enough that stepping is a third of the command: at 0.5 s, after the master became twice as fast, one trial in
+36 landed in it), one delay in each of TRIALS equal slices of the run, so that no stretch of it goes unprobed,
+from the moment the command's handlers are in place: loading the scenario, loading and initializing the FMUs in
+the worker, stepping, writing the CSV and the plots, swapping the folder in.  Those commands are forked warm
+(``warm_command.py``), which skips the interpreter's start and the imports; COLD_TRIALS more delays fall in the
+start of `python -m cosim` commands, which has them.  The test checks every outcome.  Half the trials run into
+a folder that holds an earlier run, which must either stay as it was or be replaced as a whole.
 """
 from __future__ import annotations
 
@@ -19,20 +18,35 @@ import shutil
 import signal
 import statistics
 import subprocess
+import sys
 import time
 from pathlib import Path
+from typing import Any, Callable
 
 import pandas as pd
 import pytest
+import warm_command
 from conftest import SCENARIOS
-from test_supervised_run import run_json, start
+from test_supervised_run import run_json
 
 SEED = 20240611
+#: warm commands (``warm_command.py``), one signal in each of TRIALS slices of the whole run; cold ones
+#: (`python -m cosim`), one in each of COLD_TRIALS slices of the first COLD_SPAN of theirs (the interpreter's
+#: start-up, the imports and the loading, about a fifth of a run: what the warm ones skip)
 TRIALS = 36
+COLD_TRIALS = 8
+COLD_SPAN = 0.4
 CODES = {signal.SIGINT: 130, signal.SIGTERM: 143}
 REASONS = {signal.SIGINT: "interrupted by the user (SIGINT)", signal.SIGTERM: "stopped by SIGTERM"}
 #: a file of the earlier run in the folder: it must vanish with the run, or stay with it
 OLD_MARK = "from_the_old_run.txt"
+
+
+def start(args: list[str], tmpdir: Path) -> subprocess.Popen:
+    """`python -m cosim ARGS` itself, not forked warm as the other tests' commands: the imports are a phase too."""
+    env = {**os.environ, "TMPDIR": str(tmpdir)}
+    return subprocess.Popen([sys.executable, "-m", "cosim", *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, env=env)
 
 
 def fingerprint(folder: Path) -> dict[str, str]:
@@ -106,43 +120,56 @@ def outcome_problems(code: int, stderr: str, out: Path, old: dict[str, str] | No
     return problems
 
 
+def calibrate(starter: Callable[[list[str], Path], Any], args: list[str], outs: list[Path], tmpdir: Path) -> float:
+    """The length of a run as the trials see it: two at a time, from the handlers in place to the end."""
+    runs = [starter([*args, "--out", str(out)], tmpdir) for out in outs]
+    began = [wait_for_handlers(process) for process in runs]
+    for process in runs:
+        _, stderr = process.communicate(timeout=60)
+        assert process.returncode == 0, stderr
+    return time.monotonic() - min(began)
+
+
 @pytest.mark.slow
 def test_sigint_and_sigterm_at_random_moments_end_every_run_cleanly(fmu_dir, tmp_path):
     tmpdir = tmp_path / "tmp"
     tmpdir.mkdir()
     args = ["run", str(SCENARIOS / "paper_circle.yaml"), "--duration", "1.5", "--fmu-dir", str(fmu_dir)]
     reference = tmp_path / "reference"
-    # the length of a run as the trials see it: two at a time, from the handlers in place to the end
-    calibration = [start([*args, "--out", str(out)], tmpdir) for out in (reference, tmp_path / "reference2")]
-    began = [wait_for_handlers(process) for process in calibration]
-    for process in calibration:
-        _, stderr = process.communicate(timeout=60)
-        assert process.returncode == 0, stderr
-    whole_run = time.monotonic() - min(began)
-    shutil.rmtree(tmp_path / "reference2")
+    starters = {"warm": warm_command.start, "cold": start}
+    lengths = {"cold": [calibrate(start, args, [reference, tmp_path / "reference2"], tmpdir)],
+               "warm": [calibrate(warm_command.start, args, [tmp_path / "reference3", tmp_path / "reference4"],
+                                  tmpdir)]}
+    for other in ("reference2", "reference3", "reference4"):
+        shutil.rmtree(tmp_path / other)
     (reference / OLD_MARK).write_text("an earlier run's file\n")
-    # one moment in each slice [k, k + 1) / TRIALS of a run, from the moment the command's handlers are in place
-    # (wait_for_handlers): no gap between two moments is over 2/36 of the run, while 36 uniform ones leave one of
-    # about ln(36)/36 = 0.10 of it, and the stepping (about a third of the run) gets its share.  The length of a run follows the machine's load (other tests run beside this
-    # one): the median of the last whole runs seen (the calibration's and the trials' that ran to their end)
+    # one moment in each slice [k, k + 1) / TRIALS of a warm command's run, from the moment its handlers are in
+    # place (wait_for_handlers): no gap between two moments is over 2/36 of the run, while 36 uniform ones leave
+    # one of about ln(36)/36 = 0.10 of it, and the stepping (about a third of the run) gets its share.  A warm
+    # command skips the interpreter's start and the imports: COLD_TRIALS moments in the first COLD_SPAN of a
+    # cold command's run (`python -m cosim`), which holds them.  The length of a run follows the machine's load
+    # (other tests run beside this one): the median of the last whole runs of its kind seen (the calibration's
+    # and the trials' that ran to their end)
     rng = random.Random(SEED)
-    trials = [(k, (k + rng.random()) / TRIALS, rng.choice(list(CODES)), rng.random() < 0.5) for k in range(TRIALS)]
+    trials = [("warm", (k + rng.random()) / TRIALS) for k in range(TRIALS)]
+    trials += [("cold", COLD_SPAN * (k + rng.random()) / COLD_TRIALS) for k in range(COLD_TRIALS)]
+    trials = [(k, kind, fraction, rng.choice(list(CODES)), rng.random() < 0.5)
+              for k, (kind, fraction) in enumerate(trials)]
     rng.shuffle(trials)                                   # the slices in a random order, two runs at a time
-    lengths = [whole_run]
     failures, seen = [], {"nothing was written": 0, "partial": 0, "complete": 0, "finished": 0}
-    for pair in range(0, TRIALS, 2):                      # two runs at a time: the machine has two cores
-        run_length = statistics.median(lengths[-4:])
+    for pair in range(0, len(trials), 2):                 # two runs at a time: the machine has two cores
         running = []
-        for k, fraction, signum, over_old in trials[pair:pair + 2]:
+        for k, kind, fraction, signum, over_old in trials[pair:pair + 2]:
             out = tmp_path / f"out{k}"
             old = None
             if over_old:
                 shutil.copytree(reference, out)
                 old = fingerprint(out)
-            process = start([*args, "--out", str(out)], tmpdir)
-            running.append((k, fraction * run_length, signum, out, old, process, wait_for_handlers(process)))
+            process = starters[kind]([*args, "--out", str(out)], tmpdir)
+            delay = fraction * statistics.median(lengths[kind][-4:])
+            running.append((k, kind, delay, signum, out, old, process, wait_for_handlers(process)))
         alive = {}
-        for k, delay, signum, out, old, process, began in sorted(running, key=lambda r: r[1]):
+        for k, kind, delay, signum, out, old, process, began in sorted(running, key=lambda r: r[2]):
             time.sleep(max(0.0, began + delay - time.monotonic()))
             alive[k] = process.poll() is None
             if alive[k]:
@@ -153,22 +180,22 @@ def test_sigint_and_sigterm_at_random_moments_end_every_run_cleanly(fmu_dir, tmp
                 if k not in ended and process.poll() is not None:
                     ended[k] = time.monotonic() - began
             time.sleep(0.002)
-        for k, delay, signum, out, old, process, began in running:
+        for k, kind, delay, signum, out, old, process, began in running:
             _, stderr = process.communicate(timeout=60)
             problems = outcome_problems(process.returncode, stderr, out, old, signum, alive[k])
             if problems:
-                failures.append(f"trial {k}: {signal.Signals(signum).name} after {delay:.3f} s (seed {SEED}): "
+                failures.append(f"trial {k} ({kind}): {signal.Signals(signum).name} after {delay:.3f} s (seed {SEED}): "
                                 f"exit {process.returncode}: {'; '.join(problems)}; stderr: {stderr[-400:]!r}")
             elif not alive[k]:
                 seen["finished"] += 1
-                lengths.append(ended[k])
+                lengths[kind].append(ended[k])
             elif not (out / "run.json").is_file() or (old is not None and fingerprint(out) == old):
                 seen["nothing was written"] += 1
             else:
                 status = run_json(out)["status"]
                 seen[status] += 1
                 if status == "complete":                  # stopped while writing: it ran to its end
-                    lengths.append(ended[k])
+                    lengths[kind].append(ended[k])
     assert not failures, "\n".join(failures)
     assert sorted(os.listdir(tmpdir)) == []                       # every temp folder was removed
     # the delays spread over the phases: some trials stopped before a step, some with rows, some while writing

@@ -1,6 +1,6 @@
 """`cosim run` survives its FMUs: each fault of the faulty FMU, run under the supervised worker.
 
-Each test runs the command line as a user does and checks the exit code, the
+Each test runs the command line as a user does (forked warm: ``warm_command.py``) and checks the exit code, the
 one-line message, the files and their status, and that no temporary folder
 is left behind.
 """
@@ -10,14 +10,15 @@ import json
 import os
 import signal
 import subprocess
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
+from warm_command import WarmCommand, cosim, start
 
+from cosim.errors import CosimError
 from cosim.master.block_recorder import BlockRecorder, RecordedBlock
 
 
@@ -28,13 +29,6 @@ def faulty_scenario(tmp_path: Path, fmu: Path, fault: str, fault_time: float = 0
                     f"    - {{name: faulty_x, fmu: {fmu}, parameters: {{fault: {fault}, fault_time: {fault_time}, "
                     f"fault_seconds: {seconds}}}}}\nrecord: [faulty_x.x]\n")
     return path
-
-
-def cosim(*args: str, tmpdir: Path, **kwargs) -> subprocess.CompletedProcess:
-    """`cosim ...` with its own TMPDIR, so the test sees every temporary folder it leaves."""
-    env = {**os.environ, "TMPDIR": str(tmpdir)}
-    return subprocess.run([sys.executable, "-m", "cosim", *args], capture_output=True, text=True, env=env,
-                          timeout=120, **kwargs)
 
 
 @pytest.fixture
@@ -130,18 +124,36 @@ def test_a_hung_fmu_is_stopped_after_the_step_timeout(faulty_fmu, tmp_path, tmpd
     assert list(tmpdir_.iterdir()) == []
 
 
-def wait_for_block(out: Path, process: subprocess.Popen) -> None:
-    """Until the run's worker records rows (it is past loading the FMUs)."""
+def wait_for_block(out: Path, process: subprocess.Popen | WarmCommand, rows: int = 0) -> None:
+    """Until the run's worker records rows (it is past loading the FMUs), and at least ``rows`` of them."""
     deadline = time.monotonic() + 30
-    while not list(out.parent.glob(f".{out.name}.new-*/.timeseries.block")):
+    while (recorded := _recorded_rows(out)) is None or recorded < rows:
         assert process.poll() is None and time.monotonic() < deadline, process.communicate()
-        time.sleep(0.05)
+        time.sleep(0.02)
 
 
-def start(args: list[str], tmpdir: Path) -> subprocess.Popen:
-    env = {**os.environ, "TMPDIR": str(tmpdir)}
-    return subprocess.Popen([sys.executable, "-m", "cosim", *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True, env=env)
+def _recorded_rows(out: Path) -> int | None:
+    """The rows in the block of the run into ``out`` that is going on; None before its worker made the block."""
+    for block in out.parent.glob(f".{out.name}.new-*/.timeseries.block"):
+        try:
+            return RecordedBlock(block).rows
+        except CosimError:                  # made, its header not written yet
+            return 0
+        except FileNotFoundError:           # the run ended meanwhile (its folder renamed into ``out``)
+            return None
+    return None
+
+
+#: the worker starts the step at 0.05 s right after it records the row at 0.05 s; a signal must come once it
+#: is in that step, not between the two (the run would then stop at the boundary: another outcome)
+INTO_THE_STEP = 0.2
+
+
+def wait_for_hang(out: Path, process: subprocess.Popen | WarmCommand) -> None:
+    """Until the worker is in the step that hangs (at ``fault_time`` 0.05 s): its 6 rows, t = 0 .. 0.05 s, are
+    recorded (polled, rather than a fixed wait long enough for a loaded machine)."""
+    wait_for_block(out, process, rows=6)
+    time.sleep(INTO_THE_STEP)
 
 
 @pytest.mark.slow
@@ -151,8 +163,7 @@ def test_a_signal_stops_a_hung_run_within_five_seconds_keeping_its_rows(faulty_f
                                                                         code, reason):
     out = tmp_path / "out"
     process = start(["run", str(faulty_scenario(tmp_path, faulty_fmu, "hang")), "--out", str(out)], tmpdir_)
-    wait_for_block(out, process)
-    time.sleep(0.5)                                  # in the hung step by now
+    wait_for_hang(out, process)
     process.send_signal(signum)
     sent = time.monotonic()
     _, stderr = process.communicate(timeout=30)
@@ -234,11 +245,11 @@ def test_a_sweep_records_a_failing_or_crashing_case_and_runs_the_others(faulty_f
 def test_a_run_stopped_after_steps_that_recorded_one_row_keeps_it(faulty_fmu, tmp_path, tmpdir_):
     """With output_interval the first steps record nothing: a stop then is after steps, not before them."""
     out = tmp_path / "out"
-    scenario = faulty_scenario(tmp_path, faulty_fmu, "sleep", fault_time=0.1, seconds=1.5, duration=1000,
+    scenario = faulty_scenario(tmp_path, faulty_fmu, "sleep", fault_time=0.1, seconds=0.8, duration=1000,
                                extra="output_interval: 500\n")
     process = start(["run", str(scenario), "--out", str(out)], tmpdir_)
     wait_for_block(out, process)
-    time.sleep(0.5)                                   # inside the slow step at 0.1 s: one row (t = 0) recorded
+    time.sleep(0.3)                                   # inside the slow step at 0.1 s: one row (t = 0) recorded
     process.send_signal(signal.SIGINT)
     _, stderr = process.communicate(timeout=30)
     assert process.returncode == 130 and "nothing was written" not in stderr, stderr
@@ -251,8 +262,7 @@ def test_a_supervisor_that_dies_takes_its_worker_along_and_frees_the_folder(faul
     out = tmp_path / "out"
     hung = faulty_scenario(tmp_path, faulty_fmu, "hang")
     process = start(["run", str(hung), "--out", str(out)], tmpdir_)
-    wait_for_block(out, process)
-    time.sleep(0.5)
+    wait_for_hang(out, process)
     worker = [p for p in Path("/proc").iterdir() if p.name.isdigit() and _parent(p) == process.pid]
     assert len(worker) == 1
     process.send_signal(getattr(signal, how))
@@ -261,12 +271,21 @@ def test_a_supervisor_that_dies_takes_its_worker_along_and_frees_the_folder(faul
         assert process.returncode == 129 and "stopped by SIGHUP (the terminal went away)" in stderr
         assert run_json(out)["status"] == "partial"
     deadline = time.monotonic() + 10
-    while worker[0].exists() and time.monotonic() < deadline:
+    while _running(worker[0]) and time.monotonic() < deadline:
         time.sleep(0.05)
-    assert not worker[0].exists() or "zombie" in (worker[0] / "status").read_text()   # no orphan goes on
+    assert not _running(worker[0])                                                     # no orphan goes on
     again = cosim("run", str(faulty_scenario(tmp_path, faulty_fmu, "none")), "--out", str(out), tmpdir=tmpdir_)
     assert again.returncode == 0, again.stderr              # the lock is free, the leftovers are removed
     assert not list(out.parent.glob(".out.new-*")) and not list(out.parent.glob(".out.old-*"))
+
+
+def _running(proc: Path) -> bool:
+    """Whether the process of ``/proc/PID`` still runs: neither gone nor a zombie (dead, not yet reaped: where
+    nothing reaps orphans at once, waiting for it to be gone took the whole 10 s)."""
+    try:
+        return "zombie" not in (proc / "status").read_text()
+    except OSError:
+        return False
 
 
 def _parent(proc: Path) -> int | None:
@@ -290,8 +309,7 @@ def test_a_worker_killed_from_outside_is_named_as_such(faulty_fmu, tmp_path, tmp
     """As the kernel's out-of-memory killer does: SIGKILL to the worker, not sent by cosim."""
     out = tmp_path / "out"
     process = start(["run", str(faulty_scenario(tmp_path, faulty_fmu, "hang")), "--out", str(out)], tmpdir_)
-    wait_for_block(out, process)
-    time.sleep(0.5)
+    wait_for_hang(out, process)
     worker = next(p for p in Path("/proc").iterdir() if p.name.isdigit() and _parent(p) == process.pid)
     os.kill(int(worker.name), signal.SIGKILL)
     _, stderr = process.communicate(timeout=30)

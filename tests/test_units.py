@@ -3,7 +3,6 @@ connection of two units is refused, and timeseries.parquet carries each column's
 from __future__ import annotations
 
 import subprocess
-import sys
 from pathlib import Path
 from xml.etree import ElementTree
 
@@ -11,6 +10,7 @@ import numpy as np
 import pandas as pd
 import pyarrow.parquet as pq
 import pytest
+import warm_command
 from conftest import REPO, SCENARIOS
 from fmpy import read_model_description
 
@@ -115,8 +115,7 @@ def run(tmp_path: Path, stage: Path, integrator: Path, body: str) -> subprocess.
     path.write_text(f"name: units\nduration: 0.01\nstep: 1.0e-3\nsystem:\n  instances:\n"
                     f"    - {{name: a, fmu: {stage}}}\n    - {{name: b, fmu: {stage}}}\n"
                     f"    - {{name: i, fmu: {integrator}}}\n" + body)
-    return subprocess.run([sys.executable, "-m", "cosim", "run", str(path), "--out", str(tmp_path / "out")],
-                          capture_output=True, text=True, timeout=120)
+    return warm_command.run(["run", str(path), "--out", str(tmp_path / "out")], timeout=120)
 
 
 @pytest.mark.slow          # builds an FMU, then a command-line run each

@@ -5,8 +5,8 @@ enough that stepping is a third of the command: at 0.5 s, after the master becam
 36 landed in it), one delay in each of TRIALS equal slices of the run, so that no stretch of it goes unprobed,
 from the moment the command's handlers are in place: loading the scenario, loading and initializing the FMUs in
 the worker, stepping, writing the CSV and the plots, swapping the folder in.  Those commands are forked warm
-(``warm_command.py``), which skips the interpreter's start and the imports; COLD_TRIALS more delays fall in the
-start of `python -m cosim` commands, which has them.  The test checks every outcome.  Half the trials run into
+(``warm_command.py``), which skips the interpreter's start and the imports; COLD_TRIALS more delays fall over
+`python -m cosim` commands, which have them.  The test checks every outcome.  Half the trials run into
 a folder that holds an earlier run, which must either stay as it was or be replaced as a whole.
 """
 from __future__ import annotations
@@ -31,11 +31,10 @@ from test_supervised_run import run_json
 
 SEED = 20240611
 #: warm commands (``warm_command.py``), one signal in each of TRIALS slices of the whole run; cold ones
-#: (`python -m cosim`), one in each of COLD_TRIALS slices of the first COLD_SPAN of theirs (the interpreter's
-#: start-up, the imports and the loading, about a fifth of a run: what the warm ones skip)
+#: (`python -m cosim`), one in each of COLD_TRIALS slices of theirs: what the warm ones skip, the interpreter's
+#: start and the imports, before the first step and while it steps (the writers' imports in a helper thread)
 TRIALS = 36
 COLD_TRIALS = 8
-COLD_SPAN = 0.4
 CODES = {signal.SIGINT: 130, signal.SIGTERM: 143}
 REASONS = {signal.SIGINT: "interrupted by the user (SIGINT)", signal.SIGTERM: "stopped by SIGTERM"}
 #: a file of the earlier run in the folder: it must vanish with the run, or stay with it
@@ -146,13 +145,13 @@ def test_sigint_and_sigterm_at_random_moments_end_every_run_cleanly(fmu_dir, tmp
     # one moment in each slice [k, k + 1) / TRIALS of a warm command's run, from the moment its handlers are in
     # place (wait_for_handlers): no gap between two moments is over 2/36 of the run, while 36 uniform ones leave
     # one of about ln(36)/36 = 0.10 of it, and the stepping (about a third of the run) gets its share.  A warm
-    # command skips the interpreter's start and the imports: COLD_TRIALS moments in the first COLD_SPAN of a
-    # cold command's run (`python -m cosim`), which holds them.  The length of a run follows the machine's load
+    # command skips the interpreter's start and the imports: COLD_TRIALS moments over a cold command's run
+    # (`python -m cosim`), which has them.  The length of a run follows the machine's load
     # (other tests run beside this one): the median of the last whole runs of its kind seen (the calibration's
     # and the trials' that ran to their end)
     rng = random.Random(SEED)
     trials = [("warm", (k + rng.random()) / TRIALS) for k in range(TRIALS)]
-    trials += [("cold", COLD_SPAN * (k + rng.random()) / COLD_TRIALS) for k in range(COLD_TRIALS)]
+    trials += [("cold", (k + rng.random()) / COLD_TRIALS) for k in range(COLD_TRIALS)]
     trials = [(k, kind, fraction, rng.choice(list(CODES)), rng.random() < 0.5)
               for k, (kind, fraction) in enumerate(trials)]
     rng.shuffle(trials)                                   # the slices in a random order, two runs at a time

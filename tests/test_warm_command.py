@@ -7,6 +7,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import pytest
 import warm_command
@@ -70,3 +71,26 @@ def test_a_warm_command_makes_its_temporary_folders_in_its_own_tmpdir(faulty_fmu
     _, stderr = command.communicate(timeout=60)
     assert command.returncode == 0, stderr
     assert seen and list(tmpdir.iterdir()) == []
+
+
+def test_a_killed_warm_command_is_minus_the_signal_and_a_signal_after_its_end_is_nothing(tmp_path):
+    """``Popen``'s conventions: returncode -9 for SIGKILL; ``send_signal`` to an ended command does nothing."""
+    command = warm_command.WarmCommand(["build-fmus", "--dest", str(tmp_path / "fmus")])
+    command.kill()
+    assert command.wait(timeout=30) == -signal.SIGKILL
+    command.send_signal(signal.SIGTERM)
+    assert command.communicate(timeout=30) == ("", "") and command.returncode == -signal.SIGKILL
+
+
+def test_a_test_that_drops_its_command_leaves_the_zygote_serving_the_others(tmp_path):
+    """A test that fails or times out drops its command unread: the zygote goes on for the next tests'."""
+    dropped = warm_command.WarmCommand(["build-fmus", "--dest", str(tmp_path / "fmus")])
+    zygote = warm_command._zygote[0]
+    dropped._connection.close()                        # as if the test had gone before the command ended
+    dropped.close()
+    assert warm_command.run(["--version"], timeout=30).returncode == 0
+    deadline = time.monotonic() + 30
+    while Path(f"/proc/{dropped.pid}").exists() and time.monotonic() < deadline:
+        time.sleep(0.05)                               # the dropped command ends; telling its test fails quietly
+    assert warm_command.run(["--version"], timeout=30).returncode == 0
+    assert zygote.poll() is None and warm_command._zygote[0] is zygote       # the same zygote, not a new one

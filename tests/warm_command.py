@@ -34,7 +34,7 @@ PRELOAD = "import cosim.__main__ as _; import cosim.cli; from cosim.studies.case
           "from cosim.xy.plots import pyplot; pyplot()"
 
 _SERVER = r'''
-import json, os, resource, runpy, selectors, signal, socket, sys, tempfile
+import json, os, resource, runpy, selectors, shutil, signal, socket, sys, tempfile, traceback
 {preload}
 signal.signal(signal.SIGINT, signal.default_int_handler)        # as a fresh interpreter has them
 signal.signal(signal.SIGTERM, signal.SIG_DFL)
@@ -52,49 +52,70 @@ events.register(sys.stdin, selectors.EVENT_READ, "stdin")
 
 
 def run_command(connection, request, fds):
-    stdin, stdout, stderr = fds
-    listener.close()
-    connection.close()
-    events.close()
-    for target, fd in ((0, stdin), (1, stdout), (2, stderr)):
-        os.dup2(fd, target)
-        os.close(fd)
-    os.environ.clear()
-    os.environ.update(request["env"])
-    tempfile.tempdir = None                                         # TMPDIR as the command's environment says
-    os.chdir(request["cwd"])
-    for limit, value in request["limits"].items():                   # as a ``preexec_fn`` would set them
-        resource.setrlimit(getattr(resource, limit), (value, value))
-    sys.argv = ["-m", *request["args"]]
+    """In the forked child: become the command (``python -m cosim ARGS``); never returns."""
     try:
+        for other in (listener, connection, *waiting.values()):     # no command holds another's status
+            other.close()
+        events.close()
+        for target, fd in zip((0, 1, 2), fds):
+            os.dup2(fd, target)
+            os.close(fd)
+        os.environ.clear()
+        os.environ.update(request["env"])
+        tempfile.tempdir = None                                     # TMPDIR as the command's environment says
+        os.chdir(request["cwd"])
+        sys.path[0] = request["cwd"]                                # as ``-m`` puts the folder it starts in
+        for limit, value in request["limits"].items():               # as a ``preexec_fn`` would set them
+            resource.setrlimit(getattr(resource, limit), (value, value))
+        sys.argv = ["-m", *request["args"]]
         runpy.run_module("cosim", run_name="__main__", alter_sys=True)  # ``program`` leaves by os._exit
+    except BaseException:
+        traceback.print_exc()                                       # what `python -m cosim` would print
     finally:
         os._exit(1)
 
 
-while True:
-    for key, _ in events.select(timeout=0.005):
-        if key.data == "stdin" and not sys.stdin.buffer.read1(1):  # the test process has ended
-            os.unlink(sys.argv[1])
-            os.rmdir(os.path.dirname(sys.argv[1]))
-            sys.exit(0)
-        if key.data == "listener":
-            connection, _ = listener.accept()
-            message, fds, _, _ = socket.recv_fds(connection, 1 << 20, 3)
-            pid = os.fork()
+def tell(connection, line):
+    """Send a line to a test; a test that has gone (a failed assertion, a timeout) is no error here."""
+    try:
+        connection.sendall(line)
+    except OSError:
+        pass
+
+
+def serve():
+    while True:
+        for key, _ in events.select(timeout=0.005):
+            if key.data == "stdin" and not sys.stdin.buffer.read1(1):   # the test process has ended
+                return
+            if key.data == "listener":
+                connection, _ = listener.accept()
+                try:
+                    message, fds, _, _ = socket.recv_fds(connection, 1 << 20, 3)
+                    request = json.loads(message)
+                except (OSError, ValueError):                       # a test that went away while asking
+                    connection.close()
+                    continue
+                pid = os.fork()
+                if pid == 0:
+                    run_command(connection, request, fds)
+                for fd in fds:
+                    os.close(fd)
+                tell(connection, b"%d\n" % pid)
+                waiting[pid] = connection
+        while waiting:
+            pid, status = os.waitpid(-1, os.WNOHANG)
             if pid == 0:
-                run_command(connection, json.loads(message), fds)
-            for fd in fds:
-                os.close(fd)
-            connection.sendall(b"%d\n" % pid)
-            waiting[pid] = connection
-    while waiting:
-        pid, status = os.waitpid(-1, os.WNOHANG)
-        if pid == 0:
-            break
-        connection = waiting.pop(pid)
-        connection.sendall(b"%d\n" % os.waitstatus_to_exitcode(status))
-        connection.close()
+                break
+            connection = waiting.pop(pid)
+            tell(connection, b"%d\n" % os.waitstatus_to_exitcode(status))
+            connection.close()
+
+
+try:
+    serve()
+finally:
+    shutil.rmtree(os.path.dirname(sys.argv[1]), ignore_errors=True)
 '''
 
 _zygote: tuple[subprocess.Popen, Path] | None = None
@@ -133,6 +154,7 @@ class WarmCommand:
         for fd in (stdin, out_write, err_write):
             os.close(fd)
         self._outputs = {out_read: bytearray(), err_read: bytearray()}
+        self._open = {out_read, err_read}                             # the pipes not read to their end yet
         self._received = b""
         self.pid = int(self._line(None))
 
@@ -171,7 +193,7 @@ class WarmCommand:
         exit code; as text."""
         deadline = None if timeout is None else time.monotonic() + timeout
         with selectors.DefaultSelector() as events:
-            for fd in self._outputs:
+            for fd in self._open:
                 events.register(fd, selectors.EVENT_READ)
             while events.get_map():
                 left = None if deadline is None else deadline - time.monotonic()
@@ -183,14 +205,27 @@ class WarmCommand:
                         self._outputs[key.fd] += data
                     else:
                         events.unregister(key.fd)
-                        os.close(key.fd)
+                        self._close(key.fd)
         self.wait(None if deadline is None else max(0.0, deadline - time.monotonic()))
         out, err = (bytes(text).decode() for text in self._outputs.values())
         return out, err
 
+    def _close(self, fd: int) -> None:
+        self._open.discard(fd)
+        os.close(fd)
+
+    def close(self) -> None:
+        """Stop reading its pipes (as ``subprocess.run`` does after a timeout): a worker left writing gets EPIPE."""
+        for fd in list(self._open):
+            self._close(fd)
+
     def send_signal(self, signum: int) -> None:
-        if self.returncode is None:
-            os.kill(self.pid, signum)
+        """As ``Popen.send_signal``: nothing once the command has ended (the zygote has reaped it)."""
+        if self.poll() is None:
+            try:
+                os.kill(self.pid, signum)
+            except ProcessLookupError:                                # it ended meanwhile
+                pass
 
     def kill(self) -> None:
         self.send_signal(9)
@@ -204,6 +239,7 @@ def run(args: list[str], env: dict[str, str] | None = None, cwd: Path | str | No
         out, err = command.communicate(timeout)
     except subprocess.TimeoutExpired:
         command.kill()
+        command.close()
         raise
     return subprocess.CompletedProcess(command.args, command.returncode, out, err)
 

@@ -12,10 +12,10 @@ if TYPE_CHECKING:
     import pandas as pd
 
 
-#: fixed margins (fractions of the figure), wide enough for the tick labels of these axes (signed values to four
-#: places on the error axis): ``tight_layout`` measured every text first, which cost a third of each figure's time
+#: fixed margins (fractions of the figure), wide enough for the tick labels of these axes (``tests/test_plots.py``:
+#: errors from 1e-4 to 3, positions up to 30): ``tight_layout`` measured every text first, a third of each figure's time
 CONTOUR_MARGINS = {"left": 0.15, "right": 0.96, "bottom": 0.1, "top": 0.93}
-AXES_MARGINS = {"left": 0.11, "right": 0.97, "bottom": 0.07, "top": 0.95, "hspace": 0.1}
+AXES_MARGINS = {"left": 0.14, "right": 0.97, "bottom": 0.07, "top": 0.95, "hspace": 0.1}
 
 
 def pyplot():

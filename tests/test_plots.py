@@ -1,8 +1,6 @@
 """The figures' fixed margins hold every text: tick labels of errors from 1e-4 to 3, positions up to 30."""
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import pandas as pd
 import pytest
@@ -32,6 +30,6 @@ def test_every_text_of_a_figure_lies_inside_it(draw, error, radius, tmp_path, mo
         return savefig(figure, *args, **kwargs)
 
     monkeypatch.setattr(Figure, "savefig", measured)
-    draw(circle_tracked_with_error(error, radius), Path(tmp_path / "figure.png"), "a_scenario_name")
+    draw(circle_tracked_with_error(error, radius), tmp_path / "figure.png", "a_scenario_name")
     bounds, (width, height) = seen["bounds"], seen["size"]
     assert 0 <= bounds.x0 and bounds.x1 <= width and 0 <= bounds.y0 and bounds.y1 <= height, (bounds, width, height)

@@ -136,9 +136,9 @@ def test_sigint_and_sigterm_at_random_moments_end_every_run_cleanly(fmu_dir, tmp
     args = ["run", str(SCENARIOS / "paper_circle.yaml"), "--duration", "1.5", "--fmu-dir", str(fmu_dir)]
     reference = tmp_path / "reference"
     starters = {"warm": warm_command.start, "cold": start}
-    lengths = {"cold": [calibrate(start, args, [reference, tmp_path / "reference2"], tmpdir)],
-               "warm": [calibrate(warm_command.start, args, [tmp_path / "reference3", tmp_path / "reference4"],
-                                  tmpdir)]}
+    lengths = {kind: [calibrate(starters[kind], args, outs, tmpdir)]
+               for kind, outs in (("cold", [reference, tmp_path / "reference2"]),
+                                  ("warm", [tmp_path / "reference3", tmp_path / "reference4"]))}
     for other in ("reference2", "reference3", "reference4"):
         shutil.rmtree(tmp_path / other)
     (reference / OLD_MARK).write_text("an earlier run's file\n")

@@ -359,7 +359,8 @@ def write_results(result: RunResult, out_dir: Path, figures_in_child: bool = Fal
     ``figures_in_child``: draw the axes figure in a forked child while this process writes the time series and
     draws the contour figure (``in_child.py``; ``cosim run``), the same files; a child that fails leaves its
     figure to this process.  The axes figure takes about what the files and the contour take together (0.38 s of
-    CPU against 0.23 and 0.18 for 50,001 rows), so on two cores the writing lasts the longer of the two halves."""
+    CPU against 0.23 and 0.18 for 50,001 rows, measured with ``tight_layout``, which both figures have shed since:
+    0.69x), so on two cores the writing lasts the longer of the two halves."""
     s, series = result.scenario, result.series
     out_dir = Path(out_dir)
 

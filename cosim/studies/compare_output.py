@@ -6,10 +6,10 @@ import math
 from dataclasses import asdict
 from pathlib import Path
 
-from cosim.results import write_atomically, write_csv, write_json
+from cosim.results import write_csv, write_json
 from cosim.studies.compare import CHECK_LOOSENING, Comparison
 from cosim.xy.names import POSITIONS
-from cosim.xy.plots import pyplot
+from cosim.xy.plots import pyplot, save_png
 
 
 def _fmt(value: float | None, spec: str = ".3e") -> str:
@@ -102,6 +102,4 @@ def convergence_plot(comparison: Comparison, path: Path) -> Path:
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0)
     fig.tight_layout()
-    write_atomically(path, lambda p: fig.savefig(p, dpi=120, format="png"))
-    plt.close(fig)
-    return path
+    return save_png(fig, path, dpi=120)

@@ -10,8 +10,7 @@ from typing import Sequence
 
 import pandas as pd
 
-from cosim.results import write_atomically
-from cosim.xy.plots import pyplot
+from cosim.xy.plots import pyplot, save_png
 
 FIGURE = "contour.mean"
 LABEL = "contour error, eq. 21 mean [rad]"
@@ -37,7 +36,7 @@ def _histogram(complete: pd.DataFrame, path: Path) -> Path:
     ax.set_title(f"distribution over {len(values)} complete cases")
     ax.legend(loc="upper right")
     ax.grid(True, alpha=0.3)
-    return _save(fig, plt, path)
+    return _save(fig, path)
 
 
 def _scatter(complete: pd.DataFrame, varied: Sequence[str], path: Path) -> Path:
@@ -53,11 +52,9 @@ def _scatter(complete: pd.DataFrame, varied: Sequence[str], path: Path) -> Path:
         ax.set_ylabel(LABEL)
     for ax in list(axes.flat)[len(varied):]:
         ax.set_visible(False)
-    return _save(fig, plt, path)
+    return _save(fig, path)
 
 
-def _save(fig, plt, path: Path) -> Path:
+def _save(fig, path: Path) -> Path:
     fig.tight_layout()
-    write_atomically(path, lambda p: fig.savefig(p, dpi=110, format="png"))
-    plt.close(fig)
-    return path
+    return save_png(fig, path, dpi=110)

@@ -151,6 +151,36 @@ def test_a_case_is_keyed_by_what_it_computes_not_by_where_its_fmus_lie(fmu_dir, 
     assert case_key(logged) == case_key(job)
 
 
+def test_the_forkserver_preloads_what_more_cases_need_than_there_are_workers(tmp_path, monkeypatch):
+    """Drawing (pyplot) and solving (scipy) are imported first only where a worker runs two such cases or more."""
+    import cosim.studies.local_pool as pool
+
+    scenario = load_scenario(SCENARIOS / "paper_circle.yaml")
+
+    def jobs(n: int, monolithic: bool = False, files: bool = True) -> list[CaseJob]:
+        return [CaseJob(f"c{k}", scenario, {"monolithic": monolithic}, out_dir=tmp_path if files else None)
+                for k in range(n)]
+
+    base = ["cosim.studies.local_pool", "pandas", "pyarrow.parquet"]
+    fmpy = ["fmpy", "fmpy.fmi2", "fmpy.fmi1", "fmpy.logging"]
+    assert pool.forkserver_preload(jobs(2), 2) == base + fmpy
+    assert pool.forkserver_preload(jobs(3), 2) == base + fmpy + ["matplotlib.pyplot"]
+    assert pool.forkserver_preload(jobs(3, files=False), 2) == base + fmpy
+    assert pool.forkserver_preload(jobs(3, monolithic=True), 2) == base + ["matplotlib.pyplot", "scipy.integrate"]
+    assert pool.forkserver_preload(jobs(2, monolithic=True) + jobs(1), 1) == base + fmpy + ["matplotlib.pyplot",
+                                                                                             "scipy.integrate"]
+    seen = []
+
+    def context(preload):
+        seen.append(preload)
+        raise RuntimeError("stop here")
+
+    monkeypatch.setattr(pool, "_context", context)
+    with pytest.raises(RuntimeError, match="stop here"):
+        list(LocalPool(2).run(jobs(5), StopSignals(), lambda event: None))
+    assert seen == [base + fmpy + ["matplotlib.pyplot"]]
+
+
 @pytest.mark.slow
 def test_outcomes_come_in_the_jobs_order_and_a_killed_case_process_is_a_partial_case(fmu_dir):
     jobs = _jobs(fmu_dir, 3, duration=1.0)        # long enough to report progress (0.2 s runs in 0.08 s now)

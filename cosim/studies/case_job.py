@@ -44,6 +44,8 @@ UNKEYED_OPTIONS = ("fmi_log", "step_timeout", "overwrite")
 #: what reading a run's rows and writing its files import (0.5 s), which its steps do not need: a process that
 #: forks many cases (the forkserver, a Dask worker's case server) imports them once, not each case after its steps
 WRITING_IMPORTS = ("pandas", "pyarrow.parquet")
+#: what a co-simulated case's supervised worker imports to load its FMUs (0.06 s)
+STEPPING_IMPORTS = ("fmpy", "fmpy.fmi2", "fmpy.fmi1", "fmpy.logging")
 
 
 @dataclass(frozen=True)

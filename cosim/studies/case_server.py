@@ -35,12 +35,12 @@ import threading
 import traceback
 from dataclasses import dataclass
 
-from cosim.studies.case_job import WRITING_IMPORTS
+from cosim.studies.case_job import STEPPING_IMPORTS, WRITING_IMPORTS
 from cosim.studies.local_pool import case_process
 
 #: what each case's supervised worker would otherwise import itself (cosim and numpy come with ``local_pool``),
 #: and what writing its files imports; imported once, before the server forks anything
-PRELOAD = ("fmpy", "fmpy.fmi2", "fmpy.fmi1", "fmpy.logging", *WRITING_IMPORTS)
+PRELOAD = (*STEPPING_IMPORTS, *WRITING_IMPORTS)
 #: how often the server reaps the cases that ended [s]
 POLL = 0.05
 

@@ -29,7 +29,7 @@ from dataclasses import dataclass
 from typing import Iterator, Sequence
 
 from cosim.errors import CosimError
-from cosim.studies.case_job import NOT_RUN, WRITING_IMPORTS, CaseJob, CaseOutcome, run_case
+from cosim.studies.case_job import NOT_RUN, STEPPING_IMPORTS, WRITING_IMPORTS, CaseJob, CaseOutcome, run_case
 from cosim.studies.executor import CaseEvent, Report
 from cosim.studies.stop_signals import StopSignals
 from cosim.studies.supervisor import KILL_AFTER
@@ -48,9 +48,33 @@ _SOCKET_PATH_MAX = 107
 _SOCKET_SUFFIX = len("/pymp-xxxxxxxx/listener-xxxxxxxx")
 
 
-def _context() -> multiprocessing.context.BaseContext:
+#: what a case's process imports for itself when it draws its figures (0.35 s), or when it solves the monolithic
+#: model (0.5 s): the forkserver imports them first where that pays (``forkserver_preload``)
+DRAWING_IMPORTS = ("matplotlib.pyplot",)
+SOLVING_IMPORTS = ("scipy.integrate",)
+
+
+def forkserver_preload(jobs: Sequence[CaseJob], workers: int) -> list[str]:
+    """What the forkserver imports before it forks its first case, so that each case inherits it.
+
+    The pool and the writers always; fmpy where a case co-simulates (0.06 s).  Matplotlib's pyplot and scipy's
+    integrators only where more cases need them than there are workers: the forkserver's imports delay every
+    case's start, while the cases' own imports run side by side on the workers, so they pay only once a worker
+    runs two such cases or more (a 2-case study on 2 workers came out 1.13x slower with pyplot preloaded).  The
+    forkserver is started once per process: the first study's needs decide for the later ones."""
+    modules = ["cosim.studies.local_pool", *WRITING_IMPORTS]
+    if any(not job.options.get("monolithic") for job in jobs):
+        modules += STEPPING_IMPORTS
+    if sum(job.out_dir is not None for job in jobs) > workers:
+        modules += DRAWING_IMPORTS
+    if sum(bool(job.options.get("monolithic")) for job in jobs) > workers:
+        modules += SOLVING_IMPORTS
+    return modules
+
+
+def _context(preload: list[str]) -> multiprocessing.context.BaseContext:
     context = multiprocessing.get_context("forkserver")
-    context.set_forkserver_preload(["cosim.studies.local_pool", *WRITING_IMPORTS])
+    context.set_forkserver_preload(preload)
     _start_forkserver()
     return context
 
@@ -118,7 +142,7 @@ class LocalPool:
         return f"{self.workers} local worker process{'es' if self.workers != 1 else ''}"
 
     def run(self, jobs: Sequence[CaseJob], stops: StopSignals, report: Report) -> Iterator[CaseOutcome]:
-        context = _context()
+        context = _context(forkserver_preload(jobs, self.workers))
         waiting = deque(jobs)
         running: dict[int, _Running] = {}              # by the process's sentinel
         try:

@@ -23,6 +23,7 @@ import warm_command
 from conftest import SCENARIOS, load_bench
 
 from cosim.errors import CosimError
+from cosim.master.block_recorder import RecordedBlock
 from cosim.scenario.sweep import cases_from_text
 from cosim.studies import dask_backend as backend_module
 from cosim.studies.case_job import CaseJob, case_key
@@ -162,6 +163,9 @@ def test_one_case_server_per_worker_forks_its_cases_and_outlives_a_case_killed_f
         outcomes = run_cases(jobs, one, stops, report)
         assert list(one._client.run(start_case_server).values()) == [server]
         assert psutil.Process(server).children() == []               # every case reaped
+        loaded = Path(f"/proc/{server}/maps").read_text()           # what it imported before its first case
+        assert all(f"/{library}" in loaded for library in ("pandas/_libs/", "pyarrow/", "matplotlib/ft2font")), \
+            "the server did not import the writers and pyplot for its cases"
     assert len(killed) == 1 and killed[0] != server
     assert [(o.key, o.status, o.reason) for o in outcomes] == [
         ("long", "partial", "the case's process was killed by SIGKILL before it reported an outcome"),
@@ -265,9 +269,9 @@ def test_ctrl_c_to_the_terminals_group_stops_the_cases_of_a_local_cluster_and_le
                                cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                                start_new_session=True, env={**os.environ, "TMPDIR": str(tmp_path)})
     deadline = time.monotonic() + 120
-    while not list((tmp_path / "dask-scratch-space").rglob(".timeseries.block")):      # a case is stepping
-        assert time.monotonic() < deadline and command.poll() is None
-        time.sleep(0.05)
+    while not any(_rows(block) > 1 for block in (tmp_path / "dask-scratch-space").rglob(".timeseries.block")):
+        assert time.monotonic() < deadline and command.poll() is None       # until a case has stepped: its row at
+        time.sleep(0.05)                                                    # t0 alone is a case not run yet
     os.killpg(command.pid, signal.SIGINT)                      # as a terminal's Ctrl-C does
     stdout, stderr = command.communicate(timeout=60)
     assert command.returncode == 130, stderr
@@ -279,6 +283,14 @@ def test_ctrl_c_to_the_terminals_group_stops_the_cases_of_a_local_cluster_and_le
     while (left := _running_in_session(command.pid)) and time.monotonic() < deadline:
         time.sleep(0.05)
     assert left == []
+
+
+def _rows(block: Path) -> int:
+    """The rows recorded in a case's block so far (0 before its header is written, or once the case is done)."""
+    try:
+        return RecordedBlock(block).rows
+    except (CosimError, FileNotFoundError):
+        return 0
 
 
 def _running_in_session(leader: int) -> list[str]:

@@ -46,6 +46,9 @@ UNKEYED_OPTIONS = ("fmi_log", "step_timeout", "overwrite")
 WRITING_IMPORTS = ("pandas", "pyarrow.parquet")
 #: what a co-simulated case's supervised worker imports to load its FMUs (0.06 s)
 STEPPING_IMPORTS = ("fmpy", "fmpy.fmi2", "fmpy.fmi1", "fmpy.logging")
+#: what a case imports when it draws its figures (0.35 s), or when it solves the monolithic model (0.5 s)
+DRAWING_IMPORTS = ("matplotlib.pyplot",)
+SOLVING_IMPORTS = ("scipy.integrate",)
 
 
 @dataclass(frozen=True)

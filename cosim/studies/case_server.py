@@ -5,7 +5,7 @@ refuses it children, and forking a threaded process can deadlock the child.
 A fresh interpreter per case would cost about a second of imports each.  So
 the first task on a worker starts this module once (``CaseServer``, kept for
 the worker's life): ``python -m cosim.studies.case_server FD`` imports cosim,
-numpy, pandas and fmpy, then forks a child per case, which is safe because
+numpy, pandas, fmpy and pyplot, then forks a child per case, which is safe because
 the server has no other thread (as the local pool's forkserver).  The child
 runs ``local_pool.case_process``: the same supervision, the same messages.
 
@@ -35,12 +35,16 @@ import threading
 import traceback
 from dataclasses import dataclass
 
-from cosim.studies.case_job import STEPPING_IMPORTS, WRITING_IMPORTS
+from cosim.studies.case_job import DRAWING_IMPORTS, STEPPING_IMPORTS, WRITING_IMPORTS
 from cosim.studies.local_pool import case_process
 
 #: what each case's supervised worker would otherwise import itself (cosim and numpy come with ``local_pool``),
-#: and what writing its files imports; imported once, before the server forks anything
-PRELOAD = (*STEPPING_IMPORTS, *WRITING_IMPORTS)
+#: and what writing its files and drawing its figures import; imported once, before the server forks anything.
+#: Unlike the local pool's one forkserver for all workers, each worker has its own server, so the servers import
+#: side by side, as the cases would: pyplot costs a worker's first case nothing (it would import it at its end)
+#: and saves each later one 0.35 s.
+#: Not scipy's integrators (0.5 s), which only monolithic cases use.
+PRELOAD = (*STEPPING_IMPORTS, *WRITING_IMPORTS, *DRAWING_IMPORTS)
 #: how often the server reaps the cases that ended [s]
 POLL = 0.05
 

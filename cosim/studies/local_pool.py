@@ -29,7 +29,16 @@ from dataclasses import dataclass
 from typing import Iterator, Sequence
 
 from cosim.errors import CosimError
-from cosim.studies.case_job import NOT_RUN, STEPPING_IMPORTS, WRITING_IMPORTS, CaseJob, CaseOutcome, run_case
+from cosim.studies.case_job import (
+    DRAWING_IMPORTS,
+    NOT_RUN,
+    SOLVING_IMPORTS,
+    STEPPING_IMPORTS,
+    WRITING_IMPORTS,
+    CaseJob,
+    CaseOutcome,
+    run_case,
+)
 from cosim.studies.executor import CaseEvent, Report
 from cosim.studies.stop_signals import StopSignals
 from cosim.studies.supervisor import KILL_AFTER
@@ -46,12 +55,6 @@ _POLL = 0.1
 _SOCKET_PATH_MAX = 107
 #: what multiprocessing adds to the temp dir for the forkserver's socket: ``/pymp-XXXXXXXX/listener-XXXXXXXX``
 _SOCKET_SUFFIX = len("/pymp-xxxxxxxx/listener-xxxxxxxx")
-
-
-#: what a case's process imports for itself when it draws its figures (0.35 s), or when it solves the monolithic
-#: model (0.5 s): the forkserver imports them first where that pays (``forkserver_preload``)
-DRAWING_IMPORTS = ("matplotlib.pyplot",)
-SOLVING_IMPORTS = ("scipy.integrate",)
 
 
 def forkserver_preload(jobs: Sequence[CaseJob], workers: int) -> list[str]:

@@ -269,9 +269,9 @@ def test_ctrl_c_to_the_terminals_group_stops_the_cases_of_a_local_cluster_and_le
                                cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                                start_new_session=True, env={**os.environ, "TMPDIR": str(tmp_path)})
     deadline = time.monotonic() + 120
-    while not any(_rows(block) > 1 for block in (tmp_path / "dask-scratch-space").rglob(".timeseries.block")):
-        assert time.monotonic() < deadline and command.poll() is None       # until a case has stepped: its row at
-        time.sleep(0.05)                                                    # t0 alone is a case not run yet
+    while not _stepped(tmp_path / "dask-scratch-space"):                # its row at t0 alone: a case not run yet
+        assert time.monotonic() < deadline and command.poll() is None
+        time.sleep(0.05)
     os.killpg(command.pid, signal.SIGINT)                      # as a terminal's Ctrl-C does
     stdout, stderr = command.communicate(timeout=60)
     assert command.returncode == 130, stderr
@@ -285,12 +285,13 @@ def test_ctrl_c_to_the_terminals_group_stops_the_cases_of_a_local_cluster_and_le
     assert left == []
 
 
-def _rows(block: Path) -> int:
-    """The rows recorded in a case's block so far (0 before its header is written, or once the case is done)."""
+def _stepped(folder: Path) -> bool:
+    """Whether a case under ``folder`` has recorded a row after its first step.  A block read while its header is
+    written, or a case folder removed during the walk, is taken as not yet."""
     try:
-        return RecordedBlock(block).rows
-    except (CosimError, FileNotFoundError):
-        return 0
+        return any(RecordedBlock(block).rows > 1 for block in folder.rglob(".timeseries.block"))
+    except (CosimError, ValueError, OSError):
+        return False
 
 
 def _running_in_session(leader: int) -> list[str]:

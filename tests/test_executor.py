@@ -158,8 +158,8 @@ def test_the_forkserver_preloads_what_more_cases_need_than_there_are_workers(tmp
     scenario = load_scenario(SCENARIOS / "paper_circle.yaml")
 
     def jobs(n: int, monolithic: bool = False, files: bool = True) -> list[CaseJob]:
-        return [CaseJob(f"c{k}", scenario, {"monolithic": monolithic}, out_dir=tmp_path if files else None)
-                for k in range(n)]
+        return [CaseJob(f"{'monolithic' if monolithic else 'cosim'} {k}", scenario, {"monolithic": monolithic},
+                        out_dir=tmp_path if files else None) for k in range(n)]
 
     base = ["cosim.studies.local_pool", "pandas", "pyarrow.parquet"]
     fmpy = ["fmpy", "fmpy.fmi2", "fmpy.fmi1", "fmpy.logging"]

@@ -41,8 +41,9 @@ from cosim.studies.local_pool import case_process
 #: what each case's supervised worker would otherwise import itself (cosim and numpy come with ``local_pool``),
 #: and what writing its files and drawing its figures import; imported once, before the server forks anything.
 #: Unlike the local pool's one forkserver for all workers, each worker has its own server, so the servers import
-#: side by side, as the cases would: pyplot costs a worker's first case nothing (it would import it at its end)
-#: and saves each later one 0.35 s.
+#: side by side, as the cases would: pyplot costs a worker's first case that draws its figures nothing (it would
+#: import it at its end) and saves each later one 0.35 s; a worker whose cases draw none (``cosim compare``'s)
+#: pays it once.
 #: Not scipy's integrators (0.5 s), which only monolithic cases use.
 PRELOAD = (*STEPPING_IMPORTS, *WRITING_IMPORTS, *DRAWING_IMPORTS)
 #: how often the server reaps the cases that ended [s]

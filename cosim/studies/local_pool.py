@@ -5,7 +5,9 @@ A supervised run forks its worker, and forking a process that has threads
 the child.  So no case runs in a long-lived pool process: each is a new
 process made by multiprocessing's *forkserver*, a single-threaded server
 started once per command with the cosim modules already imported (a case
-starts in milliseconds, not the half second of a fresh interpreter).  The
+starts in milliseconds, not the half second of a fresh interpreter; the only
+other threads in it, OpenBLAS's and pyarrow's allocator's, are made safe to
+fork by those libraries).  The
 case process runs ``case_job.run_case`` (which forks the supervised worker
 from it: it is single-threaded), sends its events and its outcome through a
 pipe, and exits.
@@ -60,10 +62,12 @@ _SOCKET_SUFFIX = len("/pymp-xxxxxxxx/listener-xxxxxxxx")
 def forkserver_preload(jobs: Sequence[CaseJob], workers: int) -> list[str]:
     """What the forkserver imports before it forks its first case, so that each case inherits it.
 
-    The pool and the writers always; fmpy where a case co-simulates (0.06 s).  Matplotlib's pyplot and scipy's
-    integrators only where more cases need them than there are workers: the forkserver's imports delay every
-    case's start, while the cases' own imports run side by side on the workers, so they pay only once a worker
-    runs two such cases or more (a 2-case study on 2 workers came out 1.13x slower with pyplot preloaded).  The
+    The pool and the writers always; fmpy where a case co-simulates (0.06 s, too little to weigh).  Matplotlib's
+    pyplot and scipy's integrators only where more cases need them than there are workers: the forkserver's
+    imports delay every case's start, while the cases' own imports run side by side on the workers, so they pay
+    only once a worker runs two such cases or more (a 2-case study on 2 workers came out 1.13x slower with pyplot
+    preloaded; 3 cases on 2 workers 0.89x the wall time, 8 cases 0.82x).  A case that writes its files is counted
+    as drawing: it does unless its system lacks the built-in figures' columns (``write_results``).  The
     forkserver is started once per process: the first study's needs decide for the later ones."""
     modules = ["cosim.studies.local_pool", *WRITING_IMPORTS]
     if any(not job.options.get("monolithic") for job in jobs):

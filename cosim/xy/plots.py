@@ -33,10 +33,12 @@ def pyplot():
 
 
 def save_png(fig, path: Path, dpi: int) -> Path:
-    """Write ``fig`` to ``path`` atomically (``write_atomically``) as a PNG, and close it."""
-    write_atomically(path, lambda p: fig.savefig(p, dpi=dpi, format="png",
-                                                 pil_kwargs={"compress_level": PNG_COMPRESSION}))
-    pyplot().close(fig)
+    """Write ``fig`` to ``path`` atomically (``write_atomically``) as a PNG, and close it, written or not."""
+    try:
+        write_atomically(path, lambda p: fig.savefig(p, dpi=dpi, format="png",
+                                                     pil_kwargs={"compress_level": PNG_COMPRESSION}))
+    finally:
+        pyplot().close(fig)
     return path
 
 

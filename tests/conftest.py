@@ -34,19 +34,6 @@ def load_bench(name: str) -> ModuleType:
     return module
 
 
-@pytest.fixture(scope="session", autouse=True)
-def forkserver_with_every_import():
-    """This process runs the cases of many studies (compare's, the executor's, the studies' tests), all through one
-    forkserver, which multiprocessing starts once per process: started here first, it imports what any case
-    imports (pyplot, scipy's integrators, fmpy), so that no case pays for them.  Without it, the first study
-    decided for every later one (``local_pool.forkserver_preload``, which a command's single study uses and is
-    tested on its own).  Only a cost changes: the cases run the same code."""
-    from cosim.studies.case_job import DRAWING_IMPORTS, SOLVING_IMPORTS, STEPPING_IMPORTS, WRITING_IMPORTS
-    from cosim.studies.local_pool import _context
-
-    _context(["cosim.studies.local_pool", *WRITING_IMPORTS, *STEPPING_IMPORTS, *DRAWING_IMPORTS, *SOLVING_IMPORTS])
-
-
 @pytest.fixture(scope="session")
 def fmu_dir(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("fmus")

@@ -6,7 +6,9 @@ A fresh interpreter per case would cost about a second of imports each.  So
 the first task on a worker starts this module once (``CaseServer``, kept for
 the worker's life): ``python -m cosim.studies.case_server FD`` imports cosim,
 numpy, pandas, fmpy and pyplot, then forks a child per case, which is safe because
-the server has no other thread (as the local pool's forkserver).  The child
+the server starts no thread (as the local pool's forkserver; the only threads in
+it, OpenBLAS's and pyarrow's allocator's, are made safe to fork by those
+libraries).  The child
 runs ``local_pool.case_process``: the same supervision, the same messages.
 
 Protocol.  ``FD`` is the server's end of a control socket (``SOCK_SEQPACKET``):

@@ -69,12 +69,13 @@ def forkserver_preload(jobs: Sequence[CaseJob], workers: int) -> list[str]:
     preloaded; 3 cases on 2 workers 0.89x the wall time, 8 cases 0.82x).  A case that writes its files is counted
     as drawing: it does unless its system lacks the built-in figures' columns (``write_results``).  The
     forkserver is started once per process: the first study's needs decide for the later ones."""
+    solved = sum(bool(job.options.get("monolithic")) for job in jobs)
     modules = ["cosim.studies.local_pool", *WRITING_IMPORTS]
-    if any(not job.options.get("monolithic") for job in jobs):
+    if solved < len(jobs):
         modules += STEPPING_IMPORTS
     if sum(job.out_dir is not None for job in jobs) > workers:
         modules += DRAWING_IMPORTS
-    if sum(bool(job.options.get("monolithic")) for job in jobs) > workers:
+    if solved > workers:
         modules += SOLVING_IMPORTS
     return modules
 

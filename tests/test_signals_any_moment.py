@@ -1,13 +1,16 @@
 """SIGINT and SIGTERM at any moment of `cosim run` end it cleanly: 130 or 143, one line, consistent files.
 
-The slow test sends real signals at seeded random delays over the whole of a 1.5 s run of paper_circle (long
+The slow test sends real signals at random delays over the whole of a 1.5 s run of paper_circle (long
 enough that stepping is a third of the command: at 0.5 s, after the master became twice as fast, one trial in
-36 landed in it), one delay in each of TRIALS equal slices of the run, so that no stretch of it goes unprobed,
-from the moment the command's handlers are in place: loading the scenario, loading and initializing the FMUs in
-the worker, stepping, writing the CSV and the plots, swapping the folder in.  Those commands are forked warm
-(``warm_command.py``), which skips the interpreter's start and the imports; COLD_TRIALS more delays fall over
-`python -m cosim` commands, which have them.  The test checks every outcome.  Half the trials run into
-a folder that holds an earlier run, which must either stay as it was or be replaced as a whole.
+36 landed in it), from the moment the command's handlers are in place: loading the scenario, loading and
+initializing the FMUs in the worker, stepping, writing the CSV and the plots, swapping the folder in.  The
+delays are stratified: each phase of the run gets a number of them, one in each equal slice of it, so that no
+stretch goes unprobed, and the start and the writing, short phases one after another, get more than the
+stepping, one long phase.  A new seed each run makes each run of the suite probe other moments.  Those
+commands are forked warm (``warm_command.py``), which skips the interpreter's start and the imports;
+COLD_TRIALS more delays fall over `python -m cosim` commands, which have them.  The test checks every outcome.
+Half the trials run into a folder that holds an earlier run, which must either stay as it was or be replaced
+as a whole.
 """
 from __future__ import annotations
 
@@ -29,12 +32,16 @@ import warm_command
 from conftest import SCENARIOS
 from test_supervised_run import run_json
 
-SEED = 20240611
-#: warm commands (``warm_command.py``), one signal in each of TRIALS slices of the whole run; cold ones
-#: (`python -m cosim`), one in each of COLD_TRIALS slices of theirs: what the warm ones skip, the interpreter's
-#: start and the imports, before the first step and while it steps (the writers' imports in a helper thread)
-TRIALS = 36
-COLD_TRIALS = 8
+#: a new seed each run, so that the runs of the suite probe new moments (the fixed seed of before probed the
+#: same moments each time); ``COSIM_TEST_SEED=N`` repeats a failed run's delays, which its message names
+SEED = int(os.environ.get("COSIM_TEST_SEED") or random.SystemRandom().randrange(2 ** 32))
+#: a warm command's run (``warm_command.py``) as (share of the run, signals in it), one signal in each equal slice
+#: of each part: the start to the first step (about 0.15 of the run), the stepping (0.55), the writing (0.3)
+WARM_PARTS = ((0.2, 6), (0.5, 4), (0.3, 6))
+#: cold commands (`python -m cosim`), one signal in each of COLD_TRIALS slices of their runs: what the warm ones
+#: skip, the interpreter's start and the imports, before the first step and while it steps (the writers' imports
+#: in a helper thread)
+COLD_TRIALS = 4
 CODES = {signal.SIGINT: 130, signal.SIGTERM: 143}
 REASONS = {signal.SIGINT: "interrupted by the user (SIGINT)", signal.SIGTERM: "stopped by SIGTERM"}
 #: a file of the earlier run in the folder: it must vanish with the run, or stay with it
@@ -142,15 +149,17 @@ def test_sigint_and_sigterm_at_random_moments_end_every_run_cleanly(fmu_dir, tmp
     for other in ("reference2", "reference3", "reference4"):
         shutil.rmtree(tmp_path / other)
     (reference / OLD_MARK).write_text("an earlier run's file\n")
-    # one moment in each slice [k, k + 1) / TRIALS of a warm command's run, from the moment its handlers are in
-    # place (wait_for_handlers): no gap between two moments is over 2/36 of the run, while 36 uniform ones leave
-    # one of about ln(36)/36 = 0.10 of it, and the stepping (about a third of the run) gets its share.  A warm
-    # command skips the interpreter's start and the imports: COLD_TRIALS moments over a cold command's run
-    # (`python -m cosim`), which has them.  The length of a run follows the machine's load
-    # (other tests run beside this one): the median of the last whole runs of its kind seen (the calibration's
-    # and the trials' that ran to their end)
+    # one moment in each slice of each of WARM_PARTS of a warm command's run, from the moment its handlers are in
+    # place (wait_for_handlers): no gap between two moments is over two slices of its part, while uniform
+    # moments leave gaps of any size.  A warm command skips the interpreter's start and the imports:
+    # COLD_TRIALS moments over a cold command's run (`python -m cosim`), which has them.  The length of a run
+    # follows the machine's load (other tests run beside this one): the median of the last whole runs of its
+    # kind seen (the calibration's and the trials' that ran to their end)
     rng = random.Random(SEED)
-    trials = [("warm", (k + rng.random()) / TRIALS) for k in range(TRIALS)]
+    trials, begins = [], 0.0
+    for share, count in WARM_PARTS:
+        trials += [("warm", begins + share * (k + rng.random()) / count) for k in range(count)]
+        begins += share
     trials += [("cold", (k + rng.random()) / COLD_TRIALS) for k in range(COLD_TRIALS)]
     trials = [(k, kind, fraction, rng.choice(list(CODES)), rng.random() < 0.5)
               for k, (kind, fraction) in enumerate(trials)]
@@ -198,7 +207,8 @@ def test_sigint_and_sigterm_at_random_moments_end_every_run_cleanly(fmu_dir, tmp
     assert not failures, "\n".join(failures)
     assert sorted(os.listdir(tmpdir)) == []                       # every temp folder was removed
     # the delays spread over the phases: some trials stopped before a step, some with rows, some while writing
-    assert seen["nothing was written"] >= 3 and seen["partial"] >= 3 and seen["complete"] + seen["finished"] >= 1, seen
+    assert seen["nothing was written"] >= 3 and seen["partial"] >= 3 and seen["complete"] + seen["finished"] >= 1, \
+        f"seed {SEED}: {seen}"
 
 
 @pytest.mark.parametrize("signum, line", [

@@ -68,7 +68,7 @@ def _run_one(args: argparse.Namespace, scenario, work: Path, stops):
     job = _job(args, scenario, work)            # the FMUs identified for the run manifest, before the run
     started = utc_now()
     with RunProgress(scenario.name, scenario.duration, scenario.step, wanted(args.quiet)) as bar:
-        result = run_job(job, stops, bar.on_time, meanwhile=_import_writers)
+        result = run_job(job, stops, bar.on_time, meanwhile=lambda: _import_writers(not args.no_figures))
     written = write_case(job, result, started, figures_in_child=True)
     _print_case(scenario, result)
     return result, written
@@ -97,10 +97,10 @@ def _print_case(scenario, result, table: bool = True, rows: int | None = None) -
         print(f"note: {result.reason}")
 
 
-def _import_writers() -> None:
-    """What reading the rows and writing a run's files import (pandas and pyarrow about 0.5 s, pyplot 0.3 s), done
-    while the worker runs; an import that fails here fails again where the files are written, and is reported
-    there."""
+def _import_writers(drawing: bool) -> None:
+    """What reading the rows and writing a run's files import (pandas and pyarrow about 0.5 s, pyplot 0.3 s where
+    it ``drawing``), done while the worker runs; an import that fails here fails again where the files are written,
+    and is reported there."""
     try:
         import importlib
 
@@ -109,7 +109,8 @@ def _import_writers() -> None:
 
         for module in WRITING_IMPORTS:
             importlib.import_module(module)
-        pyplot()
+        if drawing:
+            pyplot()
     except Exception:
         pass
 
@@ -153,7 +154,7 @@ def _run_into(args: argparse.Namespace, cases, out: Path, single: bool, stops: S
                 from cosim.studies.sweep import write_study_record, write_sweep_results
 
                 with _writing_results(folder.work):
-                    written += [*write_sweep_results(results, folder.work),
+                    written += [*write_sweep_results(results, folder.work, not args.no_figures),
                                 write_study_record(results, ", ".join(args.scenario), folder.work)]
             folder.commit()
             for path in written:
@@ -551,6 +552,9 @@ def make_parser() -> argparse.ArgumentParser:
                                    "as a whole, and refused if it holds anything but an earlier run")
     run.add_argument("--overwrite", action="store_true",
                      help="replace --out even if it holds files that are not a cosim run")
+    run.add_argument("--no-figures", action="store_true",
+                     help="write no figures (contour.png, axes.png, a Monte Carlo study's distributions): the "
+                          "numbers only, each case 0.3 to 0.5 s of CPU sooner; a rerun leaves them out too")
     run.add_argument("--fmi-log", action="store_true",
                      help="fmu.log records every FMI call with its arguments and status, besides the FMUs' messages")
     run.add_argument("--step-timeout", type=_non_negative, metavar="SECONDS",

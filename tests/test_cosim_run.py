@@ -155,6 +155,24 @@ def test_cli_run_writes_results_and_prints_the_paper_table(fmu_dir, tmp_path):
 
 
 @pytest.mark.slow
+def test_no_figures_writes_the_same_files_but_the_figures_and_its_rerun_leaves_them_out_too(fmu_dir, tmp_path):
+    runs = {}
+    for name, extra in (("drawn", []), ("numbers", ["--no-figures"])):
+        runs[name] = tmp_path / name
+        proc = warm_command.run(["run", str(SCENARIOS / "paper_circle.yaml"), "--duration", "0.02", "--quiet",
+                                 "--fmu-dir", str(fmu_dir), "--out", str(runs[name]), *extra], timeout=120)
+        assert proc.returncode == 0, proc.stderr
+    drawn, numbers = ({p.name for p in runs[k].iterdir()} for k in ("drawn", "numbers"))
+    assert drawn - numbers == {"axes.png", "contour.png"} and numbers < drawn
+    for name in ("timeseries.csv", "timeseries.parquet", "metrics.json"):
+        assert (runs["numbers"] / name).read_bytes() == (runs["drawn"] / name).read_bytes(), name
+    assert json.loads((runs["numbers"] / "run.json").read_text())["manifest"]["options"]["no_figures"] is True
+    proc = warm_command.run(["rerun", str(runs["numbers"])], timeout=120)
+    assert proc.returncode == 0 and "byte-identical" in proc.stdout, proc.stderr
+    assert {p.name for p in (tmp_path / "numbers.rerun").iterdir()} == numbers
+
+
+@pytest.mark.slow
 def test_cli_exit_code_3_for_a_diverged_run(fmu_dir, tmp_path):
     proc = warm_command.run(["run", str(SCENARIOS / "paper_circle.yaml"),
                              "--duration", "4", "--step", "1e-3", "--fmu-dir", str(fmu_dir), "--out", str(tmp_path)],

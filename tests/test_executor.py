@@ -75,7 +75,8 @@ def test_a_temp_dir_too_deep_for_a_unix_socket_still_runs_the_study_and_leaves_n
     deep.mkdir(parents=True)
     before = set(Path("/tmp").glob("pymp-*"))
     done = warm_command.run(["run", str(_sweep(tmp_path, 0.01)), "--fmu-dir", str(fmu_dir), "--workers", "2",
-                             "--out", "w"], cwd=tmp_path, timeout=600, env={**os.environ, "TMPDIR": str(deep)})
+                             "--out", "w", "--no-figures"], cwd=tmp_path, timeout=600,
+                            env={**os.environ, "TMPDIR": str(deep)})
     assert done.returncode == 0, done.stderr
     assert (_table(tmp_path / "w")["status"] == "complete").all() and len(_table(tmp_path / "w")) == 3
     assert list(deep.iterdir()) == [] and not _left_socket_folders(before)
@@ -104,7 +105,7 @@ def test_an_interrupted_sweep_resumes_running_only_the_missing_cases(fmu_dir, tm
     again into the same folder, is that run (one command fewer than a separate reference run)."""
     sweep = _sweep(tmp_path, 0.4)
     process = warm_command.WarmCommand(["run", str(sweep), "--fmu-dir", str(fmu_dir), "--workers", "1", "--out",
-                                        "study"], cwd=tmp_path)
+                                        "study", "--no-figures"], cwd=tmp_path)       # the figures: no case_key
     deadline = time.monotonic() + 120
     while not list(tmp_path.glob(".study.new-*/gains[[]controller.k1=1]/run.json")):   # the first case written
         assert process.poll() is None and time.monotonic() < deadline
@@ -120,7 +121,8 @@ def test_an_interrupted_sweep_resumes_running_only_the_missing_cases(fmu_dir, tm
     assert all("interrupted by the user (SIGINT)" in r for r in stopped["reason"].iloc[done:])
     first = (tmp_path / "study" / "gains[controller.k1=1]" / "timeseries.csv").stat().st_ino
 
-    again = _cosim("run", str(sweep), "--fmu-dir", str(fmu_dir), "--workers", "2", "--out", "study", cwd=tmp_path)
+    again = _cosim("run", str(sweep), "--fmu-dir", str(fmu_dir), "--workers", "2", "--out", "study", "--no-figures",
+                   cwd=tmp_path)
     assert again.returncode == 0, again.stderr
     assert (f"resumed: {done} of 3 cases taken from the earlier run in study; --no-resume runs every case again"
             in again.stderr)
@@ -130,7 +132,8 @@ def test_an_interrupted_sweep_resumes_running_only_the_missing_cases(fmu_dir, tm
     resumed = _table(tmp_path / "study")
     assert pd.read_csv(tmp_path / "study" / "sweep.csv")["wall_time_s"].iloc[0] == stopped["wall_time_s"].iloc[0]
 
-    fresh = _cosim("run", str(sweep), "--fmu-dir", str(fmu_dir), "--no-resume", "--out", "study", cwd=tmp_path)
+    fresh = _cosim("run", str(sweep), "--fmu-dir", str(fmu_dir), "--no-resume", "--out", "study", "--no-figures",
+                   cwd=tmp_path)
     assert fresh.returncode == 0 and "resumed" not in fresh.stderr and "taken, not run" not in fresh.stdout
     pd.testing.assert_frame_equal(resumed, _table(tmp_path / "study"))
 
@@ -157,15 +160,17 @@ def test_the_forkserver_preloads_what_more_cases_need_than_there_are_workers(tmp
 
     scenario = load_scenario(SCENARIOS / "paper_circle.yaml")
 
-    def jobs(n: int, monolithic: bool = False, files: bool = True) -> list[CaseJob]:
-        return [CaseJob(f"{'monolithic' if monolithic else 'cosim'} {k}", scenario, {"monolithic": monolithic},
-                        out_dir=tmp_path if files else None) for k in range(n)]
+    def jobs(n: int, monolithic: bool = False, files: bool = True, figures: bool = True) -> list[CaseJob]:
+        return [CaseJob(f"{'monolithic' if monolithic else 'cosim'} {k}", scenario,
+                        {"monolithic": monolithic, "no_figures": not figures}, out_dir=tmp_path if files else None)
+                for k in range(n)]
 
     base = ["cosim.studies.local_pool", "pandas", "pyarrow.parquet"]
     fmpy = ["fmpy", "fmpy.fmi2", "fmpy.fmi1", "fmpy.logging"]
     assert pool.forkserver_preload(jobs(2), 2) == base + fmpy
     assert pool.forkserver_preload(jobs(3), 2) == base + fmpy + ["matplotlib.pyplot"]
     assert pool.forkserver_preload(jobs(3, files=False), 2) == base + fmpy
+    assert pool.forkserver_preload(jobs(3, figures=False), 2) == base + fmpy             # --no-figures
     assert pool.forkserver_preload(jobs(3, monolithic=True), 2) == base + ["matplotlib.pyplot", "scipy.integrate"]
     assert pool.forkserver_preload(jobs(2, monolithic=True) + jobs(1), 1) == base + fmpy + ["matplotlib.pyplot",
                                                                                              "scipy.integrate"]

@@ -132,6 +132,16 @@ def test_cosim_check_checks_every_case(tmp_path, fmu_dir, capsys):
     assert captured.out == ""                                   # nothing called valid
 
 
+def test_a_monte_carlo_study_without_figures_writes_its_table_and_summary_and_no_figure(tmp_path, fmu_dir):
+    path = tmp_path / "mc.yaml"
+    path.write_text(BASE + VARY % (2, 7))
+    out = tmp_path / "out"
+    assert cli.main(["run", str(path), "--out", str(out), "--fmu-dir", str(fmu_dir), "--no-figures", "--quiet"]) == 0
+    assert (pd.read_csv(out / "sweep.csv")["status"] == "complete").all()
+    assert (out / "summary.csv").is_file() and (out / "mc[#2]" / "timeseries.csv").is_file()
+    assert not list(out.rglob("*.png"))
+
+
 @pytest.mark.slow
 def test_a_monte_carlo_study_writes_its_table_summary_and_figures(tmp_path, fmu_dir, capsys):
     path = tmp_path / "mc.yaml"

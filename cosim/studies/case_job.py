@@ -129,6 +129,11 @@ class CaseOutcome:
                          rebuilt(self.error), self.details, self.step_log, units=self.units)
 
 
+def draws(job: CaseJob) -> bool:
+    """Whether the case draws its figures: it writes its files, and not with ``--no-figures``."""
+    return job.out_dir is not None and not job.options.get("no_figures")
+
+
 def case_key(job: CaseJob) -> str:
     """SHA-256 of what a case's results depend on: the case as resolved, each FMU's SHA-256, the options that
     change results, the versions of cosim and its packages.  A resumed study reuses a case only if it is equal."""
@@ -202,7 +207,7 @@ def write_case(job: CaseJob, result: RunResult, started: str, figures_in_child: 
     result.manifest = {**build_manifest(job.scenario, list(job.fmus), job.options, started, utc_now(), result.status),
                        "case_key": case_key(job)}
     try:
-        written = write_results(result, job.out_dir, figures_in_child=figures_in_child)
+        written = write_results(result, job.out_dir, figures_in_child, draws(job))
     except OSError as exc:
         raise ResultsNotWritten(f"cannot write the results in {job.out_dir}: {exc.strerror or exc}") from None
     finally:

@@ -39,6 +39,7 @@ from cosim.studies.case_job import (
     WRITING_IMPORTS,
     CaseJob,
     CaseOutcome,
+    draws,
     run_case,
 )
 from cosim.studies.executor import CaseEvent, Report
@@ -66,14 +67,14 @@ def forkserver_preload(jobs: Sequence[CaseJob], workers: int) -> list[str]:
     pyplot and scipy's integrators only where more cases need them than there are workers: the forkserver's
     imports delay every case's start, while the cases' own imports run side by side on the workers, so they pay
     only once a worker runs two such cases or more (a 2-case study on 2 workers came out 1.13x slower with pyplot
-    preloaded; 3 cases on 2 workers 0.89x the wall time, 8 cases 0.82x).  A case that writes its files is counted
-    as drawing: it does unless its system lacks the built-in figures' columns (``write_results``).  The
+    preloaded; 3 cases on 2 workers 0.89x the wall time, 8 cases 0.82x).  A case that writes its files with figures
+    is counted as drawing (``draws``): it does unless its system lacks the built-in figures' columns.  The
     forkserver is started once per process: the first study's needs decide for the later ones."""
     solved = sum(bool(job.options.get("monolithic")) for job in jobs)
     modules = ["cosim.studies.local_pool", *WRITING_IMPORTS]
     if solved < len(jobs):
         modules += STEPPING_IMPORTS
-    if sum(job.out_dir is not None for job in jobs) > workers:
+    if sum(draws(job) for job in jobs) > workers:
         modules += DRAWING_IMPORTS
     if solved > workers:
         modules += SOLVING_IMPORTS

@@ -353,8 +353,12 @@ def _thinned_frame(scenario: Scenario, frame: pd.DataFrame) -> pd.DataFrame:
 PLOT_POINTS = 50_001
 
 
-def write_results(result: RunResult, out_dir: Path, figures_in_child: bool = False) -> list[Path]:
+def write_results(result: RunResult, out_dir: Path, figures_in_child: bool = False, figures: bool = True
+                  ) -> list[Path]:
     """The run's files; the time series is read a chunk at a time, so memory does not grow with the run.
+
+    ``figures``: draw ``contour.png`` and ``axes.png`` (where the system has the built-in figures' columns);
+    without, the same other files.
 
     ``figures_in_child``: draw the axes figure in a forked child while this process writes the time series and
     draws the contour figure (``in_child.py``; ``cosim run``), the same files; a child that fails leaves its
@@ -380,7 +384,7 @@ def write_results(result: RunResult, out_dir: Path, figures_in_child: bool = Fal
     def axes() -> Path:
         return plots.axes_plot(plotted(), out_dir / "axes.png", s.name)
 
-    drawn = series.rows > 1 and set(FIGURE_COLUMNS) <= set(series.columns)
+    drawn = figures and series.rows > 1 and set(FIGURE_COLUMNS) <= set(series.columns)
     drawing = in_child(axes) if drawn and figures_in_child else None
     figures: list[Path] = []
     try:

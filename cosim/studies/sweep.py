@@ -56,8 +56,9 @@ def case_folder(name: str) -> str:
     return name.replace("/", "_")
 
 
-def write_sweep_results(results: Sequence[RunResult], out_dir: Path) -> list[Path]:
-    """The table as ``sweep.csv`` and ``sweep.parquet``; for a Monte Carlo study also its summary and figures."""
+def write_sweep_results(results: Sequence[RunResult], out_dir: Path, figures: bool = True) -> list[Path]:
+    """The table as ``sweep.csv`` and ``sweep.parquet``; for a Monte Carlo study also its summary and (with
+    ``figures``) its figures."""
     table = sweep_table(results)
     written = [write_csv(Path(out_dir) / "sweep.csv", table),
                write_parquet_chunks(Path(out_dir) / "sweep.parquet", [_one_type_per_column(table)])]
@@ -65,8 +66,9 @@ def write_sweep_results(results: Sequence[RunResult], out_dir: Path) -> list[Pat
         from cosim.studies.sample_plots import write_sample_plots
         from cosim.studies.sample_summary import write_summary
 
-        written += write_summary(table, out_dir) + write_sample_plots(table, list(results[0].scenario.case_values),
-                                                                      out_dir)
+        written += write_summary(table, out_dir)
+        if figures:
+            written += write_sample_plots(table, list(results[0].scenario.case_values), out_dir)
     return written
 
 

@@ -106,7 +106,9 @@ def not_a_run(tmp_path: Path) -> Path:
 
 def start_up() -> float:
     """The wall time of `cosim run --help` (forked warm, as the tests' commands) on this machine now: the parser
-    (the machine may be loaded, so "within a second" is measured from what a command costs here anyway)."""
+    (the machine may be loaded, so "within a second" is measured from what a command costs here anyway).  Measured
+    before the command timed: the first warm command of a test process starts the zygote (about 2 s), so a test run
+    alone would time that start too."""
     started = time.monotonic()
     assert cosim("run", "--help", tmpdir=Path(tempfile.gettempdir())).returncode == 0
     return time.monotonic() - started
@@ -115,9 +117,10 @@ def start_up() -> float:
 def test_a_folder_holding_other_files_is_refused_and_left_as_it_was(fmu_dir, tmp_path, tmpdir_):
     out = not_a_run(tmp_path)
     before = fingerprint(out)
+    budget = start_up() + 1.0
     started = time.monotonic()
     done = paper_run(out, fmu_dir, tmpdir_)
-    assert time.monotonic() - started < start_up() + 1.0
+    assert time.monotonic() - started < budget
     assert done.returncode == 2
     assert done.stderr == (f"error: --out {out}: holds files that are not a cosim run (no run.json); nothing was "
                            f"touched: give --overwrite to replace it, or choose another --out\n")
@@ -139,9 +142,10 @@ def test_overwrite_replaces_a_folder_holding_other_files(fmu_dir, tmp_path, tmpd
 def test_an_existing_file_as_out_is_refused_within_a_second(fmu_dir, tmp_path, tmpdir_):
     out = tmp_path / "results.csv"
     out.write_text("time\n0\n")
+    budget = start_up() + 1.0
     started = time.monotonic()
     done = paper_run(out, fmu_dir, tmpdir_)
-    assert time.monotonic() - started < start_up() + 1.0     # well before any FMU would be loaded
+    assert time.monotonic() - started < budget     # well before any FMU would be loaded
     assert done.returncode == 2
     assert done.stderr == f"error: --out {out}: is a file; expected a folder (a new one, or an earlier cosim run's)\n"
     assert out.read_text() == "time\n0\n" and names(tmp_path) == ["results.csv", "tmp"]
@@ -167,9 +171,10 @@ def read_only(tmp_path) -> Path:
 
 def test_a_read_only_parent_is_refused_within_a_second(fmu_dir, read_only, tmpdir_):
     out = read_only / "run"
+    budget = start_up() + 1.0
     started = time.monotonic()
     done = paper_run(out, fmu_dir, tmpdir_)
-    assert time.monotonic() - started < start_up() + 1.0
+    assert time.monotonic() - started < budget
     assert done.returncode == 2
     assert done.stderr == f"error: --out {out}: {read_only} is not writable\n"
     assert list(read_only.iterdir()) == [] and list(tmpdir_.iterdir()) == []

@@ -238,7 +238,7 @@ def test_cosim_run_of_a_sweep_on_a_running_scheduler_writes_the_local_pools_tabl
     done = {}
     for name, option in (("local", ["--workers", "2"]), ("dask", ["--dask", address])):
         done[name] = warm_command.run(["run", str(sweep), "--fmu-dir", str(fmu_dir), "--out", str(tmp_path / name),
-                                       *option], cwd=tmp_path, timeout=300)
+                                       "--no-figures", *option], cwd=tmp_path, timeout=300)
         assert done[name].returncode == 0, done[name].stderr
     assert re.fullmatch(rf"the cases run on the Dask scheduler {address} \(2 worker threads\); its dashboard: "
                         r"http://[\w.]+:\d+/status\n", done["dask"].stderr)

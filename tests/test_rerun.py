@@ -133,7 +133,7 @@ def test_a_rerun_uses_the_recorded_text_and_the_original_folder_for_relative_pat
     shutil.copytree(SCENARIOS / "data", tmp_path / "data")
     out = tmp_path / "run"
     assert main(["run", str(tmp_path / "csv_trajectory.yaml"), "--duration", "0.05", "--fmu-dir", str(fmu_dir),
-                 "--out", str(out)]) == 0
+                 "--out", str(out), "--no-figures"]) == 0
     (tmp_path / "csv_trajectory.yaml").unlink()
     capsys.readouterr()
     assert main(["rerun", str(out)]) == 0
@@ -148,7 +148,7 @@ def test_a_sweep_case_and_a_monolithic_run_rerun_alike(fmu_dir, tmp_path, capsys
     sweep = tmp_path / "sweep.yaml"
     sweep.write_text((SCENARIOS / "paper_circle.yaml").read_text() + "sweep:\n  controller.k1: [1, 2]\n")
     assert main(["run", str(sweep), "--duration", "0.02", "--fmu-dir", str(fmu_dir), "--out",
-                 str(tmp_path / "sweep")]) == 0
+                 str(tmp_path / "sweep"), "--no-figures"]) == 0
     case = tmp_path / "sweep" / "paper_circle[controller.k1=2]"
     assert run_json(case)["manifest"]["scenario"]["case"] == "paper_circle[controller.k1=2]"
     assert main(["rerun", str(case)]) == 0

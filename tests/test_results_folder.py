@@ -233,7 +233,8 @@ def test_a_sweep_into_another_sweeps_folder_keeps_only_its_own_cases(fmu_dir, tm
     text = (SCENARIOS / "sweep_gains.yaml").read_text()
     sweep.write_text(text[:text.index("\nsweep:") + 1].replace("name: sweep_gains", "name: sweep_k1")
                      + "sweep:\n  controller.k1: [1, 5, 10]\n")
-    done = cosim("run", str(sweep), "--duration", "0.05", "--fmu-dir", str(fmu_dir), "--out", str(out), tmpdir=tmpdir_)
+    done = cosim("run", str(sweep), "--duration", "0.05", "--fmu-dir", str(fmu_dir), "--out", str(out), "--no-figures",
+                 tmpdir=tmpdir_)
     assert done.returncode == 0, done.stderr
     cases = [case.name for case in load_cases(sweep)]
     assert len(cases) == 3 and not set(cases) & set(old_cases)

@@ -213,7 +213,7 @@ def test_cli_runs_a_sweep_and_writes_one_table(fmu_dir, tmp_path):
     path = _write(tmp_path, MINIMAL + "sweep:\n  controller.k2: [10, 1]\n")
     out = tmp_path / "out"
     proc = warm_command.run(["run", str(path), "--duration", "0.05", "--out", str(out),
-                             "--fmu-dir", str(fmu_dir)], timeout=300)
+                             "--fmu-dir", str(fmu_dir), "--no-figures"], timeout=300)
     assert proc.returncode == 0, proc.stderr
     table = pd.read_csv(out / "sweep.csv")
     assert list(table["case"]) == ["s[controller.k2=10]", "s[controller.k2=1]"]

@@ -546,7 +546,8 @@ def make_parser() -> argparse.ArgumentParser:
 
     run = sub.add_parser("run", help="run a scenario file as a co-simulation (or the monolithic model)",
                          description="Run SCENARIO.yaml; write timeseries.csv, metrics.json, contour.png, "
-                                     "axes.png and run.json, and print eq. 21 beside the paper's values.")
+                                     "axes.png (not with --no-figures) and run.json, and print eq. 21 beside the "
+                                     "paper's values.")
     _add_model_options(run, DEFAULT_FMU_DIR, several=True)
     run.add_argument("--out", help="output folder (default: results/<scenario name>[_monolithic]); it is replaced "
                                    "as a whole, and refused if it holds anything but an earlier run")

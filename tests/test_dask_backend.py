@@ -242,6 +242,7 @@ def test_cosim_run_of_a_sweep_on_a_running_scheduler_writes_the_local_pools_tabl
         assert done[name].returncode == 0, done[name].stderr
     assert re.fullmatch(rf"the cases run on the Dask scheduler {address} \(2 worker threads\); its dashboard: "
                         r"http://[\w.]+:\d+/status\n", done["dask"].stderr)
+    assert not list(tmp_path.rglob("*.png"))                   # --no-figures reaches the Dask workers' cases
     tables = [pd.read_csv(tmp_path / name / "sweep.csv").drop(columns="wall_time_s") for name in ("local", "dask")]
     pd.testing.assert_frame_equal(*tables)
     assert list(tables[1]["status"]) == ["complete", "complete"]

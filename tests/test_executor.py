@@ -105,7 +105,7 @@ def test_an_interrupted_sweep_resumes_running_only_the_missing_cases(fmu_dir, tm
     again into the same folder, is that run (one command fewer than a separate reference run)."""
     sweep = _sweep(tmp_path, 0.4)
     process = warm_command.WarmCommand(["run", str(sweep), "--fmu-dir", str(fmu_dir), "--workers", "1", "--out",
-                                        "study", "--no-figures"], cwd=tmp_path)       # the figures: no case_key
+                                        "study", "--no-figures"], cwd=tmp_path)     # keyed: all three
     deadline = time.monotonic() + 120
     while not list(tmp_path.glob(".study.new-*/gains[[]controller.k1=1]/run.json")):   # the first case written
         assert process.poll() is None and time.monotonic() < deadline
@@ -152,6 +152,12 @@ def test_a_case_is_keyed_by_what_it_computes_not_by_where_its_fmus_lie(fmu_dir, 
     assert case_key(changed) != case_key(job)
     logged = CaseJob(job.key, job.scenario, {**job.options, "fmi_log": True, "step_timeout": 5.0}, job.fmus)
     assert case_key(logged) == case_key(job)
+    # --no-figures is keyed when given (that case's folder has no figures), and an earlier run's key, made before
+    # the option existed, is the same as a run's with its default
+    assert "no_figures" not in job.options
+    drawn, numbers = (CaseJob(job.key, job.scenario, {**job.options, "no_figures": given}, job.fmus)
+                      for given in (False, True))
+    assert case_key(drawn) == case_key(job) != case_key(numbers)
 
 
 def test_the_forkserver_preloads_what_more_cases_need_than_there_are_workers(tmp_path, monkeypatch):

@@ -108,7 +108,8 @@ def start_up() -> float:
     """The wall time of `cosim run --help` (forked warm, as the tests' commands) on this machine now: the parser
     (the machine may be loaded, so "within a second" is measured from what a command costs here anyway).  Measured
     before the command timed: the first warm command of a test process starts the zygote (about 2 s), so a test run
-    alone would time that start too."""
+    alone would time that start too, here and in the command (the first call starts it, untimed)."""
+    assert cosim("run", "--help", tmpdir=Path(tempfile.gettempdir())).returncode == 0       # the zygote started
     started = time.monotonic()
     assert cosim("run", "--help", tmpdir=Path(tempfile.gettempdir())).returncode == 0
     return time.monotonic() - started

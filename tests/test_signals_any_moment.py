@@ -1,8 +1,8 @@
 """SIGINT and SIGTERM at any moment of `cosim run` end it cleanly: 130 or 143, one line, consistent files.
 
 The slow test sends real signals at random delays over the whole of a 1.5 s run of paper_circle (long
-enough that stepping is a third of the command: at 0.5 s, after the master became twice as fast, one trial in
-36 landed in it), from the moment the command's handlers are in place: loading the scenario, loading and
+enough that stepping is about half of a warm command: at 0.5 s, after the master became twice as fast, one trial
+in 36 landed in it), from the moment the command's handlers are in place: loading the scenario, loading and
 initializing the FMUs in the worker, stepping, writing the CSV and the plots, swapping the folder in.  The
 delays are stratified: each phase of the run gets a number of them, one in each equal slice of it, so that no
 stretch goes unprobed, and the start and the writing, short phases one after another, get more than the
@@ -33,10 +33,12 @@ from conftest import SCENARIOS
 from test_supervised_run import run_json
 
 #: a new seed each run, so that the runs of the suite probe new moments (the fixed seed of before probed the
-#: same moments each time); ``COSIM_TEST_SEED=N`` repeats a failed run's delays, which its message names
+#: same moments each time); ``COSIM_TEST_SEED=N`` repeats a failed run's trials (each delay's fraction of the run,
+#: the signal, the order; the run's length in seconds is measured again), which its output names
 SEED = int(os.environ.get("COSIM_TEST_SEED") or random.SystemRandom().randrange(2 ** 32))
 #: a warm command's run (``warm_command.py``) as (share of the run, signals in it), one signal in each equal slice
-#: of each part: the start to the first step (about 0.15 of the run), the stepping (0.55), the writing (0.3)
+#: of each part: about the start (to the first step, about 0.15 of the run here, and the first steps), the
+#: stepping (about 0.55 in all) and the writing (0.3)
 WARM_PARTS = ((0.2, 6), (0.5, 4), (0.3, 6))
 #: cold commands (`python -m cosim`), one signal in each of COLD_TRIALS slices of their runs: what the warm ones
 #: skip, the interpreter's start and the imports, before the first step and while it steps (the writers' imports
@@ -138,6 +140,7 @@ def calibrate(starter: Callable[[list[str], Path], Any], args: list[str], outs: 
 
 @pytest.mark.slow
 def test_sigint_and_sigterm_at_random_moments_end_every_run_cleanly(fmu_dir, tmp_path):
+    print(f"seed {SEED} (COSIM_TEST_SEED={SEED} repeats these trials)")        # shown with any failure
     tmpdir = tmp_path / "tmp"
     tmpdir.mkdir()
     args = ["run", str(SCENARIOS / "paper_circle.yaml"), "--duration", "1.5", "--fmu-dir", str(fmu_dir)]

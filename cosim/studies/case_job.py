@@ -41,6 +41,9 @@ if TYPE_CHECKING:
 NOT_RUN = "not run"
 #: the run options that change no result (they only change what is logged): left out of ``case_key``
 UNKEYED_OPTIONS = ("fmi_log", "step_timeout", "overwrite")
+#: the run options that change which files a case writes, not its results: keyed only when given (such a case's
+#: folder lacks files), so that a case run before the option existed keeps its key
+KEYED_WHEN_GIVEN = ("no_figures",)
 #: what reading a run's rows and writing its files import (0.5 s), which its steps do not need: a process that
 #: forks many cases (the forkserver, a Dask worker's case server) imports them once, not each case after its steps
 WRITING_IMPORTS = ("pandas", "pyarrow.parquet")
@@ -136,8 +139,10 @@ def draws(job: CaseJob) -> bool:
 
 def case_key(job: CaseJob) -> str:
     """SHA-256 of what a case's results depend on: the case as resolved, each FMU's SHA-256, the options that
-    change results, the versions of cosim and its packages.  A resumed study reuses a case only if it is equal."""
-    options = {k: v for k, v in job.options.items() if k not in UNKEYED_OPTIONS and k != "fmu_dir"}
+    change results (and ``--no-figures`` where given), the versions of cosim and its packages.  A resumed study
+    reuses a case only if it is equal."""
+    options = {k: v for k, v in job.options.items() if k not in UNKEYED_OPTIONS and k != "fmu_dir"
+               and (v or k not in KEYED_WHEN_GIVEN)}
     versions = software()
     data = {"scenario": resolved(job.scenario), "fmus": [f.get("sha256") for f in job.fmus], "options": options,
             "cosim": versions["cosim"]["version"], "packages": versions["packages"],

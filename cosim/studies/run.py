@@ -3,7 +3,7 @@
 Files in the output folder: ``timeseries.csv`` and ``timeseries.parquet``
 (every recorded signal at every communication point; the Parquet file has each
 column's unit in its field metadata), ``metrics.json`` (eq. 21), ``contour.png``
-and ``axes.png`` (as Fig. 1), ``run.json`` (settings, wall time, status and the
+and ``axes.png`` (as Fig. 1; not with ``--no-figures``), ``run.json`` (settings, wall time, status and the
 run manifest), for an error-controlled run ``steps.csv`` (every accepted and
 rejected step), and for a supervised run whose FMUs said something ``fmu.log``.
 Both kinds of run write the same files with the same columns, so they can be
@@ -386,7 +386,7 @@ def write_results(result: RunResult, out_dir: Path, figures_in_child: bool = Fal
 
     drawn = figures and series.rows > 1 and set(FIGURE_COLUMNS) <= set(series.columns)
     drawing = in_child(axes) if drawn and figures_in_child else None
-    figures: list[Path] = []
+    pngs: list[Path] = []
     try:
         written = [write_csv_chunks(out_dir / "timeseries.csv", chunks()),
                    write_parquet_chunks(out_dir / "timeseries.parquet", chunks(), result.units)]
@@ -398,12 +398,12 @@ def write_results(result: RunResult, out_dir: Path, figures_in_child: bool = Fal
             written.append(write_json(out_dir / "metrics.json", {**status, "eq21": result.metrics, **note,
                                                                   "paper": metrics.PAPER}))
         if drawn:
-            figures.append(contour())
+            pngs.append(contour())
     finally:
         done = drawing is not None and drawing()        # the child is waited for, whatever happened here
     if drawn:
-        figures.append(out_dir / "axes.png" if done else axes())
-    written += figures
+        pngs.append(out_dir / "axes.png" if done else axes())
+    written += pngs
     written.append(write_json(out_dir / "run.json", {
         **status, "scenario": str(s.path), "name": s.name, "duration": s.duration, "step": s.step,
         **result.details, "steps_recorded": series.rows, "wall_time_s": round(result.wall_time, 3),

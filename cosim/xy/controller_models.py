@@ -8,7 +8,7 @@ from its FMU (the model name).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Mapping, Protocol
+from typing import Mapping, Protocol, Sequence
 
 import numpy as np
 
@@ -26,8 +26,9 @@ class ControllerModel(Protocol):
 
     def initial_state(self) -> np.ndarray: ...
 
-    def evaluate(self, reference: Reference, measured: Measured, state: np.ndarray) -> tuple[float, np.ndarray]:
-        """The command ``i_q`` and the rate of the controller's state."""
+    def evaluate(self, reference: Reference, measured: Measured, state: Sequence[float]
+                 ) -> tuple[float, Sequence[float]]:
+        """The command ``i_q`` and the rate of the controller's state (a list or an array of floats)."""
 
 
 def refuse_unknown(params: Mapping, known: set[str], instance: str) -> None:
@@ -67,9 +68,9 @@ class AdaptiveFuzzyModel:
     def initial_state(self) -> np.ndarray:
         return np.array(self.theta_start)
 
-    def evaluate(self, reference: Reference, measured: Measured, state: np.ndarray) -> tuple[float, np.ndarray]:
+    def evaluate(self, reference: Reference, measured: Measured, state: Sequence[float]) -> tuple[float, list[float]]:
         xi = self.law.basis(reference, measured)
-        return self.law.control(state.tolist(), xi), self.law.theta_rate(reference, measured, xi)
+        return self.law.control(state, xi), self.law.theta_rate(reference, measured, xi)
 
 
 @dataclass(frozen=True)
@@ -92,9 +93,9 @@ class PidModel:
     def initial_state(self) -> np.ndarray:
         return np.array([self.integral_start])
 
-    def evaluate(self, reference: Reference, measured: Measured, state: np.ndarray) -> tuple[float, np.ndarray]:
+    def evaluate(self, reference: Reference, measured: Measured, state: Sequence[float]) -> tuple[float, list[float]]:
         error = adaptive_fuzzy.tracking_error(reference, measured)
-        return pid.command(self.params, error, float(state[0])), np.array([pid.integral_rate(error)])
+        return pid.command(self.params, error, float(state[0])), [pid.integral_rate(error)]
 
 
 #: FMU model name -> the controller model of its instances

@@ -117,15 +117,14 @@ class AxisLoop:
         reference = (self.reference_position.value(t), self.reference_velocity.value(t))
         return self.controller.evaluate(reference, self.measured(t, y), y[2:])[0], self.disturbance.value(t)
 
-    def derivative(self, t: float, y: np.ndarray, mode: int | None, out: np.ndarray) -> None:
+    def derivative(self, t: float, y: list[float], mode: int | None) -> list[float]:
+        """dy/dt of this axis' slice ``y`` (plain floats: the solver's arrays cost numpy's scalar arithmetic in
+        every formula, for the same numbers)."""
         reference = (self.reference_position.value(t), self.reference_velocity.value(t))
         u, rate = self.controller.evaluate(reference, self.measured(t, y), y[2:])
         if mode == STUCK:
-            out[0] = out[1] = 0.0
-        else:
-            out[0] = y[1]
-            out[1] = stage.acceleration(y[1], u, self.disturbance.value(t), self.plant_at(t), mode)
-        out[2:] = rate
+            return [0.0, 0.0, *rate]
+        return [y[1], stage.acceleration(y[1], u, self.disturbance.value(t), self.plant_at(t), mode), *rate]
 
 
 def _plant(params: Mapping[str, float | int], axis: str) -> tuple[stage.AxisParameters, tuple[float, float]]:
@@ -214,10 +213,10 @@ class ClosedLoopModel:
 
     def derivative(self, t: float, y: np.ndarray, modes: tuple[int | None, ...]) -> np.ndarray:
         """dy/dt with each axis' friction mode (None: ``sgn`` evaluated from ``v``)."""
-        dy = np.empty_like(y)
-        for loop, part, mode in zip(self.loops, self.slices(), modes):
-            loop.derivative(t, y[part], mode, dy[part])
-        return dy
+        values, dy = y.tolist(), []
+        for loop, part, mode in zip(self.loops, self._slices, modes):
+            dy += loop.derivative(t, values[part], mode)
+        return np.array(dy)
 
     # -- recorded signals --------------------------------------------------------------------
     def signal(self, name: str) -> Callable[[float, np.ndarray], float]:

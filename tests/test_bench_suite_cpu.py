@@ -6,6 +6,7 @@ import subprocess
 import sys
 import textwrap
 
+import pytest
 from conftest import REPO
 
 #: a command that leaves an orphan behind: it forks a child that burns 1 s of CPU after the command has ended
@@ -26,3 +27,20 @@ def test_the_cpu_of_an_orphan_is_counted_after_its_command_ended():
     assert done.returncode == 0, done.stderr
     wall, cpu = (float(x) for x in re.match(r"wall ([\d.]+) s, CPU ([\d.]+) s", done.stderr).groups())
     assert wall < 1.0 <= cpu, done.stderr          # the command ended at once; the orphan's CPU is in the sum
+
+
+@pytest.mark.slow
+def test_per_file_gives_each_file_its_own_cpu_orphans_included(tmp_path):
+    """Two test files alone: the one whose test leaves an orphan burning 2 s of CPU gets those 2 s, the other, run
+    after it, not (a sum since the start would give it them too)."""
+    (tmp_path / "test_burns.py").write_text("def test_it():\n" + textwrap.indent(
+        ORPHAN_MAKER.replace("1.0", "2.0"), "    "))
+    (tmp_path / "test_idle.py").write_text("def test_it():\n    pass\n")
+    done = subprocess.run([sys.executable, str(REPO / "bench" / "suite_cpu.py"), "--per-file", "test_burns.py",
+                           "test_idle.py"], capture_output=True, text=True, timeout=120, cwd=tmp_path)
+    assert done.returncode == 0, done.stdout + done.stderr
+    cpu = {name: float(value) for name, value in re.findall(r"^(test_\w+\.py): wall [\d.]+ s, CPU ([\d.]+) s, exit "
+                                                             r"code 0$", done.stdout, flags=re.M)}
+    assert set(cpu) == {"test_idle.py", "test_burns.py"} and cpu["test_burns.py"] - cpu["test_idle.py"] > 1.5, cpu
+    table = done.stdout[done.stdout.index("by CPU:"):].splitlines()[1:]
+    assert [line.split()[-1] for line in table] == ["test_burns.py", "test_idle.py"]           # the largest first

@@ -98,8 +98,8 @@ def _print_case(scenario, result, table: bool = True, rows: int | None = None) -
 
 
 def _import_writers(drawing: bool) -> None:
-    """What reading the rows and writing a run's files import (pandas and pyarrow about 0.5 s, pyplot 0.3 s where
-    it ``drawing``), done while the worker runs; an import that fails here fails again where the files are written,
+    """What reading the rows and writing a run's files import (pandas and pyarrow about 0.5 s; pyplot, 0.3 s, where
+    the run is ``drawing`` its figures), done while the worker runs; an import that fails here fails again where the files are written,
     and is reported there."""
     try:
         import importlib
@@ -555,7 +555,7 @@ def make_parser() -> argparse.ArgumentParser:
                      help="replace --out even if it holds files that are not a cosim run")
     run.add_argument("--no-figures", action="store_true",
                      help="write no figures (contour.png, axes.png, a Monte Carlo study's distributions): the "
-                          "numbers only, each case 0.3 to 0.5 s of CPU sooner; a rerun leaves them out too")
+                          "numbers only, about 0.5 s of CPU less a case; a rerun leaves them out too")
     run.add_argument("--fmi-log", action="store_true",
                      help="fmu.log records every FMI call with its arguments and status, besides the FMUs' messages")
     run.add_argument("--step-timeout", type=_non_negative, metavar="SECONDS",

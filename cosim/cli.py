@@ -5,6 +5,7 @@ import argparse
 import contextlib
 import logging
 import os
+import shutil
 import signal
 import sys
 from pathlib import Path
@@ -150,12 +151,15 @@ def _run_into(args: argparse.Namespace, cases, out: Path, single: bool, stops: S
             else:
                 results, written = _run_study(args, cases, out, folder.work, stops)
             _stop_if_asked(stops, results)
+            ran = {r.scenario.name for r in results}
+            not_run = [case.name for case in cases if case.name not in ran]       # a stop kept them from starting
             if not single:
                 from cosim.studies.sweep import write_study_record, write_sweep_results
 
                 with _writing_results(folder.work):
                     written += [*write_sweep_results(results, folder.work, not args.no_figures),
-                                write_study_record(results, ", ".join(args.scenario), folder.work)]
+                                write_study_record(results, ", ".join(args.scenario), folder.work, not_run,
+                                                   stops.reason if stops.received is not None else None)]
             folder.commit()
             for path in written:
                 print(f"wrote {folder.path(path)}")
@@ -168,7 +172,10 @@ def _run_into(args: argparse.Namespace, cases, out: Path, single: bool, stops: S
             print(f"error: {'' if single else result.scenario.name + ': '}run is PARTIAL: {result.reason}",
                   file=sys.stderr)
     if stops.received is not None:
-        if all(r.status == "complete" for r in results):
+        if not_run:
+            print(f"error: study is PARTIAL: {stops.reason}: {len(not_run)} of {len(cases)} cases not run "
+                  f"({', '.join(not_run)})", file=sys.stderr)
+        elif all(r.status == "complete" for r in results):
             print(f"{stops.reason} while the results were written; they were written in full", file=sys.stderr)
         return results, stops.exit_code
     return results, EXIT_PARTIAL if any(r.status != "complete" for r in results) else 0
@@ -208,6 +215,10 @@ def _run_study(args: argparse.Namespace, cases, out: Path, work: Path, stops: St
             _print_case(result.scenario, result, table=False, rows=outcome.rows)
         results.append(result)
         written += outcome.files
+    tabled = {outcome.key for outcome in outcomes if outcome.status != NOT_RUN}
+    for job in jobs:                  # a case stopped before it began, or never started: no folder (made above)
+        if job.key not in tabled:
+            shutil.rmtree(job.out_dir, ignore_errors=True)
     if any(r.scenario.sample is not None for r in results):      # drawn cases: their distribution, not each one
         from cosim.studies.sample_summary import format_summary, summary
         from cosim.studies.sweep import sweep_table

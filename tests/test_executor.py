@@ -119,6 +119,13 @@ def test_an_interrupted_sweep_resumes_running_only_the_missing_cases(fmu_dir, tm
     assert stopped["status"].iloc[0] == "complete" and len(stopped) < 3 and done < 3
     assert list(stopped["status"]) == ["complete"] * done + ["partial"] * (len(stopped) - done)
     assert all("interrupted by the user (SIGINT)" in r for r in stopped["reason"].iloc[done:])
+    # a folder for each case in the table, none for the cases that never started, which make the study partial
+    assert sorted(p.name for p in (tmp_path / "study").iterdir() if p.is_dir()) == sorted(stopped["case"])
+    not_run = [f"gains[controller.k1={k1}]" for k1 in (1, 10, 5)][len(stopped):]          # the order of SWEEP
+    record = json.loads((tmp_path / "study" / "run.json").read_text())
+    assert record["status"] == "partial" and record["not_run"] == not_run
+    assert f"{len(not_run)} of 3 cases not run (interrupted by the user (SIGINT))" in record["reason"]
+    assert f"error: study is PARTIAL: interrupted by the user (SIGINT): {len(not_run)} of 3 cases not run" in err
     first = (tmp_path / "study" / "gains[controller.k1=1]" / "timeseries.csv").stat().st_ino
 
     again = _cosim("run", str(sweep), "--fmu-dir", str(fmu_dir), "--workers", "2", "--out", "study", "--no-figures",

@@ -79,14 +79,23 @@ def _one_type_per_column(table: pd.DataFrame) -> pd.DataFrame:
     return table.assign(**{c: table[c].map(lambda v: None if v is None else str(v)) for c in mixed})
 
 
-def write_study_record(results: Sequence[RunResult], scenario_file: str | Path, out_dir: Path) -> Path:
-    """The study's own run.json: its cases and how each ended (the folder is one run, replaced as a whole)."""
+def write_study_record(results: Sequence[RunResult], scenario_file: str | Path, out_dir: Path,
+                       not_run: Sequence[str] = (), stopped_by: str | None = None) -> Path:
+    """The study's own run.json: its cases and how each ended (the folder is one run, replaced as a whole).
+
+    ``not_run``: the cases that a stop (``stopped_by``: its reason) kept from starting; they make the study partial
+    too, though none of them is in the table."""
     from cosim.results import write_json
 
     partial = [r for r in results if r.status != "complete"]
+    total = len(results) + len(not_run)
+    reasons = [f"{len(partial)} of {total} cases partial"] if partial else []
+    if not_run:
+        reasons.append(f"{len(not_run)} of {total} cases not run ({stopped_by or 'stopped'})")
     return write_json(Path(out_dir) / "run.json", {
-        "status": "partial" if partial else "complete",
-        "reason": f"{len(partial)} of {len(results)} cases partial" if partial else None,
+        "status": "partial" if reasons else "complete",
+        "reason": "; ".join(reasons) or None,
         "kind": "sweep", "scenario": str(scenario_file),
         "cases": [{"name": r.scenario.name, "folder": case_folder(r.scenario.name), "status": r.status,
-                   "reason": r.reason} for r in results]})
+                   "reason": r.reason} for r in results],
+        **({"not_run": list(not_run)} if not_run else {})})

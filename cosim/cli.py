@@ -100,8 +100,8 @@ def _print_case(scenario, result, table: bool = True, rows: int | None = None) -
 
 def _import_writers(drawing: bool) -> None:
     """What reading the rows and writing a run's files import (pandas and pyarrow about 0.5 s; pyplot, 0.3 s, where
-    the run is ``drawing`` its figures), done while the worker runs; an import that fails here fails again where the files are written,
-    and is reported there."""
+    the run is ``drawing`` its figures), done while the worker runs; an import that fails here fails again where
+    the files are written, and is reported there."""
     try:
         import importlib
 
@@ -142,6 +142,7 @@ def _run_into(args: argparse.Namespace, cases, out: Path, single: bool, stops: S
     from cosim.studies.run_folder import RunFolder
 
     _stop_if_asked(stops)
+    not_run: list[str] = []                   # the cases of a study that a stop kept from starting
     try:
         with RunFolder(out, args.overwrite) as folder:
             staged = folder.work
@@ -149,10 +150,8 @@ def _run_into(args: argparse.Namespace, cases, out: Path, single: bool, stops: S
                 result, written = _run_one(args, cases[0], folder.work, stops)
                 results = [result]
             else:
-                results, written = _run_study(args, cases, out, folder.work, stops)
+                results, written, not_run = _run_study(args, cases, out, folder.work, stops)
             _stop_if_asked(stops, results)
-            ran = {r.scenario.name for r in results}
-            not_run = [case.name for case in cases if case.name not in ran]       # a stop kept them from starting
             if not single:
                 from cosim.studies.sweep import write_study_record, write_sweep_results
 
@@ -183,7 +182,8 @@ def _run_into(args: argparse.Namespace, cases, out: Path, single: bool, stops: S
 
 def _run_study(args: argparse.Namespace, cases, out: Path, work: Path, stops: StopSignals):
     """The cases of a sweep on the executor, each into its folder in ``work``; complete cases of an earlier run
-    in ``out`` are taken instead of run again (unless ``--no-resume``).  The results in the cases' order."""
+    in ``out`` are taken instead of run again (unless ``--no-resume``).  The results in the cases' order, the files,
+    and the cases that a stop kept from starting (their folders removed)."""
     from cosim.studies.case_job import NOT_RUN
     from cosim.studies.executor import run_cases
     from cosim.studies.progress import StudyProgress, wanted
@@ -216,9 +216,9 @@ def _run_study(args: argparse.Namespace, cases, out: Path, work: Path, stops: St
         results.append(result)
         written += outcome.files
     tabled = {outcome.key for outcome in outcomes if outcome.status != NOT_RUN}
-    for job in jobs:                  # a case stopped before it began, or never started: no folder (made above)
-        if job.key not in tabled:
-            shutil.rmtree(job.out_dir, ignore_errors=True)
+    not_run = [job for job in jobs if job.key not in tabled]          # stopped before they began, or never started
+    for job in not_run:
+        shutil.rmtree(job.out_dir, ignore_errors=True)             # its folder, made above: it has no files
     if any(r.scenario.sample is not None for r in results):      # drawn cases: their distribution, not each one
         from cosim.studies.sample_summary import format_summary, summary
         from cosim.studies.sweep import sweep_table
@@ -234,7 +234,7 @@ def _run_study(args: argparse.Namespace, cases, out: Path, work: Path, stops: St
     if reused:
         print(f"resumed: {reused} of {len(jobs)} cases taken from the earlier run in {out}; "
               f"--no-resume runs every case again", file=sys.stderr)
-    return results, written
+    return results, written, [job.key for job in not_run]
 
 
 @contextlib.contextmanager

@@ -8,7 +8,7 @@ SLAVE_SOURCES := $(wildcard fmus/*.py) $(wildcard cosim/models/*.py) cosim/fmu_b
 
 .PHONY: demo test test-fast mutants report bench fmus clean
 
-$(STAMP): pyproject.toml
+$(STAMP): pyproject.toml setup.py cosim/master/kernel/step_block.c
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -e '.[test,tools,dask]'

@@ -486,22 +486,27 @@ def mark(label):
 mark("interpreter")
 from cosim.__main__ import program
 from cosim.master.execution import Execution
+from cosim.master.kernel.steps import CompiledSteps
 from cosim.studies import run
 mark("imported")
-initialize, advance, write_results = Execution.initialize, Execution.advance, run.write_results
+initialize, advance, compiled_run, write_results = (Execution.initialize, Execution.advance, CompiledSteps.run,
+                                                    run.write_results)
 def initialize_marked(self):
     mark("fmus")
     initialize(self)
-def advance_marked(self, ticks=1):
-    mark("first_step")
-    Execution.advance = advance
-    return advance(self, ticks)
+def first_step(original):
+    def marked(*args, **kwargs):
+        mark("first_step")
+        Execution.advance, CompiledSteps.run = advance, compiled_run
+        return original(*args, **kwargs)
+    return marked
 def write_marked(*args, **kwargs):
     mark("writing")
     written = write_results(*args, **kwargs)
     mark("written")
     return written
-Execution.initialize, Execution.advance, run.write_results = initialize_marked, advance_marked, write_marked
+Execution.initialize, run.write_results = initialize_marked, write_marked
+Execution.advance, CompiledSteps.run = first_step(advance), first_step(compiled_run)
 program()
 """
 #: the milestones, in order, and the phase that ends at each

@@ -305,5 +305,5 @@ def test_an_instance_keeps_only_its_newest_messages_but_counts_every_error(contr
     instance = FmuInstance("c", FmuArchive.open(controller_fmu, tmp_path))
     for k in range(3 * KEPT_MESSAGES):
         instance._log(3 if k % 2 else 0, b"logStatusError", f"message {k}".encode())
-    assert len(instance.messages) == KEPT_MESSAGES and instance._errors_logged == 3 * KEPT_MESSAGES // 2
+    assert len(instance.messages) == KEPT_MESSAGES and instance._errors_logged.value == 3 * KEPT_MESSAGES // 2
     assert instance.messages[-1] == ("error", "logStatusError", f"message {3 * KEPT_MESSAGES - 1}")

@@ -88,14 +88,15 @@ def test_the_models_import_only_each_other_since_every_fmu_bundles_a_copy_of_the
     assert not outside, outside
 
 
-#: inside the master, lowest first: the FMI layer and the names; what fills inputs; the execution; what drives it
+#: inside the master, lowest first: the FMI layer, the names and the recorders; what fills inputs and steps (the
+#: compiled loop too); the execution; what drives it
 MASTER_LAYERS: tuple[tuple[str, ...], ...] = (
     ("cosim.master.system", "cosim.master.timebase", "cosim.master.fmi", "cosim.master.instances",
      "cosim.master.history", "cosim.master.observers", "cosim.master.parameters",
      "cosim.master.algorithms.dependencies", "cosim.master.algorithms.events", "cosim.master.units",
-     "cosim.master.series", "cosim.master.texts"),
+     "cosim.master.series", "cosim.master.texts", "cosim.master.block_recorder"),
     ("cosim.master.feeds", "cosim.master.connections", "cosim.master.manipulators", "cosim.master.algorithms.base",
-     "cosim.master.algorithms.fixed_step", "cosim.master.instance_step"),
+     "cosim.master.algorithms.fixed_step", "cosim.master.instance_step", "cosim.master.kernel"),
     ("cosim.master.execution",),
     ("cosim.master.algorithms.step_control", "cosim.master.preflight", "cosim.master", "cosim.master.algorithms"),
 )

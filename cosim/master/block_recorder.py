@@ -14,6 +14,7 @@ little-endian (the machine's order, which ``observe`` writes: checked at import)
 """
 from __future__ import annotations
 
+import ctypes
 import json
 import mmap
 import os
@@ -42,6 +43,14 @@ def _page_multiple(size: int) -> int:
     return -(-size // mmap.PAGESIZE) * mmap.PAGESIZE
 
 
+def _address(memory: mmap.mmap) -> int:
+    """Where ``memory`` is mapped (the ctypes view that tells it is dropped at once: the map can close)."""
+    anchor = ctypes.c_char.from_buffer(memory)
+    address = ctypes.addressof(anchor)
+    del anchor
+    return address
+
+
 class BlockRecorder:
     """An observer that writes every communication point to ``path`` (see the module's docstring)."""
 
@@ -68,6 +77,7 @@ class BlockRecorder:
         os.pwrite(self._fd, _HEADER.pack(MAGIC, len(self.columns), 0, self._offset, len(names)) + names, 0)
         self._header = mmap.mmap(self._fd, mmap.PAGESIZE)
         self._header_words = memoryview(self._header).cast("q")        # the row count is word _ROWS_AT / 8
+        self._count_address = _address(self._header) + _ROWS_AT
         self._window_start = 0
         self._viewed: np.ndarray | None = None                        # the row whose view is cached
         self._map_window()
@@ -110,6 +120,21 @@ class BlockRecorder:
     def rows(self) -> int:
         return self._count
 
+    # -- rows written in C (the compiled step loop, ``kernel/steps.py``) ------------------
+    def row_window(self) -> tuple[int, int, int, int]:
+        """Where the next rows go: the address of the next row's first cell, how many rows fit before the
+        window moves, the address of the header's row count, and the count now.  The writer writes each row
+        whole, then the count (as ``observe`` does), and tells ``rows_added``; the addresses hold until then."""
+        if self._count - self._window_start == WINDOW_ROWS:
+            self._window_start += WINDOW_ROWS
+            self._map_window()
+        index = self._count - self._window_start
+        return (self._window_address + index * self._width * 8, WINDOW_ROWS - index, self._count_address,
+                self._count)
+
+    def rows_added(self, rows: int) -> None:
+        self._count += rows
+
     # -- the file ----------------------------------------------------------------------
     def _reserve(self, rows: int) -> None:
         size = self._offset + _page_multiple(rows * self._width * 8)
@@ -127,6 +152,7 @@ class BlockRecorder:
         if self._window_start + WINDOW_ROWS > self.expected_rows:
             self._reserve(self._window_start + WINDOW_ROWS)
         self._window = mmap.mmap(self._fd, length, offset=start)
+        self._window_address = _address(self._window)
         self._cells = memoryview(self._window).cast("d")              # the window's rows, flat
 
     def _release_window(self) -> None:

@@ -21,6 +21,7 @@ error-controlled stepping.
 """
 from __future__ import annotations
 
+import ctypes
 import math
 import sys
 from dataclasses import dataclass
@@ -30,13 +31,15 @@ import numpy as np
 
 from cosim.errors import CosimError, RunInterrupted, SimulationDiverged, close_matches
 from cosim.master.algorithms.base import SteppingAlgorithm
+from cosim.master.algorithms.fixed_step import GaussSeidel, Jacobi
 from cosim.master.connections import connection_problem
 from cosim.master.feeds import ConnectionFeed, InstanceInputs
 from cosim.master.fmi.loader import FmuLoader
 from cosim.master.fmi.port import doubles
 from cosim.master.history import OutputHistory
-from cosim.master.instance_step import instance_step
+from cosim.master.instance_step import instance_step, with_step_time
 from cosim.master.instances import Instance, InstanceFactory
+from cosim.master.kernel.steps import CompiledSteps, SteppingParts
 from cosim.master.manipulators import ConnectionPerturbations, Manipulator, PinnedInputs, SignalSources
 from cosim.master.observers import Observer
 from cosim.master.system import SystemSpec, VariableRef
@@ -60,10 +63,12 @@ class Execution:
                  observers: Sequence[Observer] = (), record: Sequence[VariableRef] = (),
                  divergence_limit: float = 1e6, exact_times: dict[int, float] | None = None,
                  manipulators: Sequence[Manipulator] = (), instance_factory: InstanceFactory | None = None,
-                 texts: TextTable | None = None) -> None:
+                 texts: TextTable | None = None, compiled: bool = True) -> None:
         """``manipulators`` act after the system's own (sources, perturbations) and before pinned inputs;
         ``instance_factory`` makes the instances (default: ``FmuLoader``); the execution closes it;
-        ``texts``: the table that codes String values (``texts.py``; default: a new one in memory)."""
+        ``texts``: the table that codes String values (``texts.py``; default: a new one in memory);
+        ``compiled``: ``run_until`` and ``run_points`` step in C where they can (``kernel/steps.py``), else
+        always in Python."""
         self.timebase = TimeBase(float(step_size), float(start_time), dict(exact_times or {}))
         self.system = system
         self.stop_time = stop_time
@@ -80,6 +85,12 @@ class Execution:
         self._bound = divergence_limit if divergence_limit < math.inf else sys.float_info.max
         self.tick = 0
         self._stop_reason: str | None = None
+        #: 1 once a stop is asked for: the compiled loop reads it before each step
+        self._stop_flag = ctypes.c_int64(0)
+        #: the compiled loop, once made; ``compiled_refusal``: why it is not used (None: it is, or not asked yet)
+        self._compiled: CompiledSteps | None = None
+        self.compiled_refusal: str | None = None
+        self.compiled = compiled
         self.instances: dict[str, Instance] = {}
         self._factory = instance_factory or FmuLoader()
         self._pins = PinnedInputs()
@@ -300,7 +311,7 @@ class Execution:
         try:
             self.instances[name].do_step(time, step_ticks * self.timebase.tick)
         except CosimError as exc:
-            raise type(exc)(f"at t = {time:.6g} s (step {step_ticks * self.timebase.tick:g} s): {exc}") from None
+            raise with_step_time(exc, time, step_ticks * self.timebase.tick) from None
 
     def instance_step(self, name: str, from_start: bool = False) -> Callable[[int, int], None]:
         """``step(tick, ticks)``: ``set_inputs(name, tick, ticks, tick if from_start else None)``, ``do_step``
@@ -426,6 +437,10 @@ class Execution:
     def run_until(self, end_time: float) -> None:
         """Step until ``end_time`` (a whole number of every instance's step from the start)."""
         end = self._check_end(end_time)
+        compiled = self._compiled_steps()
+        if compiled is not None:
+            self._run_compiled(compiled, range(self.tick + 1, end + 1))
+            return
         while self.tick < end:
             if self._stop_reason is not None:
                 raise RunInterrupted(f"{self._stop_reason} at t = {self.time:.6g} s")
@@ -434,6 +449,10 @@ class Execution:
 
     def run_points(self, points: Iterable[int]) -> None:
         """Step to each of ``points`` (increasing ticks) in turn and communicate there: uneven steps."""
+        compiled = self._compiled_steps()
+        if compiled is not None:
+            self._run_compiled(compiled, list(points))
+            return
         for point in points:
             if self._stop_reason is not None:
                 raise RunInterrupted(f"{self._stop_reason} at t = {self.time:.6g} s")
@@ -442,6 +461,52 @@ class Execution:
     def request_stop(self, reason: str) -> None:
         """Ask ``run_until`` to stop before its next step (safe from a signal handler)."""
         self._stop_reason = reason
+        self._stop_flag.value = 1
+
+    @property
+    def stepping(self) -> str:
+        """How the steps were taken, for run.json: ``compiled``, or ``python`` and why."""
+        if self._compiled is not None:
+            return "compiled"
+        return f"python ({self.compiled_refusal or 'steps taken one at a time, not by run_until or run_points'})"
+
+    def _compiled_steps(self) -> CompiledSteps | None:
+        """The compiled loop for this execution, made on first use; None where it cannot step it (the reason in
+        ``compiled_refusal``) or ``compiled`` is false."""
+        if self._compiled is None and self.compiled and self.compiled_refusal is None:
+            parts = self._stepping_parts()
+            self.compiled_refusal = parts.refusal()
+            if self.compiled_refusal is None:
+                self._compiled = CompiledSteps(parts, self._stop_flag)
+        return self._compiled
+
+    def _stepping_parts(self) -> SteppingParts:
+        names = list(self.instances)
+        index = {name: k for k, name in enumerate(names)}
+        algorithm = self.algorithm
+        order = [index[n] for n in algorithm.order] if type(algorithm) in (Jacobi, GaussSeidel) else None
+        perturbed = [(c.target, c.perturbation) for c in self.system.connections if c.perturbation is not None]
+        return SteppingParts(
+            instances=[self.instances[n] for n in names], inputs=[self._inputs[n] for n in names],
+            outputs=[self._output_ports[n] for n in names], histories=[self._histories[n] for n in names],
+            order=order, jacobi=type(algorithm) is Jacobi, single_rate=self.macro_ticks == 1,
+            sources=self._source_functions,
+            source_targets=[(index[s.target.instance], self.input_position(s.target)) for s in self.system.sources],
+            perturbations=[(index[ref.instance], self.input_position(ref), signal) for ref, signal in perturbed],
+            other_manipulators=len(self.manipulators) > 3,
+            recorded=[(index[port.instance.name], port) for port in self._record_ports],
+            text_columns=bool(self.text_columns), columns=self.columns, divergence_limit=self.divergence_limit,
+            bound=self._bound, timebase=self.timebase, observers=self.observers)
+
+    def _run_compiled(self, compiled: CompiledSteps, points: Sequence[int]) -> None:
+        index = {name: k for k, name in enumerate(self.instances)}
+        compiled.set_pins({(index[name], position): value for (name, position), value in self._pins.pinned.items()})
+        try:
+            stopped = compiled.run(self.tick, points)
+        finally:
+            self.tick = compiled.tick
+        if stopped:
+            raise RunInterrupted(f"{self._stop_reason} at t = {self.time:.6g} s")
 
     @property
     def stop_requested(self) -> str | None:

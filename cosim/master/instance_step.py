@@ -42,6 +42,11 @@ def exchange_of(instance: Instance, inputs: Port, outputs: Port) -> Callable[[fl
     return exchange
 
 
+def with_step_time(error: CosimError, at: float, length: float) -> CosimError:
+    """``error`` as a step's failure says it: the step's start and length first."""
+    return type(error)(f"at t = {at:.6g} s (step {length:g} s): {error}")
+
+
 def instance_step(instance: Instance, inputs: InstanceInputs, outputs: Port, history: OutputHistory,
                   timebase: TimeBase, from_start: bool = False) -> Callable[[int, int], None]:
     """``step(tick, ticks)``: the instance steps ``[tick, tick + ticks]`` with the newest values (Gauss-Seidel),
@@ -73,7 +78,7 @@ def instance_step(instance: Instance, inputs: InstanceInputs, outputs: Port, his
         try:
             exchange(at, length * tick_length)
         except CosimError as exc:
-            raise type(exc)(f"at t = {at:.6g} s (step {length * tick_length:g} s): {exc}") from None
+            raise with_step_time(exc, at, length * tick_length) from None
         if len(ticks) == DEPTH:
             del ticks[0], samples[0]
         ticks.append(tick + length)

@@ -134,6 +134,11 @@ class PinnedInputs:
     def __init__(self) -> None:
         self._pinned: dict[tuple[str, int], float] = {}
 
+    @property
+    def pinned(self) -> dict[tuple[str, int], float]:
+        """(instance, input position) -> value, for each pinned input."""
+        return dict(self._pinned)
+
     def pin(self, instance: str, position: int, value: float) -> None:
         self._pinned[(instance, position)] = float(value)
 

@@ -252,7 +252,7 @@ def cosimulate(scenario: Scenario, fmu_dir: Path | None, recorder: Recorder, loa
             raise error
         raise type(error)(f"{scenario.path}: {error}") from None
     wall = time.perf_counter() - started
-    details = run_details(scenario)
+    details = {**run_details(scenario), "stepping": execution.stepping}
     if fixed and not control:
         details["breakpoints"] = breakpoint_note(fixed)
     if ended is not None:

@@ -99,6 +99,13 @@ class CallStatistics:
         if elapsed > self.slowest:
             self.slowest, self.slowest_function, self.slowest_time = elapsed, function, time
 
+    def merge(self, calls: int, total: float, slowest: float, function: str, time: float) -> None:
+        """Add ``calls`` counted elsewhere (the compiled step loop's), their slowest ``function`` at ``time``."""
+        self.calls += calls
+        self.total += total
+        if slowest > self.slowest:
+            self.slowest, self.slowest_function, self.slowest_time = slowest, function, time
+
     def as_dict(self) -> dict:
         return {"calls": self.calls, "total_s": round(self.total, 6), "slowest_s": round(self.slowest, 6),
                 "slowest_call": self.slowest_function or None,

@@ -95,7 +95,8 @@ class FmuInstance:
         self.archive = archive
         #: the newest messages (status, category, text), for error messages; fmu.log keeps them all
         self.messages: collections.deque[tuple[str, str, str]] = collections.deque(maxlen=KEPT_MESSAGES)
-        self._errors_logged = 0
+        #: error and fatal messages logged so far (a C integer: the compiled step loop reads it too)
+        self._errors_logged = ctypes.c_int64(0)
         self.statistics = CallStatistics()
         self._heartbeat = heartbeat if heartbeat is not None else Heartbeat()
         number = self._heartbeat.register(name)
@@ -149,7 +150,7 @@ class FmuInstance:
         category_text = (category or b"").decode("utf-8", "replace")
         self.messages.append((label, category_text, text))
         if label in ("error", "fatal"):
-            self._errors_logged += 1
+            self._errors_logged.value += 1
         if self._fmu_log is not None:
             self._fmu_log.message(self.name, label, category_text, text)
         log.log(logging.WARNING if status >= 1 else logging.DEBUG, "[%s] %s: %s", label, self.name, text)
@@ -228,7 +229,7 @@ class FmuInstance:
 
     def do_step(self, time: float, step: float) -> None:
         self._heartbeat.time = time
-        logged = self._errors_logged
+        logged = self._errors_logged.value
         try:
             self._step(time, step, 1)
         except FmuError:
@@ -238,8 +239,30 @@ class FmuInstance:
     def _end_if_terminated(self, time: float, logged: int) -> None:
         """After a failed fmi2DoStep: a discard with no error logged since ``logged`` by an FMU that says it
         terminated ends the run (``InstanceTerminated``); otherwise the failure stands."""
-        if self._status == _DISCARD and self._errors_logged == logged and self._terminated():
+        if self._status == _DISCARD and self._errors_logged.value == logged and self._terminated():
             raise InstanceTerminated(self.name, time) from None
+
+    def call_failed(self, function: str, status: int, time: float, logged: int) -> NoReturn:
+        """Raise for a failing ``function`` of a step at ``time`` as the instance's own calls do: an FmuError, or
+        for fmi2DoStep ``InstanceTerminated`` where the FMU ended the run (``logged``: the errors logged before
+        the step)."""
+        try:
+            self._failed(function, status)
+        except FmuError:
+            if function == "fmi2DoStep":
+                self._end_if_terminated(time, logged)
+            raise
+
+    def native_calls(self) -> tuple[int, int, int, int, tuple[int, int, int], ctypes.c_int64, Heartbeat] | None:
+        """For the compiled step loop: the component and the addresses of fmi2SetReal, fmi2DoStep and
+        fmi2GetReal, their heartbeat codes, the errors-logged counter and the heartbeat; None with
+        ``--fmi-log`` (fmpy's wrapper writes each call).  After ``instantiate``."""
+        if self._functions is None:
+            return None
+        address = [ctypes.cast(self._functions[f], ctypes.c_void_p).value
+                   for f in ("fmi2SetReal", "fmi2DoStep", "fmi2GetReal")]
+        codes = tuple(self._codes[f] for f in ("fmi2SetReal", "fmi2DoStep", "fmi2GetReal"))
+        return self.slave.component, *address, codes, self._errors_logged, self._heartbeat
 
     def exchanger(self, inputs: RealPort | TypedPort, outputs: RealPort | TypedPort) -> Callable[[float, float], None] | None:
         """One step's FMI calls in one Python frame: ``inputs``' buffer sent (fmi2SetReal), fmi2DoStep,
@@ -261,6 +284,7 @@ class FmuInstance:
         in_vr, in_n, in_values = inputs.references, len(inputs.names), inputs.values
         out_vr, out_n, out_values = outputs.references, len(outputs.names), outputs.values
         calls = bool(in_n) + 1 + bool(out_n)
+        errors_logged = self._errors_logged
 
         def each(started: float, sent: float, stepped: float | None, ended: float | None, before: float,
                  at: float) -> None:
@@ -283,17 +307,13 @@ class FmuInstance:
                     each(started, sent, None, None, before, at)
                     self._failed("fmi2SetReal", status)
             heartbeat.time = at
-            logged = self._errors_logged
+            logged = errors_logged.value
             heartbeat.call = step_code
             status = do_step(component, at, step, 1)
             ended = stepped = clock()
             if status > _WARNING:
                 each(started, sent, stepped, None, before, at)
-                try:
-                    self._failed("fmi2DoStep", status)
-                except FmuError:
-                    self._end_if_terminated(at, logged)
-                    raise
+                self.call_failed("fmi2DoStep", status, at, logged)
             if out_n:
                 heartbeat.call = get_code
                 status = get_real(component, out_vr, out_n, out_values)

@@ -1,0 +1,231 @@
+"""The compiled step loop (``cosim/master/kernel``) against the Python path it replaces, on real FMUs.
+
+Every comparison runs the same thing twice, once with ``COSIM_COMPILED_STEPS=0`` (the master steps in
+Python) and once compiled, and asks for the same bits: the rows, the errors and their messages, the
+histories the execution carries on with, the FMI call counts, where the heartbeat says the run was.
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import subprocess
+import sys
+import threading
+from pathlib import Path
+
+import pytest
+from conftest import REPO, SCENARIOS
+
+from cosim.errors import CosimError, RunInterrupted, SimulationDiverged
+from cosim.master.algorithms.fixed_step import make_algorithm
+from cosim.master.execution import Execution
+from cosim.master.fmi.fmu_log import FmuLog
+from cosim.master.fmi.heartbeat import Heartbeat
+from cosim.master.fmi.loader import FmuLoader
+from cosim.master.kernel import library
+from cosim.master.kernel.steps import BLOCK_STEPS
+from cosim.master.observers import RecordingObserver
+from cosim.master.system import Connection, InstanceSpec, Source, SystemSpec, VariableRef
+from cosim.models.signals import Sinusoid
+from cosim.scenario.loader import load_scenario
+from cosim.studies.run import simulate
+from cosim.xy.system import build_system
+
+pytestmark = pytest.mark.skipif(os.environ.get(library.SWITCH) == "0", reason=f"{library.SWITCH}=0 in the environment")
+
+
+@pytest.fixture
+def python_path(monkeypatch):
+    """Within the block, the master steps in Python."""
+    def switch(on: bool) -> None:
+        if on:
+            monkeypatch.setenv(library.SWITCH, "0")
+        else:
+            monkeypatch.delenv(library.SWITCH, raising=False)
+    return switch
+
+
+def both(python_path, run):
+    """``run()`` on the Python path, then compiled."""
+    python_path(True)
+    first = run()
+    python_path(False)
+    return first, run()
+
+
+def test_the_library_is_built_and_its_layout_checked(monkeypatch):
+    assert library.unavailable() is None, library.unavailable()
+    monkeypatch.setattr(library, "_LAYOUT", tuple(reversed(library._LAYOUT)))    # sizes that the library does not have
+    library._loaded.cache_clear()
+    try:
+        assert "was built from another step_block.c" in library.unavailable()
+    finally:
+        monkeypatch.undo()
+        library._loaded.cache_clear()
+    assert library.unavailable() is None
+
+
+def short(name: str, duration: float, edit: tuple[str, str], tmp_path: Path):
+    """A shipped scenario over ``duration``, with ``edit`` (old, new) made to its text."""
+    text = (SCENARIOS / name).read_text()
+    assert edit[0] in text
+    path = tmp_path / name
+    path.write_text(text.replace(*edit))
+    return dataclasses.replace(load_scenario(path), duration=duration)
+
+
+# three blocks and a part of one: 0.31 s at 2e-4 s is 1550 steps
+assert 3 * BLOCK_STEPS < 1550 < 4 * BLOCK_STEPS
+CASES = {
+    "gauss-seidel": ("paper_circle.yaml", ("", "")),
+    "jacobi": ("paper_circle.yaml", ("coupling: gauss-seidel", "coupling: jacobi")),
+    "perturbed connections": ("noisy_measurement.yaml", ("", "")),
+    "recorded parameters": ("paper_circle.yaml", ("stage:\n", "record: [controller_x.k1, stage.y.J]\nstage:\n")),
+    "split steps (a reference jumps between grid points)": ("step_response.yaml", ("time: 0.5,", "time: 0.10003,")),
+}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("case", CASES)
+def test_compiled_runs_give_the_python_paths_rows_bit_for_bit(fmu_dir, tmp_path, python_path, case):
+    name, edit = CASES[case]
+    scenario = short(name, 0.31, edit, tmp_path)
+    python, compiled = both(python_path, lambda: simulate(scenario, fmu_dir))
+    assert (python.status, compiled.status) == ("complete", "complete")
+    assert python.series.to_dataframe().equals(compiled.series.to_dataframe())
+    assert len(compiled.series.to_dataframe()) == (1552 if case.startswith("split") else 1551)
+    calls = [{n: c["calls"] for n, c in r.details["fmi_calls"].items()} for r in (python, compiled)]
+    assert calls[0] == calls[1]
+
+
+def xy_execution(fmu_dir, coupling="gauss-seidel", observers=(), loader=None, **kwargs) -> Execution:
+    scenario = load_scenario(SCENARIOS / "paper_circle.yaml")
+    return Execution(build_system(scenario, fmu_dir), scenario.step, make_algorithm(coupling, scenario.order),
+                     observers=list(observers), instance_factory=loader, **kwargs)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("coupling", ["gauss-seidel", "jacobi"])
+def test_pins_and_a_hand_over_between_the_paths_change_nothing(fmu_dir, python_path, coupling):
+    """Compiled blocks, Python steps between them, a pinned input and its release: as all in Python."""
+    def run():
+        recorder = RecordingObserver()
+        with xy_execution(fmu_dir, coupling, [recorder]) as ex:
+            ex.run_until(0.05)
+            ex.set("stage.x.T_L", 3.0)                     # a source's input, pinned
+            ex.set("controller_y.position", 0.5)           # a connection's input, pinned
+            ex.run_until(0.1)
+            for _ in range(7):
+                ex.step()                                  # always Python
+            ex.release("stage.x.T_L")
+            ex.run_until(0.2)
+            state = ex.save()
+            histories, tick, refusal = state.histories, state.tick, ex.compiled_refusal
+            ex.free(state)
+        return recorder.to_dataframe(), histories, tick, refusal
+
+    python, compiled = both(python_path, run)
+    assert python[0].equals(compiled[0])
+    assert python[1] == compiled[1]                        # the samples the execution carries on with
+    assert python[2] == compiled[2] == 1000
+    assert python[3] == f"{library.SWITCH}=0" and compiled[3] is None
+
+
+@pytest.fixture(scope="module")
+def faulty_pair(faulty_fmu):
+    def system(fault: str) -> SystemSpec:
+        """A sinusoid drives a, a.x feeds b, and b fails as ``fault`` says at 0.05 s."""
+        return SystemSpec(
+            instances=(InstanceSpec("a", faulty_fmu, {"fault": "none"}),
+                       InstanceSpec("b", faulty_fmu, {"fault": fault, "fault_time": 0.05})),
+            connections=(Connection(VariableRef("a", "x"), VariableRef("b", "u")),),
+            sources=(Source("drive", VariableRef("a", "u"), Sinusoid(1.0, 7.0)),))
+    return system
+
+
+@pytest.mark.parametrize("fault, error", [("raise", CosimError), ("discard", CosimError),
+                                          ("nan", SimulationDiverged)])
+def test_a_failure_in_a_block_is_raised_as_the_python_path_raises_it(faulty_pair, python_path, fault, error):
+    def run():
+        recorder, loader = RecordingObserver(), FmuLoader()
+        ex = Execution(faulty_pair(fault), 1e-3, make_algorithm("gauss-seidel"), observers=[recorder],
+                       instance_factory=loader, record=[VariableRef("b", "x"), VariableRef("b", "fault_time")])
+        with ex:
+            with pytest.raises(error) as raised:
+                ex.run_until(1.0)
+            where = loader.heartbeat.where()
+            calls = {n: i.statistics.calls for n, i in loader.instances.items()}
+            return str(raised.value), recorder.to_dataframe(), ex.tick, where, calls
+
+    python, compiled = both(python_path, run)
+    assert python[0] == compiled[0]
+    assert python[1].equals(compiled[1])
+    assert python[2:] == compiled[2:]
+    assert "at t = 0.05 s" in compiled[0] or "t = 0.051" in compiled[0], compiled[0]
+
+
+def test_a_stop_asked_for_from_another_thread_ends_the_block_before_the_next_step(fmu_dir, python_path):
+    recorder = RecordingObserver()
+    with xy_execution(fmu_dir, observers=[recorder]) as ex:
+        timer = threading.Timer(0.3, ex.request_stop, args=("asked",))
+        timer.start()
+        with pytest.raises(RunInterrupted, match=r"^asked at t = "):
+            ex.run_until(10.0)
+        timer.join()
+        stopped = ex.tick
+        assert 0 < stopped < 50_000 and ex.compiled_refusal is None
+        rows = recorder.to_dataframe()
+    assert len(rows) == stopped + 1                        # every step taken was communicated, and no other
+    python_path(True)
+    reference = RecordingObserver()
+    with xy_execution(fmu_dir, observers=[reference]) as ex:
+        ex.run_until(stopped * ex.step_size)
+        assert ex.tick == stopped
+    assert reference.to_dataframe().equals(rows)
+
+
+def test_what_keeps_an_execution_on_the_python_path_is_named(fmu_dir, faulty_pair, tmp_path):
+    def refusal(**kwargs) -> str | None:
+        with xy_execution(fmu_dir, **kwargs) as ex:
+            ex.run_until(2e-4)
+            return ex.compiled_refusal
+
+    assert refusal() is None
+    assert refusal(manipulators=[_Nothing()]) == "a manipulator of the program's own"
+    heartbeat = Heartbeat()
+    logged = FmuLoader(heartbeat, FmuLog(tmp_path / "fmu.log", heartbeat, calls=True))
+    assert "no FMI functions to call directly" in refusal(loader=logged)
+    multirate = load_scenario(SCENARIOS / "circle_multirate.yaml")
+    with Execution(build_system(multirate, fmu_dir), multirate.step, make_algorithm(multirate.coupling)) as ex:
+        ex.run_until(8e-4)
+        assert ex.compiled_refusal == "an instance steps on a step of its own"
+    linear = dataclasses.replace(faulty_pair("none"), connections=(
+        Connection(VariableRef("a", "x"), VariableRef("b", "u"), approximation=1),))
+    with Execution(linear, 1e-3, make_algorithm("jacobi")) as ex:
+        ex.run_until(0.01)
+        assert "approximated over the step" in ex.compiled_refusal
+
+
+class _Nothing:
+    def bind(self, host): pass
+    def initialize(self, host): pass
+    def step(self, host, tick): pass
+    def save(self): pass
+    def restore(self, state): pass
+
+
+@pytest.mark.slow
+def test_a_worker_writes_the_same_files_through_the_block_recorder(tmp_path):
+    """``cosim run``: the supervised worker's rows go from C straight into its block file."""
+    outputs, steppings = [], []
+    for switch in ("0", "1"):
+        out = tmp_path / switch
+        env = {**os.environ, library.SWITCH: switch}
+        subprocess.run([sys.executable, "-m", "cosim", "run", str(SCENARIOS / "paper_circle.yaml"), "--duration",
+                        "0.9", "--no-figures", "--out", str(out)], check=True, env=env, capture_output=True, cwd=REPO)
+        outputs.append((out / "timeseries.csv").read_bytes())
+        steppings.append(json.loads((out / "run.json").read_text())["stepping"])
+    assert outputs[0] == outputs[1]
+    assert steppings == [f"python ({library.SWITCH}=0)", "compiled"]
+    assert outputs[1].count(b"\n") == 4502                 # 4501 rows and the header: a window (4096 rows) moved

@@ -9,6 +9,8 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
+import shutil
+import signal
 import subprocess
 import sys
 import threading
@@ -32,7 +34,11 @@ from cosim.scenario.loader import load_scenario
 from cosim.studies.run import simulate
 from cosim.xy.system import build_system
 
-pytestmark = pytest.mark.skipif(os.environ.get(library.SWITCH) == "0", reason=f"{library.SWITCH}=0 in the environment")
+pytestmark = [
+    pytest.mark.skipif(os.environ.get(library.SWITCH) == "0", reason=f"{library.SWITCH}=0 in the environment"),
+    pytest.mark.skipif(library.library_path() is None and shutil.which(os.environ.get("CC", "cc")) is None,
+                       reason="no C compiler: pip install could not build the compiled step loop"),
+]
 
 
 @pytest.fixture
@@ -54,15 +60,22 @@ def both(python_path, run):
     return first, run()
 
 
-def test_the_library_is_built_and_its_layout_checked(monkeypatch):
+def test_the_library_is_built_and_one_of_another_source_or_layout_is_not_used(monkeypatch, tmp_path, fmu_dir):
     assert library.unavailable() is None, library.unavailable()
-    monkeypatch.setattr(library, "_LAYOUT", tuple(reversed(library._LAYOUT)))    # sizes that the library does not have
-    library._loaded.cache_clear()
-    try:
-        assert "was built from another step_block.c" in library.unavailable()
-    finally:
-        monkeypatch.undo()
+    edited = tmp_path / "step_block.c"
+    edited.write_text(library.SOURCE.read_text() + "/* one more line */\n")
+    for change, refusal in ((("SOURCE", edited), "was built from another step_block.c"),
+                            (("_LAYOUT", tuple(reversed(library._LAYOUT))), "structures are not those")):
+        monkeypatch.setattr(library, *change)
         library._loaded.cache_clear()
+        try:
+            assert refusal in library.unavailable()
+            with xy_execution(fmu_dir) as ex:                # and the master steps in Python, saying why
+                ex.run_until(2e-4)
+                assert refusal in ex.stepping
+        finally:
+            monkeypatch.undo()
+            library._loaded.cache_clear()
     assert library.unavailable() is None
 
 
@@ -75,10 +88,11 @@ def short(name: str, duration: float, edit: tuple[str, str], tmp_path: Path):
     return dataclasses.replace(load_scenario(path), duration=duration)
 
 
-# three blocks and a part of one: 0.31 s at 2e-4 s is 1550 steps
-assert 3 * BLOCK_STEPS < 1550 < 4 * BLOCK_STEPS
+# 0.31 s at 2e-4 s is 1550 steps: blocks of growing length up to BLOCK_STEPS, the last one cut short
+assert 1550 > 2 * BLOCK_STEPS
 CASES = {
     "gauss-seidel": ("paper_circle.yaml", ("", "")),
+    "output interval (thinned in C)": ("paper_circle.yaml", ("stage:\n", "output_interval: 1.0e-3\nstage:\n")),
     "jacobi": ("paper_circle.yaml", ("coupling: gauss-seidel", "coupling: jacobi")),
     "perturbed connections": ("noisy_measurement.yaml", ("", "")),
     "recorded parameters": ("paper_circle.yaml", ("stage:\n", "record: [controller_x.k1, stage.y.J]\nstage:\n")),
@@ -94,7 +108,8 @@ def test_compiled_runs_give_the_python_paths_rows_bit_for_bit(fmu_dir, tmp_path,
     python, compiled = both(python_path, lambda: simulate(scenario, fmu_dir))
     assert (python.status, compiled.status) == ("complete", "complete")
     assert python.series.to_dataframe().equals(compiled.series.to_dataframe())
-    assert len(compiled.series.to_dataframe()) == (1552 if case.startswith("split") else 1551)
+    rows = {"split steps (a reference jumps between grid points)": 1552, "output interval (thinned in C)": 311}
+    assert len(compiled.series.to_dataframe()) == rows.get(case, 1551)
     calls = [{n: c["calls"] for n, c in r.details["fmi_calls"].items()} for r in (python, compiled)]
     assert calls[0] == calls[1]
 
@@ -144,12 +159,14 @@ def faulty_pair(faulty_fmu):
     return system
 
 
+@pytest.mark.parametrize("coupling", ["gauss-seidel", "jacobi"])
 @pytest.mark.parametrize("fault, error", [("raise", CosimError), ("discard", CosimError),
                                           ("nan", SimulationDiverged)])
-def test_a_failure_in_a_block_is_raised_as_the_python_path_raises_it(faulty_pair, python_path, fault, error):
+def test_a_failure_in_a_block_is_raised_as_the_python_path_raises_it(faulty_pair, python_path, fault, error,
+                                                                      coupling):
     def run():
         recorder, loader = RecordingObserver(), FmuLoader()
-        ex = Execution(faulty_pair(fault), 1e-3, make_algorithm("gauss-seidel"), observers=[recorder],
+        ex = Execution(faulty_pair(fault), 1e-3, make_algorithm(coupling), observers=[recorder],
                        instance_factory=loader, record=[VariableRef("b", "x"), VariableRef("b", "fault_time")])
         with ex:
             with pytest.raises(error) as raised:
@@ -162,7 +179,46 @@ def test_a_failure_in_a_block_is_raised_as_the_python_path_raises_it(faulty_pair
     assert python[0] == compiled[0]
     assert python[1].equals(compiled[1])
     assert python[2:] == compiled[2:]
-    assert "at t = 0.05 s" in compiled[0] or "t = 0.051" in compiled[0], compiled[0]
+    assert compiled[0].startswith("at t = 0.05 s (step 0.001 s): instance 'b'" if fault != "nan" else
+                                  "simulation diverged at t = 0.051 s: b.x = nan"), compiled[0]
+
+
+class Failing:
+    """A signal that raises from ``at`` on (a program's own, say, that runs out of data)."""
+
+    def __init__(self, at: float) -> None:
+        self.at = at
+
+    def value(self, t: float) -> float:
+        if t >= self.at:
+            raise ValueError(f"no value at t = {t:g}")
+        return 0.5
+
+    def derivative(self, t: float) -> float:
+        return 0.0
+
+
+@pytest.mark.parametrize("where", ["source", "perturbation"])
+def test_a_signal_that_raises_mid_block_raises_where_the_python_path_raises_it(faulty_pair, python_path, where):
+    """The compiled loop evaluates a block's signals before it steps: it steps up to the last step that has
+    them, and the Python path takes the next one, which raises."""
+    def run():
+        system = faulty_pair("none")
+        if where == "source":
+            system = dataclasses.replace(system, sources=(Source("drive", VariableRef("a", "u"), Failing(0.0405)),))
+        else:
+            system = dataclasses.replace(system, connections=(
+                Connection(VariableRef("a", "x"), VariableRef("b", "u"), perturbation=Failing(0.0405)),))
+        recorder = RecordingObserver()
+        with Execution(system, 1e-3, make_algorithm("gauss-seidel"), observers=[recorder]) as ex:
+            with pytest.raises(ValueError) as raised:
+                ex.run_until(1.0)
+            return str(raised.value), recorder.to_dataframe(), ex.tick, ex.stepping
+
+    python, compiled = both(python_path, run)
+    assert (python[0], python[2]) == (compiled[0], compiled[2])
+    assert python[1].equals(compiled[1]) and len(compiled[1]) == {"source": 41, "perturbation": 42}[where]
+    assert compiled[3] == "compiled"
 
 
 def test_a_stop_asked_for_from_another_thread_ends_the_block_before_the_next_step(fmu_dir, python_path):
@@ -176,13 +232,28 @@ def test_a_stop_asked_for_from_another_thread_ends_the_block_before_the_next_ste
         stopped = ex.tick
         assert 0 < stopped < 50_000 and ex.compiled_refusal is None
         rows = recorder.to_dataframe()
-    assert len(rows) == stopped + 1                        # every step taken was communicated, and no other
+        assert len(rows) == stopped + 1                    # every step taken was communicated, and no other
+        assert ex.get("stage.x.position") == rows["stage.x.position"].iloc[-1]    # and not stepped since
     python_path(True)
     reference = RecordingObserver()
     with xy_execution(fmu_dir, observers=[reference]) as ex:
         ex.run_until(stopped * ex.step_size)
         assert ex.tick == stopped
     assert reference.to_dataframe().equals(rows)
+
+
+def test_ctrl_c_in_process_stops_a_compiled_run_at_a_step_boundary(fmu_dir):
+    """``simulate``'s SIGINT handler runs inside the FMUs' Python, in the middle of a block: the loop sees the
+    stop before its next step, and the run is partial with every step it took."""
+    scenario = load_scenario(SCENARIOS / "paper_circle.yaml")
+    timer = threading.Timer(0.4, os.kill, args=(os.getpid(), signal.SIGINT))
+    timer.start()
+    result = simulate(scenario, fmu_dir)
+    timer.join()
+    rows = result.series.to_dataframe()
+    assert result.status == "partial" and "interrupted" in result.reason, result.reason
+    assert 1 < len(rows) < 50_001 and result.details["stepping"] == "compiled"
+    assert rows["time"].iloc[-1] == pytest.approx((len(rows) - 1) * scenario.step, abs=1e-12)
 
 
 def test_what_keeps_an_execution_on_the_python_path_is_named(fmu_dir, faulty_pair, tmp_path):
@@ -215,17 +286,32 @@ class _Nothing:
     def restore(self, state): pass
 
 
+def cosim_run(scenario: Path, out: Path, switch: str, *options: str) -> tuple[int, bytes, str]:
+    """``cosim run`` with the compiled loop on ("1") or off ("0"): its exit code, timeseries.csv, run.json's
+    stepping (None where the worker died before it could say)."""
+    done = subprocess.run([sys.executable, "-m", "cosim", "run", str(scenario), "--no-figures", "--out", str(out),
+                           *options], env={**os.environ, library.SWITCH: switch}, capture_output=True, cwd=REPO)
+    return done.returncode, (out / "timeseries.csv").read_bytes(), json.loads((out / "run.json").read_text()).get("stepping")
+
+
 @pytest.mark.slow
-def test_a_worker_writes_the_same_files_through_the_block_recorder(tmp_path):
+def test_a_worker_writes_the_same_files_through_the_block_recorder(tmp_path, fmu_dir):
     """``cosim run``: the supervised worker's rows go from C straight into its block file."""
-    outputs, steppings = [], []
-    for switch in ("0", "1"):
-        out = tmp_path / switch
-        env = {**os.environ, library.SWITCH: switch}
-        subprocess.run([sys.executable, "-m", "cosim", "run", str(SCENARIOS / "paper_circle.yaml"), "--duration",
-                        "0.9", "--no-figures", "--out", str(out)], check=True, env=env, capture_output=True, cwd=REPO)
-        outputs.append((out / "timeseries.csv").read_bytes())
-        steppings.append(json.loads((out / "run.json").read_text())["stepping"])
-    assert outputs[0] == outputs[1]
-    assert steppings == [f"python ({library.SWITCH}=0)", "compiled"]
-    assert outputs[1].count(b"\n") == 4502                 # 4501 rows and the header: a window (4096 rows) moved
+    python, compiled = (cosim_run(SCENARIOS / "paper_circle.yaml", tmp_path / s, s, "--duration", "0.9",
+                                  "--fmu-dir", str(fmu_dir)) for s in ("0", "1"))
+    assert python[:2] == compiled[:2] and compiled[0] == 0
+    assert (python[2], compiled[2]) == (f"python ({library.SWITCH}=0)", "compiled")
+    assert compiled[1].count(b"\n") == 4502                # 4501 rows and the header: a window (4096 rows) moved
+
+
+@pytest.mark.slow
+def test_a_crashed_worker_keeps_every_row_the_compiled_loop_wrote_behind_an_output_interval(tmp_path, faulty_fmu):
+    """The interval's thinning is done in C, so the rows still go straight into the file, each counted as it is
+    written: an FMU that segfaults in the middle of a block loses none."""
+    scenario = tmp_path / "crash.yaml"
+    scenario.write_text(f"name: crash\nduration: 1.0\nstep: 1.0e-3\noutput_interval: 2.0e-3\nsystem:\n  instances:\n"
+                        f"    - {{name: f, fmu: {faulty_fmu}, parameters: {{fault: segfault, fault_time: 0.5}}}}\n"
+                        f"record: [f.x]\n")
+    python, compiled = (cosim_run(scenario, tmp_path / s, s) for s in ("0", "1"))
+    assert python[:2] == compiled[:2] and compiled[0] == 3
+    assert compiled[1].count(b"\n") == 252                 # t = 0, 0.002, ..., 0.5, and the header

@@ -86,12 +86,7 @@ class BlockRecorder:
         """The row goes into the mapped window, then the row count into the header: a reader (or whoever
         reads the file after this process is killed) sees only complete rows.  Plain memoryview stores:
         a third of what NumPy's indexing costs per row."""
-        index = self._count - self._window_start
-        if index == WINDOW_ROWS:
-            self._window_start += WINDOW_ROWS
-            self._map_window()
-            index = 0
-        first = index * self._width
+        first = self._next_index() * self._width
         cells = self._cells
         cells[first] = time
         cells[first + 1:first + self._width] = self._view if values is self._viewed else self._view_of(values)
@@ -125,15 +120,19 @@ class BlockRecorder:
         """Where the next rows go: the address of the next row's first cell, how many rows fit before the
         window moves, the address of the header's row count, and the count now.  The writer writes each row
         whole, then the count (as ``observe`` does), and tells ``rows_added``; the addresses hold until then."""
-        if self._count - self._window_start == WINDOW_ROWS:
-            self._window_start += WINDOW_ROWS
-            self._map_window()
-        index = self._count - self._window_start
+        index = self._next_index()
         return (self._window_address + index * self._width * 8, WINDOW_ROWS - index, self._count_address,
                 self._count)
 
     def rows_added(self, rows: int) -> None:
         self._count += rows
+
+    def _next_index(self) -> int:
+        """The next row's index in the window, which moves on when it is full."""
+        if self._count - self._window_start == WINDOW_ROWS:
+            self._window_start += WINDOW_ROWS
+            self._map_window()
+        return self._count - self._window_start
 
     # -- the file ----------------------------------------------------------------------
     def _reserve(self, rows: int) -> None:

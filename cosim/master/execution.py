@@ -39,7 +39,7 @@ from cosim.master.fmi.port import doubles
 from cosim.master.history import OutputHistory
 from cosim.master.instance_step import instance_step, with_step_time
 from cosim.master.instances import Instance, InstanceFactory
-from cosim.master.kernel.steps import CompiledSteps, SteppingParts
+from cosim.master.kernel.steps import STOPPED, CompiledSteps, SteppingParts
 from cosim.master.manipulators import ConnectionPerturbations, Manipulator, PinnedInputs, SignalSources
 from cosim.master.observers import Observer
 from cosim.master.system import SystemSpec, VariableRef
@@ -63,12 +63,10 @@ class Execution:
                  observers: Sequence[Observer] = (), record: Sequence[VariableRef] = (),
                  divergence_limit: float = 1e6, exact_times: dict[int, float] | None = None,
                  manipulators: Sequence[Manipulator] = (), instance_factory: InstanceFactory | None = None,
-                 texts: TextTable | None = None, compiled: bool = True) -> None:
+                 texts: TextTable | None = None) -> None:
         """``manipulators`` act after the system's own (sources, perturbations) and before pinned inputs;
         ``instance_factory`` makes the instances (default: ``FmuLoader``); the execution closes it;
-        ``texts``: the table that codes String values (``texts.py``; default: a new one in memory);
-        ``compiled``: ``run_until`` and ``run_points`` step in C where they can (``kernel/steps.py``), else
-        always in Python."""
+        ``texts``: the table that codes String values (``texts.py``; default: a new one in memory)."""
         self.timebase = TimeBase(float(step_size), float(start_time), dict(exact_times or {}))
         self.system = system
         self.stop_time = stop_time
@@ -90,7 +88,7 @@ class Execution:
         #: the compiled loop, once made; ``compiled_refusal``: why it is not used (None: it is, or not asked yet)
         self._compiled: CompiledSteps | None = None
         self.compiled_refusal: str | None = None
-        self.compiled = compiled
+        self._stepped_compiled = False
         self.instances: dict[str, Instance] = {}
         self._factory = instance_factory or FmuLoader()
         self._pins = PinnedInputs()
@@ -437,26 +435,33 @@ class Execution:
     def run_until(self, end_time: float) -> None:
         """Step until ``end_time`` (a whole number of every instance's step from the start)."""
         end = self._check_end(end_time)
-        compiled = self._compiled_steps()
-        if compiled is not None:
-            self._run_compiled(compiled, range(self.tick + 1, end + 1))
-            return
-        while self.tick < end:
-            if self._stop_reason is not None:
-                raise RunInterrupted(f"{self._stop_reason} at t = {self.time:.6g} s")
-            self.advance()
-            self.communicate()
+        self._run(range(self.tick + 1, end + 1))
 
     def run_points(self, points: Iterable[int]) -> None:
         """Step to each of ``points`` (increasing ticks) in turn and communicate there: uneven steps."""
+        self._run(list(points))
+
+    def _run(self, points: Sequence[int]) -> None:
+        """Step to each of ``points`` and communicate there: in C where the compiled loop can (``kernel/steps.py``:
+        an observer gets the rows a block at a time), else, and from where a signal raised in it, in Python."""
         compiled = self._compiled_steps()
         if compiled is not None:
-            self._run_compiled(compiled, list(points))
-            return
+            compiled.set_pins(self._pins.pinned)
+            try:
+                ended, reached = compiled.run(self.tick, points)
+            finally:
+                self.tick = compiled.tick
+            if ended == STOPPED:
+                raise self._interrupted()
+            points = points[reached:]
         for point in points:
             if self._stop_reason is not None:
-                raise RunInterrupted(f"{self._stop_reason} at t = {self.time:.6g} s")
-            self.step(point - self.tick)
+                raise self._interrupted()
+            self.advance(point - self.tick)
+            self.communicate()
+
+    def _interrupted(self) -> RunInterrupted:
+        return RunInterrupted(f"{self._stop_reason} at t = {self.time:.6g} s")
 
     def request_stop(self, reason: str) -> None:
         """Ask ``run_until`` to stop before its next step (safe from a signal handler)."""
@@ -466,18 +471,19 @@ class Execution:
     @property
     def stepping(self) -> str:
         """How the steps were taken, for run.json: ``compiled``, or ``python`` and why."""
-        if self._compiled is not None:
+        if self._stepped_compiled:
             return "compiled"
         return f"python ({self.compiled_refusal or 'steps taken one at a time, not by run_until or run_points'})"
 
     def _compiled_steps(self) -> CompiledSteps | None:
         """The compiled loop for this execution, made on first use; None where it cannot step it (the reason in
-        ``compiled_refusal``) or ``compiled`` is false."""
-        if self._compiled is None and self.compiled and self.compiled_refusal is None:
+        ``compiled_refusal``)."""
+        if self._compiled is None and self.compiled_refusal is None and self.instances:
             parts = self._stepping_parts()
             self.compiled_refusal = parts.refusal()
             if self.compiled_refusal is None:
                 self._compiled = CompiledSteps(parts, self._stop_flag)
+                self._stepped_compiled = True
         return self._compiled
 
     def _stepping_parts(self) -> SteppingParts:
@@ -498,21 +504,12 @@ class Execution:
             text_columns=bool(self.text_columns), columns=self.columns, divergence_limit=self.divergence_limit,
             bound=self._bound, timebase=self.timebase, observers=self.observers)
 
-    def _run_compiled(self, compiled: CompiledSteps, points: Sequence[int]) -> None:
-        index = {name: k for k, name in enumerate(self.instances)}
-        compiled.set_pins({(index[name], position): value for (name, position), value in self._pins.pinned.items()})
-        try:
-            stopped = compiled.run(self.tick, points)
-        finally:
-            self.tick = compiled.tick
-        if stopped:
-            raise RunInterrupted(f"{self._stop_reason} at t = {self.time:.6g} s")
-
     @property
     def stop_requested(self) -> str | None:
         return self._stop_reason
 
     def close(self) -> None:
+        self._compiled = None                # it calls the instances' FMI functions: not after they are freed
         if self.instances:                   # the observers started: tell them the run is over
             for observer in self.observers:
                 observer.finish()

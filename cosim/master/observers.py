@@ -31,6 +31,9 @@ class Observer(Protocol):
     2. ``observe(time, values)`` at the initial communication point and after every step, ``values``
        in the order of ``columns`` (a view: copy what you keep);
     3. ``finish()`` once, when the execution closes, whether the run completed or not.
+
+    Where ``run_until`` or ``run_points`` steps in C (``kernel/steps.py``), ``observe`` is called for each of a
+    block's communication points after the block (about 0.05 s of steps), with the same values.
     """
 
     def start(self, columns: Sequence[str]) -> None: ...
@@ -92,20 +95,22 @@ class OutputInterval:
     def __init__(self, recorder: Recorder, interval: float, start: float = 0.0) -> None:
         self.recorder = recorder
         self.interval = interval
-        self._start = start
-        self._slack = 1e-9 * interval
-        #: the next multiple of ``interval`` less the slack: a time at or after it is passed on
-        self._threshold = start - self._slack
+        #: where the multiples of ``interval`` start, and how much earlier a time may be and still count
+        self.origin = start
+        self.slack = 1e-9 * interval
+        #: the next multiple of ``interval`` less the slack: a time at or after it is passed on (the compiled
+        #: step loop moves it as ``observe`` does, ``kernel/step_block.c``)
+        self.threshold = start - self.slack
         self._record = recorder.observe
 
     def start(self, columns: Sequence[str]) -> None:
         self.recorder.start(columns)
 
     def observe(self, time: float, values: np.ndarray) -> None:
-        if time >= self._threshold:
+        if time >= self.threshold:
             self._record(time, values)
-            self._threshold = (self._start + (math.floor((time - self._start + self._slack) / self.interval) + 1)
-                               * self.interval - self._slack)
+            self.threshold = (self.origin + (math.floor((time - self.origin + self.slack) / self.interval) + 1)
+                              * self.interval - self.slack)
 
     def finish(self) -> None:
         self.recorder.finish()

@@ -242,10 +242,10 @@ class FmuInstance:
         if self._status == _DISCARD and self._errors_logged.value == logged and self._terminated():
             raise InstanceTerminated(self.name, time) from None
 
-    def call_failed(self, function: str, status: int, time: float, logged: int) -> NoReturn:
-        """Raise for a failing ``function`` of a step at ``time`` as the instance's own calls do: an FmuError, or
-        for fmi2DoStep ``InstanceTerminated`` where the FMU ended the run (``logged``: the errors logged before
-        the step)."""
+    def call_failed(self, function: str, status: int, time: float | None = None, logged: int = 0) -> NoReturn:
+        """Raise for a failing ``function`` as the instance's own calls do: an FmuError, or for the fmi2DoStep of
+        a step at ``time`` ``InstanceTerminated`` where the FMU ended the run (``logged``: the errors logged
+        before the step)."""
         try:
             self._failed(function, status)
         except FmuError:

@@ -2,11 +2,13 @@
 
 ``pip install`` builds the library beside this file (``setup.py``; optional, so an install without a C
 compiler goes on without it).  ``COSIM_COMPILED_STEPS=0`` in the environment leaves it unused: the master
-then steps in Python, with the same numbers.
+then steps in Python, with the same numbers.  A library is used only if it was built from the
+``step_block.c`` beside it (the SHA-256 it carries) and its structures have the sizes declared here.
 """
 from __future__ import annotations
 
 import ctypes
+import hashlib
 import importlib.machinery
 import os
 from functools import lru_cache
@@ -15,6 +17,8 @@ from pathlib import Path
 #: the environment variable that turns the compiled loop off (``0``)
 SWITCH = "COSIM_COMPILED_STEPS"
 _NAME = "_step_block"
+#: the source the library must have been built from
+SOURCE = Path(__file__).with_name("step_block.c")
 
 c_int64, c_double, c_void_p = ctypes.c_int64, ctypes.c_double, ctypes.c_void_p
 _int64s, _doubles = ctypes.POINTER(c_int64), ctypes.POINTER(c_double)
@@ -54,12 +58,14 @@ class Plan(ctypes.Structure):
                 ("recorded", ctypes.POINTER(Recorded)), ("bound", c_double),
                 ("at", _doubles), ("length", _doubles), ("end", _doubles),
                 ("source_rows", _doubles), ("perturbation_rows", _doubles),
-                ("cells", _doubles), ("width", c_int64), ("count", _int64s), ("count_base", c_int64)]
+                ("cells", _doubles), ("width", c_int64), ("count", _int64s), ("count_base", c_int64),
+                ("row", _doubles), ("thinned", c_int64), ("interval", c_double), ("interval_start", c_double),
+                ("slack", c_double), ("threshold", c_double)]
 
 
 class Outcome(ctypes.Structure):
     _fields_ = [("kind", c_int64), ("steps", c_int64), ("rows", c_int64), ("instance", c_int64),
-                ("function", c_int64), ("status", c_int64), ("errors_before", c_int64), ("column", c_int64), ("value", c_double)]
+                ("function", c_int64), ("status", c_int64), ("errors_before", c_int64), ("column", c_int64), ("value", c_double), ("time", c_double)]
 
 
 def library_path() -> Path | None:
@@ -93,13 +99,19 @@ def _loaded():
     path = library_path()
     if path is None:
         return None, f"not built ({Path(__file__).with_name(_NAME)}.*.so is missing: pip install compiles it)"
-    library = ctypes.CDLL(str(path))
-    layout = getattr(library, "cosim_step_block_layout", None)
-    if layout is not None:
-        layout.argtypes, layout.restype = [c_int64], c_int64
-    if layout is None or [layout(k) for k in range(len(_LAYOUT))] != [ctypes.sizeof(s) for s in _LAYOUT]:
+    try:
+        library = ctypes.CDLL(str(path))
+        source, layout, function = library.cosim_step_block_source, library.cosim_step_block_layout, \
+            library.cosim_step_block
+    except (OSError, AttributeError) as exc:
+        return None, f"{path.name} does not load: {exc}"
+    source.argtypes, source.restype = [], ctypes.c_char_p
+    layout.argtypes, layout.restype = [c_int64], c_int64
+    built_from = source().decode("ascii", "replace")
+    if SOURCE.exists() and built_from != hashlib.sha256(SOURCE.read_bytes()).hexdigest():
         return None, f"{path.name} was built from another step_block.c (pip install -e . builds it again)"
-    function = library.cosim_step_block
+    if [layout(k) for k in range(len(_LAYOUT))] != [ctypes.sizeof(s) for s in _LAYOUT]:
+        return None, f"{path.name}'s structures are not those that library.py declares"
     function.argtypes = [ctypes.POINTER(Plan), c_int64, ctypes.POINTER(Outcome)]
-    function.restype = c_int64
+    function.restype = None
     return function, None

@@ -1,12 +1,14 @@
 /* The master's fixed-step loop in C, for the case that needs no Python between FMI calls.
  *
- * ``kernel.py`` builds a ``struct plan`` from an execution and calls ``cosim_step_block`` for a block of
- * steps at a time.  Per step it does what the Python path does (``instance_step.py``, ``Execution``):
+ * ``steps.py`` builds a ``struct plan`` from an execution and calls ``cosim_step_block`` for a block of
+ * steps at a time (``library.py`` declares these structures for ctypes).  Per step it does what the Python path does (``instance_step.py``, ``Execution``):
  * every instance in the algorithm's order gets its inputs (zero-order holds from the producers' newest
  * outputs, Jacobi: those at the step's start; then the perturbations added; then the sources and the pins
  * assigned), fmi2SetReal, fmi2DoStep and fmi2GetReal, each announced in the heartbeat and timed into the
  * instance's statistics; then the communication point's row (time, the outputs, the sources, the recorded
- * variables) goes into the sink and the row count after it; then the row is checked for divergence.
+ * variables) goes into the sink and the row count after it (with an output interval, only the first row at
+ * or after each multiple of it, as ``observers.OutputInterval`` passes them on); then the row is checked for
+ * divergence.
  *
  * It computes no number: times, step lengths, source and perturbation values come from Python (the same
  * functions the Python path calls), and the only arithmetic is a perturbation's addition, the same IEEE
@@ -15,15 +17,20 @@
  * The FMI functions are called with the GIL released (ctypes releases it for this call, as it does for
  * each FMI call of the Python path); pythonfmu's slaves and fmpy's logger take it back for their Python.
  */
+#include <math.h>
 #include <stdint.h>
 #include <string.h>
 #include <time.h>
+
+#ifndef STEP_BLOCK_SOURCE
+#define STEP_BLOCK_SOURCE ""
+#endif
 
 typedef int (*set_real_f)(void *, const unsigned int *, size_t, const double *);
 typedef int (*do_step_f)(void *, double, double, int);
 typedef int (*get_real_f)(void *, const unsigned int *, size_t, double *);
 
-/* the first two words of ``heartbeat.Heartbeat`` */
+/* the first words of ``heartbeat.Heartbeat`` */
 struct heartbeat {
     int64_t call;
     double time;
@@ -96,6 +103,11 @@ struct plan {
     int64_t width;
     int64_t *count;
     int64_t count_base;
+    double *row;                               /* the communication point's row, before it goes to the sink */
+    /* an output interval (``thinned``): a row goes to the sink if its time >= ``threshold``, which then moves
+       to the next multiple of ``interval`` from ``interval_start``, less ``slack`` */
+    int64_t thinned;
+    double interval, interval_start, slack, threshold;
 };
 
 /* FAILED: a call of an instance's step; ROW_FAILED: a recorded variable's fmi2GetReal, after the step */
@@ -110,8 +122,9 @@ struct outcome {
     int64_t function;
     int64_t status;
     int64_t errors_before;                     /* FAILED in fmi2DoStep: its errors logged before the step */
-    int64_t column;                            /* DIVERGED: the first column outside the bound, its value */
-    double value;
+    int64_t column;                            /* DIVERGED: the first column outside the bound, its value, */
+    double value;                              /* and the row's time */
+    double time;
 };
 
 static double now(void)
@@ -189,9 +202,11 @@ static int64_t exchange(struct instance *in, double at, double length, int64_t *
     return 0;
 }
 
-/* the row of the communication point after step ``step``; returns the failing call's function (0: none) */
-static int64_t write_row(const struct plan *p, int64_t step, double *row, int64_t *failed, int64_t *status)
+/* the row of the communication point after step ``step`` into ``p->row``; returns the failing call's function
+   (0: none) */
+static int64_t write_row(const struct plan *p, int64_t step, int64_t *failed, int64_t *status)
 {
+    double *row = p->row;
     int64_t c = 0;
     row[c++] = p->end[step];
     for (int64_t k = 0; k < p->n_instances; k++) {
@@ -216,14 +231,32 @@ static int64_t write_row(const struct plan *p, int64_t step, double *row, int64_
     return 0;
 }
 
-int64_t cosim_step_block(struct plan *p, int64_t steps, struct outcome *out)
+/* the row to the sink, if the output interval passes it on; returns the rows written so far */
+static int64_t pass_on(struct plan *p, int64_t rows)
 {
+    double time = p->row[0];
+    if (p->thinned) {
+        if (!(time >= p->threshold))
+            return rows;
+        p->threshold = p->interval_start
+            + (floor((time - p->interval_start + p->slack) / p->interval) + 1.0) * p->interval - p->slack;
+    }
+    memcpy(p->cells + rows * p->width, p->row, (size_t)p->width * sizeof(double));
+    rows += 1;
+    __atomic_store_n(p->count, p->count_base + rows, __ATOMIC_RELEASE);     /* after the row's cells */
+    return rows;
+}
+
+void cosim_step_block(struct plan *p, int64_t steps, struct outcome *out)
+{
+    int64_t rows = 0;
     memset(out, 0, sizeof *out);
     for (int64_t step = 0; step < steps; step++) {
+        out->steps = step;
+        out->rows = rows;
         if (*p->stop) {
             out->kind = STOPPED;
-            out->rows = step;
-            return out->steps = step;
+            return;
         }
         if (p->jacobi)
             for (int64_t k = 0; k < p->n_instances; k++)
@@ -237,35 +270,40 @@ int64_t cosim_step_block(struct plan *p, int64_t steps, struct outcome *out)
                 out->kind = FAILED;
                 out->instance = p->order[j];
                 out->function = function;
-                out->rows = step;
-                return out->steps = step;
+                return;
             }
             memcpy(in->ring + (in->samples % p->depth) * in->n_out, in->out_values,
                    (size_t)in->n_out * sizeof(double));
             in->samples += 1;
         }
-        double *row = p->cells + step * p->width;
-        int64_t function = write_row(p, step, row, &out->instance, &out->status);
+        out->steps = step + 1;
+        int64_t function = write_row(p, step, &out->instance, &out->status);
         if (function) {
             out->kind = ROW_FAILED;
             out->function = function;
-            out->rows = step;
-            return out->steps = step + 1;
+            return;
         }
-        *p->count = p->count_base + step + 1;
+        out->rows = rows = pass_on(p, rows);
         for (int64_t c = 1; c < p->width; c++) {
-            if (!(row[c] >= -p->bound && row[c] <= p->bound)) {     /* NaN fails both */
+            if (!(p->row[c] >= -p->bound && p->row[c] <= p->bound)) {     /* NaN fails both */
                 out->kind = DIVERGED;
                 out->column = c - 1;
-                out->value = row[c];
-                out->rows = step + 1;
-                return out->steps = step + 1;
+                out->value = p->row[c];
+                out->time = p->row[0];
+                return;
             }
         }
     }
+    out->steps = steps;
+    out->rows = rows;
     out->kind = DONE;
-    out->rows = steps;
-    return out->steps = steps;
+}
+
+/* the SHA-256 of the source this library was built from (``setup.py`` defines it): ``library.py`` uses no
+   library built from another step_block.c */
+const char *cosim_step_block_source(void)
+{
+    return STEP_BLOCK_SOURCE;
 }
 
 /* the structures' sizes, which ``library.py`` compares with its own declarations: a library built from an

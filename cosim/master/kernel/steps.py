@@ -7,18 +7,23 @@ Otherwise (``refusal`` says why) the execution steps in Python, with the same nu
 
 Python still computes every number the FMUs get, once per block: each step's times and length
 (``TimeBase.time``), the sources at each step's start and end and the perturbations at each step's start
-(the signals' own functions).  The loop in C only moves them: into the inputs, through the FMI calls,
-into the row.  After each block the histories, the call statistics and the observers catch up, so between
-blocks the execution is as the Python path leaves it.  A block ends early where a step fails, a value
-diverges, or a stop is asked for (``stop_flag``, before the next step); each is raised as the Python path
-raises it, with the rows computed before it recorded.
+(the signals' own functions; each source once per time, as ``Execution.source_values``).  The loop in C only
+moves them: into the inputs, through the FMI calls, into the row.  After each block the histories, the call
+statistics and the observers catch up, so between blocks the execution is as the Python path leaves it.  A
+block ends early where a step fails, a value diverges, or a stop is asked for (``stop_flag``, read before
+each step); each is raised as the Python path raises it, with the rows computed before it recorded.  A
+signal that raises hands the steps from there on to the Python path, which raises it where it would.
 
-The rows go straight into a lone ``BlockRecorder``'s file (each row counted as it is written, so a worker
-that dies keeps them), or else into a buffer that each block passes on to the observers.
+A block lasts about ``BLOCK_SECONDS`` (at most ``BLOCK_STEPS`` steps): a signal handler (a stop) waits at most
+that long when no Python runs inside the FMUs, and an observer of the program's own gets each block's rows
+after the block.  The rows go straight into a lone ``BlockRecorder``'s file (each row counted as it is
+written, so a worker that dies keeps them), also behind an ``OutputInterval``, whose thinning the loop
+does; any other observers get them from a buffer after each block.
 """
 from __future__ import annotations
 
 import ctypes
+import time
 from dataclasses import dataclass
 from typing import Any, Callable, Sequence
 
@@ -31,12 +36,15 @@ from cosim.master.fmi.port import RealPort
 from cosim.master.history import DEPTH, OutputHistory
 from cosim.master.instance_step import with_step_time
 from cosim.master.kernel import library
-from cosim.master.observers import Observer
+from cosim.master.observers import Observer, OutputInterval
 from cosim.master.timebase import TimeBase
 from cosim.models.signals import Signal
 
-#: steps per call of the loop: enough that Python's share per step is small, few enough for small buffers
+#: the most steps in one call of the loop (its buffers' length)
 BLOCK_STEPS = 512
+#: about how long a block lasts: its steps grow from ``FIRST_BLOCK_STEPS`` while blocks are shorter
+BLOCK_SECONDS = 0.05
+FIRST_BLOCK_STEPS = 8
 
 
 @dataclass(frozen=True)
@@ -93,20 +101,29 @@ class SteppingParts:
         return None
 
 
+#: how ``CompiledSteps.run`` ended: every point reached, a stop asked for, or the rest left to Python
+DONE, STOPPED, TO_PYTHON = "done", "stopped", "to python"
+
+
+def _doubles(n: int) -> ctypes.Array:
+    return (library.c_double * max(1, n))()
+
+
 class CompiledSteps:
     """Runs an execution's steps in C; made once ``parts.refusal()`` is None, after initialization."""
 
     def __init__(self, parts: SteppingParts, stop_flag: ctypes.c_int64) -> None:
         self.parts = parts
         self._step_block = library.step_block()
+        self._names = {instance.name: k for k, instance in enumerate(parts.instances)}
         self._width = 1 + len(parts.columns)
         self._statistics = (library.Statistics * len(parts.instances))()
         self._outcome = library.Outcome()
-        self._at, self._length, self._end = (library.c_double * BLOCK_STEPS)(), (library.c_double * BLOCK_STEPS)(), \
-            (library.c_double * BLOCK_STEPS)()
-        self._source_rows = (library.c_double * ((BLOCK_STEPS + 1) * len(parts.sources)))()
-        self._perturbation_rows = (library.c_double * (BLOCK_STEPS * len(parts.perturbations)))()
-        self._keep: list[Any] = []               # every buffer the plan points to lives as long as it
+        self._at, self._length, self._end = _doubles(BLOCK_STEPS), _doubles(BLOCK_STEPS), _doubles(BLOCK_STEPS)
+        self._source_rows = _doubles((BLOCK_STEPS + 1) * len(parts.sources))
+        self._perturbation_rows = _doubles(BLOCK_STEPS * len(parts.perturbations))
+        self._row = _doubles(self._width)
+        self._keep: list[Any] = [stop_flag]      # what the plan points to lives as long as it
         self._rings: list[ctypes.Array] = []     # each instance's newest samples (``struct instance``'s ring)
         self._entries = (library.Instance * len(parts.instances))()
         for k, entry in enumerate(self._entries):
@@ -114,18 +131,17 @@ class CompiledSteps:
         recorded = (library.Recorded * max(1, len(parts.recorded)))(
             *[library.Recorded(k, port.references[0]) for k, port in parts.recorded])
         order = self._int64s(parts.order)
-        self._keep += [recorded, order, stop_flag]
+        self._keep.append(recorded)
         self.plan = library.Plan(
             stop=ctypes.pointer(stop_flag), jacobi=parts.jacobi, depth=DEPTH, n_instances=len(parts.instances),
             instances=self._entries, order=order, n_sources=len(parts.sources),
             n_perturbations=len(parts.perturbations), n_recorded=len(parts.recorded), recorded=recorded,
             bound=parts.bound, at=self._at, length=self._length, end=self._end, source_rows=self._source_rows,
-            perturbation_rows=self._perturbation_rows, width=self._width)
-        observers = parts.observers
-        self._direct = observers[0] if len(observers) == 1 and isinstance(observers[0], BlockRecorder) else None
-        if self._direct is None:
-            self._rows = np.zeros((BLOCK_STEPS, self._width))
-            self._row_count = library.c_int64(0)
+            perturbation_rows=self._perturbation_rows, width=self._width, row=self._row)
+        self._sink_to(parts.observers)
+        self._pins: dict[tuple[str, int], float] | None = None
+        self._block_steps = FIRST_BLOCK_STEPS
+        self._last_sources: tuple[int, list[float]] | None = None     # the newest block's end: (tick, values)
         #: the tick the execution has reached (``run`` moves it, also when it raises)
         self.tick = 0
 
@@ -146,8 +162,7 @@ class CompiledSteps:
         port = inputs.port
         entry.n_in, entry.in_references, entry.in_values = len(port.names), port.references, port.values
         entry.n_out, entry.out_references, entry.out_values = len(outputs.names), outputs.references, outputs.values
-        start, ring = (library.c_double * max(1, len(outputs.names)))(), \
-            (library.c_double * max(1, DEPTH * len(outputs.names)))()
+        start, ring = _doubles(len(outputs.names)), _doubles(DEPTH * len(outputs.names))
         self._keep += [start, heartbeat, errors_logged]
         self._rings.append(ring)
         entry.out_start, entry.ring = start, ring
@@ -162,59 +177,116 @@ class CompiledSteps:
                    for value in (position, j)]
         entry.n_sources, entry.sources = len(sources) // 2, self._int64s(sources)
 
-    def set_pins(self, pins: dict[tuple[int, int], float]) -> None:
-        """The pinned inputs for the next steps: (instance, input position) -> value."""
+    def _sink_to(self, observers: Sequence[Observer]) -> None:
+        """Where the rows go: a lone ``OutputInterval`` thins them in C for its recorder; a lone
+        ``BlockRecorder`` (behind the interval or not) takes them straight into its file, any other observers
+        from a buffer after each block."""
+        self._interval = observers[0] if len(observers) == 1 and isinstance(observers[0], OutputInterval) else None
+        targets = [self._interval.recorder] if self._interval is not None else list(observers)
+        self._targets = targets
+        self._direct = targets[0] if len(targets) == 1 and isinstance(targets[0], BlockRecorder) else None
+        if self._interval is not None:
+            plan, interval = self.plan, self._interval
+            plan.thinned, plan.interval, plan.interval_start, plan.slack = 1, interval.interval, interval.origin, \
+                interval.slack
+        if self._direct is None:
+            self._rows = np.zeros((BLOCK_STEPS, self._width))
+            self._row_count = library.c_int64(0)
+
+    def set_pins(self, pins: dict[tuple[str, int], float]) -> None:
+        """The pinned inputs for the next steps: (instance name, input position) -> value."""
+        if pins == self._pins:
+            return
+        self._pins = dict(pins)
         for k, entry in enumerate(self._entries):
-            mine = [(position, value) for (target, position), value in pins.items() if target == k]
-            values = (library.c_double * max(1, len(mine)))(*[value for _, value in mine])
-            self._keep.append(values)
-            entry.n_pins, entry.pin_positions = len(mine), self._int64s([position for position, _ in mine])
-            entry.pin_values = values
+            name = self.parts.instances[k].name
+            mine = [(position, value) for (instance, position), value in pins.items() if instance == name]
+            entry.n_pins = len(mine)               # the entry keeps the arrays it is given (ctypes' _objects)
+            entry.pin_positions = (library.c_int64 * max(1, len(mine)))(*[position for position, _ in mine])
+            entry.pin_values = (library.c_double * max(1, len(mine)))(*[value for _, value in mine])
 
     # -- running -------------------------------------------------------------------------
-    def run(self, tick: int, points: Sequence[int]) -> bool:
-        """Step from ``tick`` to each of ``points`` (increasing ticks) and communicate there; True if a stop
-        was asked for before all were reached.  ``self.tick`` is where it got, whatever it raises."""
+    def run(self, tick: int, points: Sequence[int]) -> tuple[str, int]:
+        """Step from ``tick`` to each of ``points`` (increasing ticks) and communicate there; (DONE, every point
+        reached), (STOPPED, the points reached) if a stop was asked for, or (TO_PYTHON, the points reached) where
+        a signal raised: the Python path takes the next steps.  ``self.tick`` is where it got, whatever it raises."""
         self.tick = tick
-        for histories, outputs in zip(self.parts.histories, self.parts.outputs):
-            outputs.values[:] = histories.samples[-1]         # the newest sample (a restore may have moved it)
+        for history, outputs in zip(self.parts.histories, self.parts.outputs):
+            outputs.values[:] = history.samples[-1]           # the newest sample (a restore may have moved it)
         done = 0
         while done < len(points):
-            if self._run_block(points, done):
-                return True
-            done = self._done
-        return False
+            started = time.perf_counter()
+            ended, done = self._run_block(points, done)
+            if ended is not DONE:
+                return ended, done
+            self._size_blocks(time.perf_counter() - started)
+        return DONE, done
 
-    def _run_block(self, points: Sequence[int], done: int) -> bool:
-        parts, timebase = self.parts, self.parts.timebase
-        window = self._sink()
-        block = points[done:done + min(BLOCK_STEPS, window)]
-        n = len(block)
-        time = timebase.time
-        times = [time(self.tick), *(time(point) for point in block)]
-        tick_length = timebase.tick
-        starts = [self.tick, *block[:-1]]
-        self._at[:n] = times[:-1]
-        self._end[:n] = times[1:]
-        self._length[:n] = [(end - start) * tick_length for start, end in zip(starts, block)]
-        if parts.sources:
-            self._source_rows[:(n + 1) * len(parts.sources)] = [f(t) for t in times for f in parts.sources]
-        if parts.perturbations:
-            self._perturbation_rows[:n * len(parts.perturbations)] = \
-                [signal.value(t) for t in times[:-1] for _, _, signal in parts.perturbations]
+    def _size_blocks(self, seconds: float) -> None:
+        if seconds < BLOCK_SECONDS / 2:
+            self._block_steps = min(BLOCK_STEPS, 2 * self._block_steps)
+        elif seconds > BLOCK_SECONDS:
+            self._block_steps = max(1, self._block_steps // 2)
+
+    def _run_block(self, points: Sequence[int], done: int) -> tuple[str, int]:
+        """One block from ``points[done]`` on; (DONE, the points reached) to go on, else as ``run``."""
+        block = points[done:done + min(self._block_steps, self._sink())]
+        n = self._prepare(block)
+        if n == 0:
+            return TO_PYTHON, done
+        block = block[:n]
         for entry in self._entries:
             entry.samples = 0
         ctypes.memset(self._statistics, 0, ctypes.sizeof(self._statistics))
         self._step_block(ctypes.byref(self.plan), n, ctypes.byref(self._outcome))
         outcome = self._outcome
-        self._catch_up(block, outcome.rows)
+        self._catch_up(block, outcome.steps)
         self.tick = block[outcome.steps - 1] if outcome.steps else self.tick
-        self._done = done + outcome.steps
-        if outcome.kind == library.DONE:
-            return False
+        self._pass_on(outcome.rows)                    # an observer may raise: the execution is where it got
         if outcome.kind == library.STOPPED:
-            return True
-        self._raise(outcome, block)
+            return STOPPED, done + outcome.steps
+        if outcome.kind != library.DONE:
+            self._raise(outcome)
+        return DONE, done + n
+
+    def _prepare(self, block: Sequence[int]) -> int:
+        """The block's times, lengths, sources and perturbations into the plan's buffers; how many of its steps
+        have them all (fewer where a signal raised: each step needs the sources at its start and end and the
+        perturbations at its start; the next block then has none and hands over to Python)."""
+        parts, time_at, tick_length = self.parts, self.parts.timebase.time, self.parts.timebase.tick
+        ticks = [self.tick, *block]
+        times = [time_at(tick) for tick in ticks]
+        n = len(block)
+        self._at[:n], self._end[:n] = times[:-1], times[1:]
+        self._length[:n] = [(end - start) * tick_length for start, end in zip(ticks, block)]
+        if parts.sources:
+            rows = self._evaluated(ticks, times, parts.sources)
+            n = min(n, len(rows) - 1)
+            self._source_rows[:len(rows) * len(parts.sources)] = [value for row in rows for value in row]
+            if rows:
+                self._last_sources = (ticks[len(rows) - 1], rows[-1])
+        if parts.perturbations:
+            signals = [signal.value for _, _, signal in parts.perturbations]
+            rows = self._evaluated(ticks[:n], times[:n], signals, reuse=False)
+            n = min(n, len(rows))
+            self._perturbation_rows[:len(rows) * len(signals)] = [value for row in rows for value in row]
+        return max(0, n)
+
+    def _evaluated(self, ticks: Sequence[int], times: Sequence[float], functions: Sequence[Callable],
+                   reuse: bool = True) -> list[list[float]]:
+        """Each of ``functions`` at each time, one row per time; the rows up to the first time where one raises.
+        With ``reuse``, the first tick's row is the previous block's last where that was the same tick."""
+        rows: list[list[float]] = []
+        start = 0
+        if reuse and self._last_sources is not None and ticks and self._last_sources[0] == ticks[0]:
+            rows.append(self._last_sources[1])
+            start = 1
+        for t in times[start:]:
+            try:
+                rows.append([f(t) for f in functions])
+            except Exception:          # noqa: BLE001 -- the Python path raises it, at its step
+                break
+        return rows
 
     def _sink(self) -> int:
         """Point the plan at where the next rows go; how many fit."""
@@ -224,18 +296,19 @@ class CompiledSteps:
             plan.cells = ctypes.cast(address, library._doubles)
             plan.count = ctypes.cast(count_address, library._int64s)
             plan.count_base = count
-            return free
-        plan.cells = self._rows.ctypes.data_as(library._doubles)
-        plan.count = ctypes.pointer(self._row_count)
-        plan.count_base = 0
-        return BLOCK_STEPS
+        else:
+            plan.cells = self._rows.ctypes.data_as(library._doubles)
+            plan.count = ctypes.pointer(self._row_count)
+            plan.count_base, free = 0, BLOCK_STEPS
+        if self._interval is not None:
+            plan.threshold = self._interval.threshold
+        return free
 
-    def _catch_up(self, block: Sequence[int], rows: int) -> None:
-        """After a block: the histories, the call statistics and the observers as the Python path leaves them."""
+    def _catch_up(self, block: Sequence[int], steps: int) -> None:
+        """After a block: the histories and the call statistics as the Python path leaves them."""
         parts = self.parts
         for k, (entry, history) in enumerate(zip(self._entries, parts.histories)):
-            width = entry.n_out
-            ring = self._rings[k]
+            width, ring = entry.n_out, self._rings[k]
             for sample in range(max(0, entry.samples - DEPTH), entry.samples):
                 first = (sample % DEPTH) * width
                 history.push(block[sample], ring[first:first + width])
@@ -244,22 +317,27 @@ class CompiledSteps:
                 parts.instances[k].statistics.merge(counted.calls, counted.total, counted.slowest,
                                                     library.FUNCTIONS.get(counted.slowest_function, ""),
                                                     counted.slowest_time)
+
+    def _pass_on(self, rows: int) -> None:
+        """The block's rows to the observers (already in the file of a direct ``BlockRecorder``)."""
+        if self._interval is not None:
+            self._interval.threshold = self.plan.threshold
         if self._direct is not None:
             self._direct.rows_added(rows)
             return
         for row in self._rows[:rows]:
-            for observer in parts.observers:
+            for observer in self._targets:
                 observer.observe(float(row[0]), row[1:])
 
-    def _raise(self, outcome: library.Outcome, block: Sequence[int]) -> None:
+    def _raise(self, outcome: library.Outcome) -> None:
         parts = self.parts
         if outcome.kind == library.DIVERGED:
-            raise SimulationDiverged(self._end[outcome.rows - 1], parts.columns[outcome.column], outcome.value,
+            raise SimulationDiverged(outcome.time, parts.columns[outcome.column], outcome.value,
                                      parts.divergence_limit)
         instance = parts.instances[outcome.instance]
         function = library.FUNCTIONS[outcome.function]
         if outcome.kind == library.ROW_FAILED:          # a recorded variable's read, as ``communicate`` makes it
-            instance.call_failed(function, outcome.status, self._end[outcome.rows], outcome.errors_before)
+            instance.call_failed(function, outcome.status)
         at, length = self._at[outcome.steps], self._length[outcome.steps]
         try:
             instance.call_failed(function, outcome.status, at, outcome.errors_before)

@@ -22,6 +22,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
+#: the compiled step loop's source: every copy builds it, as ``pip install`` does, and a mutant of it again
+COMPILED = "cosim/master/kernel/step_block.c"
 
 
 @dataclass(frozen=True)
@@ -76,6 +78,18 @@ MUTANTS = (
            ("tests/master",)),
     Mutant("sources-evaluated-once-per-run", "cosim/master/execution.py", "if tick != self._sources_tick:",
            "if self._sources_tick is None:", ("tests/master",)),
+    # the compiled step loop (built again for each mutant of its C), against the Python path
+    Mutant("compiled-jacobi-takes-the-newest", COMPILED,
+           "(p->jacobi ? producer->out_start : producer->out_values)[h[2]]", "producer->out_values[h[2]]",
+           ("tests/test_compiled_steps.py",)),
+    Mutant("compiled-pins-ignored", COMPILED, "values[in->pin_positions[k]] = in->pin_values[k];", ";",
+           ("tests/test_compiled_steps.py",)),
+    Mutant("compiled-perturbation-replaces", COMPILED, "values[in->offsets[2 * k]] +=", "values[in->offsets[2 * k]] =",
+           ("tests/test_compiled_steps.py",)),
+    Mutant("compiled-stop-ignored", COMPILED, "if (*p->stop) {", "if (0) {", ("tests/test_compiled_steps.py",)),
+    Mutant("compiled-history-newest-only", "cosim/master/kernel/steps.py",
+           "range(max(0, entry.samples - DEPTH), entry.samples)", "range(entry.samples - 1, entry.samples)",
+           ("tests/test_compiled_steps.py",)),
 )
 
 
@@ -88,6 +102,18 @@ def tracked_copy(into: Path) -> Path:
         target.parent.mkdir(parents=True, exist_ok=True)
         shutil.copy2(REPO / name, target)
     return into
+
+
+def build_compiled(tree: Path) -> None:
+    """The tree's compiled step loop, built by ``pip install`` from its ``setup.py`` and put into the tree."""
+    with tempfile.TemporaryDirectory(prefix="cosim_mutant_build_") as target:
+        subprocess.run([sys.executable, "-m", "pip", "install", "--quiet", "--no-deps", "--no-compile", "--target",
+                        target, str(tree)], check=True, capture_output=True)
+        built = list((Path(target) / Path(COMPILED).parent).glob("_step_block*.so"))
+        if not built:
+            raise SystemExit(f"the compiled step loop of {tree} was not built (is there a C compiler?)")
+        for library in built:
+            shutil.copy2(library, tree / Path(COMPILED).parent / library.name)
 
 
 def run_tests(tree: Path, tests: tuple[str, ...]) -> tuple[bool, str, float]:
@@ -110,6 +136,7 @@ def main(names: list[str]) -> int:
     rows = []
     with tempfile.TemporaryDirectory(prefix="cosim_mutants_") as tmp:
         pristine = tracked_copy(Path(tmp) / "pristine")
+        build_compiled(pristine)
         tests = tuple(sorted({t for m in chosen for t in m.tests}))
         ok, first, seconds = run_tests(pristine, tests)
         if not ok:
@@ -125,6 +152,8 @@ def main(names: list[str]) -> int:
                 print(f"{mutant.name}: the code to mutate occurs {text.count(mutant.old)} times in {mutant.file}")
                 return 2
             path.write_text(text.replace(mutant.old, mutant.new))
+            if mutant.file == COMPILED:
+                build_compiled(tree)
             passed, first, seconds = run_tests(tree, mutant.tests)
             rows.append({"mutant": mutant.name, "file": mutant.file, "killed": not passed, "by": first,
                          "seconds": round(seconds, 1)})

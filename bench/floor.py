@@ -410,6 +410,7 @@ def per_step_rounds(base: Scenario, durations: Sequence[float], rounds: int, fmu
     sources = source_values(loop.system, base.step, steps[long])
     kinds = ("master", "master_execution", "fmi_calls", "ctypes_loop", "slaves")
     walls: dict[str, dict[float, list[float]]] = {k: {short: [], long: []} for k in kinds}
+    stepping: set[str] = set()
     if warm_up:
         _master(scenarios[short], fmu_dir)
         loop.run(short, base.step, sources)
@@ -420,6 +421,7 @@ def per_step_rounds(base: Scenario, durations: Sequence[float], rounds: int, fmu
             walls["master"][d].append(wall)
             walls["master_execution"][d].append(result.wall_time)
             walls["fmi_calls"][d].append(_fmi_seconds(result))
+            stepping.add(result.details["stepping"])
             walls["ctypes_loop"][d].append(_timed(lambda: loop.run(d, base.step, sources))[0])
             walls["slaves"][d].append(_timed(lambda: slaves.run(d, base.step, sources))[0])
     extra = steps[long] - steps[short]
@@ -428,6 +430,7 @@ def per_step_rounds(base: Scenario, durations: Sequence[float], rounds: int, fmu
     above = paired(per_step["ctypes_loop"], per_step["master"])
     crossing = paired(per_step["slaves"], per_step["ctypes_loop"])
     return {"durations_s": [short, long], "steps": [steps[short], steps[long]], "rounds": rounds,
+            "master_stepping": sorted(stepping),
             "wall_s": {k: {str(d): v for d, v in walls[k].items()} for k in kinds},
             "per_step_s": per_step,
             **{f"{k}_us": statistics.median(per_step[k]) * US for k in kinds},
@@ -731,7 +734,8 @@ def print_table(figures: dict) -> None:
               f"|dy| {g['max_abs_y']:.1e}; at the end {g['final_abs_x']:.1e}, {g['final_abs_y']:.1e}: "
               f"{'agree' if g['agrees'] else 'DIFFER'} within {a['within_s']:g}")
     short, long = step["durations_s"]
-    print(f"per macro step (us), {step['rounds']} rounds of {short:g} s and {long:g} s; median [q1, q3]:")
+    print(f"per macro step (us), {step['rounds']} rounds of {short:g} s and {long:g} s; median [q1, q3]; the master "
+          f"stepping {' and '.join(step['master_stepping'])}:")
     for key, label in (("master", "our master, simulate()"), ("master_execution", "  of it the execution"),
                        ("fmi_calls", "  of it inside FMI calls"), ("ctypes_loop", "ctypes loop (FMI floor)"),
                        ("slaves", "slaves' Python, no FMI")):
@@ -743,7 +747,7 @@ def print_table(figures: dict) -> None:
           f"master / loop {step['master_over_loop']:.2f}")
     print(f"  loop above the slaves        {step['loop_above_slaves_us']:8.1f}  (pythonfmu's C-Python crossing and "
           f"ctypes; loop / slaves {step['loop_over_slaves']:.2f})")
-    print(f"  share of the execution's step inside FMI calls (fmpy's wrappers included): "
+    print(f"  share of the execution's step inside FMI calls (as the master times them): "
           f"{step['fmi_call_share']:.0%}; the loop is {step['loop_share_of_master']:.0%} of the master's step")
     print(f"libcosim, exported system ({', '.join(lib['instances'])}), {lib['duration_s']:g} s, Jacobi, "
           f"{lib['pairs']} pairs: ours {lib['ours_median_s']:.2f} s, libcosim {lib['libcosim_median_s']:.2f} s, "

@@ -77,6 +77,7 @@ def test_the_floor_bench_measures_every_figure(bench, fmu_dir):
                             "targets"}
     step = figures["per_step"]
     assert step["steps"] == [20, 40] and step["rounds"] == 2
+    assert step["master_stepping"] == ["compiled"]            # the figures are the compiled loop's
     for kind in ("master", "master_execution", "fmi_calls", "ctypes_loop", "slaves"):
         walls = step["wall_s"][kind]
         per_step = [(b - a) / 20 for a, b in zip(walls["0.004"], walls["0.008"])]

@@ -31,10 +31,11 @@ def test_the_cpu_of_an_orphan_is_counted_after_its_command_ended():
 
 @pytest.mark.slow
 def test_per_file_gives_each_file_its_own_cpu_orphans_included(tmp_path):
-    """Two test files alone: the one whose test leaves an orphan burning 2 s of CPU gets those 2 s, the other, run
-    after it, not (a sum since the start would give it them too)."""
+    """Two test files alone: the one whose test leaves an orphan burning 3 s of CPU gets those 3 s, the other, run
+    after it, not (a sum since the start would give it them too).  pytest's own start took 1.9 s in one file and
+    2.6 s in the other of one loaded run: the margin of 1.5 s is over that spread."""
     (tmp_path / "test_burns.py").write_text("def test_it():\n" + textwrap.indent(
-        ORPHAN_MAKER.replace("1.0", "2.0"), "    "))
+        ORPHAN_MAKER.replace("1.0", "3.0"), "    "))
     (tmp_path / "test_idle.py").write_text("def test_it():\n    pass\n")
     done = subprocess.run([sys.executable, str(REPO / "bench" / "suite_cpu.py"), "--per-file", "test_burns.py",
                            "test_idle.py"], capture_output=True, text=True, timeout=120, cwd=tmp_path)

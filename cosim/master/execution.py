@@ -211,10 +211,12 @@ class Execution:
         self._sources_now: list[float] = []
         self.columns = self.output_names + self.source_names
         self._record_ports = []
+        self._record_owners: list[str] = []         # each record port's instance
         for ref in self.record:
             self._instance(ref, "recorded variable")
             if str(ref) not in self.columns:         # a connected output or a repeat is recorded once
                 self._record_ports.append(self.instances[ref.instance].port([ref.variable], self.texts))
+                self._record_owners.append(ref.instance)
                 self.columns.append(str(ref))
         self.text_columns = text_columns(self.columns, {n: i.model_description for n, i in self.instances.items()})
         if self.text_columns:
@@ -500,7 +502,7 @@ class Execution:
             source_targets=[(index[s.target.instance], self.input_position(s.target)) for s in self.system.sources],
             perturbations=[(index[ref.instance], self.input_position(ref), signal) for ref, signal in perturbed],
             other_manipulators=len(self.manipulators) > 3,
-            recorded=[(index[port.instance.name], port) for port in self._record_ports],
+            recorded=[(index[owner], port) for owner, port in zip(self._record_owners, self._record_ports)],
             text_columns=bool(self.text_columns), columns=self.columns, divergence_limit=self.divergence_limit,
             bound=self._bound, timebase=self.timebase, observers=self.observers)
 

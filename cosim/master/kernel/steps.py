@@ -115,7 +115,6 @@ class CompiledSteps:
     def __init__(self, parts: SteppingParts, stop_flag: ctypes.c_int64) -> None:
         self.parts = parts
         self._step_block = library.step_block()
-        self._names = {instance.name: k for k, instance in enumerate(parts.instances)}
         self._width = 1 + len(parts.columns)
         self._statistics = (library.Statistics * len(parts.instances))()
         self._outcome = library.Outcome()

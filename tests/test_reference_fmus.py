@@ -3,6 +3,7 @@ the Modelica Association's Reference-FMUs project) in this master, against ``fmp
 nobody here wrote, Integer, Boolean and Enumeration variables included."""
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -34,6 +35,7 @@ def test_a_reference_fmu_gives_fmpys_results_bit_for_bit(tmp_path, name, duratio
     theirs = fmpy.simulate_fmu(str(REFERENCE / f"{name}.fmu"), stop_time=duration, output_interval=step,
                                output=outputs)
     assert len(ours) == len(theirs) == round(duration / step) + 1
+    assert json.loads((tmp_path / name / "run.json").read_text())["stepping"] == "compiled"    # native FMUs in C
     assert np.array_equal(ours["time"], theirs["time"])
     for output in outputs:
         assert np.array_equal(ours[f"m.{output}"], theirs[output]), output

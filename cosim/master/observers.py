@@ -66,11 +66,27 @@ class RecordingObserver:
 
     def observe(self, time: float, values: np.ndarray) -> None:
         if self._count == len(self._times):
-            self._times = np.resize(self._times, 2 * len(self._times))
-            self._rows = np.resize(self._rows, (2 * len(self._rows), len(self.columns)))
+            self._grow(self._count + 1)
         self._times[self._count] = time
         self._rows[self._count] = values
         self._count += 1
+
+    def observe_rows(self, times: np.ndarray, rows: np.ndarray) -> None:
+        """Several communication points at once, as ``observe`` one after another would record them (the
+        compiled step loop passes on a block's rows so)."""
+        count = self._count + len(times)
+        if count > len(self._times):
+            self._grow(count)
+        self._times[self._count:count] = times
+        self._rows[self._count:count] = rows
+        self._count = count
+
+    def _grow(self, rows: int) -> None:
+        size = max(1, len(self._times))
+        while size < rows:
+            size *= 2
+        self._times = np.resize(self._times, size)
+        self._rows = np.resize(self._rows, (size, len(self.columns)))
 
     def finish(self) -> None:
         pass

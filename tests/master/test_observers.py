@@ -20,6 +20,17 @@ def test_the_recorder_grows_past_its_initial_size_and_keeps_every_row():
     assert frame["b"].iloc[4] == -4 / 3 and frame["time"].iloc[3] == 0.1 * 3
 
 
+def test_rows_passed_on_a_block_at_a_time_are_recorded_as_one_at_a_time():
+    one, blocks = RecordingObserver(initial_rows=2), RecordingObserver(initial_rows=2)
+    feed(one, 23)
+    blocks.start(["a", "b"])
+    times, rows = 0.1 * np.arange(23), np.array([[k, -k / 3] for k in range(23)])
+    for first, last in ((0, 1), (1, 9), (9, 9), (9, 23)):          # past the initial size twice in one block
+        blocks.observe_rows(times[first:last], rows[first:last])
+    blocks.finish()
+    assert blocks.rows == 23 and blocks.to_dataframe().equals(one.to_dataframe())
+
+
 def test_the_stream_writes_17_digits_and_renames_the_partial_file_when_finished(tmp_path):
     path = tmp_path / "rows.csv"
     stream = CsvStreamObserver(path, flush_every=2)

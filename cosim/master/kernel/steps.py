@@ -324,7 +324,11 @@ class CompiledSteps:
         if self._direct is not None:
             self._direct.rows_added(rows)
             return
-        for row in self._rows[:rows]:
+        block = self._rows[:rows]
+        if len(self._targets) == 1 and hasattr(self._targets[0], "observe_rows"):
+            self._targets[0].observe_rows(block[:, 0], block[:, 1:])
+            return
+        for row in block:
             for observer in self._targets:
                 observer.observe(float(row[0]), row[1:])
 

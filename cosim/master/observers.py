@@ -33,7 +33,8 @@ class Observer(Protocol):
     3. ``finish()`` once, when the execution closes, whether the run completed or not.
 
     Where ``run_until`` or ``run_points`` steps in C (``kernel/steps.py``), ``observe`` is called for each of a
-    block's communication points after the block (about 0.05 s of steps), with the same values.
+    block's communication points after the block (about 0.05 s of steps), with the same values; a lone observer
+    with ``observe_rows(times, rows)`` gets the block in one call instead.
     """
 
     def start(self, columns: Sequence[str]) -> None: ...

@@ -7,6 +7,7 @@ histories the execution carries on with, the FMI call counts, where the heartbea
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import json
 import os
 import shutil
@@ -21,13 +22,14 @@ from conftest import REPO, SCENARIOS
 
 from cosim.errors import CosimError, RunInterrupted, SimulationDiverged
 from cosim.master.algorithms.fixed_step import make_algorithm
+from cosim.master.block_recorder import BlockRecorder, RecordedBlock
 from cosim.master.execution import Execution
 from cosim.master.fmi.fmu_log import FmuLog
 from cosim.master.fmi.heartbeat import Heartbeat
 from cosim.master.fmi.loader import FmuLoader
-from cosim.master.kernel import library
+from cosim.master.kernel import library, steps
 from cosim.master.kernel.steps import BLOCK_STEPS
-from cosim.master.observers import RecordingObserver
+from cosim.master.observers import CsvStreamObserver, LastValueObserver, OutputInterval, RecordingObserver
 from cosim.master.system import Connection, InstanceSpec, Source, SystemSpec, VariableRef
 from cosim.models.signals import Sinusoid
 from cosim.scenario.loader import load_scenario
@@ -221,19 +223,27 @@ def test_a_signal_that_raises_mid_block_raises_where_the_python_path_raises_it(f
     assert compiled[3] == "compiled"
 
 
-def test_a_stop_asked_for_from_another_thread_ends_the_block_before_the_next_step(fmu_dir, python_path):
-    recorder = RecordingObserver()
-    with xy_execution(fmu_dir, observers=[recorder]) as ex:
-        timer = threading.Timer(0.3, ex.request_stop, args=("asked",))
-        timer.start()
-        with pytest.raises(RunInterrupted, match=r"^asked at t = "):
-            ex.run_until(10.0)
-        timer.join()
-        stopped = ex.tick
-        assert 0 < stopped < 50_000 and ex.compiled_refusal is None
-        rows = recorder.to_dataframe()
-        assert len(rows) == stopped + 1                    # every step taken was communicated, and no other
-        assert ex.get("stage.x.position") == rows["stage.x.position"].iloc[-1]    # and not stepped since
+def test_a_stop_asked_for_from_another_thread_ends_the_block_before_the_next_step(fmu_dir, python_path,
+                                                                                   monkeypatch):
+    monkeypatch.setattr(steps, "BLOCK_SECONDS", 1e9)       # blocks of 8, 16, ..., 512, 512, ... steps
+    sizes = [min(steps.BLOCK_STEPS, steps.FIRST_BLOCK_STEPS * 2 ** k) for k in range(120)]
+    block_ends = set(itertools.accumulate(sizes))
+    for delay in (0.3, 0.37):                              # a stop between blocks by chance (1 in 512): again
+        recorder = RecordingObserver()
+        with xy_execution(fmu_dir, observers=[recorder]) as ex:
+            timer = threading.Timer(delay, ex.request_stop, args=("asked",))
+            timer.start()
+            with pytest.raises(RunInterrupted, match=r"^asked at t = "):
+                ex.run_until(10.0)
+            timer.join()
+            stopped = ex.tick
+            assert 0 < stopped < 50_000 and ex.compiled_refusal is None
+            rows = recorder.to_dataframe()
+            assert len(rows) == stopped + 1                # every step taken was communicated, and no other
+            assert ex.get("stage.x.position") == rows["stage.x.position"].iloc[-1]    # and not stepped since
+        if stopped not in block_ends:
+            break
+    assert stopped not in block_ends                       # the loop looks at the stop before every step
     python_path(True)
     reference = RecordingObserver()
     with xy_execution(fmu_dir, observers=[reference]) as ex:
@@ -256,6 +266,30 @@ def test_ctrl_c_in_process_stops_a_compiled_run_at_a_step_boundary(fmu_dir):
     assert rows["time"].iloc[-1] == pytest.approx((len(rows) - 1) * scenario.step, abs=1e-12)
 
 
+def test_a_keyboard_interrupt_as_a_block_returns_loses_nothing(fmu_dir, tmp_path, monkeypatch):
+    """With native FMUs no Python runs inside a block, so a pending KeyboardInterrupt is raised as the loop
+    returns: the execution still catches up with every step the FMUs took (the rows counted, the tick where the
+    FMUs are), and the file keeps every row.  Here the third block's return raises it."""
+    loop, calls = library.step_block(), []
+
+    def interrupted_on_return(*args):
+        loop(*args)
+        calls.append(1)
+        if len(calls) == 3:
+            raise KeyboardInterrupt
+
+    monkeypatch.setattr(library, "step_block", lambda: interrupted_on_return)
+    monkeypatch.setattr(steps, "BLOCK_SECONDS", 1e9)       # blocks of 8, 16, 32, ... steps
+    block = BlockRecorder(tmp_path / "rows.block")
+    with xy_execution(fmu_dir, observers=[block]) as ex:
+        with pytest.raises(KeyboardInterrupt):
+            ex.run_until(1.0)
+        written = RecordedBlock(block.path)                # the rows the loop counted in the file's header
+        assert ex.tick == 8 + 16 + 32 and written.rows == block.rows == ex.tick + 1
+        assert ex.get("stage.x.position") == written.to_dataframe()["stage.x.position"].iloc[-1]
+    assert RecordedBlock(block.path).rows == ex.tick + 1                   # finish kept every row
+
+
 def test_what_keeps_an_execution_on_the_python_path_is_named(fmu_dir, faulty_pair, tmp_path):
     def refusal(**kwargs) -> str | None:
         with xy_execution(fmu_dir, **kwargs) as ex:
@@ -264,6 +298,9 @@ def test_what_keeps_an_execution_on_the_python_path_is_named(fmu_dir, faulty_pai
 
     assert refusal() is None
     assert refusal(manipulators=[_Nothing()]) == "a manipulator of the program's own"
+    assert refusal(observers=[_Own()]) == "an observer of the program's own (it may act on each row as it comes)"
+    assert refusal(observers=[CsvStreamObserver(tmp_path / "rows.csv")]).startswith("an observer of the program's")
+    assert refusal(observers=[OutputInterval(RecordingObserver(), 1e-3), LastValueObserver()]) is None
     heartbeat = Heartbeat()
     logged = FmuLoader(heartbeat, FmuLog(tmp_path / "fmu.log", heartbeat, calls=True))
     assert "no FMI functions to call directly" in refusal(loader=logged)
@@ -276,6 +313,14 @@ def test_what_keeps_an_execution_on_the_python_path_is_named(fmu_dir, faulty_pai
     with Execution(linear, 1e-3, make_algorithm("jacobi")) as ex:
         ex.run_until(0.01)
         assert "approximated over the step" in ex.compiled_refusal
+
+
+class _Own:
+    """An observer that could act on each row (stop the run, read the execution)."""
+
+    def start(self, columns): pass
+    def observe(self, time, values): pass
+    def finish(self): pass
 
 
 class _Nothing:

@@ -32,9 +32,11 @@ class Observer(Protocol):
        in the order of ``columns`` (a view: copy what you keep);
     3. ``finish()`` once, when the execution closes, whether the run completed or not.
 
-    Where ``run_until`` or ``run_points`` steps in C (``kernel/steps.py``), ``observe`` is called for each of a
-    block's communication points after the block (about 0.05 s of steps), with the same values; a lone observer
-    with ``observe_rows(times, rows)`` gets the block in one call instead.
+    ``run_until`` and ``run_points`` step in C (``kernel/steps.py``) only with the master's recorders
+    (``RecordingObserver``, ``LastValueObserver``, ``block_recorder.BlockRecorder``, also behind an
+    ``OutputInterval``; not ``CsvStreamObserver``, whose flushes bound what a crash loses): they get a block's
+    communication points after the block, ``observe_rows(times, rows)`` in one call where they have it.  With
+    an observer of your own the steps are taken in Python, and it sees each row as it comes.
     """
 
     def start(self, columns: Sequence[str]) -> None: ...

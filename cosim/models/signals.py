@@ -22,6 +22,9 @@ import numpy as np
 
 
 class Signal(Protocol):
+    """A function of time: the master may evaluate it at any time, more than once, and before the step that
+    uses the value (the compiled step loop evaluates a block's values before the block)."""
+
     def value(self, t: float) -> float: ...
 
     def derivative(self, t: float) -> float: ...

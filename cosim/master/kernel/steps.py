@@ -7,7 +7,7 @@ Otherwise (``refusal`` says why) the execution steps in Python, with the same nu
 
 Python still computes every number the FMUs get, once per block: each step's times and length
 (``TimeBase.time``), the sources at each step's start and end and the perturbations at each step's start
-(the signals' own functions; each source once per time, as ``Execution.source_values``).  The loop in C only
+(the signals' own functions).  The loop in C only
 moves them: into the inputs, through the FMI calls, into the row.  After each block the histories, the call
 statistics and the observers catch up, so between blocks the execution is as the Python path leaves it.  A
 block ends early where a step fails, a value diverges, or a stop is asked for (``stop_flag``, read before
@@ -15,10 +15,13 @@ each step); each is raised as the Python path raises it, with the rows computed 
 signal that raises hands the steps from there on to the Python path, which raises it where it would.
 
 A block lasts about ``BLOCK_SECONDS`` (at most ``BLOCK_STEPS`` steps): a signal handler (a stop) waits at most
-that long when no Python runs inside the FMUs, and an observer of the program's own gets each block's rows
-after the block.  The rows go straight into a lone ``BlockRecorder``'s file (each row counted as it is
-written, so a worker that dies keeps them), also behind an ``OutputInterval``, whose thinning the loop
-does; any other observers get them from a buffer after each block.
+that long when no Python runs inside the FMUs.  The observers must be the master's recorders (``RECORDERS``,
+also behind an ``OutputInterval``): one of the program's own may act on a row as it comes (stop the run, read
+the execution), so it keeps the run on the Python path.  The rows go straight into a lone ``BlockRecorder``'s
+file (each row counted as it is written, so a worker that dies keeps them), also behind an ``OutputInterval``,
+whose thinning the loop does; the other recorders get them from a buffer after each block.  The signals are
+functions of time (the ``Signal`` protocol): a block's are evaluated before it, a block's first row is the
+previous block's last.
 """
 from __future__ import annotations
 
@@ -36,7 +39,7 @@ from cosim.master.fmi.port import RealPort
 from cosim.master.history import DEPTH, OutputHistory
 from cosim.master.instance_step import with_step_time
 from cosim.master.kernel import library
-from cosim.master.observers import Observer, OutputInterval
+from cosim.master.observers import LastValueObserver, Observer, OutputInterval, RecordingObserver
 from cosim.master.timebase import TimeBase
 from cosim.models.signals import Signal
 
@@ -89,6 +92,9 @@ class SteppingParts:
             return "a manipulator of the program's own"
         if self.text_columns:
             return "a String column"
+        recorders = [o.recorder if isinstance(o, OutputInterval) else o for o in self.observers]
+        if not all(isinstance(o, RECORDERS) for o in recorders):
+            return "an observer of the program's own (it may act on each row as it comes)"
         for instance, inputs, outputs in zip(self.instances, self.inputs, self.outputs):
             if getattr(instance, "native_calls", lambda: None)() is None:
                 return f"instance {instance.name!r} has no FMI functions to call directly (or --fmi-log)"
@@ -103,6 +109,11 @@ class SteppingParts:
 
 #: how ``CompiledSteps.run`` ended: every point reached, a stop asked for, or the rest left to Python
 DONE, STOPPED, TO_PYTHON = "done", "stopped", "to python"
+#: an outcome's kind before the loop has set it
+NOT_CALLED = -1
+#: the observers the loop may feed a block at a time: they only record (an observer of the program's own may
+#: act on each row as it comes, as the Python path lets it)
+RECORDERS = (BlockRecorder, RecordingObserver, LastValueObserver)
 
 
 def _doubles(n: int) -> ctypes.Array:
@@ -237,11 +248,18 @@ class CompiledSteps:
         for entry in self._entries:
             entry.samples = 0
         ctypes.memset(self._statistics, 0, ctypes.sizeof(self._statistics))
-        self._step_block(ctypes.byref(self.plan), n, ctypes.byref(self._outcome))
         outcome = self._outcome
-        self._catch_up(block, outcome.steps)
-        self.tick = block[outcome.steps - 1] if outcome.steps else self.tick
-        self._pass_on(outcome.rows)                    # an observer may raise: the execution is where it got
+        outcome.kind = NOT_CALLED
+        try:
+            self._step_block(ctypes.byref(self.plan), n, ctypes.byref(outcome))
+        finally:
+            # A KeyboardInterrupt pending while the loop ran is raised as soon as the call returns: the
+            # execution still catches up with the steps the FMUs took (the loop sets ``kind`` last, and no
+            # Python exception can land inside it), so nothing computed is lost or left uncounted.
+            if outcome.kind != NOT_CALLED:
+                self._catch_up(block, outcome.steps)
+                self.tick = block[outcome.steps - 1] if outcome.steps else self.tick
+                self._pass_on(outcome.rows)
         if outcome.kind == library.STOPPED:
             return STOPPED, done + outcome.steps
         if outcome.kind != library.DONE:

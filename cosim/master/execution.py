@@ -92,8 +92,9 @@ class Execution:
         self.instances: dict[str, Instance] = {}
         self._factory = instance_factory or FmuLoader()
         self._pins = PinnedInputs()
-        self.manipulators: list[Manipulator] = [SignalSources(system.sources),
-                                                ConnectionPerturbations(system.connections),
+        self._signal_sources = SignalSources(system.sources)
+        self._perturbations = ConnectionPerturbations(system.connections)
+        self.manipulators: list[Manipulator] = [self._signal_sources, self._perturbations,
                                                 *manipulators, self._pins]
         #: ticks per step of each instance
         self.rates = {spec.name: (1 if spec.step is None else self.timebase.ticks(spec.step, f"instance {spec.name!r}: step"))
@@ -493,14 +494,13 @@ class Execution:
         index = {name: k for k, name in enumerate(names)}
         algorithm = self.algorithm
         order = [index[n] for n in algorithm.order] if type(algorithm) in (Jacobi, GaussSeidel) else None
-        perturbed = [(c.target, c.perturbation) for c in self.system.connections if c.perturbation is not None]
         return SteppingParts(
             instances=[self.instances[n] for n in names], inputs=[self._inputs[n] for n in names],
             outputs=[self._output_ports[n] for n in names], histories=[self._histories[n] for n in names],
             order=order, jacobi=type(algorithm) is Jacobi, single_rate=self.macro_ticks == 1,
             sources=self._source_functions,
-            source_targets=[(index[s.target.instance], self.input_position(s.target)) for s in self.system.sources],
-            perturbations=[(index[ref.instance], self.input_position(ref), signal) for ref, signal in perturbed],
+            source_targets=[(index[name], position) for name, position in self._signal_sources.fed_inputs],
+            perturbations=[(index[name], position, signal) for name, position, signal in self._perturbations.resolved],
             other_manipulators=len(self.manipulators) > 3,
             recorded=[(index[owner], port) for owner, port in zip(self._record_owners, self._record_ports)],
             text_columns=bool(self.text_columns), columns=self.columns, divergence_limit=self.divergence_limit,

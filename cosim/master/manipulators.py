@@ -72,13 +72,16 @@ class SignalSources:
 
     def __init__(self, sources: Sequence[Source]) -> None:
         self._targets = tuple(s.target for s in sources)
+        self.fed_inputs: tuple[tuple[str, int], ...] = ()
         #: per instance: its rate, its ``assigned`` entries and the (input position, source index) pairs it gets
         self._resolved: tuple[tuple[int, dict[int, float], tuple[tuple[int, int], ...]], ...] = ()
 
     def bind(self, host: ManipulatorHost) -> None:
+        #: each source's (instance, input position), in the sources' order
+        self.fed_inputs = tuple((ref.instance, host.input_position(ref)) for ref in self._targets)
         fed: dict[str, list[tuple[int, int]]] = {}
-        for k, ref in enumerate(self._targets):
-            fed.setdefault(ref.instance, []).append((host.input_position(ref), k))
+        for k, (instance, position) in enumerate(self.fed_inputs):
+            fed.setdefault(instance, []).append((position, k))
         self._resolved = tuple((host.rates[name], host.inputs(name).assigned, tuple(pairs))
                                for name, pairs in fed.items())
 
@@ -105,19 +108,20 @@ class ConnectionPerturbations:
 
     def __init__(self, connections: Sequence[Connection]) -> None:
         self._targets = tuple((c.target, c.perturbation) for c in connections if c.perturbation is not None)
-        self._resolved: tuple[tuple[str, int, Signal], ...] = ()
+        #: (instance, input position, signal) for each perturbed connection, once bound
+        self.resolved: tuple[tuple[str, int, Signal], ...] = ()
 
     def bind(self, host: ManipulatorHost) -> None:
-        self._resolved = tuple((ref.instance, host.input_position(ref), signal) for ref, signal in self._targets)
+        self.resolved = tuple((ref.instance, host.input_position(ref), signal) for ref, signal in self._targets)
 
     def initialize(self, host: ManipulatorHost) -> None:
         self.step(host, 0)
 
     def step(self, host: ManipulatorHost, tick: int) -> None:
-        if not self._resolved:
+        if not self.resolved:
             return
         t = host.time_at(tick)
-        for instance, position, signal in self._resolved:
+        for instance, position, signal in self.resolved:
             if host.is_due(instance, tick):
                 host.inputs(instance).offsets[position] = signal.value(t)
 

@@ -259,9 +259,9 @@ class FmuInstance:
         ``--fmi-log`` (fmpy's wrapper writes each call).  After ``instantiate``."""
         if self._functions is None:
             return None
-        address = [ctypes.cast(self._functions[f], ctypes.c_void_p).value
-                   for f in ("fmi2SetReal", "fmi2DoStep", "fmi2GetReal")]
-        codes = tuple(self._codes[f] for f in ("fmi2SetReal", "fmi2DoStep", "fmi2GetReal"))
+        functions = ("fmi2SetReal", "fmi2DoStep", "fmi2GetReal")
+        address = [ctypes.cast(self._functions[f], ctypes.c_void_p).value for f in functions]
+        codes = tuple(self._codes[f] for f in functions)
         return self.slave.component, *address, codes, self._errors_logged, self._heartbeat
 
     def exchanger(self, inputs: RealPort | TypedPort, outputs: RealPort | TypedPort) -> Callable[[float, float], None] | None:

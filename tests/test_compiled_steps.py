@@ -225,10 +225,20 @@ def test_a_signal_that_raises_mid_block_raises_where_the_python_path_raises_it(f
 
 def test_a_stop_asked_for_from_another_thread_ends_the_block_before_the_next_step(fmu_dir, python_path,
                                                                                    monkeypatch):
+    """A stop asked for while a block runs ends it before its next step, not at the block's end.  A stop that
+    comes between two blocks (while Python prepares the next, a few per cent of the time) proves nothing about
+    that: such a trial is run again."""
     monkeypatch.setattr(steps, "BLOCK_SECONDS", 1e9)       # blocks of 8, 16, ..., 512, 512, ... steps
     sizes = [min(steps.BLOCK_STEPS, steps.FIRST_BLOCK_STEPS * 2 ** k) for k in range(120)]
     block_ends = set(itertools.accumulate(sizes))
-    for delay in (0.3, 0.37):                              # a stop between blocks by chance (1 in 512): again
+    loop, stopped_on_entry = library.step_block(), []
+
+    def watched(*args):
+        stopped_on_entry.append(ex.stop_requested is not None)
+        loop(*args)
+
+    monkeypatch.setattr(library, "step_block", lambda: watched)
+    for delay in (0.3, 0.37, 0.41, 0.33, 0.45):
         recorder = RecordingObserver()
         with xy_execution(fmu_dir, observers=[recorder]) as ex:
             timer = threading.Timer(delay, ex.request_stop, args=("asked",))
@@ -241,8 +251,9 @@ def test_a_stop_asked_for_from_another_thread_ends_the_block_before_the_next_ste
             rows = recorder.to_dataframe()
             assert len(rows) == stopped + 1                # every step taken was communicated, and no other
             assert ex.get("stage.x.position") == rows["stage.x.position"].iloc[-1]    # and not stepped since
-        if stopped not in block_ends:
+        if not stopped_on_entry[-1]:                       # asked for while the last block ran
             break
+    assert not stopped_on_entry[-1], "every stop came between two blocks"
     assert stopped not in block_ends                       # the loop looks at the stop before every step
     python_path(True)
     reference = RecordingObserver()

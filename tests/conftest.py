@@ -64,6 +64,22 @@ def paper_circle_run(fmu_dir, tmp_path_factory):
         return pickle.loads(shared.read_bytes())
 
 
+@pytest.fixture(scope="session", autouse=True)
+def forkserver_with_every_import():
+    """Start this test process's forkserver importing what any case of any study imports.
+
+    A command runs one study, and its forkserver imports what that study's cases need
+    (``local_pool.forkserver_preload``).  A test process runs many studies: its forkserver is started once, by its
+    first study, so each later case imported what that study did not preload, scipy's integrators above all: about
+    0.5 s of CPU for each monolithic case (4 ``compare`` of 0.02 s, 8 monolithic cases and 4 co-simulations: 8.4 s
+    of CPU with this, 12.6 s without), and the largest import in `bench/suite_profile.py`'s profile of the suite.
+    Which modules a case inherits changes no number: ``test_executor.py`` tests the choice itself."""
+    from cosim.studies import case_job, local_pool
+
+    local_pool.start_forkserver(["cosim.studies.local_pool", *case_job.WRITING_IMPORTS, *case_job.STEPPING_IMPORTS,
+                                 *case_job.DRAWING_IMPORTS, *case_job.SOLVING_IMPORTS])
+
+
 @pytest.fixture(scope="session")
 def stage_fmu(fmu_dir) -> Path:
     return fmu_path("XYStage", fmu_dir)

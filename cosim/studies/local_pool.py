@@ -82,18 +82,19 @@ def forkserver_preload(jobs: Sequence[CaseJob], workers: int) -> list[str]:
 
 
 def _context(preload: list[str]) -> multiprocessing.context.BaseContext:
-    context = multiprocessing.get_context("forkserver")
-    context.set_forkserver_preload(preload)
-    _start_forkserver()
-    return context
+    start_forkserver(preload)
+    return multiprocessing.get_context("forkserver")
 
 
-def _start_forkserver() -> None:
-    """Start the forkserver now.  multiprocessing puts its socket under the temp dir, and a ``TMPDIR`` deeper
-    than a Unix socket's path allows fails with "AF_UNIX path too long" (Python 3.11): the socket's folder then
-    goes under ``/tmp`` (removed at exit as it would be under ``TMPDIR``)."""
+def start_forkserver(preload: list[str]) -> None:
+    """Start this process's forkserver importing ``preload``, unless it runs already (then nothing changes).
+
+    multiprocessing puts its socket under the temp dir, and a ``TMPDIR`` deeper than a Unix socket's path allows
+    fails with "AF_UNIX path too long" (Python 3.11): the socket's folder then goes under ``/tmp`` (removed at exit
+    as it would be under ``TMPDIR``)."""
     from multiprocessing import forkserver
 
+    multiprocessing.get_context("forkserver").set_forkserver_preload(preload)
     saved = tempfile.tempdir
     if len(tempfile.gettempdir()) + _SOCKET_SUFFIX > _SOCKET_PATH_MAX:
         tempfile.tempdir = "/tmp"

@@ -10,7 +10,9 @@ up three ways, printed and written to ``DIR/suite_profile.json`` with py-spy's r
 - by **process**: the innermost process py-spy names, by its command line (``PROCESSES``);
 - the **imports** by the top-level package whose module the outermost import of the sample runs.
 
-A sample is 1/HZ s of a thread on a CPU: py-spy does not sample idle threads, but a thread that waits in C (a
+The command's exit code is the script's.  The profiler's load slows every process: a test of timing may fail under
+it (1 of 961 did once: too few of its random signals landed in the steps, which took longer).  A sample is 1/HZ s
+of a thread on a CPU: py-spy does not sample idle threads, but a thread that waits in C (a
 lock, a pipe) can look busy, so the sum is above the CPU time ``bench/suite_cpu.py`` measures (a 454 s suite gave
 883 s of samples); the shares are what to read.  Reading another process's memory needs ptrace (root, or
 ``kernel.yama.ptrace_scope`` 0).
@@ -129,18 +131,22 @@ def main(argv: list[str] | None = None) -> int:
     raw_file = out / "suite_profile.raw"
     command = args.command[1:] if args.command[:1] == ["--"] else args.command
     started = time.monotonic()
-    done = subprocess.run([str(Path(sys.executable).with_name("py-spy")), "record", "--subprocesses",
-                           "--nonblocking", "--rate", f"{args.rate:g}", "--format", "raw", "-o", str(raw_file),
-                           "--", *(command or MAKE_TEST)])
+    # py-spy attached to the command, not starting it: its own exit code is 0 whatever the command's
+    process = subprocess.Popen(command or MAKE_TEST)
+    spy = subprocess.Popen([str(Path(sys.executable).with_name("py-spy")), "record", "--pid", str(process.pid),
+                            "--subprocesses", "--nonblocking", "--rate", f"{args.rate:g}", "--format", "raw",
+                            "-o", str(raw_file)])
+    code = process.wait()
+    spy.wait()
     if not raw_file.is_file():
-        print(f"error: py-spy wrote no samples (exit code {done.returncode})", file=sys.stderr)
+        print(f"error: py-spy wrote no samples (exit code {spy.returncode})", file=sys.stderr)
         return 1
-    figures = {"command": " ".join(command or MAKE_TEST), "exit_code": done.returncode,
+    figures = {"command": " ".join(command or MAKE_TEST), "exit_code": code,
                "wall_s": round(time.monotonic() - started, 1), **summary(raw_file.read_text(), args.rate)}
     (out / "suite_profile.json").write_text(json.dumps(figures, indent=2) + "\n")
     print_summary(figures)
     print(f"\nwrote {out / 'suite_profile.json'}")
-    return done.returncode
+    return code
 
 
 if __name__ == "__main__":

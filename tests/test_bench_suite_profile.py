@@ -41,7 +41,7 @@ def test_the_samples_are_added_up_by_activity_process_and_import(bench):
 
 @pytest.mark.slow
 def test_a_profiled_command_shows_its_import_and_its_work(tmp_path):
-    """py-spy on a command that imports scipy's integrators (about 0.6 s) and then computes for 0.8 s."""
+    """py-spy on a command that imports scipy's integrators (about 0.6 s), computes for 0.8 s and exits with 3."""
     script = textwrap.dedent("""
         import time
         import scipy.integrate
@@ -50,13 +50,14 @@ def test_a_profiled_command_shows_its_import_and_its_work(tmp_path):
             while time.process_time() < end:
                 pass
         work()
+        raise SystemExit(3)
     """)
     done = subprocess.run([sys.executable, str(REPO / "bench" / "suite_profile.py"), "--out", str(tmp_path),
                            "--rate", "50", "--", sys.executable, "-c", script],
                           capture_output=True, text=True, timeout=120)
-    assert done.returncode == 0, done.stdout + done.stderr
+    assert done.returncode == 3, done.stdout + done.stderr                    # the command's, not py-spy's
     figures = json.loads((tmp_path / "suite_profile.json").read_text())
-    assert figures["exit_code"] == 0 and (tmp_path / "suite_profile.raw").stat().st_size > 0
+    assert figures["exit_code"] == 3 and (tmp_path / "suite_profile.raw").stat().st_size > 0
     assert figures["activity"]["importing"] > 0.2 and figures["imports"]["scipy"] > 0.1
     assert 0.5 < figures["activity"]["other"] < 1.2            # work() is none of the named activities
     assert "by activity:" in done.stdout and "importing, by package:" in done.stdout

@@ -1,50 +1,57 @@
 """Where a command's CPU goes, every Python process it starts included: `make test` by default.
 
 ``python bench/suite_profile.py [--out DIR] [--rate HZ] [COMMAND ...]`` runs COMMAND under py-spy
-(``py-spy record --subprocesses --nonblocking --format raw``), which samples each Python process it starts
-(test processes, commands, forkservers and their cases, Dask workers) without stopping them, and adds the samples
-up three ways, printed and written to ``DIR/suite_profile.json`` with py-spy's raw stacks beside it:
+(``py-spy record --subprocesses --nonblocking --format raw``), which samples each Python process it starts (test
+processes, commands, forkservers and their cases, Dask workers; it looks for new ones about every 0.1 s, so a
+shorter process may be missed) without stopping them.  The samples are added up three ways, printed and written
+to ``DIR/suite_profile.json``, with py-spy's raw stacks beside it:
 
 - by **activity**: the first of ``ACTIVITIES`` that a frame of the sample's stack matches (an import under a
   figure counts as importing; what matches none is "other"), unless its innermost frame waits (``WAITING``);
 - by **process**: the innermost process py-spy names, by its command line (``PROCESSES``);
-- the **imports** by the top-level package whose module the outermost import of the sample runs.
+- the **imports** by the top-level package of the innermost module being imported (its own code's time).
 
-The command's exit code is the script's.  The profiler's load slows every process: a test of timing may fail under
-it (1 of 961 did once: too few of its random signals landed in the steps, which took longer).  A sample is 1/HZ s
-of a thread on a CPU: py-spy does not sample idle threads, but a thread that waits in C (a
-lock, a pipe) can look busy, so the sum is above the CPU time ``bench/suite_cpu.py`` measures (a 454 s suite gave
-883 s of samples); the shares are what to read.  Reading another process's memory needs ptrace (root, or
-``kernel.yama.ptrace_scope`` 0).
+The command's exit code is the script's; Ctrl-C ends the command and keeps the samples up to it
+(``"interrupted": true``, exit code 130).  The profiler's load slows every process: a test of timing may fail
+under it (1 of 961 did once: too few of its random signals landed in the steps, which took longer).  A sample
+is 1/HZ s of a thread that is not idle: running, waiting for a CPU, or waiting in C where py-spy cannot tell (a
+lock, a pipe), so the sum is above the CPU time ``bench/suite_cpu.py`` measures (on e1b61fe: 883 s of samples,
+against 588 s of CPU in a run without the profiler); the shares are what to read.  py-spy starts the command
+(through a small wrapper that records its exit code), so it may read the command's memory wherever a process may
+trace its own children.
 """
 from __future__ import annotations
 
 import argparse
 import collections
-import json
+import os
 import re
+import shutil
 import subprocess
 import sys
 import time
 from pathlib import Path
 from typing import Iterator
 
-from suite_cpu import MAKE_TEST
+from suite_cpu import MAKE_TEST, become_subreaper
+
+from cosim.results import write_json
 
 #: (activity, frame texts): a sample is the first activity one of whose texts is in a frame of its stack (the
 #: last, pytest's frames, takes what a test process does that matches none of the others)
 ACTIVITIES = (
     ("importing", ("_find_and_load (<frozen importlib._bootstrap>",)),
-    ("drawing figures", ("(cosim/xy/plots.py:", "(cosim/studies/sample_plots.py:", "(cosim/studies/compare_output.py:")),
+    ("drawing figures", ("(cosim/xy/plots.py:", "(cosim/studies/sample_plots.py:", "convergence_plot (cosim/")),
     ("solving the monolithic model", ("(cosim/xy/monolithic.py:",)),
-    ("loading FMUs", ("extract (fmpy/", "read_model_description (fmpy/", "instantiate (fmpy/",
-                      "(cosim/master/instances.py:")),
+    ("loading FMUs", ("(cosim/master/fmi/archive.py:", "(cosim/master/fmi/loader.py:",
+                      "(cosim/master/fmi/zip_safety.py:", "FmuInstance.__init__ (cosim/master/fmi/instance.py:")),
     ("writing files", ("(cosim/results.py:", "(cosim/master/block_recorder.py:")),
     ("stepping", ("(cosim/master/",)),
     ("the tests' own code", ("(_pytest/",)),
 )
 #: a sample whose innermost frame has one of these texts waits (py-spy counts some waits in C as busy)
-WAITING = ("select (selectors.py:", "Condition.wait (threading.py:", "Connection._poll (multiprocessing/", "sleep (")
+WAITING = ("select (selectors.py:", "Condition.wait (threading.py:", "_wait_for_tstate_lock (threading.py:",
+           "Connection._poll (multiprocessing/", "Connection._recv (multiprocessing/", "Popen._try_wait (subprocess.py:")
 #: (process, command-line text): the innermost process of a sample is the first whose text is in its command line
 PROCESSES = (
     ("a study's case (forkserver)", "multiprocessing.forkserver"),
@@ -56,7 +63,9 @@ PROCESSES = (
     ("a pytest-xdist worker", "exec(eval(sys.stdin.readline()))"),
     ("pytest", "-m pytest"),
 )
-_PROCESS = re.compile(r'process \d+:"(.*?)"(?=;|$)', re.S)
+#: a process's segment ends at the quote before the next process, the first frame (``name (file:line)``) or the end:
+#: a command line may hold quotes, semicolons and newlines
+_PROCESS = re.compile(r'process \d+:"(.*?)"(?=;process \d+:"|;[^;\n]* \([^;\n]*:\d+\)(?:;|$)|$)', re.S)
 _MODULE = re.compile(r"<module> \(([\w.]+)")
 
 
@@ -73,6 +82,7 @@ def samples(raw: str) -> Iterator[tuple[list[str], list[str], int]]:
 
 
 def activity(frames: list[str]) -> str:
+    """What a sample's stack (outermost frame first) was doing: ``WAITING``, then ``ACTIVITIES`` in order."""
     if not frames:
         return "no Python frame"
     if any(text in frames[-1] for text in WAITING):
@@ -84,6 +94,7 @@ def activity(frames: list[str]) -> str:
 
 
 def process_kind(processes: list[str]) -> str:
+    """The kind of the innermost process (``PROCESSES``), else its command line's start."""
     command = processes[-1] if processes else ""
     return next((name for name, text in PROCESSES if text in command), " ".join(command.split())[:60] or "?")
 
@@ -97,7 +108,7 @@ def imported_package(frames: list[str]) -> str | None:
     return module.split("/")[0].split(".")[0] if module else "?"
 
 
-def summary(raw: str, rate: float) -> dict:
+def summary(raw: str, rate: float) -> dict[str, object]:
     """The samples added up (in seconds: samples / rate) by activity, by process and by imported package."""
     by = {"activity": collections.Counter(), "process": collections.Counter(), "imports": collections.Counter()}
     for processes, frames, count in samples(raw):
@@ -112,6 +123,7 @@ def summary(raw: str, rate: float) -> dict:
 
 
 def print_summary(figures: dict) -> None:
+    """The three tables, each share against all the samples."""
     total = figures["sampled_s"] or 1.0
     print(f"{figures['sampled_s']:.1f} s sampled")
     for key, title in (("activity", "by activity"), ("process", "by process"), ("imports", "importing, by package")):
@@ -120,33 +132,104 @@ def print_summary(figures: dict) -> None:
             print(f"{seconds:9.1f} s {100 * seconds / total:5.1f} %  {name}")
 
 
+#: what py-spy starts: the command as a child of a process that py-spy starts too (so py-spy may read the command's
+#: memory where ``kernel.yama.ptrace_scope`` is 1, and sees its first instant), writing the command's pid, then its
+#: exit code; a Ctrl-C reaches the command, which ends as it ends
+WRAPPER = """import subprocess, sys
+child = subprocess.Popen(sys.argv[3:])
+open(sys.argv[1], "w").write(str(child.pid))
+while True:
+    try:
+        code = child.wait()
+        break
+    except KeyboardInterrupt:
+        pass
+open(sys.argv[2], "w").write(str(code))
+"""
+
+
+class Refused(Exception):
+    """What keeps the profile from being made: one line and exit code 2, no traceback."""
+
+
+def profile(command: list[str], out: Path, rate: int) -> tuple[int | None, bool, str]:
+    """Run ``command`` under py-spy into ``out``: its exit code (``Popen.returncode``'s convention; None if it
+    cannot be known), whether a Ctrl-C came, and py-spy's raw stacks."""
+    py_spy = Path(sys.executable).with_name("py-spy")
+    if not py_spy.is_file():
+        raise Refused(f"{py_spy} not found: py-spy is in the test extra (pip install -e '.[test]')")
+    if shutil.which(command[0]) is None:
+        raise Refused(f"cannot run {command[0]}: no such program")
+    out.mkdir(parents=True, exist_ok=True)
+    raw_file, pid_file, code_file = (out / f"suite_profile.{name}" for name in ("raw", "pid", "exit_code"))
+    for stale in (raw_file, pid_file, code_file):     # an earlier run's files are never taken for this one's
+        stale.unlink(missing_ok=True)
+    # a Ctrl-C ends py-spy, which kills the wrapper: the command, orphaned, becomes this process's child (and so
+    # does every orphan of the command's, reaped as they end, as bench/suite_cpu.py does)
+    become_subreaper()
+    spy = subprocess.Popen([str(py_spy), "record", "--subprocesses", "--nonblocking", "--rate", str(rate),
+                            "--format", "raw", "-o", str(raw_file), "--",
+                            sys.executable, "-c", WRAPPER, str(pid_file), str(code_file), *command])
+    children = Reaper()
+    interrupted = children.reap_until(spy.pid)       # py-spy writes its samples once the command has ended
+    spy.returncode = os.waitstatus_to_exitcode(children.status.get(spy.pid, 0))   # reaped here, not by Popen
+    code: int | None = None
+    if code_file.is_file():
+        code = int(code_file.read_text())
+    elif pid_file.is_file():                         # the wrapper was killed: wait for the command itself
+        pid = int(pid_file.read_text())
+        interrupted |= children.reap_until(pid)
+        code = os.waitstatus_to_exitcode(children.status[pid]) if pid in children.status else None
+    for done in (pid_file, code_file):
+        done.unlink(missing_ok=True)
+    if not raw_file.is_file():
+        raise Refused(f"py-spy ended with exit code {spy.returncode} and wrote no samples")
+    return code, interrupted, raw_file.read_text()
+
+
+class Reaper:
+    """This process's children as they end, their wait statuses by pid: py-spy, then the orphans handed to it."""
+
+    def __init__(self) -> None:
+        self.status: dict[int, int] = {}
+
+    def reap_until(self, pid: int) -> bool:
+        """Reap every child that ends until ``pid`` has, through any number of Ctrl-C (they reach the command too,
+        which ends on its own): whether one came.  Returns at once when no child is left."""
+        interrupted = False
+        while pid not in self.status:
+            try:
+                ended, status = os.wait()
+            except KeyboardInterrupt:
+                interrupted = True
+                continue
+            except ChildProcessError:
+                break
+            self.status[ended] = status
+        return interrupted
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--out", default="results/bench", help="folder for suite_profile.json and the raw stacks")
-    parser.add_argument("--rate", type=float, default=40.0, help="samples per second of each process (py-spy)")
+    parser.add_argument("--rate", type=int, default=40, help="samples per second of each process (py-spy)")
     parser.add_argument("command", nargs=argparse.REMAINDER, help="the command (default: make test's pytest)")
     args = parser.parse_args(argv)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    raw_file = out / "suite_profile.raw"
-    command = args.command[1:] if args.command[:1] == ["--"] else args.command
+    if args.rate <= 0:
+        parser.error(f"--rate must be a whole number of samples per second > 0, got {args.rate}")
+    command = (args.command[1:] if args.command[:1] == ["--"] else args.command) or MAKE_TEST
     started = time.monotonic()
-    # py-spy attached to the command, not starting it: its own exit code is 0 whatever the command's
-    process = subprocess.Popen(command or MAKE_TEST)
-    spy = subprocess.Popen([str(Path(sys.executable).with_name("py-spy")), "record", "--pid", str(process.pid),
-                            "--subprocesses", "--nonblocking", "--rate", f"{args.rate:g}", "--format", "raw",
-                            "-o", str(raw_file)])
-    code = process.wait()
-    spy.wait()
-    if not raw_file.is_file():
-        print(f"error: py-spy wrote no samples (exit code {spy.returncode})", file=sys.stderr)
-        return 1
-    figures = {"command": " ".join(command or MAKE_TEST), "exit_code": code,
-               "wall_s": round(time.monotonic() - started, 1), **summary(raw_file.read_text(), args.rate)}
-    (out / "suite_profile.json").write_text(json.dumps(figures, indent=2) + "\n")
+    try:
+        code, interrupted, raw = profile(command, Path(args.out), args.rate)
+    except Refused as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    figures = {"command": " ".join(command), "exit_code": code, "interrupted": interrupted,
+               "wall_s": round(time.monotonic() - started, 1), **summary(raw, args.rate)}
     print_summary(figures)
-    print(f"\nwrote {out / 'suite_profile.json'}")
-    return code
+    print(f"\nwrote {write_json(Path(args.out) / 'suite_profile.json', figures)}"
+          + (" (interrupted: the samples up to the Ctrl-C)" if interrupted else ""))
+    return 130 if interrupted else code
 
 
 if __name__ == "__main__":

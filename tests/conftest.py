@@ -66,18 +66,25 @@ def paper_circle_run(fmu_dir, tmp_path_factory):
 
 @pytest.fixture(scope="session", autouse=True)
 def forkserver_with_every_import():
-    """Start this test process's forkserver importing what any case of any study imports.
+    """This test process's forkserver, once a study starts it, imports what any case of any study imports.
 
     A command runs one study, and its forkserver imports what that study's cases need
     (``local_pool.forkserver_preload``).  A test process runs many studies: its forkserver is started once, by its
     first study, so each later case imported what that study did not preload, scipy's integrators above all: about
     0.5 s of CPU for each monolithic case (4 ``compare`` of 0.02 s, 8 monolithic cases and 4 co-simulations: 8.4 s
-    of CPU with this, 12.6 s without), and the largest import in `bench/suite_profile.py`'s profile of the suite.
-    Which modules a case inherits changes no number: ``test_executor.py`` tests the choice itself."""
+    of CPU with every import, 12.6 s without), the largest import in `bench/suite_profile.py`'s profile of the suite.
+    Started by the first study, not here: a session that runs none (one test file, `make test-fast`'s tests of a
+    module) pays nothing.  Which modules a case inherits changes no number; ``test_executor.py`` tests the choice
+    itself, with its own ``_context``."""
     from cosim.studies import case_job, local_pool
 
-    local_pool.start_forkserver(["cosim.studies.local_pool", *case_job.WRITING_IMPORTS, *case_job.STEPPING_IMPORTS,
-                                 *case_job.DRAWING_IMPORTS, *case_job.SOLVING_IMPORTS])
+    every_import = [*local_pool.POOL_IMPORTS, *case_job.STEPPING_IMPORTS, *case_job.DRAWING_IMPORTS,
+                    *case_job.SOLVING_IMPORTS]
+    start = local_pool._context
+    patch = pytest.MonkeyPatch()
+    patch.setattr(local_pool, "_context", lambda preload: start(every_import))
+    yield
+    patch.undo()
 
 
 @pytest.fixture(scope="session")

@@ -60,6 +60,10 @@ _SOCKET_PATH_MAX = 107
 _SOCKET_SUFFIX = len("/pymp-xxxxxxxx/listener-xxxxxxxx")
 
 
+#: what every forkserver imports: this module (the cases' body) and the writers
+POOL_IMPORTS = ("cosim.studies.local_pool", *WRITING_IMPORTS)
+
+
 def forkserver_preload(jobs: Sequence[CaseJob], workers: int) -> list[str]:
     """What the forkserver imports before it forks its first case, so that each case inherits it.
 
@@ -71,7 +75,7 @@ def forkserver_preload(jobs: Sequence[CaseJob], workers: int) -> list[str]:
     is counted as drawing (``draws``): it does unless its system lacks the built-in figures' columns.  The
     forkserver is started once per process: the first study's needs decide for the later ones."""
     solved = sum(bool(job.options.get("monolithic")) for job in jobs)
-    modules = ["cosim.studies.local_pool", *WRITING_IMPORTS]
+    modules = list(POOL_IMPORTS)
     if solved < len(jobs):
         modules += STEPPING_IMPORTS
     if sum(draws(job) for job in jobs) > workers:
@@ -82,12 +86,14 @@ def forkserver_preload(jobs: Sequence[CaseJob], workers: int) -> list[str]:
 
 
 def _context(preload: list[str]) -> multiprocessing.context.BaseContext:
-    start_forkserver(preload)
+    """The forkserver context, its server started (``_start_forkserver``) importing ``preload`` if none runs."""
+    _start_forkserver(preload)
     return multiprocessing.get_context("forkserver")
 
 
-def start_forkserver(preload: list[str]) -> None:
-    """Start this process's forkserver importing ``preload``, unless it runs already (then nothing changes).
+def _start_forkserver(preload: list[str]) -> None:
+    """Start this process's forkserver importing ``preload``; one that runs already stays as it is, and
+    multiprocessing restarts one that has died with the last ``preload`` given.
 
     multiprocessing puts its socket under the temp dir, and a ``TMPDIR`` deeper than a Unix socket's path allows
     fails with "AF_UNIX path too long" (Python 3.11): the socket's folder then goes under ``/tmp`` (removed at exit

@@ -15,6 +15,7 @@ import signal
 import subprocess
 import sys
 import threading
+import time
 from pathlib import Path
 
 import pytest
@@ -263,11 +264,24 @@ def test_a_stop_asked_for_from_another_thread_ends_the_block_before_the_next_ste
     assert reference.to_dataframe().equals(rows)
 
 
-def test_ctrl_c_in_process_stops_a_compiled_run_at_a_step_boundary(fmu_dir):
+def test_ctrl_c_in_process_stops_a_compiled_run_at_a_step_boundary(fmu_dir, monkeypatch):
     """``simulate``'s SIGINT handler runs inside the FMUs' Python, in the middle of a block: the loop sees the
-    stop before its next step, and the run is partial with every step it took."""
+    stop before its next step, and the run is partial with every step it took.  The signal comes 0.2 s after the
+    first block's rows (a fixed 0.4 s from the start came before the first step once, in a loaded suite)."""
     scenario = load_scenario(SCENARIOS / "paper_circle.yaml")
-    timer = threading.Timer(0.4, os.kill, args=(os.getpid(), signal.SIGINT))
+    stepping, observe_rows = threading.Event(), RecordingObserver.observe_rows
+
+    def observed(self, *args, **kwargs):
+        stepping.set()
+        return observe_rows(self, *args, **kwargs)
+
+    def interrupt() -> None:
+        if stepping.wait(60):
+            time.sleep(0.2)
+            os.kill(os.getpid(), signal.SIGINT)
+
+    monkeypatch.setattr(RecordingObserver, "observe_rows", observed)
+    timer = threading.Thread(target=interrupt)
     timer.start()
     result = simulate(scenario, fmu_dir)
     timer.join()

@@ -24,9 +24,9 @@ from pathlib import Path
 from common import machine
 from studies import study_arguments, study_time
 
-from cosim.results import write_json
-from cosim.studies.dask_backend import DaskBackend
-from cosim.studies.local_pool import LocalPool
+from cosim.atomic_files import write_json
+from cosim.processes.dask_backend import DaskBackend
+from cosim.processes.local_pool import LocalPool
 
 WITHIN = 0.20
 WORKERS = 2

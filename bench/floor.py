@@ -65,18 +65,18 @@ from fmpy.fmi2 import (
 )
 from pythonfmu import Real
 
+from cosim.atomic_files import write_json
 from cosim.fmu_build import FMU_SOURCES, stage_slave
 from cosim.interop.crosscheck import agreement, private_temp_dir, run_libcosim, run_master
 from cosim.interop.export import standalone_system, write_osp
 from cosim.master.fmi import pythonfmu_exit
 from cosim.master.fmi.archive import binary_member
-from cosim.master.system import SystemSpec
-from cosim.results import write_json
-from cosim.scenario.loader import load_scenario
+from cosim.master.system_spec import SystemSpec
+from cosim.runs.cosimulation import simulate, simulate_monolithic
+from cosim.scenario.scenario_loader import load_scenario
 from cosim.scenario.settings import Scenario, with_overrides
-from cosim.studies.run import simulate, simulate_monolithic
 from cosim.xy.names import POSITIONS, STAGE, controller_name, disturbance, reference, reference_velocity
-from cosim.xy.system import build_system
+from cosim.xy.xy_system import build_system
 
 #: master above the ctypes loop, per instance and macro step [us]
 PER_INSTANCE_TARGET_US = 5.0
@@ -490,7 +490,7 @@ mark("interpreter")
 from cosim.__main__ import program
 from cosim.master.execution import Execution
 from cosim.master.kernel.steps import CompiledSteps
-from cosim.studies import run
+from cosim.runs import cosimulation as run
 mark("imported")
 initialize, advance, compiled_run, write_results = (Execution.initialize, Execution.advance, CompiledSteps.run,
                                                     run.write_results)

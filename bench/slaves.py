@@ -33,9 +33,9 @@ from pathlib import Path
 from common import BASELINE, REPO, add_pin_arguments, extract, machine, paired, pin_as_asked
 
 from cosim.fmu_build import FMU_SOURCES
-from cosim.scenario.loader import load_scenario
+from cosim.scenario.scenario_loader import load_scenario
 from cosim.xy.names import controller_name, disturbance, reference, reference_velocity
-from cosim.xy.system import build_system
+from cosim.xy.xy_system import build_system
 
 #: what of the baseline commit the slaves need
 SLAVE_PATHS = ("fmus", "cosim/models")

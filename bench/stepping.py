@@ -15,12 +15,12 @@ import dataclasses
 import sys
 from pathlib import Path
 
-from cosim.master.algorithms.step_control import StepControl
-from cosim.results import write_json
-from cosim.scenario.loader import load_scenario
+from cosim.atomic_files import write_json
+from cosim.master.algorithms.error_control import StepControl
+from cosim.runs.cosimulation import simulate, simulate_monolithic
+from cosim.scenario.scenario_loader import load_scenario
 from cosim.scenario.settings import with_overrides
 from cosim.studies.compare import differences
-from cosim.studies.run import simulate, simulate_monolithic
 
 POSITIONS = ["stage.x.position", "stage.y.position"]
 FIXED_STEPS = (4e-4, 2e-4, 1e-4, 5e-5, 2.5e-5)

@@ -25,15 +25,15 @@ from pathlib import Path
 
 from common import machine
 
-from cosim.results import write_json
-from cosim.scenario.loader import load_scenario
+from cosim.atomic_files import write_json
+from cosim.processes.case_job import CaseJob
+from cosim.processes.executor import Backend, run_cases
+from cosim.processes.local_pool import LocalPool
+from cosim.processes.stop_signals import StopSignals
+from cosim.runs.manifest import fmu_identity
+from cosim.scenario.scenario_loader import load_scenario
 from cosim.scenario.settings import with_overrides
-from cosim.studies.case_job import CaseJob
-from cosim.studies.executor import Backend, run_cases
-from cosim.studies.local_pool import LocalPool
-from cosim.studies.manifest import fmu_identity
-from cosim.studies.stop_signals import StopSignals
-from cosim.xy.system import build_system
+from cosim.xy.xy_system import build_system
 
 TARGET = 1.8
 MET_ON_NOISY_MACHINE = 1.6

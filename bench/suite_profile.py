@@ -35,7 +35,7 @@ from typing import Iterator
 
 from suite_cpu import MAKE_TEST, become_subreaper
 
-from cosim.results import write_json
+from cosim.atomic_files import write_json
 
 #: (activity, frame texts): a sample is the first activity one of whose texts is in a frame of its stack (the
 #: last, pytest's frames, takes what a test process does that matches none of the others)
@@ -43,9 +43,9 @@ ACTIVITIES = (
     ("importing", ("_find_and_load (<frozen importlib._bootstrap>",)),
     ("drawing figures", ("(cosim/xy/plots.py:", "(cosim/studies/sample_plots.py:", "convergence_plot (cosim/")),
     ("solving the monolithic model", ("(cosim/xy/monolithic.py:",)),
-    ("loading FMUs", ("(cosim/master/fmi/archive.py:", "(cosim/master/fmi/loader.py:",
+    ("loading FMUs", ("(cosim/master/fmi/archive.py:", "(cosim/master/fmi/fmu_loader.py:",
                       "(cosim/master/fmi/zip_safety.py:", "FmuInstance.__init__ (cosim/master/fmi/instance.py:")),
-    ("writing files", ("(cosim/results.py:", "(cosim/master/block_recorder.py:")),
+    ("writing files", ("(cosim/atomic_files.py:", "(cosim/master/block_recorder.py:")),
     ("stepping", ("(cosim/master/",)),
     ("the tests' own code", ("(_pytest/",)),
 )
@@ -56,7 +56,7 @@ WAITING = ("select (selectors.py:", "Condition.wait (threading.py:", "_wait_for_
 PROCESSES = (
     ("a study's case (forkserver)", "multiprocessing.forkserver"),
     ("a Dask worker", "multiprocessing.spawn"),
-    ("a Dask case server and its cases", "cosim.studies.case_server"),
+    ("a Dask case server and its cases", "cosim.processes.case_server"),
     ("a warm command (tests/warm_command.py)", "import json, os, resource, runpy"),
     ("python -m cosim", "-m cosim"),
     ("the cosim console script", "bin/cosim "),

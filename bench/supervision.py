@@ -42,15 +42,15 @@ from typing import Callable, Sequence
 import numpy as np
 from common import add_pin_arguments, machine, paired, pin_as_asked
 
+from cosim.atomic_files import write_json
 from cosim.master.block_recorder import BlockRecorder, RecordedBlock
 from cosim.master.fmi.heartbeat import CallStatistics, Heartbeat
 from cosim.master.observers import RecordingObserver
-from cosim.results import write_json
-from cosim.scenario.loader import load_scenario
+from cosim.processes import supervisor
+from cosim.processes.stop_signals import StopSignals
+from cosim.runs.cosimulation import RunResult, simulate
+from cosim.scenario.scenario_loader import load_scenario
 from cosim.scenario.settings import Scenario, with_overrides
-from cosim.studies import supervisor
-from cosim.studies.run import RunResult, simulate
-from cosim.studies.stop_signals import StopSignals
 
 TARGET_PER_RUN_S = 0.15
 TARGET_PER_STEP_S = 1e-6

@@ -13,7 +13,7 @@ import sys
 import traceback
 from typing import NoReturn
 
-from cosim.studies.stop_signals import EXIT_CODES, NOT_STARTED, REASONS  # noqa: E402  (small: signal, threading, time)
+from cosim.processes.stop_signals import EXIT_CODES, NOT_STARTED, REASONS  # noqa: E402  (small: signal, threading, time)
 
 
 def _stop_before_start(signum: int, frame) -> None:

@@ -13,7 +13,7 @@ from typing import Iterator
 
 from cosim import __version__
 from cosim.errors import CosimError, ResultsNotWritten, RunInterrupted, close_matches
-from cosim.studies.stop_signals import EXIT_CODES, NOT_STARTED, REASONS, StopSignals
+from cosim.processes.stop_signals import EXIT_CODES, NOT_STARTED, REASONS, StopSignals
 
 EXIT_PARTIAL = 3
 EXIT_INTERRUPTED = 130
@@ -40,7 +40,7 @@ def _overridden(args: argparse.Namespace, scenario, coupling: str | None = None)
 
 
 def _scenario(args: argparse.Namespace, coupling: str | None = None):
-    from cosim.scenario.loader import load_scenario
+    from cosim.scenario.scenario_loader import load_scenario
 
     return _overridden(args, load_scenario(args.scenario), coupling)
 
@@ -53,8 +53,8 @@ def _solver(args: argparse.Namespace):
 
 def _job(args: argparse.Namespace, scenario, work: Path):
     """The case job of ``scenario`` under the command's options, writing into ``work``."""
-    from cosim.studies.case_job import CaseJob
-    from cosim.studies.manifest import fmu_identities, run_options
+    from cosim.processes.case_job import CaseJob
+    from cosim.runs.manifest import fmu_identities, run_options
 
     return CaseJob(scenario.name, scenario, run_options(args), tuple(fmu_identities(scenario, args)), work)
 
@@ -62,9 +62,9 @@ def _job(args: argparse.Namespace, scenario, work: Path):
 def _run_one(args: argparse.Namespace, scenario, work: Path, stops):
     """Run one scenario here (a supervised worker, or the monolithic model) with a progress bar on a terminal,
     and write its files into ``work``."""
-    from cosim.studies.case_job import run_job, write_case
-    from cosim.studies.manifest import utc_now
-    from cosim.studies.progress import RunProgress, wanted
+    from cosim.processes.case_job import run_job, write_case
+    from cosim.runs.manifest import utc_now
+    from cosim.studies.progress_bars import RunProgress, wanted
 
     job = _job(args, scenario, work)            # the FMUs identified for the run manifest, before the run
     started = utc_now()
@@ -105,7 +105,7 @@ def _import_writers(drawing: bool) -> None:
     try:
         import importlib
 
-        from cosim.studies.case_job import WRITING_IMPORTS
+        from cosim.processes.case_job import WRITING_IMPORTS
         from cosim.xy.plots import pyplot
 
         for module in WRITING_IMPORTS:
@@ -118,8 +118,8 @@ def _import_writers(drawing: bool) -> None:
 
 def _run(args: argparse.Namespace) -> int:
     with StopSignals() as stops:                 # from the start: a signal while loading stops the run too
-        from cosim.scenario.sweep import load_cases
-        from cosim.studies.run_folder import check_target
+        from cosim.runs.run_folder import check_target
+        from cosim.scenario.sweep_cases import load_cases
 
         if len(args.scenario) > 1 and not args.out:
             raise CosimError(f"{len(args.scenario)} scenario files are one study: give --out FOLDER for it")
@@ -131,7 +131,7 @@ def _run(args: argparse.Namespace) -> int:
                                                                    Path(args.scenario[0]).stem) + suffix)
         check_target(out, args.overwrite)
         if not single:
-            from cosim.studies.sweep import check_cases
+            from cosim.studies.sweep_table import check_cases
 
             check_cases(cases, Path(args.fmu_dir) if args.fmu_dir else None, args.monolithic)
         return _run_into(args, cases, out, single, stops)[1]
@@ -139,7 +139,7 @@ def _run(args: argparse.Namespace) -> int:
 
 def _run_into(args: argparse.Namespace, cases, out: Path, single: bool, stops: StopSignals):
     """Run the cases into ``out`` (replaced as a whole at the end); the results and the exit code."""
-    from cosim.studies.run_folder import RunFolder
+    from cosim.runs.run_folder import RunFolder
 
     _stop_if_asked(stops)
     not_run: list[str] = []                   # the cases of a study that a stop kept from starting
@@ -153,7 +153,7 @@ def _run_into(args: argparse.Namespace, cases, out: Path, single: bool, stops: S
                 results, written, not_run = _run_study(args, cases, out, folder.work, stops)
             _stop_if_asked(stops, results)
             if not single:
-                from cosim.studies.sweep import write_study_record, write_sweep_results
+                from cosim.studies.sweep_table import write_study_record, write_sweep_results
 
                 with _writing_results(folder.work):
                     written += [*write_sweep_results(results, folder.work, not args.no_figures),
@@ -184,11 +184,11 @@ def _run_study(args: argparse.Namespace, cases, out: Path, work: Path, stops: St
     """The cases of a sweep on the executor, each into its folder in ``work``; complete cases of an earlier run
     in ``out`` are taken instead of run again (unless ``--no-resume``).  The results in the cases' order, the files,
     and the cases that a stop kept from starting (their folders removed)."""
-    from cosim.studies.case_job import NOT_RUN
-    from cosim.studies.executor import run_cases
-    from cosim.studies.progress import StudyProgress, wanted
+    from cosim.processes.case_job import NOT_RUN
+    from cosim.processes.executor import run_cases
+    from cosim.studies.progress_bars import StudyProgress, wanted
     from cosim.studies.resume import EarlierStudy
-    from cosim.studies.sweep import case_folder
+    from cosim.studies.sweep_table import case_folder
     from cosim.xy.metrics import PAPER, side_by_side
 
     jobs = []
@@ -221,7 +221,7 @@ def _run_study(args: argparse.Namespace, cases, out: Path, work: Path, stops: St
         shutil.rmtree(job.out_dir, ignore_errors=True)             # its folder, made above: it has no files
     if any(r.scenario.sample is not None for r in results):      # drawn cases: their distribution, not each one
         from cosim.studies.sample_summary import format_summary, summary
-        from cosim.studies.sweep import sweep_table
+        from cosim.studies.sweep_table import sweep_table
 
         table = summary(sweep_table(results))
         print(f"eq. 21 tracking error over the {int(table['n'][0])} complete of {len(results)} drawn cases "
@@ -255,7 +255,7 @@ def _stop_if_asked(stops: StopSignals, results: list | None = None) -> None:
 def _rerun(args: argparse.Namespace) -> int:
     """Repeat a run from its manifest with ``_run_one``, as ``cosim run`` ran it; 0 if its results are the same."""
     with StopSignals() as stops:                 # as cosim run: a signal at any moment stops it cleanly
-        from cosim.studies.rerun import RecordedRun, first_difference
+        from cosim.runs.rerun import RecordedRun, first_difference
 
         recorded = RecordedRun.read(Path(args.run_dir))
         out = recorded.rerun_folder
@@ -333,7 +333,7 @@ def _couplings(text: str) -> list[str]:
 def _compare(args: argparse.Namespace) -> int:
     from cosim.studies.compare import DEFAULT_STEP_FACTORS, compare
     from cosim.studies.compare_output import format_table, write_comparison
-    from cosim.studies.progress import StudyProgress, wanted
+    from cosim.studies.progress_bars import StudyProgress, wanted
 
     scenario = _scenario(args)
     out = Path(args.out) if args.out else Path("results") / f"{scenario.name}_compare"
@@ -350,7 +350,7 @@ def _compare(args: argparse.Namespace) -> int:
 
 
 def _check(args: argparse.Namespace) -> int:
-    from cosim.scenario.sweep import load_cases
+    from cosim.scenario.sweep_cases import load_cases
 
     cases = [_overridden(args, case) for case in load_cases(args.scenario)]
     reports = [(case, _preflight(args, case)) for case in cases]          # every case checked before any print
@@ -366,8 +366,8 @@ def _preflight(args: argparse.Namespace, scenario) -> str:
     """The preflight report of one scenario; its errors name the file (and the sweep case)."""
     from cosim.master.parameters import check_parameters
     from cosim.master.preflight import preflight
-    from cosim.studies.run import check_connections
-    from cosim.xy.system import build_system
+    from cosim.runs.cosimulation import check_connections
+    from cosim.xy.xy_system import build_system
 
     where = f"{scenario.path}" + (f" ({scenario.name})" if scenario.case_values else "")
     try:
@@ -384,7 +384,7 @@ def _preflight(args: argparse.Namespace, scenario) -> str:
 
 def _one_case(args: argparse.Namespace):
     """The scenario, or the sweep case that ``--case`` names (its full name or what stands in its brackets)."""
-    from cosim.scenario.sweep import load_cases
+    from cosim.scenario.sweep_cases import load_cases
 
     cases = load_cases(args.scenario)
     names = [case.name for case in cases]
@@ -416,9 +416,9 @@ def _export(args: argparse.Namespace) -> int:
 
 
 def _crosscheck(args: argparse.Namespace) -> int:
+    from cosim.atomic_files import write_csv
     from cosim.interop.crosscheck import crosscheck, format_agreement
     from cosim.interop.export import standalone_system, write_osp, write_ssp
-    from cosim.results import write_csv
 
     scenario = _scenario(args, "jacobi")
     out = Path(args.out) if args.out else Path("results") / f"{scenario.name}_crosscheck"
@@ -458,7 +458,7 @@ def _schema(args: argparse.Namespace) -> int:
 
 
 def _report(args: argparse.Namespace) -> int:
-    from cosim.studies.progress import StudyProgress, wanted
+    from cosim.studies.progress_bars import StudyProgress, wanted
     from cosim.studies.report import report_size, write_report
 
     with _backend(args) as backend, StudyProgress(f"report on {backend.describe()}", report_size(Path(args.scenarios)),
@@ -508,13 +508,13 @@ def _backend(args: argparse.Namespace, cases: int | None = None) -> Iterator:
     """Where a study's cases run: the Dask cluster of ``--dask`` (for as long as the command runs), else
     ``--workers`` local processes (no more than the study's ``cases``)."""
     if not args.dask:
-        from cosim.studies.executor import default_workers
-        from cosim.studies.local_pool import LocalPool
+        from cosim.processes.executor import default_workers
+        from cosim.processes.local_pool import LocalPool
 
         workers = args.workers or default_workers()
         yield LocalPool(min(workers, cases) if cases else workers)
         return
-    from cosim.studies.dask_backend import DaskBackend
+    from cosim.processes.dask_backend import DaskBackend
 
     with DaskBackend(args.dask, args.workers) as backend:
         if not args.quiet:
@@ -523,7 +523,7 @@ def _backend(args: argparse.Namespace, cases: int | None = None) -> Iterator:
 
 
 def _add_study_options(parser: argparse.ArgumentParser) -> None:
-    from cosim.studies.executor import DASK_LOCAL_WORKERS, default_workers
+    from cosim.processes.executor import DASK_LOCAL_WORKERS, default_workers
 
     parser.add_argument("--workers", type=_whole, metavar="N",
                         help="cases run at once, each in a process of its own (default: the cores this process may "

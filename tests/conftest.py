@@ -48,8 +48,8 @@ def paper_circle_run(fmu_dir, tmp_path_factory):
     changes it): run once per test session.  Under pytest-xdist the first worker to need it runs it and pickles it
     into the folder its session's workers share (their temp folders' parent), the others wait on the lock and
     read it."""
-    from cosim.scenario.loader import load_scenario
-    from cosim.studies.run import simulate
+    from cosim.runs.cosimulation import simulate
+    from cosim.scenario.scenario_loader import load_scenario
 
     def run():
         return simulate(load_scenario(SCENARIOS / "paper_circle.yaml"), fmu_dir)
@@ -76,7 +76,7 @@ def forkserver_with_every_import():
     Started by the first study, not here: a session that runs none (one test file, `make test-fast`'s tests of a
     module) pays nothing.  Which modules a case inherits changes no number; ``test_executor.py`` tests the choice
     itself, with its own ``_context``."""
-    from cosim.studies import case_job, local_pool
+    from cosim.processes import case_job, local_pool
 
     every_import = [*local_pool.POOL_IMPORTS, *case_job.STEPPING_IMPORTS, *case_job.DRAWING_IMPORTS,
                     *case_job.SOLVING_IMPORTS]

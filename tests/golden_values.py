@@ -36,9 +36,9 @@ from pathlib import Path
 import numpy as np
 
 from cosim.fmu_build import FMU_SOURCES, build_fmu
+from cosim.runs.cosimulation import simulate
 from cosim.scenario.settings import Scenario, with_overrides
-from cosim.scenario.sweep import load_cases
-from cosim.studies.run import simulate
+from cosim.scenario.sweep_cases import load_cases
 from cosim.xy.metrics import INDEXES
 from cosim.xy.names import POSITIONS
 

@@ -23,7 +23,7 @@ import warm_command
 from conftest import SCENARIOS
 
 from cosim.interop.export import standalone_system, write_osp, write_ssp
-from cosim.scenario.loader import load_scenario
+from cosim.scenario.scenario_loader import load_scenario
 from cosim.scenario.settings import with_overrides
 
 REASON = "invalid parameter: J must be a finite number > 0, got -1.0"

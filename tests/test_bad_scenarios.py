@@ -16,7 +16,7 @@ from hypothesis import strategies as st
 
 from cosim import cli
 from cosim.errors import ScenarioError
-from cosim.scenario.loader import load_scenario
+from cosim.scenario.scenario_loader import load_scenario
 
 BAD = sorted((REPO / "tests" / "bad_scenarios").glob("*.yaml"))
 
@@ -112,7 +112,7 @@ def test_any_text_gives_a_scenario_or_a_scenario_error(text, tmp_path):
                             "name", "sweep", "references.x.kind", "nonsense.key"]),
        values=st.one_of(st.lists(documents, max_size=3), documents))
 def test_any_sweep_gives_cases_or_a_scenario_error(key, values, tmp_path):
-    from cosim.scenario.sweep import load_cases
+    from cosim.scenario.sweep_cases import load_cases
 
     path = tmp_path / "sweep.yaml"
     path.write_text(VALID + "\n" + yaml.safe_dump({"sweep": {key: values}}))

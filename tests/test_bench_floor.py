@@ -7,8 +7,8 @@ import json
 import pytest
 from conftest import SCENARIOS, load_bench
 
-from cosim.scenario.loader import load_scenario
-from cosim.xy.system import build_system
+from cosim.scenario.scenario_loader import load_scenario
+from cosim.xy.xy_system import build_system
 
 PAPER = SCENARIOS / "paper_circle.yaml"
 

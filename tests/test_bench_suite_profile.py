@@ -23,11 +23,11 @@ IMPORT = "_find_and_load (<frozen importlib._bootstrap>:1176)"
 RAW = textwrap.dedent(f'''\
     {XDIST};{RUNNER};contour_plot (cosim/xy/plots.py:50);savefig (matplotlib/figure.py:3360) 7
     {XDIST};{RUNNER};contour_plot (cosim/xy/plots.py:50);pyplot (cosim/xy/plots.py:27);{IMPORT};<module> (matplotlib/pyplot.py:3);{IMPORT};<module> (numpy/__init__.py:1) 5
-    {XDIST};{RUNNER};write_csv (cosim/results.py:60);to_numpy (pandas/core/frame.py:1) 4
+    {XDIST};{RUNNER};write_csv (cosim/atomic_files.py:60);to_numpy (pandas/core/frame.py:1) 4
     {XDIST};{RUNNER};test_it (tests/test_a.py:3) 6
     {XDIST};main (cosim/cli.py:3);{IMPORT};_call_with_frames_removed (<frozen importlib._bootstrap>:241) 8
-    {CASE};case_process (cosim/studies/local_pool.py:127);solve (cosim/xy/monolithic.py:345);rk_step (scipy/integrate/_ivp/rk.py:14) 11
-    {CASE};_run (cosim/master/execution.py:300);instantiate (cosim/master/execution.py:90);__init__ (cosim/master/fmi/loader.py:30) 9
+    {CASE};case_process (cosim/processes/local_pool.py:127);solve (cosim/xy/monolithic.py:345);rk_step (scipy/integrate/_ivp/rk.py:14) 11
+    {CASE};_run (cosim/master/execution.py:300);instantiate (cosim/master/execution.py:90);__init__ (cosim/master/fmi/fmu_loader.py:30) 9
     {CASE};_run (cosim/master/execution.py:300);_run_block (cosim/master/kernel/steps.py:241);Connection._poll (multiprocessing/connection.py:44) 2
     process 4:"python -c
     import json, os, resource, runpy, selectors
@@ -35,7 +35,7 @@ RAW = textwrap.dedent(f'''\
     process 5:"python -m cosim run a.yaml";_run (cosim/master/execution.py:300);do_step (fmpy/fmi2.py:10) 3
     process 5:"python -m cosim run a.yaml" 2
     process 6:"python -B -c from multiprocessing.spawn import spawn_main; spawn_main(tracker_fd=5)";run (distributed/worker.py:1) 1
-    process 7:"python -m cosim.studies.case_server 14";serve (cosim/studies/case_server.py:90) 1
+    process 7:"python -m cosim.processes.case_server 14";serve (cosim/processes/case_server.py:90) 1
     process 8:"/venv/bin/python /venv/bin/cosim run b.yaml";main (cosim/cli.py:10) 1
     process 9:"python -c x="a";y=1";<module> (<string>:1) 1
 ''')
@@ -73,7 +73,8 @@ def test_the_samples_are_added_up_by_activity_process_and_import(bench):
 
 @pytest.mark.slow
 def test_a_profiled_command_shows_its_import_its_work_and_its_exit_code(tmp_path):
-    """py-spy on a command that imports scipy's integrators (about 0.6 s), computes for 0.8 s and exits with 3."""
+    """py-spy on a command that imports scipy's integrators (0.14 to 0.6 s, as warm as the disk cache is), computes for
+    0.8 s and exits with 3."""
     script = textwrap.dedent("""
         import time
         import scipy.integrate
@@ -90,7 +91,7 @@ def test_a_profiled_command_shows_its_import_its_work_and_its_exit_code(tmp_path
     assert done.returncode == 3, done.stdout + done.stderr                    # the command's, not py-spy's
     figures = json.loads((tmp_path / "suite_profile.json").read_text())
     assert figures["exit_code"] == 3 and figures["interrupted"] is False
-    assert figures["activity"]["importing"] > 0.2 and figures["imports"]["scipy"] > 0.1
+    assert figures["activity"]["importing"] > 0.06 and figures["imports"]["scipy"] > 0.04      # 3 and 2 samples
     # work() is none of the named activities; a thread waiting for the CPU is sampled too, so the bound is loose
     assert 0.5 < figures["activity"]["other"] < 10
     assert "by activity:" in done.stdout and "importing, by package:" in done.stdout

@@ -11,9 +11,9 @@ import pandas as pd
 import pytest
 from conftest import SCENARIOS
 
-from cosim.scenario.loader import load_scenario
+from cosim.runs.cosimulation import simulate, simulate_monolithic
+from cosim.scenario.scenario_loader import load_scenario
 from cosim.scenario.settings import with_overrides
-from cosim.studies.run import simulate, simulate_monolithic
 
 #: runs `cosim` and prints the peak RSS [KiB] of its own process and of its worker
 PEAK_RSS = """
@@ -54,7 +54,7 @@ def test_peak_memory_of_a_run_six_times_longer_is_within_5_mib(faulty_fmu, tmp_p
 
 
 def test_output_interval_records_the_full_runs_points_on_its_grid(faulty_fmu, tmp_path):
-    from cosim.scenario.loader import load_scenario as load
+    from cosim.scenario.scenario_loader import load_scenario as load
 
     (tmp_path / "thinned").mkdir()
     full = simulate(load(integrator_scenario(tmp_path, faulty_fmu, 0.5))).results
@@ -93,7 +93,7 @@ def _peak_of_the_files(tmp_path: Path, block) -> int:
     """Peak traced memory [bytes] of the time series files and eq. 21 made from ``block``."""
     import tracemalloc
 
-    from cosim.results import write_csv_chunks, write_parquet_chunks
+    from cosim.atomic_files import write_csv_chunks, write_parquet_chunks
     from cosim.xy.metrics import eq21
 
     tracemalloc.start()
@@ -116,8 +116,8 @@ def test_the_files_of_a_run_five_times_longer_take_no_more_memory(tmp_path):
 
 
 def test_a_figure_of_a_long_run_draws_a_bounded_number_of_points(tmp_path, monkeypatch):
-    from cosim.studies import run
-    from cosim.studies.run import Outcome, result_of, write_results
+    from cosim.runs import cosimulation as run
+    from cosim.runs.cosimulation import Outcome, result_of, write_results
 
     drawn = []
     for name in ("contour_plot", "axes_plot"):

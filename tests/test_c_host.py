@@ -21,11 +21,11 @@ from c_hosts.host import build_host, read_points, write_system
 from cosim.cli import main
 from cosim.errors import CosimError
 from cosim.interop import host_env
-from cosim.master.system import VariableRef
-from cosim.scenario.loader import load_scenario
+from cosim.master.system_spec import VariableRef
+from cosim.scenario.scenario_loader import load_scenario
 from cosim.scenario.settings import with_overrides
 from cosim.xy.names import POSITIONS
-from cosim.xy.system import build_system
+from cosim.xy.xy_system import build_system
 
 SCENARIO = Path(__file__).resolve().parents[1] / "scenarios" / "paper_circle.yaml"
 DURATION = 0.2

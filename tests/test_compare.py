@@ -12,7 +12,7 @@ import pytest
 import warm_command
 from conftest import SCENARIOS
 
-from cosim.scenario.loader import load_scenario
+from cosim.scenario.scenario_loader import load_scenario
 from cosim.scenario.settings import with_overrides
 from cosim.studies.compare import CaseResult, compare, differences, observed_orders, trusted_horizon
 from cosim.studies.compare_output import format_table, write_comparison
@@ -189,7 +189,7 @@ def test_a_repeated_step_runs_once(fmu_dir):
 
 def test_an_interrupted_run_stops_the_study_instead_of_counting_as_unstable(fmu_dir, monkeypatch):
     """The bisection's probes run here, one at a time, through simulate_or_stop."""
-    import cosim.studies.supervisor as module
+    import cosim.processes.supervisor as module
     from cosim.errors import RunInterrupted
 
     real = module.run_supervised

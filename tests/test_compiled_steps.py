@@ -25,17 +25,17 @@ from cosim.errors import CosimError, RunInterrupted, SimulationDiverged
 from cosim.master.algorithms.fixed_step import make_algorithm
 from cosim.master.block_recorder import BlockRecorder, RecordedBlock
 from cosim.master.execution import Execution
+from cosim.master.fmi.fmu_loader import FmuLoader
 from cosim.master.fmi.fmu_log import FmuLog
 from cosim.master.fmi.heartbeat import Heartbeat
-from cosim.master.fmi.loader import FmuLoader
 from cosim.master.kernel import library, steps
 from cosim.master.kernel.steps import BLOCK_STEPS
 from cosim.master.observers import CsvStreamObserver, LastValueObserver, OutputInterval, RecordingObserver
-from cosim.master.system import Connection, InstanceSpec, Source, SystemSpec, VariableRef
+from cosim.master.system_spec import Connection, InstanceSpec, Source, SystemSpec, VariableRef
 from cosim.models.signals import Sinusoid
-from cosim.scenario.loader import load_scenario
-from cosim.studies.run import simulate
-from cosim.xy.system import build_system
+from cosim.runs.cosimulation import simulate
+from cosim.scenario.scenario_loader import load_scenario
+from cosim.xy.xy_system import build_system
 
 pytestmark = [
     pytest.mark.skipif(os.environ.get(library.SWITCH) == "0", reason=f"{library.SWITCH}=0 in the environment"),

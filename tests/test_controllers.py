@@ -10,9 +10,9 @@ from fmpy import simulate_fmu
 
 from cosim.fmu_build import fmu_path
 from cosim.models import pid
-from cosim.scenario.loader import load_scenario
+from cosim.scenario.scenario_loader import load_scenario
 from cosim.scenario.settings import with_overrides
-from cosim.scenario.sweep import load_cases
+from cosim.scenario.sweep_cases import load_cases
 from cosim.studies.compare import compare
 from cosim.xy.monolithic import SolverSettings
 
@@ -66,7 +66,7 @@ def test_pid_co_simulation_converges_to_the_monolithic_model(fmu_dir, tmp_path, 
 def test_measurement_noise_reaches_the_controller_in_both(fmu_dir, tmp_path):
     """The stage's response to the noise matches (correlation 0.9996 measured).  The command itself is compared
     less well: at each noise sample's edge the co-simulated controller still holds the previous sample for a step."""
-    from cosim.studies.run import simulate, simulate_monolithic
+    from cosim.runs.cosimulation import simulate, simulate_monolithic
 
     quiet, noisy = tmp_path / "quiet.yaml", tmp_path / "noisy.yaml"
     quiet.write_text(textwrap.dedent(PID_CIRCLE))

@@ -12,11 +12,11 @@ from conftest import SCENARIOS
 from test_supervised_run import wait_for_block
 
 from cosim.errors import SimulationDiverged
-from cosim.scenario.loader import load_scenario
+from cosim.runs.cosimulation import simulate, simulate_monolithic, write_results
+from cosim.scenario.scenario_loader import load_scenario
 from cosim.scenario.settings import with_overrides
-from cosim.scenario.sweep import load_cases
+from cosim.scenario.sweep_cases import load_cases
 from cosim.studies.compare import differences
-from cosim.studies.run import simulate, simulate_monolithic, write_results
 from cosim.xy.names import POSITIONS
 
 

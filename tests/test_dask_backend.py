@@ -24,17 +24,17 @@ from conftest import SCENARIOS, load_bench
 
 from cosim.errors import CosimError
 from cosim.master.block_recorder import RecordedBlock
-from cosim.scenario.sweep import cases_from_text
-from cosim.studies import dask_backend as backend_module
-from cosim.studies.case_job import CaseJob, case_key
-from cosim.studies.dask_backend import DaskBackend
-from cosim.studies.dask_task import cached, start_case_server
-from cosim.studies.executor import run_cases
-from cosim.studies.local_pool import LocalPool
-from cosim.studies.manifest import fmu_identity
-from cosim.studies.stop_signals import REASONS, StopSignals
-from cosim.studies.sweep import sweep_table
-from cosim.xy.system import build_system
+from cosim.processes import dask_backend as backend_module
+from cosim.processes.case_job import CaseJob, case_key
+from cosim.processes.dask_backend import DaskBackend
+from cosim.processes.dask_task import cached, start_case_server
+from cosim.processes.executor import run_cases
+from cosim.processes.local_pool import LocalPool
+from cosim.processes.stop_signals import REASONS, StopSignals
+from cosim.runs.manifest import fmu_identity
+from cosim.scenario.sweep_cases import cases_from_text
+from cosim.studies.sweep_table import sweep_table
+from cosim.xy.xy_system import build_system
 
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
 CRASH = "instance faulty_x crashed (SIGSEGV) in fmi2DoStep at t = 0.05 s"
@@ -122,7 +122,8 @@ def test_a_local_cluster_gives_the_local_pools_table_with_nothing_read_from_the_
 
 @pytest.mark.slow
 def test_a_stop_reaches_the_running_cases_and_starts_no_other(cluster, faulty_fmu, tmp_path):
-    text = faulty_text(faulty_fmu, "none", 1000.0)
+    # 1e7 steps: about 25 s through the compiled loop, which took 1e5 steps in 0.23 s, before any progress came
+    text = faulty_text(faulty_fmu, "none", 100000.0)
     scenario = cases_from_text(text, tmp_path / "long.yaml")[0]
     identity = (fmu_identity("faulty_x", faulty_fmu),)
     jobs = [CaseJob(f"long {i}", scenario, {"fmu_dir": None}, identity) for i in range(3)]

@@ -16,15 +16,15 @@ import pytest
 import warm_command
 from conftest import SCENARIOS, load_bench
 
-from cosim.scenario.loader import load_scenario
+from cosim.processes.case_job import CaseJob, case_key
+from cosim.processes.executor import CaseEvent, run_cases
+from cosim.processes.local_pool import LocalPool
+from cosim.processes.stop_signals import StopSignals
+from cosim.runs.manifest import fmu_identity
+from cosim.scenario.scenario_loader import load_scenario
 from cosim.scenario.settings import with_overrides, with_stage_parameters
-from cosim.studies.case_job import CaseJob, case_key
-from cosim.studies.executor import CaseEvent, run_cases
-from cosim.studies.local_pool import LocalPool
-from cosim.studies.manifest import fmu_identity
-from cosim.studies.progress import StudyProgress, wanted
-from cosim.studies.stop_signals import StopSignals
-from cosim.xy.system import build_system
+from cosim.studies.progress_bars import StudyProgress, wanted
+from cosim.xy.xy_system import build_system
 
 SWEEP = "\nsweep:\n  controller.k1: [1, 10, 5]\n"
 
@@ -169,7 +169,7 @@ def test_a_case_is_keyed_by_what_it_computes_not_by_where_its_fmus_lie(fmu_dir, 
 
 def test_the_forkserver_preloads_what_more_cases_need_than_there_are_workers(tmp_path, monkeypatch):
     """Drawing (pyplot) and solving (scipy) are imported first only where a worker runs two such cases or more."""
-    import cosim.studies.local_pool as pool
+    import cosim.processes.local_pool as pool
 
     scenario = load_scenario(SCENARIOS / "paper_circle.yaml")
 
@@ -178,7 +178,7 @@ def test_the_forkserver_preloads_what_more_cases_need_than_there_are_workers(tmp
                         {"monolithic": monolithic, "no_figures": not figures}, out_dir=tmp_path if files else None)
                 for k in range(n)]
 
-    base = ["cosim.studies.local_pool", "pandas", "pyarrow.parquet"]
+    base = ["cosim.processes.local_pool", "pandas", "pyarrow.parquet"]
     fmpy = ["fmpy", "fmpy.fmi2", "fmpy.fmi1", "fmpy.logging"]
     assert pool.forkserver_preload(jobs(2), 2) == base + fmpy
     assert pool.forkserver_preload(jobs(3), 2) == base + fmpy + ["matplotlib.pyplot"]

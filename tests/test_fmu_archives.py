@@ -26,8 +26,8 @@ from cosim.master.algorithms.fixed_step import Jacobi
 from cosim.master.execution import Execution
 from cosim.master.fmi import zip_safety
 from cosim.master.fmi.archive import FmuArchive
-from cosim.master.fmi.loader import FmuLoader
-from cosim.master.system import InstanceSpec, SystemSpec
+from cosim.master.fmi.fmu_loader import FmuLoader
+from cosim.master.system_spec import InstanceSpec, SystemSpec
 
 MiB = 1 << 20
 MD = "modelDescription.xml"

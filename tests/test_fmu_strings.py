@@ -26,7 +26,7 @@ import pytest
 import warm_command
 from c_fmus.build import build_stair, compiler
 
-from cosim.master.system import Connection, InstanceSpec, SystemSpec, VariableRef
+from cosim.master.system_spec import Connection, InstanceSpec, SystemSpec, VariableRef
 
 pytestmark = pytest.mark.skipif(compiler() is None, reason="no C compiler (cc or gcc) on this machine")
 
@@ -100,8 +100,8 @@ def test_a_string_connection_and_record_give_text_columns_equal_to_the_fmu_drive
     assert table.column("b.heard").to_pylist() == list(csv["b.heard"])
     assert table.schema.field("time").metadata == {b"unit": b"s"}
 
-    from cosim.scenario.loader import load_scenario
-    from cosim.studies.run import simulate
+    from cosim.runs.cosimulation import simulate
+    from cosim.scenario.scenario_loader import load_scenario
 
     in_process = simulate(load_scenario(tmp_path / "strings.yaml")).results           # the in-process run: the same
     pd.testing.assert_frame_equal(in_process.reset_index(drop=True), table.to_pandas(), check_dtype=False)

@@ -285,8 +285,8 @@ def test_build_refuses_a_non_real_variable_without_variability():
 
 
 def test_the_loader_extracts_each_fmu_once_and_removes_its_folder_when_closed(stage_fmu, controller_fmu):
-    from cosim.master.fmi.loader import FmuLoader
-    from cosim.master.system import InstanceSpec
+    from cosim.master.fmi.fmu_loader import FmuLoader
+    from cosim.master.system_spec import InstanceSpec
 
     loader = FmuLoader()
     x, y = (loader.open(InstanceSpec(name, controller_fmu)) for name in ("controller_x", "controller_y"))

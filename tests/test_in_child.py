@@ -1,14 +1,14 @@
-"""studies/in_child.py and ``write_results(figures_in_child=True)``: the figures drawn in a forked child."""
+"""runs/in_child.py and ``write_results(figures_in_child=True)``: the figures drawn in a forked child."""
 from __future__ import annotations
 
 import os
 
 from conftest import SCENARIOS
 
-from cosim.scenario.loader import load_scenario
+from cosim.runs.cosimulation import simulate_monolithic, write_results
+from cosim.runs.in_child import in_child
+from cosim.scenario.scenario_loader import load_scenario
 from cosim.scenario.settings import with_overrides
-from cosim.studies.in_child import in_child
-from cosim.studies.run import simulate_monolithic, write_results
 
 
 def test_the_child_does_the_work_and_says_whether_it_completed(tmp_path):
@@ -31,7 +31,7 @@ def test_figures_drawn_in_a_child_are_the_files_drawn_here(tmp_path):
 
 
 def test_a_failing_child_leaves_the_figures_to_this_process(tmp_path, monkeypatch):
-    import cosim.studies.run as run
+    import cosim.runs.cosimulation as run
 
     monkeypatch.setattr(run, "in_child", lambda work: lambda: False)     # as a child that died
     result = simulate_monolithic(with_overrides(load_scenario(SCENARIOS / "paper_circle.yaml"), duration=0.05))
@@ -41,7 +41,7 @@ def test_a_failing_child_leaves_the_figures_to_this_process(tmp_path, monkeypatc
 
 def test_the_child_draws_the_axes_figure_while_this_process_writes_the_files_and_the_contour(tmp_path, monkeypatch):
     """The longer figure (axes) beside the files and the shorter one (contour): on two cores, the longer half."""
-    import cosim.studies.run as run
+    import cosim.runs.cosimulation as run
 
     children = []
     monkeypatch.setattr(run, "in_child", lambda work: children.append(work) or (lambda: True))   # not run yet

@@ -14,10 +14,12 @@ PACKAGE = Path(__file__).resolve().parents[1] / "cosim"
 
 #: lowest first; a module may import from its own layer and the layers before it
 LAYERS: tuple[tuple[str, ...], ...] = (
-    ("cosim.errors", "cosim.results", "cosim.fmu_build", "cosim.models"),
+    ("cosim.errors", "cosim.atomic_files", "cosim.fmu_build", "cosim.models"),
     ("cosim.master",),
     ("cosim.scenario",),
     ("cosim.xy",),
+    ("cosim.runs",),
+    ("cosim.processes",),
     ("cosim.interop", "cosim.studies"),
     ("cosim.cli", "cosim.__main__", "cosim"),
 )
@@ -91,14 +93,14 @@ def test_the_models_import_only_each_other_since_every_fmu_bundles_a_copy_of_the
 #: inside the master, lowest first: the FMI layer, the names and the recorders; what fills inputs and steps (the
 #: compiled loop too); the execution; what drives it
 MASTER_LAYERS: tuple[tuple[str, ...], ...] = (
-    ("cosim.master.system", "cosim.master.timebase", "cosim.master.fmi", "cosim.master.instances",
+    ("cosim.master.system_spec", "cosim.master.timebase", "cosim.master.fmi", "cosim.master.instances",
      "cosim.master.history", "cosim.master.observers", "cosim.master.parameters",
-     "cosim.master.algorithms.dependencies", "cosim.master.algorithms.events", "cosim.master.units",
+     "cosim.master.algorithms.dependencies", "cosim.master.algorithms.events", "cosim.master.declared_units",
      "cosim.master.series", "cosim.master.texts", "cosim.master.block_recorder"),
     ("cosim.master.feeds", "cosim.master.connections", "cosim.master.manipulators", "cosim.master.algorithms.base",
      "cosim.master.algorithms.fixed_step", "cosim.master.instance_step", "cosim.master.kernel"),
     ("cosim.master.execution",),
-    ("cosim.master.algorithms.step_control", "cosim.master.preflight", "cosim.master", "cosim.master.algorithms"),
+    ("cosim.master.algorithms.error_control", "cosim.master.preflight", "cosim.master", "cosim.master.algorithms"),
 )
 
 
@@ -149,7 +151,7 @@ def test_no_two_modules_import_each_other_even_indirectly() -> None:
 
 @pytest.mark.parametrize("source, expected", [
     ("from cosim.xy import metrics\n", {"cosim.xy.metrics"}),
-    ("def f():\n    from cosim.studies.run import simulate\n", {"cosim.studies.run"}),
+    ("def f():\n    from cosim.runs.cosimulation import simulate\n", {"cosim.runs.cosimulation"}),
     ("from typing import TYPE_CHECKING\nif TYPE_CHECKING:\n    from cosim.cli import main\n", {"cosim.cli"}),
     ("from ..errors import CosimError\n", {"cosim.errors"}),
 ])

@@ -11,9 +11,9 @@ import pytest
 from cosim.errors import ScenarioError
 from cosim.master.algorithms import events
 from cosim.scenario.limits import Limits
-from cosim.scenario.loader import load_scenario
+from cosim.scenario.scenario_loader import load_scenario
 from cosim.scenario.settings import with_overrides
-from cosim.xy.system import build_system
+from cosim.xy.xy_system import build_system
 
 REFERENCES = """
 references:

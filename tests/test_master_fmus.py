@@ -17,18 +17,18 @@ from master.mock_instance import mock_execution, oscillator
 
 from cosim.errors import CosimError
 from cosim.fmu_build import FmuSource, build_fmu
+from cosim.master.algorithms.error_control import StepControl
 from cosim.master.algorithms.fixed_step import GaussSeidel, make_algorithm
-from cosim.master.algorithms.step_control import StepControl
 from cosim.master.execution import Execution
 from cosim.master.observers import RecordingObserver
-from cosim.master.system import SystemSpec
-from cosim.scenario.loader import load_scenario
+from cosim.master.system_spec import SystemSpec
+from cosim.runs.cosimulation import simulate, simulate_monolithic, write_results
+from cosim.scenario.scenario_loader import load_scenario
 from cosim.scenario.settings import with_overrides
 from cosim.studies.compare import differences
-from cosim.studies.run import simulate, simulate_monolithic, write_results
 from cosim.xy.monolithic import SolverSettings
 from cosim.xy.names import POSITIONS
-from cosim.xy.system import build_system
+from cosim.xy.xy_system import build_system
 
 #: the monolithic references' solver, 100x looser than its default (rtol 1e-10), in half the time: the positions
 #: move by at most 2e-9 (measured on 1 and 2 s of paper_circle), five orders of magnitude below the errors
@@ -144,7 +144,7 @@ def test_the_readme_step_by_step_example_runs(fmu_dir):
 
 
 def test_a_refused_error_control_is_a_set_up_error_not_a_partial_run(fmu_dir, monkeypatch):
-    import cosim.studies.run as run_module
+    import cosim.runs.cosimulation as run_module
 
     def refuse(execution):
         raise CosimError("error-controlled steps refused: a save/step/restore/step round trip does not reproduce")

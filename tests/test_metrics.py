@@ -73,8 +73,8 @@ def readme_results() -> dict[str, dict[str, tuple[float, float]]]:
 @pytest.mark.slow
 @pytest.mark.parametrize("name", ["paper", "paper_circle", "paper_circle_gains_swapped", "paper_circle_error_inputs"])
 def test_the_readme_results_table_is_what_the_scenarios_give(name, fmu_dir, request):
-    from cosim.scenario.loader import load_scenario
-    from cosim.studies.run import simulate
+    from cosim.runs.cosimulation import simulate
+    from cosim.scenario.scenario_loader import load_scenario
 
     printed = readme_results()[name]
     if name == "paper_circle":                                    # the shipped scenario, run once for the session

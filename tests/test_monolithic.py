@@ -9,14 +9,14 @@ from conftest import SCENARIOS
 from fmpy import read_model_description
 
 from cosim.master.algorithms.events import regular_grid
-from cosim.master.system import SystemSpec
+from cosim.master.system_spec import SystemSpec
 from cosim.models.signals import Step
-from cosim.scenario.loader import load_scenario
+from cosim.runs.cosimulation import simulate, simulate_monolithic
+from cosim.scenario.scenario_loader import load_scenario
 from cosim.scenario.settings import with_overrides, with_stage_parameters
-from cosim.studies.run import simulate, simulate_monolithic
 from cosim.xy import monolithic
 from cosim.xy.monolithic import STUCK, ClosedLoopModel, MonolithicError, SolverSettings, solve
-from cosim.xy.system import build_system
+from cosim.xy.xy_system import build_system
 
 POSITIONS = (0, 38)       # x and y position in the state vector: [x, x', theta[1..36]] per axis
 

@@ -14,7 +14,7 @@ from cosim import cli
 from cosim.errors import ScenarioError
 from cosim.models.ranges import NON_NEGATIVE, POSITIVE, Range
 from cosim.scenario.distributions import Distribution
-from cosim.scenario.sweep import load_cases
+from cosim.scenario.sweep_cases import load_cases
 
 BASE = """name: mc
 duration: 0.05

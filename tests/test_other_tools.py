@@ -21,9 +21,9 @@ from cosim.errors import CosimError
 from cosim.fmu_build import fmu_path
 from cosim.interop.crosscheck import crosscheck, fmpy_parameter_set, load_tbb, run_master
 from cosim.interop.export import GENERATOR, standalone_system, write_osp, write_ssp
-from cosim.master.system import SystemSpec
+from cosim.master.system_spec import SystemSpec
 from cosim.models.signals import Sinusoid, Step
-from cosim.scenario.loader import load_scenario
+from cosim.scenario.scenario_loader import load_scenario
 from cosim.scenario.settings import with_overrides
 from cosim.xy.names import POSITIONS
 
@@ -172,7 +172,7 @@ def test_libcosim_ends_with_an_error_not_a_crash_when_a_controller_fails_mid_run
         import sys
         from cosim.interop.crosscheck import run_libcosim
         from cosim.errors import CosimError
-        from cosim.scenario.loader import load_scenario
+        from cosim.scenario.scenario_loader import load_scenario
         from cosim.scenario.settings import with_overrides
         scenario = with_overrides(load_scenario({str(SCENARIOS / 'paper_circle.yaml')!r}), duration=0.4)
         try:

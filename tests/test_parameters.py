@@ -8,10 +8,10 @@ import pytest
 from conftest import SCENARIOS
 
 from cosim.master.parameters import check_parameters
-from cosim.scenario.loader import load_scenario
+from cosim.runs.cosimulation import simulate, simulate_monolithic
+from cosim.scenario.scenario_loader import load_scenario
 from cosim.scenario.settings import with_overrides
-from cosim.studies.run import simulate, simulate_monolithic
-from cosim.xy.system import build_system
+from cosim.xy.xy_system import build_system
 
 
 @pytest.mark.slow

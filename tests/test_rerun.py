@@ -13,7 +13,7 @@ from conftest import REPO, SCENARIOS
 from fmpy import read_model_description
 
 from cosim.cli import main
-from cosim.studies.rerun import first_difference, json_difference
+from cosim.runs.rerun import first_difference, json_difference
 
 
 def sha256(path) -> str:

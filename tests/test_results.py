@@ -11,9 +11,9 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from cosim import results
+from cosim import atomic_files as results
+from cosim.atomic_files import float_rows, format_float, write_atomically, write_csv, write_csv_chunks, write_json
 from cosim.master.observers import CsvStreamObserver
-from cosim.results import float_rows, format_float, write_atomically, write_csv, write_csv_chunks, write_json
 
 
 def test_a_result_file_gets_the_umask_permissions_and_no_temporary_is_left(tmp_path):

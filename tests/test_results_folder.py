@@ -23,7 +23,7 @@ from conftest import SCENARIOS
 from test_supervised_run import faulty_scenario, run_json, wait_for_block
 from warm_command import cosim, start
 
-from cosim.scenario.sweep import load_cases
+from cosim.scenario.sweep_cases import load_cases
 
 PAPER_FILES = ["axes.png", "contour.png", "metrics.json", "run.json", "timeseries.csv", "timeseries.parquet"]
 #: a file of an earlier run: a folder with run.json is a run, replaced as a whole, so this must go with it

@@ -9,7 +9,7 @@ import warm_command
 from conftest import SCENARIOS
 
 from cosim.errors import ScenarioError
-from cosim.scenario.loader import load_scenario
+from cosim.scenario.scenario_loader import load_scenario
 from cosim.scenario.settings import with_overrides
 
 MINIMAL = """
@@ -186,7 +186,7 @@ def test_cli_check_validates_and_prints_the_preflight_report(fmu_dir, tmp_path):
 
 
 def test_a_sweep_expands_into_named_cases_each_checked(tmp_path):
-    from cosim.scenario.sweep import load_cases
+    from cosim.scenario.sweep_cases import load_cases
 
     path = _write(tmp_path, MINIMAL + "sweep:\n  step: [1.0e-3, 5.0e-4]\n  controller.k1: [1, 10]\n")
     cases = load_cases(path)
@@ -233,9 +233,9 @@ def test_a_sweep_is_checked_whole_before_any_case_runs_and_names_the_bad_case(fm
 
 
 def test_sweep_cases_that_print_alike_are_numbered_and_the_table_has_the_swept_values(tmp_path):
-    from cosim.scenario.sweep import load_cases
-    from cosim.studies.run import RunResult
-    from cosim.studies.sweep import sweep_table
+    from cosim.runs.cosimulation import RunResult
+    from cosim.scenario.sweep_cases import load_cases
+    from cosim.studies.sweep_table import sweep_table
 
     path = _write(tmp_path, MINIMAL + "sweep:\n  disturbances.x: [{kind: constant, value: 0}, {kind: constant, value: 10}]\n")
     cases = load_cases(path)
@@ -276,7 +276,7 @@ def test_step_control_settings_are_checked_in_the_file(tmp_path):
 
 def test_a_scenario_is_its_run_settings_and_either_the_x_y_setup_or_a_system_of_its_own():
     from cosim.errors import CosimError
-    from cosim.master.system import SystemSpec
+    from cosim.master.system_spec import SystemSpec
     from cosim.scenario.xy_setup import XYSetup
 
     built_in = load_scenario(SCENARIOS / "paper_circle.yaml")

@@ -9,7 +9,7 @@ import warm_command
 import yaml
 from conftest import REPO, SCENARIOS
 
-from cosim.scenario import loader, signals
+from cosim.scenario import scenario_loader, signal_readers
 from cosim.scenario.schema import scenario_schema
 from cosim.scenario.yaml_source import _UniqueKeyLoader
 
@@ -28,9 +28,9 @@ def test_the_schema_is_valid_and_printed_by_the_command_line():
 
 
 def test_the_schema_has_exactly_the_loaders_keys_and_signal_kinds():
-    assert set(SCHEMA["properties"]) == set(loader.TOP_KEYS) | {"sweep"}
+    assert set(SCHEMA["properties"]) == set(scenario_loader.TOP_KEYS) | {"sweep"}
     kinds = [variant["properties"]["kind"]["const"] for variant in SCHEMA["$defs"]["signal"]["oneOf"]]
-    assert kinds == list(signals.SIGNAL_KINDS)
+    assert kinds == list(signal_readers.SIGNAL_KINDS)
 
 
 @pytest.mark.parametrize("path", sorted(SCENARIOS.glob("*.yaml")), ids=lambda p: p.stem)

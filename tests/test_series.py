@@ -5,9 +5,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from cosim.atomic_files import write_csv, write_csv_chunks, write_parquet_chunks
 from cosim.master.block_recorder import BlockRecorder, RecordedBlock
 from cosim.master.series import FrameSeries, as_series, every_kth
-from cosim.results import write_csv, write_csv_chunks, write_parquet_chunks
 from cosim.xy.metrics import eq21
 from cosim.xy.names import position, reference
 

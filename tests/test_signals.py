@@ -10,9 +10,9 @@ from conftest import SCENARIOS
 from cosim.errors import ScenarioError
 from cosim.master.algorithms.events import schedule
 from cosim.models.signals import Chirp, Constant, Noise, Product, Ramp, Sinusoid, Square, Step, Sum, Table, Triangle
-from cosim.scenario.loader import load_scenario
+from cosim.runs.cosimulation import simulate, simulate_monolithic
+from cosim.scenario.scenario_loader import load_scenario
 from cosim.scenario.settings import with_overrides
-from cosim.studies.run import simulate, simulate_monolithic
 
 SMOOTH_SIGNALS = [
     Ramp(2.0, 0.3, -1.0), Sinusoid(0.7, 3.0, 0.2, 0.1), Square(1.5, 0.4, 0.3, 0.2, 0.05),

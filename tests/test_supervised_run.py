@@ -321,8 +321,8 @@ def test_a_worker_killed_from_outside_is_named_as_such(faulty_fmu, tmp_path, tmp
 def test_a_study_case_is_supervised_too(faulty_fmu, tmp_path):
     """compare, report and the stable-step search run each case through simulate_or_stop: an FMU that
     segfaults makes the case partial, and this process (the study's) goes on."""
-    from cosim.scenario.loader import load_scenario
-    from cosim.studies.supervisor import simulate_or_stop
+    from cosim.processes.supervisor import simulate_or_stop
+    from cosim.scenario.scenario_loader import load_scenario
 
     result = simulate_or_stop(load_scenario(faulty_scenario(tmp_path, faulty_fmu, "segfault")), None)
     assert result.status == "partial" and result.reason == ("instance faulty_x crashed (SIGSEGV) in fmi2DoStep at "
@@ -332,7 +332,7 @@ def test_a_study_case_is_supervised_too(faulty_fmu, tmp_path):
 
 def test_a_divergence_in_the_worker_is_still_a_divergence_with_its_facts():
     from cosim.errors import SimulationDiverged
-    from cosim.studies.worker import portable, rebuilt
+    from cosim.processes.supervised_worker import portable, rebuilt
 
     error = rebuilt(portable(SimulationDiverged(0.06, "faulty_x.x", float("nan"), 1e6)))
     assert isinstance(error, SimulationDiverged) and (error.time, error.signal, error.limit) == (0.06, "faulty_x.x",

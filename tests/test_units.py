@@ -14,13 +14,13 @@ import warm_command
 from conftest import REPO, SCENARIOS
 from fmpy import read_model_description
 
+from cosim.atomic_files import write_parquet_chunks
 from cosim.errors import FmuError
 from cosim.fmu_build import FMU_SOURCES, FmuSource, _check_names, build_fmu, fmu_path
 from cosim.master.series import FrameSeries
-from cosim.results import write_parquet_chunks
-from cosim.scenario.loader import load_scenario
+from cosim.runs.cosimulation import simulate, write_results
+from cosim.scenario.scenario_loader import load_scenario
 from cosim.scenario.settings import with_overrides
-from cosim.studies.run import simulate, write_results
 
 #: a sample of each FMU's variables and the unit it must have (None: a plain number)
 EXPECTED = {
@@ -150,7 +150,7 @@ record: [a.x.velocity, b.x.position]
                                                    ("csv_trajectory.yaml", "controller_y.integral")])
 def test_the_monolithic_run_s_parquet_carries_the_units_the_fmus_declare(fmu_dir, tmp_path, scenario_file, record):
     """The monolithic model reads no FMU: its units come from the tables the FMUs are built from."""
-    from cosim.studies.run import simulate_monolithic
+    from cosim.runs.cosimulation import simulate_monolithic
 
     scenario = load_scenario(SCENARIOS / scenario_file)
     scenario = with_overrides(scenario, duration=0.01, record=(*scenario.record, record))

@@ -29,7 +29,7 @@ import time
 from pathlib import Path
 
 #: what the zygote imports before it forks: what `cosim run` imports to run, to write and to draw
-PRELOAD = "import cosim.__main__ as _; import cosim.cli; from cosim.studies.case_job import WRITING_IMPORTS; " \
+PRELOAD = "import cosim.__main__ as _; import cosim.cli; from cosim.processes.case_job import WRITING_IMPORTS; " \
           "import importlib; [importlib.import_module(m) for m in WRITING_IMPORTS]; " \
           "from cosim.xy.plots import pyplot; pyplot()"
 

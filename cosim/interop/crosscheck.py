@@ -52,7 +52,7 @@ from cosim.errors import CosimError, close_matches
 from cosim.master.algorithms.fixed_step import Jacobi
 from cosim.master.execution import Execution
 from cosim.master.observers import RecordingObserver
-from cosim.master.system import SystemSpec
+from cosim.master.system_spec import SystemSpec
 from cosim.scenario.settings import Scenario
 from cosim.xy.names import POSITIONS
 

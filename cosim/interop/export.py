@@ -23,14 +23,14 @@ import zipfile
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
+from cosim.atomic_files import umask, write_atomically
 from cosim.errors import CosimError
 from cosim.fmu_build import DEFAULT_FMU_DIR, fmu_path, write_entry
 from cosim.master.parameters import check_parameters
-from cosim.master.system import Connection, InstanceSpec, SystemSpec, VariableRef
+from cosim.master.system_spec import Connection, InstanceSpec, SystemSpec, VariableRef
 from cosim.models.signals import Constant, Signal, Sinusoid, Step
-from cosim.results import umask, write_atomically
 from cosim.scenario.settings import Scenario
-from cosim.xy.system import build_system
+from cosim.xy.xy_system import build_system
 
 GENERATOR = "trajectory"
 #: every component's parameter set has this name, so a tool applying one named set (Ecos) applies them all

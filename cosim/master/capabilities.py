@@ -14,7 +14,7 @@ from __future__ import annotations
 from typing import Any, Mapping
 
 from cosim.errors import CosimError
-from cosim.master.system import SystemSpec
+from cosim.master.system_spec import SystemSpec
 
 
 def fixed_step_instances(descriptions: Mapping[str, Any]) -> tuple[str, ...]:

@@ -7,9 +7,9 @@ from __future__ import annotations
 
 from typing import Any
 
+from cosim.master.declared_units import unit_of
 from cosim.master.history import ZERO_ORDER_HOLD
-from cosim.master.system import Connection
-from cosim.master.units import unit_of
+from cosim.master.system_spec import Connection
 
 
 def connection_problem(c: Connection, source: Any, target: Any) -> str | None:

@@ -34,7 +34,7 @@ from cosim.master.algorithms.base import SteppingAlgorithm
 from cosim.master.algorithms.fixed_step import GaussSeidel, Jacobi
 from cosim.master.connections import connection_problem
 from cosim.master.feeds import ConnectionFeed, InstanceInputs
-from cosim.master.fmi.loader import FmuLoader
+from cosim.master.fmi.fmu_loader import FmuLoader
 from cosim.master.fmi.port import doubles
 from cosim.master.history import OutputHistory
 from cosim.master.instance_step import instance_step, with_step_time
@@ -42,7 +42,7 @@ from cosim.master.instances import Instance, InstanceFactory
 from cosim.master.kernel.steps import STOPPED, CompiledSteps, SteppingParts
 from cosim.master.manipulators import ConnectionPerturbations, Manipulator, PinnedInputs, SignalSources
 from cosim.master.observers import Observer
-from cosim.master.system import SystemSpec, VariableRef
+from cosim.master.system_spec import SystemSpec, VariableRef
 from cosim.master.texts import TextTable, text_columns
 from cosim.master.timebase import TimeBase
 

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 from typing import Any, Mapping, MutableSequence, Protocol, Sequence
 
-from cosim.master.system import InstanceSpec
+from cosim.master.system_spec import InstanceSpec
 from cosim.master.texts import TextTable
 
 

@@ -28,7 +28,7 @@ from typing import Any, Mapping, Protocol, Sequence
 
 from cosim.errors import CosimError
 from cosim.master.feeds import InstanceInputs
-from cosim.master.system import Connection, Source, VariableRef
+from cosim.master.system_spec import Connection, Source, VariableRef
 from cosim.models.signals import Signal
 
 

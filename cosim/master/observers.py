@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING, Protocol, Sequence
 
 import numpy as np
 
-from cosim.results import format_float
+from cosim.atomic_files import format_float
 
 if TYPE_CHECKING:
     import pandas as pd

@@ -16,7 +16,7 @@ from typing import Iterable
 
 from cosim.errors import CosimError, close_matches
 from cosim.master.fmi.archive import read_description
-from cosim.master.system import SystemSpec
+from cosim.master.system_spec import SystemSpec
 
 
 def _number(text: str | None) -> float | None:

@@ -14,14 +14,14 @@ from typing import Callable, Sequence
 
 from cosim.errors import CosimError
 from cosim.master.algorithms.dependencies import declared_dependencies, find_algebraic_loop
+from cosim.master.algorithms.error_control import StepControl, check_rollback
 from cosim.master.algorithms.fixed_step import GaussSeidel, Jacobi
-from cosim.master.algorithms.step_control import StepControl, check_rollback
 from cosim.master.capabilities import fixed_step_instances
 from cosim.master.execution import Execution
-from cosim.master.fmi.loader import FmuLoader
+from cosim.master.fmi.fmu_loader import FmuLoader
 from cosim.master.history import APPROXIMATIONS
 from cosim.master.instances import InstanceFactory
-from cosim.master.system import SystemSpec, VariableRef
+from cosim.master.system_spec import SystemSpec, VariableRef
 
 CAPABILITIES = ("canHandleVariableCommunicationStepSize", "canGetAndSetFMUstate", "canSerializeFMUstate",
                 "providesDirectionalDerivative", "canInterpolateInputs", "maxOutputDerivativeOrder",

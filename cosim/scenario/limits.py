@@ -17,7 +17,7 @@ from typing import Iterator
 
 from cosim.errors import CosimError
 from cosim.master.algorithms import events
-from cosim.master.system import SystemSpec
+from cosim.master.system_spec import SystemSpec
 from cosim.models.signals import Noise, Product, Signal, Sum
 from cosim.scenario.reader import Reader
 from cosim.scenario.xy_setup import XYSetup

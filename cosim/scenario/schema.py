@@ -1,7 +1,7 @@
 """The JSON Schema of scenario files, for editors that complete and check YAML (``cosim schema``).
 
-It is built from the key tables the readers check against (``loader.py``, ``settings.py``, ``limits.py``,
-``signals.py``, ``xy_setup.py``, ``system_section.py``, ``monte_carlo.py``, ``distributions.py``), so a key the
+It is built from the key tables the readers check against (``scenario_loader.py``, ``settings.py``, ``limits.py``,
+``signal_readers.py``, ``xy_setup.py``, ``system_section.py``, ``monte_carlo.py``, ``distributions.py``), so a key the
 loader takes is in the schema and a key it refuses is not.  The schema checks form: keys, types, required
 keys, the signal kinds.  The loader checks the rest: ranges, consistency, the FMUs.
 """
@@ -10,7 +10,7 @@ from __future__ import annotations
 from typing import Any
 
 from cosim.master.history import APPROXIMATIONS
-from cosim.scenario import distributions, limits, loader, settings, signals
+from cosim.scenario import distributions, limits, scenario_loader, settings, signal_readers
 from cosim.scenario import monte_carlo as mc
 from cosim.scenario import system_section as cs
 from cosim.scenario import xy_setup as xy
@@ -40,7 +40,7 @@ def _object(properties: dict[str, Any], required: tuple[str, ...] = ()) -> dict:
 
 
 def _signal(kind: str) -> dict:
-    properties = {key: _SIGNAL_TYPES.get(key, NUMBER) for key in signals.SIGNAL_KEYS[kind]}
+    properties = {key: _SIGNAL_TYPES.get(key, NUMBER) for key in signal_readers.SIGNAL_KEYS[kind]}
     properties["kind"] = {"const": kind}
     return _object(properties, ("kind",))
 
@@ -117,12 +117,12 @@ def _top() -> dict[str, dict]:
 
 def scenario_schema() -> dict:
     top = _top()
-    if set(top) != set(loader.TOP_KEYS):       # a key the loader takes must be in the schema, and no other
-        raise AssertionError(f"schema and loader differ: {sorted(set(top) ^ set(loader.TOP_KEYS))}")
+    if set(top) != set(scenario_loader.TOP_KEYS):       # a key the loader takes must be in the schema, and no other
+        raise AssertionError(f"schema and loader differ: {sorted(set(top) ^ set(scenario_loader.TOP_KEYS))}")
     top["sweep"] = {"oneOf": [{"type": "object", "additionalProperties": {"type": "array", "minItems": 1},
                                "minProperties": 1, "not": {"anyOf": [{"required": [k]} for k in mc.MONTE_CARLO_KEYS]}},
                               _monte_carlo()]}
     schema = _object(top, ("duration", "step"))
     return {"$schema": "https://json-schema.org/draft/2020-12/schema",
             "title": "cosim scenario file", **schema,
-            "$defs": {"signal": {"oneOf": [_signal(kind) for kind in signals.SIGNAL_KINDS]}}}
+            "$defs": {"signal": {"oneOf": [_signal(kind) for kind in signal_readers.SIGNAL_KINDS]}}}

@@ -12,8 +12,8 @@ from pathlib import Path
 from typing import Any
 
 from cosim.errors import CosimError, ScenarioError
-from cosim.master.algorithms.step_control import StepControl
-from cosim.master.system import SystemSpec, VariableRef
+from cosim.master.algorithms.error_control import StepControl
+from cosim.master.system_spec import SystemSpec, VariableRef
 from cosim.master.timebase import RESOLUTION, whole_ratio
 from cosim.models import stage
 from cosim.scenario.limits import Limits, work_problem

@@ -23,9 +23,9 @@ import re
 from typing import Any
 
 from cosim.master.history import APPROXIMATIONS
-from cosim.master.system import Connection, InstanceSpec, Source, SystemSpec, VariableRef
+from cosim.master.system_spec import Connection, InstanceSpec, Source, SystemSpec, VariableRef
 from cosim.scenario.reader import Reader, describe
-from cosim.scenario.signals import read_signal
+from cosim.scenario.signal_readers import read_signal
 
 SYSTEM_KEYS = ("instances", "connections", "sources")
 INSTANCE_KEYS = ("name", "fmu", "parameters", "step")

@@ -13,8 +13,8 @@ from typing import Any
 
 from cosim.models import adaptive_fuzzy, pid, stage
 from cosim.models.ranges import ANY, Range
-from cosim.scenario.loader import NUMBER_RANGES
-from cosim.scenario.signals import SIGNAL_RANGES
+from cosim.scenario.scenario_loader import NUMBER_RANGES
+from cosim.scenario.signal_readers import SIGNAL_RANGES
 from cosim.scenario.xy_setup import AXES, MAX_INTERNAL_STEP_RANGE, TIME_VARYING
 
 #: controller kind -> its parameters' ranges

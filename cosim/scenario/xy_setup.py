@@ -1,6 +1,6 @@
 """The built-in X-Y system's sections of a scenario file: stage, controller, references, disturbances, ...
 
-They make an ``XYSetup``: what the built-in system (``cosim.xy.system``) is
+They make an ``XYSetup``: what the built-in system (``cosim.xy.xy_system``) is
 built from.  A scenario with a ``system:`` section of its own has none of them.
 """
 from __future__ import annotations
@@ -16,7 +16,7 @@ from cosim.models import adaptive_fuzzy, integrators, pid, stage
 from cosim.models.ranges import POSITIVE
 from cosim.models.signals import Constant, Signal, circle
 from cosim.scenario.reader import Reader, describe
-from cosim.scenario.signals import read_signal
+from cosim.scenario.signal_readers import read_signal
 
 #: the stage's axes (the stage model's Table 1 columns)
 AXES = tuple(stage.DEFAULTS)

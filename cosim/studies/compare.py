@@ -30,19 +30,19 @@ import pandas as pd
 
 from cosim.errors import CosimError, RunInterrupted, SimulationDiverged
 from cosim.master.algorithms import events
+from cosim.processes.case_job import CaseJob, CaseOutcome
+from cosim.processes.executor import Backend, Report, default_workers, run_cases
+from cosim.processes.local_pool import LocalPool
+from cosim.processes.stop_signals import StopSignals
+from cosim.runs.cosimulation import RunResult
+from cosim.runs.manifest import fmu_identity
 from cosim.scenario.settings import COUPLINGS, Scenario, with_overrides
-from cosim.studies.case_job import CaseJob, CaseOutcome
-from cosim.studies.executor import Backend, Report, default_workers, run_cases
-from cosim.studies.local_pool import LocalPool
-from cosim.studies.manifest import fmu_identity
-from cosim.studies.run import RunResult
 from cosim.studies.stable_step import StableStep, find_stable_step
-from cosim.studies.stop_signals import StopSignals
-from cosim.studies.sweep import check_cases
+from cosim.studies.sweep_table import check_cases
 from cosim.xy import monolithic
 from cosim.xy.metrics import INDEXES
 from cosim.xy.names import POSITIONS
-from cosim.xy.system import build_system
+from cosim.xy.xy_system import build_system
 
 #: The default steps, as multiples of the scenario's own step.
 DEFAULT_STEP_FACTORS = (4.0, 2.0, 1.0, 0.5)

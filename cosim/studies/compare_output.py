@@ -6,7 +6,7 @@ import math
 from dataclasses import asdict
 from pathlib import Path
 
-from cosim.results import write_csv, write_json
+from cosim.atomic_files import write_csv, write_json
 from cosim.studies.compare import CHECK_LOOSENING, Comparison
 from cosim.xy.names import POSITIONS
 from cosim.xy.plots import pyplot, save_png

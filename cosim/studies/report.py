@@ -14,10 +14,14 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
+from cosim.atomic_files import write_atomically
 from cosim.errors import CosimError
 from cosim.models.signals import Constant
-from cosim.results import write_atomically
-from cosim.scenario.loader import load_scenario
+from cosim.processes.executor import Backend, Report, default_workers, run_cases
+from cosim.processes.local_pool import LocalPool
+from cosim.processes.stop_signals import StopSignals
+from cosim.runs.cosimulation import RunResult, write_results
+from cosim.scenario.scenario_loader import load_scenario
 from cosim.scenario.settings import Scenario, with_overrides, with_stage_parameters
 from cosim.studies.compare import (
     CHECK_LOOSENING,
@@ -27,11 +31,7 @@ from cosim.studies.compare import (
     reference_jobs,
     results_of,
 )
-from cosim.studies.executor import Backend, Report, default_workers, run_cases
-from cosim.studies.local_pool import LocalPool
-from cosim.studies.run import RunResult, write_results
-from cosim.studies.stop_signals import StopSignals
-from cosim.studies.sweep import check_cases
+from cosim.studies.sweep_table import check_cases
 from cosim.xy import metrics, monolithic
 
 PAPER_SCENARIOS = "paper*.yaml"

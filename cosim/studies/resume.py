@@ -16,8 +16,8 @@ import os
 import shutil
 from pathlib import Path
 
-from cosim.studies.case_job import CaseJob, CaseOutcome, case_key
-from cosim.studies.run_folder import RUN_MARKER
+from cosim.processes.case_job import CaseJob, CaseOutcome, case_key
+from cosim.runs.run_folder import RUN_MARKER
 
 #: the files a complete case's folder must hold to be taken
 REQUIRED = ("timeseries.csv", "timeseries.parquet", "metrics.json", RUN_MARKER)

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from cosim.results import write_csv, write_json
+from cosim.atomic_files import write_csv, write_json
 from cosim.xy.metrics import INDEXES
 
 QUANTILES = (0.05, 0.25, 0.50, 0.75, 0.95)

@@ -6,8 +6,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
+from cosim.processes.supervisor import simulate_or_stop
 from cosim.scenario.settings import Scenario, with_overrides
-from cosim.studies.supervisor import simulate_or_stop
 
 
 @dataclass

@@ -31,7 +31,7 @@ from typing import TYPE_CHECKING, Callable, Mapping
 import numpy as np
 
 from cosim.errors import CosimError
-from cosim.master.system import Source, SystemSpec, VariableRef
+from cosim.master.system_spec import Source, SystemSpec, VariableRef
 from cosim.models import stage, units
 from cosim.models.signals import Signal
 from cosim.scenario.xy_setup import AXES
@@ -240,7 +240,7 @@ class ClosedLoopModel:
     def column_units(self, columns: list[str]) -> dict[str, str]:
         """``time`` and each of ``columns`` that has a unit -> its unit, from the tables the FMUs declare theirs
         from (``cosim.models``): this model never reads an FMU.  A source's column has its target's unit, as
-        in a co-simulation (``cosim.master.units.column_units``)."""
+        in a co-simulation (``cosim.master.declared_units.column_units``)."""
         found = {"time": units.TIME}
         for loop in self.loops:
             found.update({f"{STAGE}.{loop.axis}.{name}": unit for name, unit in stage.VARIABLE_UNITS.items()})

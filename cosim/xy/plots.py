@@ -4,7 +4,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from cosim.results import write_atomically
+from cosim.atomic_files import write_atomically
 from cosim.xy.metrics import tracking_errors
 from cosim.xy.names import position, reference
 

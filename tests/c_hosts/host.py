@@ -11,7 +11,7 @@ import zipfile
 from pathlib import Path
 
 from cosim.master.fmi.archive import binary_member, read_description
-from cosim.master.system import SystemSpec, VariableRef
+from cosim.master.system_spec import SystemSpec, VariableRef
 
 HERE = Path(__file__).resolve().parent
 

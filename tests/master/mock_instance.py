@@ -19,7 +19,7 @@ from fmpy.model_description import CoSimulation, ModelDescription, ScalarVariabl
 
 from cosim.errors import FmuError, close_matches
 from cosim.master.fmi.port import doubles
-from cosim.master.system import Connection, InstanceSpec, SystemSpec, VariableRef
+from cosim.master.system_spec import Connection, InstanceSpec, SystemSpec, VariableRef
 
 #: (values by name, time, step) -> None: advance the values in place over one step
 Advance = Callable[[dict[str, float], float, float], None]

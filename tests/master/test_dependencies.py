@@ -3,7 +3,7 @@ import pytest
 
 from cosim.errors import CosimError
 from cosim.master.algorithms.dependencies import find_algebraic_loop, gauss_seidel_order
-from cosim.master.system import Connection, VariableRef
+from cosim.master.system_spec import Connection, VariableRef
 
 
 def _c(a: str, b: str) -> Connection:

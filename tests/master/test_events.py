@@ -5,7 +5,7 @@ import pytest
 
 from cosim.errors import CosimError
 from cosim.master.algorithms.events import breakpoints, communication_times, regular_grid, schedule
-from cosim.master.system import InstanceSpec, Source, SystemSpec, VariableRef
+from cosim.master.system_spec import InstanceSpec, Source, SystemSpec, VariableRef
 from cosim.models.signals import Step
 
 

@@ -9,7 +9,7 @@ from cosim.errors import CosimError, SimulationDiverged
 from cosim.master.algorithms.fixed_step import GaussSeidel, Jacobi
 from cosim.master.execution import Execution
 from cosim.master.observers import CsvStreamObserver, LastValueObserver, RecordingObserver
-from cosim.master.system import Connection, InstanceSpec, Source, SystemSpec, VariableRef
+from cosim.master.system_spec import Connection, InstanceSpec, Source, SystemSpec, VariableRef
 from cosim.models.signals import Constant
 
 from .mock_instance import INTEGRATOR, MockFactory, MockModel, mock_execution, oscillator

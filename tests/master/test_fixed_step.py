@@ -11,7 +11,7 @@ import pytest
 from cosim.errors import CosimError
 from cosim.master.algorithms.fixed_step import GaussSeidel, Jacobi, make_algorithm
 from cosim.master.observers import RecordingObserver
-from cosim.master.system import Connection, InstanceSpec, Source, SystemSpec, VariableRef
+from cosim.master.system_spec import Connection, InstanceSpec, Source, SystemSpec, VariableRef
 from cosim.models.signals import Constant
 
 from .mock_instance import mock_execution, oscillator, oscillator_error

@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from cosim.master.algorithms.fixed_step import GaussSeidel, Jacobi
-from cosim.master.system import Connection, InstanceSpec, Source, SystemSpec, VariableRef
+from cosim.master.system_spec import Connection, InstanceSpec, Source, SystemSpec, VariableRef
 from cosim.models.signals import Sinusoid, Step
 
 from .mock_instance import mock_execution

@@ -1,9 +1,9 @@
 """master/preflight.py on mock instances: the report of what the instances declare and what applies."""
 from pathlib import Path
 
-from cosim.master.algorithms.step_control import StepControl
+from cosim.master.algorithms.error_control import StepControl
 from cosim.master.preflight import preflight
-from cosim.master.system import Connection, InstanceSpec, SystemSpec, VariableRef
+from cosim.master.system_spec import Connection, InstanceSpec, SystemSpec, VariableRef
 
 from .mock_instance import GAIN, INTEGRATOR, MockFactory, oscillator
 

@@ -1,11 +1,11 @@
-"""master/algorithms/step_control.py on mock instances: error-controlled steps with rollback."""
+"""master/algorithms/error_control.py on mock instances: error-controlled steps with rollback."""
 import dataclasses
 
 import pytest
 
 from cosim.errors import CosimError
+from cosim.master.algorithms.error_control import StepControl, StepLog, check_rollback, run_error_controlled
 from cosim.master.algorithms.fixed_step import GaussSeidel, Jacobi
-from cosim.master.algorithms.step_control import StepControl, StepLog, check_rollback, run_error_controlled
 from cosim.master.observers import RecordingObserver
 
 from .mock_instance import GAIN, INTEGRATOR, mock_execution, oscillator, oscillator_error

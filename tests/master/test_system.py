@@ -1,7 +1,7 @@
-"""master/system.py: names only."""
+"""master/system_spec.py: names only."""
 from pathlib import Path
 
-from cosim.master.system import InstanceSpec, Source, SystemSpec, VariableRef
+from cosim.master.system_spec import InstanceSpec, Source, SystemSpec, VariableRef
 from cosim.models.signals import Sinusoid
 
 

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 from typing import Callable, Mapping, Protocol, Sequence
 
-from cosim.master.system import SystemSpec
+from cosim.master.system_spec import SystemSpec
 
 
 class AlgorithmHost(Protocol):

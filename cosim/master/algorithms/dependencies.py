@@ -18,7 +18,7 @@ from __future__ import annotations
 from typing import Callable, Mapping, Sequence
 
 from cosim.errors import CosimError
-from cosim.master.system import Connection, VariableRef
+from cosim.master.system_spec import Connection, VariableRef
 
 #: output name -> the input names it depends on directly
 Dependencies = Mapping[str, Sequence[str]]

@@ -23,7 +23,7 @@ from typing import Iterator, Sequence
 import numpy as np
 
 from cosim.errors import CosimError
-from cosim.master.system import SystemSpec
+from cosim.master.system_spec import SystemSpec
 
 #: Times are made rational with denominators up to this: a resolution of 1e-9 s.
 DENOMINATOR = 10 ** 9

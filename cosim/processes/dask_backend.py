@@ -34,11 +34,11 @@ from pathlib import Path
 from typing import Any, Iterator, Sequence
 
 from cosim.errors import CosimError
-from cosim.studies.case_job import CaseJob, CaseOutcome
-from cosim.studies.dask_task import leave_terminal_group, run_task, start_case_server
-from cosim.studies.executor import DASK_LOCAL_WORKERS, CaseEvent, Report
-from cosim.studies.manifest import sha256_bytes
-from cosim.studies.stop_signals import StopSignals
+from cosim.processes.case_job import CaseJob, CaseOutcome
+from cosim.processes.dask_task import leave_terminal_group, run_task, start_case_server
+from cosim.processes.executor import DASK_LOCAL_WORKERS, CaseEvent, Report
+from cosim.processes.stop_signals import StopSignals
+from cosim.runs.manifest import sha256_bytes
 
 #: how long to wait for a scheduler to answer, and for a scheduler with no worker to get one [s]
 CONNECT_TIMEOUT = 30.0

@@ -25,8 +25,8 @@ from typing import TYPE_CHECKING, Callable, Iterator, Protocol, Sequence
 from cosim.errors import CosimError
 
 if TYPE_CHECKING:                  # annotations only: the CLI builds its help from this module without pandas
-    from cosim.studies.case_job import CaseJob, CaseOutcome
-    from cosim.studies.stop_signals import StopSignals
+    from cosim.processes.case_job import CaseJob, CaseOutcome
+    from cosim.processes.stop_signals import StopSignals
 
 #: the worker processes of a Dask LocalCluster (``--dask local``) without ``--workers``
 DASK_LOCAL_WORKERS = 2

@@ -39,7 +39,7 @@ NUMBER_RANGES: dict[str, Range] = {"duration": POSITIVE, "step": POSITIVE, "outp
 
 
 def load_scenario(path: str | Path) -> Scenario:
-    """One scenario; a file with a ``sweep`` is refused here (``cosim.scenario.sweep.load_cases`` expands it)."""
+    """One scenario; a file with a ``sweep`` is refused here (``cosim.scenario.sweep_cases.load_cases`` expands it)."""
     path = Path(path)
     text = read_text(path)
     data, positions = parse_yaml(text, path)

@@ -12,7 +12,7 @@ from pathlib import Path
 from cosim.errors import ScenarioError, close_matches
 from cosim.fmu_build import DEFAULT_FMU_DIR, fmu_path
 from cosim.master.history import APPROXIMATIONS
-from cosim.master.system import Connection, InstanceSpec, Source, SystemSpec, VariableRef
+from cosim.master.system_spec import Connection, InstanceSpec, Source, SystemSpec, VariableRef
 from cosim.scenario.settings import Scenario
 from cosim.scenario.xy_setup import AXES, CONTROLLER_KINDS
 from cosim.xy.names import MEASURED, STAGE, STAGE_MODEL, controller_name, disturbance, reference, reference_velocity

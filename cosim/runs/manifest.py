@@ -6,7 +6,7 @@ applied, so ``--sgn-epsilon`` shows), each FMU (SHA-256, GUID, model name and
 generation tool), the software (Python, cosim and its git commit, fmpy,
 pythonfmu, numpy, scipy, pandas), the platform, and how the run was asked for
 (co-simulation or monolithic with its solver, the options).  ``cosim rerun``
-repeats a run from it (``cosim.studies.rerun``).
+repeats a run from it (``cosim.runs.rerun``).
 """
 from __future__ import annotations
 
@@ -28,7 +28,7 @@ from typing import Any
 from xml.etree import ElementTree
 
 from cosim.scenario.settings import Scenario
-from cosim.xy.system import build_system
+from cosim.xy.xy_system import build_system
 
 #: the distributions whose versions a manifest records
 PACKAGES = ("fmpy", "pythonfmu", "numpy", "scipy", "pandas")

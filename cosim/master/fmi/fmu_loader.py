@@ -10,7 +10,7 @@ from cosim.master.fmi.fmu_log import FmuLog
 from cosim.master.fmi.heartbeat import Heartbeat
 from cosim.master.fmi.instance import FmuInstance
 from cosim.master.fmi.zip_safety import DEFAULT_MAX_UNPACKED_BYTES
-from cosim.master.system import InstanceSpec
+from cosim.master.system_spec import InstanceSpec
 
 
 class FmuLoader:

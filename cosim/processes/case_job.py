@@ -26,13 +26,13 @@ from typing import TYPE_CHECKING, Any, Callable
 import numpy as np
 
 from cosim.errors import CosimError, ResultsNotWritten, RunInterrupted
-from cosim.master.system import SystemSpec
+from cosim.master.system_spec import SystemSpec
+from cosim.processes.stop_signals import StopSignals
+from cosim.processes.supervised_worker import portable, rebuilt
+from cosim.processes.supervisor import BLOCK_NAME, run_supervised
+from cosim.runs.cosimulation import RunResult, simulate_monolithic, write_results
+from cosim.runs.manifest import build_manifest, resolved, software, utc_now
 from cosim.scenario.settings import Scenario
-from cosim.studies.manifest import build_manifest, resolved, software, utc_now
-from cosim.studies.run import RunResult, simulate_monolithic, write_results
-from cosim.studies.stop_signals import StopSignals
-from cosim.studies.supervisor import BLOCK_NAME, run_supervised
-from cosim.studies.worker import portable, rebuilt
 
 if TYPE_CHECKING:
     import pandas as pd

@@ -35,10 +35,10 @@ from cosim.errors import CosimError, RunCrashed, RunInterrupted
 from cosim.master.block_recorder import RecordedBlock
 from cosim.master.fmi.heartbeat import CallSite, Heartbeat
 from cosim.master.texts import read_texts
+from cosim.processes.stop_signals import StopSignals
+from cosim.processes.supervised_worker import STOP_REQUEST, WorkerFiles, read_message, rebuilt, run_worker
+from cosim.runs.cosimulation import Outcome, RunResult, described_columns, result_of, run_details
 from cosim.scenario.settings import Scenario
-from cosim.studies.run import Outcome, RunResult, described_columns, result_of, run_details
-from cosim.studies.stop_signals import StopSignals
-from cosim.studies.worker import STOP_REQUEST, WorkerFiles, read_message, rebuilt, run_worker
 
 POLL = 0.1
 BLOCK_NAME = ".timeseries.block"

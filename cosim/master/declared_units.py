@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from typing import Any, Mapping
 
-from cosim.master.system import SystemSpec, VariableRef
+from cosim.master.system_spec import SystemSpec, VariableRef
 
 
 def unit_of(variable: Any) -> str | None:

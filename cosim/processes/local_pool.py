@@ -31,7 +31,7 @@ from dataclasses import dataclass
 from typing import Iterator, Sequence
 
 from cosim.errors import CosimError
-from cosim.studies.case_job import (
+from cosim.processes.case_job import (
     DRAWING_IMPORTS,
     NOT_RUN,
     SOLVING_IMPORTS,
@@ -42,10 +42,10 @@ from cosim.studies.case_job import (
     draws,
     run_case,
 )
-from cosim.studies.executor import CaseEvent, Report
-from cosim.studies.stop_signals import StopSignals
-from cosim.studies.supervisor import KILL_AFTER
-from cosim.studies.worker import die_with
+from cosim.processes.executor import CaseEvent, Report
+from cosim.processes.stop_signals import StopSignals
+from cosim.processes.supervised_worker import die_with
+from cosim.processes.supervisor import KILL_AFTER
 
 #: how often a case reports the simulated time it reached [s]
 PROGRESS_EVERY = 0.25
@@ -61,7 +61,7 @@ _SOCKET_SUFFIX = len("/pymp-xxxxxxxx/listener-xxxxxxxx")
 
 
 #: what every forkserver imports: this module (the cases' body) and the writers
-POOL_IMPORTS = ("cosim.studies.local_pool", *WRITING_IMPORTS)
+POOL_IMPORTS = ("cosim.processes.local_pool", *WRITING_IMPORTS)
 
 
 def forkserver_preload(jobs: Sequence[CaseJob], workers: int) -> list[str]:

@@ -15,8 +15,8 @@ from typing import TextIO
 
 from tqdm import tqdm
 
-from cosim.studies.case_job import NOT_RUN
-from cosim.studies.executor import CaseEvent
+from cosim.processes.case_job import NOT_RUN
+from cosim.processes.executor import CaseEvent
 
 #: a run's bar appears after this many seconds of wall time
 DELAY = 2.0

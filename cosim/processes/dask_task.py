@@ -29,10 +29,10 @@ import time
 from pathlib import Path
 
 from cosim.errors import CosimError
-from cosim.studies.case_job import NOT_RUN, CaseJob, CaseOutcome
-from cosim.studies.case_server import CaseServer
-from cosim.studies.local_pool import STOP_GRACE, ended_without_outcome
-from cosim.studies.stop_signals import REASONS
+from cosim.processes.case_job import NOT_RUN, CaseJob, CaseOutcome
+from cosim.processes.case_server import CaseServer
+from cosim.processes.local_pool import STOP_GRACE, ended_without_outcome
+from cosim.processes.stop_signals import REASONS
 
 #: the folder of the worker's local directory that holds the FMUs it was sent, each named by its SHA-256
 CACHE = "cosim-fmus"

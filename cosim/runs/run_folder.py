@@ -18,8 +18,8 @@ import shutil
 import tempfile
 from pathlib import Path
 
+from cosim.atomic_files import umask
 from cosim.errors import CosimError, ResultsNotWritten
-from cosim.results import umask
 
 RUN_MARKER = "run.json"
 

@@ -4,7 +4,7 @@ A Dask worker runs its tasks in threads of a daemonic process: multiprocessing
 refuses it children, and forking a threaded process can deadlock the child.
 A fresh interpreter per case would cost about a second of imports each.  So
 the first task on a worker starts this module once (``CaseServer``, kept for
-the worker's life): ``python -m cosim.studies.case_server FD`` imports cosim,
+the worker's life): ``python -m cosim.processes.case_server FD`` imports cosim,
 numpy, pandas, fmpy and pyplot, then forks a child per case, which is safe because
 the server starts no thread (as the local pool's forkserver; the only threads in
 it, OpenBLAS's and pyarrow's allocator's, are made safe to fork by those
@@ -37,8 +37,8 @@ import threading
 import traceback
 from dataclasses import dataclass
 
-from cosim.studies.case_job import DRAWING_IMPORTS, STEPPING_IMPORTS, WRITING_IMPORTS
-from cosim.studies.local_pool import case_process
+from cosim.processes.case_job import DRAWING_IMPORTS, STEPPING_IMPORTS, WRITING_IMPORTS
+from cosim.processes.local_pool import case_process
 
 #: what each case's supervised worker would otherwise import itself (cosim and numpy come with ``local_pool``),
 #: and what writing its files and drawing its figures import; imported once, before the server forks anything.
@@ -58,7 +58,7 @@ class CaseServer:
     def __init__(self) -> None:
         ours, theirs = socket.socketpair(socket.AF_UNIX, socket.SOCK_SEQPACKET)
         with theirs:
-            self.process = subprocess.Popen([sys.executable, "-m", "cosim.studies.case_server", str(theirs.fileno())],
+            self.process = subprocess.Popen([sys.executable, "-m", "cosim.processes.case_server", str(theirs.fileno())],
                                             stdin=subprocess.DEVNULL, pass_fds=(theirs.fileno(),))
         self._control = ours
         self._lock = threading.Lock()

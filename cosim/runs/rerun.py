@@ -20,10 +20,10 @@ from pathlib import Path
 from typing import Any
 
 from cosim.errors import CosimError, FmuError
+from cosim.runs.manifest import resolved, sha256_file
 from cosim.scenario.settings import Scenario
-from cosim.scenario.sweep import cases_from_text
-from cosim.studies.manifest import resolved, sha256_file
-from cosim.xy.system import build_system
+from cosim.scenario.sweep_cases import cases_from_text
+from cosim.xy.xy_system import build_system
 
 #: the files whose bytes a rerun must reproduce
 COMPARED = ("timeseries.csv", "steps.csv", "metrics.json")

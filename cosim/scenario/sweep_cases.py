@@ -14,9 +14,9 @@ from pathlib import Path
 from typing import Any
 
 from cosim.errors import ScenarioError
-from cosim.scenario.loader import TOP_KEYS, read_scenario
 from cosim.scenario.monte_carlo import draw_cases, is_monte_carlo
 from cosim.scenario.reader import Reader, describe
+from cosim.scenario.scenario_loader import TOP_KEYS, read_scenario
 from cosim.scenario.settings import Scenario
 from cosim.scenario.yaml_source import locate, parse_yaml, read_text
 

@@ -22,32 +22,31 @@ import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Iterator
+from typing import TYPE_CHECKING, Iterator, Protocol
 
 import numpy as np
 
+from cosim.atomic_files import write_csv, write_csv_chunks, write_json, write_parquet_chunks
 from cosim.errors import CosimError, RunInterrupted, ScenarioError
 from cosim.master.algorithms import events
+from cosim.master.algorithms.error_control import StepLog, check_rollback, run_error_controlled
 from cosim.master.algorithms.fixed_step import make_algorithm
-from cosim.master.algorithms.step_control import StepLog, check_rollback, run_error_controlled
 from cosim.master.capabilities import breakpoint_note, check_once_per_process, fixed_step_instances
 from cosim.master.connections import connection_problem
+from cosim.master.declared_units import column_units
 from cosim.master.execution import Execution
-from cosim.master.fmi.loader import FmuLoader
+from cosim.master.fmi.fmu_loader import FmuLoader
 from cosim.master.instances import InstanceTerminated
 from cosim.master.observers import OutputInterval, Recorder, RecordingObserver
 from cosim.master.parameters import check_parameters
 from cosim.master.series import TimeSeries, as_series, every_kth
 from cosim.master.texts import TextTable, text_columns, with_texts
-from cosim.master.units import column_units
-from cosim.results import write_csv, write_csv_chunks, write_json, write_parquet_chunks
+from cosim.runs.in_child import in_child
 from cosim.scenario.settings import Scenario
 from cosim.scenario.yaml_source import locate
-from cosim.studies.in_child import in_child
-from cosim.studies.stop_signals import StopSignals
 from cosim.xy import metrics, monolithic, plots
 from cosim.xy.names import FIGURE_COLUMNS
-from cosim.xy.system import build_system
+from cosim.xy.xy_system import build_system
 
 if TYPE_CHECKING:                  # the steps need no pandas: a run's frames are made after them
     import pandas as pd
@@ -69,9 +68,9 @@ class RunResult:
     details: dict = field(default_factory=dict)
     #: error-controlled runs: every accepted and rejected step (time, step, error, accepted)
     step_log: pd.DataFrame | None = None
-    #: what the run depended on (``cosim.studies.manifest``), written into run.json as "manifest"
+    #: what the run depended on (``cosim.runs.manifest``), written into run.json as "manifest"
     manifest: dict | None = None
-    #: column -> unit, from the FMUs' modelDescriptions (``cosim.master.units``): timeseries.parquet's metadata
+    #: column -> unit, from the FMUs' modelDescriptions (``cosim.master.declared_units``): timeseries.parquet's metadata
     units: dict[str, str] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -85,6 +84,19 @@ class RunResult:
     def metrics_note(self) -> str | None:
         """Why a run of the built-in system has no eq. 21 (no points at or after metrics.start), else None."""
         return None if self.metrics is not None else metrics.no_eq21_reason(self.series, self.scenario.metrics_start)
+
+
+class NotedStops(Protocol):
+    """The signals a command has noted (``processes.stop_signals.StopSignals`` is one)."""
+
+    #: the first signal noted, or None
+    received: int | None
+
+    @property
+    def reason(self) -> str: ...
+
+    @property
+    def exit_code(self) -> int: ...
 
 
 class StopRequests:
@@ -152,7 +164,7 @@ class Outcome:
     fmi_calls: dict
     #: base ticks stepped (0: stopped before the first step, whatever ``output_interval`` recorded)
     ticks: int = 0
-    #: every column the system can record -> its unit (``cosim.master.units.column_units``)
+    #: every column the system can record -> its unit (``cosim.master.declared_units.column_units``)
     units: dict[str, str] = field(default_factory=dict)
     #: the recorded columns of String variables, which the recorder holds as codes (``cosim.master.texts``)
     text_columns: tuple[str, ...] = ()
@@ -303,7 +315,7 @@ def _exchange_settings(scenario: Scenario) -> dict:
 
 
 def simulate_monolithic(scenario: Scenario, settings: monolithic.SolverSettings = monolithic.SolverSettings(),
-                        times: np.ndarray | None = None, stops: StopSignals | None = None) -> RunResult:
+                        times: np.ndarray | None = None, stops: NotedStops | None = None) -> RunResult:
     """The monolithic reference at the scenario's communication points (or at ``times``).
 
     Never raises for a failed or interrupted solve: the result says partial and why.  SIGINT stops

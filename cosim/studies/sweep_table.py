@@ -13,8 +13,8 @@ from typing import Sequence
 
 import pandas as pd
 
-from cosim.results import write_csv, write_parquet_chunks
-from cosim.studies.run import RunResult
+from cosim.atomic_files import write_csv, write_parquet_chunks
+from cosim.runs.cosimulation import RunResult
 from cosim.xy.metrics import INDEXES
 
 
@@ -36,7 +36,7 @@ def check_cases(cases, fmu_dir: Path | None, monolithic: bool) -> None:
     from cosim.errors import CosimError, ScenarioError
     from cosim.master.parameters import check_parameters
     from cosim.xy import monolithic as model
-    from cosim.xy.system import build_system
+    from cosim.xy.xy_system import build_system
 
     for case in cases:
         try:
@@ -85,7 +85,7 @@ def write_study_record(results: Sequence[RunResult], scenario_file: str | Path, 
 
     ``not_run``: the cases that a stop (``stopped_by``: its reason) kept from starting; they make the study partial
     too, though none of them is in the table."""
-    from cosim.results import write_json
+    from cosim.atomic_files import write_json
 
     partial = [r for r in results if r.status != "complete"]
     total = len(results) + len(not_run)

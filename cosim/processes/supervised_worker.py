@@ -27,13 +27,13 @@ from typing import NoReturn
 
 from cosim.errors import CosimError, ResultsNotWritten, RunInterrupted, SimulationDiverged
 from cosim.master.block_recorder import BlockRecorder
+from cosim.master.fmi.fmu_loader import FmuLoader
 from cosim.master.fmi.fmu_log import FmuLog
 from cosim.master.fmi.heartbeat import Heartbeat
-from cosim.master.fmi.loader import FmuLoader
 from cosim.master.texts import TextTable
+from cosim.processes.stop_signals import EXIT_CODES, REASONS
+from cosim.runs.cosimulation import StopRequests, cosimulate, expected_rows
 from cosim.scenario.settings import Scenario
-from cosim.studies.run import StopRequests, cosimulate, expected_rows
-from cosim.studies.stop_signals import EXIT_CODES, REASONS
 
 #: the supervisor asks for a stop with this signal, the reason's signal in ``Heartbeat.stop``
 STOP_REQUEST = signal.SIGUSR1

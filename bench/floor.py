@@ -72,7 +72,8 @@ from cosim.interop.export import standalone_system, write_osp
 from cosim.master.fmi import pythonfmu_exit
 from cosim.master.fmi.archive import binary_member
 from cosim.master.system_spec import SystemSpec
-from cosim.runs.cosimulation import simulate, simulate_monolithic
+from cosim.runs.cosimulation import simulate
+from cosim.runs.monolithic_run import simulate_monolithic
 from cosim.scenario.scenario_loader import load_scenario
 from cosim.scenario.settings import Scenario, with_overrides
 from cosim.xy.names import POSITIONS, STAGE, controller_name, disturbance, reference, reference_velocity
@@ -490,7 +491,7 @@ mark("interpreter")
 from cosim.__main__ import program
 from cosim.master.execution import Execution
 from cosim.master.kernel.steps import CompiledSteps
-from cosim.runs import cosimulation as run
+from cosim.runs import run_files as run
 mark("imported")
 initialize, advance, compiled_run, write_results = (Execution.initialize, Execution.advance, CompiledSteps.run,
                                                     run.write_results)

@@ -17,7 +17,8 @@ from pathlib import Path
 
 from cosim.atomic_files import write_json
 from cosim.master.algorithms.error_control import StepControl
-from cosim.runs.cosimulation import simulate, simulate_monolithic
+from cosim.runs.cosimulation import simulate
+from cosim.runs.monolithic_run import simulate_monolithic
 from cosim.scenario.scenario_loader import load_scenario
 from cosim.scenario.settings import with_overrides
 from cosim.studies.compare import differences
@@ -49,7 +50,7 @@ def main(argv: list[str] | None = None) -> int:
     for tol in TOLERANCES:
         control = StepControl(rtol=tol, atol=tol, min_step=2.5e-5, max_step=6.4e-4)
         run = simulate(dataclasses.replace(scenario, step_control=control))
-        log = run.step_log
+        log = run.step_log.to_dataframe()
         rows.append({"mode": "error-controlled", "setting": tol, "steps": int(log["accepted"].sum()),
                      "rejected": int((~log["accepted"]).sum()),
                      "fmu_steps": 3 * len(log),          # each attempt: one step of h and two of h/2

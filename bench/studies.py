@@ -31,6 +31,7 @@ from cosim.processes.executor import Backend, run_cases
 from cosim.processes.local_pool import LocalPool
 from cosim.processes.stop_signals import StopSignals
 from cosim.runs.manifest import fmu_identity
+from cosim.runs.run_options import RunOptions
 from cosim.scenario.scenario_loader import load_scenario
 from cosim.scenario.settings import with_overrides
 from cosim.xy.xy_system import build_system
@@ -45,7 +46,7 @@ def study_time(scenario_file: str, cases: int, duration: float, workers: int, fm
     ``backend``: ``bench/dask_studies.py`` gives a Dask cluster)."""
     scenario = with_overrides(load_scenario(scenario_file), duration=duration)
     fmus = tuple(fmu_identity(i.name, i.fmu) for i in build_system(scenario, fmu_dir).instances)
-    options = {"monolithic": False, "fmu_dir": os.path.abspath(fmu_dir) if fmu_dir else None}
+    options = RunOptions(fmu_dir=str(fmu_dir) if fmu_dir else None)
     with tempfile.TemporaryDirectory(prefix="cosim_bench_studies_") as folder:
         jobs = []
         for k in range(cases):

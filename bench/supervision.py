@@ -48,7 +48,8 @@ from cosim.master.fmi.heartbeat import CallStatistics, Heartbeat
 from cosim.master.observers import RecordingObserver
 from cosim.processes import supervisor
 from cosim.processes.stop_signals import StopSignals
-from cosim.runs.cosimulation import RunResult, simulate
+from cosim.runs.cosimulation import simulate
+from cosim.runs.run_result import RunResult
 from cosim.scenario.scenario_loader import load_scenario
 from cosim.scenario.settings import Scenario, with_overrides
 

@@ -47,11 +47,12 @@ _EXPORTS = {
     "eq21": "cosim.xy.metrics",
     "ClosedLoopModel": "cosim.xy.monolithic",
     "SolverSettings": "cosim.xy.monolithic",
-    # studies
-    "RunResult": "cosim.runs.cosimulation",
+    # runs and studies
+    "RunResult": "cosim.runs.run_result",
+    "RunOptions": "cosim.runs.run_options",
     "simulate": "cosim.runs.cosimulation",
-    "simulate_monolithic": "cosim.runs.cosimulation",
-    "write_results": "cosim.runs.cosimulation",
+    "simulate_monolithic": "cosim.runs.monolithic_run",
+    "write_results": "cosim.runs.run_files",
     "compare": "cosim.studies.compare",
     # errors
     "CosimError": "cosim.errors",

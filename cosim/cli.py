@@ -2,20 +2,22 @@
 from __future__ import annotations
 
 import argparse
-import contextlib
+import dataclasses
 import logging
 import os
-import shutil
 import signal
 import sys
 from pathlib import Path
-from typing import Iterator
+from typing import TYPE_CHECKING
 
 from cosim import __version__
-from cosim.errors import CosimError, ResultsNotWritten, RunInterrupted, close_matches
+from cosim.errors import CosimError, close_matches
 from cosim.processes.stop_signals import EXIT_CODES, NOT_STARTED, REASONS, StopSignals
 
-EXIT_PARTIAL = 3
+if TYPE_CHECKING:
+    from cosim.runs.run_options import RunOptions
+    from cosim.studies.study_runner import StudyOptions
+
 EXIT_INTERRUPTED = 130
 
 
@@ -27,254 +29,33 @@ def _build_fmus(args: argparse.Namespace) -> int:
     return 0
 
 
-def _overridden(args: argparse.Namespace, scenario, coupling: str | None = None):
-    from cosim.scenario.settings import with_overrides, with_stage_parameters
+def _options(args: argparse.Namespace, **given) -> RunOptions:
+    """The command's run options: those of ``RunOptions`` that it has, and ``given``."""
+    from cosim.runs.run_options import RunOptions
 
-    scenario = with_overrides(scenario, step=getattr(args, "step", None), coupling=coupling, duration=args.duration)
-    if args.sgn_epsilon is not None:
-        if scenario.own_system is not None:
-            raise CosimError(f"{scenario.path}: --sgn-epsilon sets the built-in stage's friction; this scenario has "
-                             f"a system of its own: set x.sgn_epsilon among its instance's parameters")
-        scenario = with_stage_parameters(scenario, {f"{a}.sgn_epsilon": args.sgn_epsilon for a in ("x", "y")})
-    return scenario
+    names = [f.name for f in dataclasses.fields(RunOptions)]
+    return RunOptions(**{**{name: getattr(args, name) for name in names if hasattr(args, name)}, **given})
 
 
-def _scenario(args: argparse.Namespace, coupling: str | None = None):
-    from cosim.scenario.scenario_loader import load_scenario
+def _study(args: argparse.Namespace) -> StudyOptions:
+    from cosim.studies.study_runner import StudyOptions
 
-    return _overridden(args, load_scenario(args.scenario), coupling)
-
-
-def _solver(args: argparse.Namespace):
-    from cosim.xy.monolithic import SolverSettings
-
-    return SolverSettings(args.method, args.rtol, args.atol)
-
-
-def _job(args: argparse.Namespace, scenario, work: Path):
-    """The case job of ``scenario`` under the command's options, writing into ``work``."""
-    from cosim.processes.case_job import CaseJob
-    from cosim.runs.manifest import fmu_identities, run_options
-
-    return CaseJob(scenario.name, scenario, run_options(args), tuple(fmu_identities(scenario, args)), work)
-
-
-def _run_one(args: argparse.Namespace, scenario, work: Path, stops):
-    """Run one scenario here (a supervised worker, or the monolithic model) with a progress bar on a terminal,
-    and write its files into ``work``."""
-    from cosim.processes.case_job import run_job, write_case
-    from cosim.runs.manifest import utc_now
-    from cosim.studies.progress_bars import RunProgress, wanted
-
-    job = _job(args, scenario, work)            # the FMUs identified for the run manifest, before the run
-    started = utc_now()
-    with RunProgress(scenario.name, scenario.duration, scenario.step, wanted(args.quiet)) as bar:
-        result = run_job(job, stops, bar.on_time, meanwhile=lambda: _import_writers(not args.no_figures))
-    written = write_case(job, result, started, figures_in_child=True)
-    _print_case(scenario, result)
-    return result, written
-
-
-def _print_case(scenario, result, table: bool = True, rows: int | None = None) -> None:
-    """What a run prints: how it was computed, its eq. 21 beside the paper's (a study prints one table of all)."""
-    from cosim.xy.metrics import summary_table
-
-    if result.details.get("model") == "monolithic":
-        solver = result.details["solver"]
-        how = f"monolithic, {solver['method']} rtol {solver['rtol']:g} atol {solver['atol']:g}"
-    elif control := result.details.get("step_control"):
-        how = (f"error-controlled steps (rtol {control['rtol']:g}, atol {control['atol']:g}: "
-               f"{control['accepted_steps']} accepted, {control['rejected_steps']} rejected), {scenario.coupling}")
-    else:
-        how = f"step {scenario.step:g} s, {scenario.coupling}"
-    print(f"{scenario.name}: {scenario.duration:g} s, {how}, {result.series.rows if rows is None else rows} points, "
-          f"{result.wall_time:.1f} s wall time")
-    if table and result.metrics is not None:
-        print("eq. 21 tracking error (this run vs. the paper):")
-        print(summary_table(result.metrics))
-    elif table and result.metrics_note:
-        print(f"eq. 21 tracking error: none, {result.metrics_note}")
-    if "ended_by" in result.details:
-        print(f"note: {result.reason}")
-
-
-def _import_writers(drawing: bool) -> None:
-    """What reading the rows and writing a run's files import (pandas and pyarrow about 0.5 s; pyplot, 0.3 s, where
-    the run is ``drawing`` its figures), done while the worker runs; an import that fails here fails again where
-    the files are written, and is reported there."""
-    try:
-        import importlib
-
-        from cosim.processes.case_job import WRITING_IMPORTS
-        from cosim.xy.plots import pyplot
-
-        for module in WRITING_IMPORTS:
-            importlib.import_module(module)
-        if drawing:
-            pyplot()
-    except Exception:
-        pass
+    return StudyOptions(**{name: getattr(args, name) for name in ("workers", "dask", "quiet", "no_resume")
+                           if hasattr(args, name)})
 
 
 def _run(args: argparse.Namespace) -> int:
     with StopSignals() as stops:                 # from the start: a signal while loading stops the run too
-        from cosim.runs.run_folder import check_target
-        from cosim.scenario.sweep_cases import load_cases
+        from cosim.studies.study_runner import run_scenarios
 
-        if len(args.scenario) > 1 and not args.out:
-            raise CosimError(f"{len(args.scenario)} scenario files are one study: give --out FOLDER for it")
-        cases = [_overridden(args, case, args.coupling)                  # all checked first
-                 for file in args.scenario for case in load_cases(file)]
-        suffix = "_monolithic" if args.monolithic else ""
-        single = len(cases) == 1 and "[" not in cases[0].name
-        out = Path(args.out) if args.out else Path("results") / ((cases[0].name if single else
-                                                                   Path(args.scenario[0]).stem) + suffix)
-        check_target(out, args.overwrite)
-        if not single:
-            from cosim.studies.sweep_table import check_cases
-
-            check_cases(cases, Path(args.fmu_dir) if args.fmu_dir else None, args.monolithic)
-        return _run_into(args, cases, out, single, stops)[1]
-
-
-def _run_into(args: argparse.Namespace, cases, out: Path, single: bool, stops: StopSignals):
-    """Run the cases into ``out`` (replaced as a whole at the end); the results and the exit code."""
-    from cosim.runs.run_folder import RunFolder
-
-    _stop_if_asked(stops)
-    not_run: list[str] = []                   # the cases of a study that a stop kept from starting
-    try:
-        with RunFolder(out, args.overwrite) as folder:
-            staged = folder.work
-            if single:
-                result, written = _run_one(args, cases[0], folder.work, stops)
-                results = [result]
-            else:
-                results, written, not_run = _run_study(args, cases, out, folder.work, stops)
-            _stop_if_asked(stops, results)
-            if not single:
-                from cosim.studies.sweep_table import write_study_record, write_sweep_results
-
-                with _writing_results(folder.work):
-                    written += [*write_sweep_results(results, folder.work, not args.no_figures),
-                                write_study_record(results, ", ".join(args.scenario), folder.work, not_run,
-                                                   stops.reason if stops.received is not None else None)]
-            folder.commit()
-            for path in written:
-                print(f"wrote {folder.path(path)}")
-    except ResultsNotWritten as exc:           # the folder as the user named it, not the one beside it
-        raise ResultsNotWritten(f"{str(exc).replace(str(staged), str(out))}; nothing was written"
-                                + (", the earlier run there is as it was" if (out / "run.json").is_file() else "")
-                                ) from None
-    for result in results:
-        if result.status != "complete":
-            print(f"error: {'' if single else result.scenario.name + ': '}run is PARTIAL: {result.reason}",
-                  file=sys.stderr)
-    if stops.received is not None:
-        if not_run:
-            print(f"error: study is PARTIAL: {stops.reason}: {len(not_run)} of {len(cases)} cases not run "
-                  f"({', '.join(not_run)})", file=sys.stderr)
-        elif all(r.status == "complete" for r in results):
-            print(f"{stops.reason} while the results were written; they were written in full", file=sys.stderr)
-        return results, stops.exit_code
-    return results, EXIT_PARTIAL if any(r.status != "complete" for r in results) else 0
-
-
-def _run_study(args: argparse.Namespace, cases, out: Path, work: Path, stops: StopSignals):
-    """The cases of a sweep on the executor, each into its folder in ``work``; complete cases of an earlier run
-    in ``out`` are taken instead of run again (unless ``--no-resume``).  The results in the cases' order, the files,
-    and the cases that a stop kept from starting (their folders removed)."""
-    from cosim.processes.case_job import NOT_RUN
-    from cosim.processes.executor import run_cases
-    from cosim.studies.progress_bars import StudyProgress, wanted
-    from cosim.studies.resume import EarlierStudy
-    from cosim.studies.sweep_table import case_folder
-    from cosim.xy.metrics import PAPER, side_by_side
-
-    jobs = []
-    for case in cases:
-        folder = work / case_folder(case.name)
-        folder.mkdir()
-        jobs.append(_job(args, case, folder))
-    earlier = EarlierStudy(out)
-    reuse = (lambda job: None) if args.no_resume else earlier.reuse
-    with _backend(args, len(jobs)) as backend, \
-            StudyProgress(f"{len(jobs)} cases on {backend.describe()}", len(jobs), wanted(args.quiet)) as bar:
-        outcomes = run_cases(jobs, backend, stops, bar.report, reuse)
-    by_key = {job.key: job for job in jobs}
-    results, written = [], []
-    for outcome in outcomes:
-        if outcome.error is not None and outcome.error[0] == ResultsNotWritten.__name__:
-            raise ResultsNotWritten(outcome.reason)
-        if outcome.status == NOT_RUN:
-            continue                                   # stopped before it began: not in the table
-        result = outcome.result(by_key[outcome.key])
-        if outcome.reused:
-            print(f"{result.scenario.name}: complete in the earlier run in {out} (same case_key): taken, not run")
-        else:
-            _print_case(result.scenario, result, table=False, rows=outcome.rows)
-        results.append(result)
-        written += outcome.files
-    tabled = {outcome.key for outcome in outcomes if outcome.status != NOT_RUN}
-    not_run = [job for job in jobs if job.key not in tabled]          # stopped before they began, or never started
-    for job in not_run:
-        shutil.rmtree(job.out_dir, ignore_errors=True)             # its folder, made above: it has no files
-    if any(r.scenario.sample is not None for r in results):      # drawn cases: their distribution, not each one
-        from cosim.studies.sample_summary import format_summary, summary
-        from cosim.studies.sweep_table import sweep_table
-
-        table = summary(sweep_table(results))
-        print(f"eq. 21 tracking error over the {int(table['n'][0])} complete of {len(results)} drawn cases "
-              f"(the paper: contour {PAPER['contour'][0]} / {PAPER['contour'][1]}):")
-        print(format_summary(table))
-    elif results:
-        print("eq. 21 tracking error, mean / std (each case beside the paper's):")
-        print(side_by_side([(r.scenario.name, r.metrics) for r in results]))
-    reused = sum(o.reused for o in outcomes)
-    if reused:
-        print(f"resumed: {reused} of {len(jobs)} cases taken from the earlier run in {out}; "
-              f"--no-resume runs every case again", file=sys.stderr)
-    return results, written, [job.key for job in not_run]
-
-
-@contextlib.contextmanager
-def _writing_results(where: Path) -> Iterator[None]:
-    """An OSError while the results are written (a full disk, a file size limit): exit 3, one line, no traceback."""
-    try:
-        yield
-    except OSError as exc:
-        raise ResultsNotWritten(f"cannot write the results in {where}: {exc.strerror or exc}") from None
-
-
-def _stop_if_asked(stops: StopSignals, results: list | None = None) -> None:
-    """A signal before any case has results ends the command here: the old --out stays as it was."""
-    if stops.received is not None and not results:
-        raise RunInterrupted(f"{stops.reason} before the first step: nothing was written", stops.exit_code)
+        return run_scenarios(args.scenario, _options(args), _study(args), args.out, stops)
 
 
 def _rerun(args: argparse.Namespace) -> int:
-    """Repeat a run from its manifest with ``_run_one``, as ``cosim run`` ran it; 0 if its results are the same."""
     with StopSignals() as stops:                 # as cosim run: a signal at any moment stops it cleanly
-        from cosim.runs.rerun import RecordedRun, first_difference
+        from cosim.studies.study_runner import rerun
 
-        recorded = RecordedRun.read(Path(args.run_dir))
-        out = recorded.rerun_folder
-        run_args = make_parser().parse_args(["run", str(recorded.scenario_file), "--out", str(out)])
-        vars(run_args).update(recorded.options)
-        case = recorded.case([_overridden(run_args, c, run_args.coupling) for c in recorded.cases()])
-        recorded.check_fmus(case, Path(run_args.fmu_dir) if run_args.fmu_dir else None)
-        for note in (recorded.scenario_note(), recorded.resolution_note(case)):
-            if note:
-                print(note, file=sys.stderr)
-        results, code = _run_into(run_args, [case], out, True, stops)
-        if code in EXIT_CODES.values():
-            return code
-        compared, difference = first_difference(recorded.folder, out)
-        if difference:
-            print(f"rerun of {recorded.folder} in {out}: NOT identical: {difference}")
-            return 1
-        print(f"rerun of {recorded.folder} in {out}: byte-identical ({', '.join(compared)})")
-        return 0
+        return rerun(Path(args.run_dir), stops)
 
 
 def _steps(text: str) -> list[float]:
@@ -331,83 +112,29 @@ def _couplings(text: str) -> list[str]:
 
 
 def _compare(args: argparse.Namespace) -> int:
-    from cosim.studies.compare import DEFAULT_STEP_FACTORS, compare
-    from cosim.studies.compare_output import format_table, write_comparison
-    from cosim.studies.progress_bars import StudyProgress, wanted
+    from cosim.studies.study_runner import compare_scenario
 
-    scenario = _scenario(args)
-    out = Path(args.out) if args.out else Path("results") / f"{scenario.name}_compare"
-    cases = 2 + len(args.coupling) * len(args.steps or DEFAULT_STEP_FACTORS)
-    with _backend(args) as backend, \
-            StudyProgress(f"compare on {backend.describe()}", cases, wanted(args.quiet)) as bar:
-        comparison = compare(scenario, args.steps, args.coupling, Path(args.fmu_dir) if args.fmu_dir else None,
-                             _solver(args), args.trust_tolerance, args.find_stable_step, args.stable_step_tolerance,
-                             log=bar.log, backend=backend, report=bar.report)
-    print(format_table(comparison))
-    for path in write_comparison(comparison, out):
-        print(f"wrote {path}")
-    return 0
+    return compare_scenario(args.scenario, _options(args, coupling=None), _study(args), args.out, args.steps,
+                            args.coupling, args.trust_tolerance, args.find_stable_step, args.stable_step_tolerance)
 
 
 def _check(args: argparse.Namespace) -> int:
-    from cosim.scenario.sweep_cases import load_cases
+    from cosim.studies.study_runner import check_scenario_file
 
-    cases = [_overridden(args, case) for case in load_cases(args.scenario)]
-    reports = [(case, _preflight(args, case)) for case in cases]          # every case checked before any print
-    for case, report in reports:
-        label = f"{args.scenario}" + (f" ({case.name})" if len(cases) > 1 or "[" in case.name else "")
-        step = case.step_control.describe() if case.step_control else f"{case.step:g} s"
-        print(f"{label}: valid; {case.duration:g} s, step {step}, {case.coupling}")
-        print(report)
+    for line in check_scenario_file(args.scenario, _options(args)):
+        print(line)
     return 0
-
-
-def _preflight(args: argparse.Namespace, scenario) -> str:
-    """The preflight report of one scenario; its errors name the file (and the sweep case)."""
-    from cosim.master.parameters import check_parameters
-    from cosim.master.preflight import preflight
-    from cosim.runs.cosimulation import check_connections
-    from cosim.xy.xy_system import build_system
-
-    where = f"{scenario.path}" + (f" ({scenario.name})" if scenario.case_values else "")
-    try:
-        system = build_system(scenario, Path(args.fmu_dir) if args.fmu_dir else None)
-        descriptions = check_parameters(system)
-        if scenario.own_system is not None:
-            check_connections(scenario, descriptions)
-        base = scenario.step_control.tick if scenario.step_control else scenario.step
-        return preflight(system, base, scenario.coupling, scenario.order, scenario.recorded_variables,
-                         step_control=scenario.step_control)
-    except CosimError as exc:
-        raise exc if str(scenario.path) in str(exc) else type(exc)(f"{where}: {exc}") from None
-
-
-def _one_case(args: argparse.Namespace):
-    """The scenario, or the sweep case that ``--case`` names (its full name or what stands in its brackets)."""
-    from cosim.scenario.sweep_cases import load_cases
-
-    cases = load_cases(args.scenario)
-    names = [case.name for case in cases]
-    if args.case is None and len(cases) == 1 and not cases[0].case_values:
-        return _overridden(args, cases[0])
-    if args.case is None:
-        raise CosimError(f"{args.scenario} is a sweep of {len(cases)} cases; give --case NAME, one of: "
-                         + ", ".join(names))
-    short = [name.partition("[")[2].rstrip("]") for name in names]
-    chosen = [case for case, brackets in zip(cases, short) if args.case in (case.name, brackets)]
-    if not chosen:
-        raise CosimError(f"{args.scenario}: no case {args.case!r}; the cases are: {', '.join(names)}"
-                         f"{close_matches(args.case, [*names, *short])}")
-    return _overridden(args, chosen[0])
 
 
 def _export(args: argparse.Namespace) -> int:
     from cosim.interop.export import standalone_system, write_osp, write_ssp
+    from cosim.studies.study_runner import one_case
 
     if not (args.ssp or args.osp):
         raise CosimError("nothing to export: give --ssp FILE.ssp and/or --osp DIR")
-    scenario = _one_case(args)
-    system = standalone_system(scenario, Path(args.fmu_dir) if args.fmu_dir else None)
+    options = _options(args)
+    scenario = one_case(args.scenario, args.case, options)
+    system = standalone_system(scenario, options.fmu_folder)
     if args.ssp:
         print(f"wrote {write_ssp(system, scenario, Path(args.ssp))} (validated against FMPy's SSP schema)")
     if args.osp:
@@ -419,10 +146,12 @@ def _crosscheck(args: argparse.Namespace) -> int:
     from cosim.atomic_files import write_csv
     from cosim.interop.crosscheck import crosscheck, format_agreement
     from cosim.interop.export import standalone_system, write_osp, write_ssp
+    from cosim.scenario.scenario_loader import load_scenario
 
-    scenario = _scenario(args, "jacobi")
+    options = _options(args, coupling="jacobi")
+    scenario = options.applied_to(load_scenario(args.scenario))
     out = Path(args.out) if args.out else Path("results") / f"{scenario.name}_crosscheck"
-    system = standalone_system(scenario, Path(args.fmu_dir) if args.fmu_dir else None)
+    system = standalone_system(scenario, options.fmu_folder)
     ssp = write_ssp(system, scenario, out / f"{scenario.name}.ssp")
     osp = write_osp(system, scenario, out / "osp").parent
     table = crosscheck(system, scenario, ssp, osp, args.tools,
@@ -458,15 +187,9 @@ def _schema(args: argparse.Namespace) -> int:
 
 
 def _report(args: argparse.Namespace) -> int:
-    from cosim.studies.progress_bars import StudyProgress, wanted
-    from cosim.studies.report import report_size, write_report
+    from cosim.studies.study_runner import paper_report
 
-    with _backend(args) as backend, StudyProgress(f"report on {backend.describe()}", report_size(Path(args.scenarios)),
-                                                  wanted(args.quiet)) as bar:
-        path = write_report(Path(args.out), Path(args.scenarios), Path(args.fmu_dir) if args.fmu_dir else None,
-                            _solver(args), args.duration, log=bar.log, backend=backend, report=bar.report)
-    print(f"wrote {path}")
-    return 0
+    return paper_report(args.out, args.scenarios, _options(args), _study(args))
 
 
 def _add_solver_options(parser: argparse.ArgumentParser) -> None:
@@ -501,25 +224,6 @@ def _whole(text: str) -> int:
     if value < 1:
         raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got {text!r}")
     return value
-
-
-@contextlib.contextmanager
-def _backend(args: argparse.Namespace, cases: int | None = None) -> Iterator:
-    """Where a study's cases run: the Dask cluster of ``--dask`` (for as long as the command runs), else
-    ``--workers`` local processes (no more than the study's ``cases``)."""
-    if not args.dask:
-        from cosim.processes.executor import default_workers
-        from cosim.processes.local_pool import LocalPool
-
-        workers = args.workers or default_workers()
-        yield LocalPool(min(workers, cases) if cases else workers)
-        return
-    from cosim.processes.dask_backend import DaskBackend
-
-    with DaskBackend(args.dask, args.workers) as backend:
-        if not args.quiet:
-            print(f"the cases run on {backend.describe()}; its dashboard: {backend.dashboard}", file=sys.stderr)
-        yield backend
 
 
 def _add_study_options(parser: argparse.ArgumentParser) -> None:

@@ -6,9 +6,31 @@ from typing import Iterable
 
 
 class CosimError(Exception):
-    """Base class of every error that the CLI reports as a message."""
+    """Base class of every error that the CLI reports as a message.
+
+    Every one pickles as itself, with its message, exit code and facts (a divergence's time and signal, a scenario
+    error's key), whatever its ``__init__`` takes: a run's result carries its error home from a worker process, a
+    case process or a Dask worker unchanged."""
 
     exit_code = 2
+
+    def __reduce__(self):
+        return _rebuilt, (type(self), self.args, self.__dict__)
+
+    def detached(self) -> CosimError:
+        """The error as data (a run's result holds it): its traceback and the exceptions it was raised from let go.
+        Its message says the cause already, and a process may pickle the chain too (Dask's tblib does), which a
+        parser's error among it cannot survive (lxml's error log does not pickle)."""
+        self.__traceback__ = self.__context__ = self.__cause__ = None
+        return self
+
+
+def _rebuilt(kind: type, args: tuple, state: dict) -> CosimError:
+    """An error as it was pickled: its class, its message (``args``) and its attributes, without its ``__init__``."""
+    error = kind.__new__(kind)
+    Exception.__init__(error, *args)
+    error.__dict__.update(state)
+    return error
 
 
 class ScenarioError(CosimError):

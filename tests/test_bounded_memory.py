@@ -11,7 +11,8 @@ import pandas as pd
 import pytest
 from conftest import SCENARIOS
 
-from cosim.runs.cosimulation import simulate, simulate_monolithic
+from cosim.runs.cosimulation import simulate
+from cosim.runs.monolithic_run import simulate_monolithic
 from cosim.scenario.scenario_loader import load_scenario
 from cosim.scenario.settings import with_overrides
 
@@ -116,13 +117,13 @@ def test_the_files_of_a_run_five_times_longer_take_no_more_memory(tmp_path):
 
 
 def test_a_figure_of_a_long_run_draws_a_bounded_number_of_points(tmp_path, monkeypatch):
-    from cosim.runs import cosimulation as run
-    from cosim.runs.cosimulation import Outcome, result_of, write_results
+    from cosim.runs import run_files as run
+    from cosim.runs.run_result import RunResult
 
     drawn = []
     for name in ("contour_plot", "axes_plot"):
         monkeypatch.setattr(run.plots, name, lambda frame, path, title: drawn.append(len(frame)) or path)
     block = _block(tmp_path, 120_001)
     scenario = with_overrides(load_scenario(SCENARIOS / "paper_circle.yaml"), duration=24.0)
-    write_results(result_of(scenario, Outcome("complete", None, None, 1.0, {}, None, {}), block), tmp_path)
+    run.write_results(RunResult(scenario, "complete", wall_time=1.0).with_rows(block), tmp_path)
     assert drawn == [40_001, 40_001] and run.PLOT_POINTS == 50_001                # every 3rd row, the last too

@@ -66,7 +66,8 @@ def test_pid_co_simulation_converges_to_the_monolithic_model(fmu_dir, tmp_path, 
 def test_measurement_noise_reaches_the_controller_in_both(fmu_dir, tmp_path):
     """The stage's response to the noise matches (correlation 0.9996 measured).  The command itself is compared
     less well: at each noise sample's edge the co-simulated controller still holds the previous sample for a step."""
-    from cosim.runs.cosimulation import simulate, simulate_monolithic
+    from cosim.runs.cosimulation import simulate
+    from cosim.runs.monolithic_run import simulate_monolithic
 
     quiet, noisy = tmp_path / "quiet.yaml", tmp_path / "noisy.yaml"
     quiet.write_text(textwrap.dedent(PID_CIRCLE))

@@ -12,7 +12,9 @@ from conftest import SCENARIOS
 from test_supervised_run import wait_for_block
 
 from cosim.errors import SimulationDiverged
-from cosim.runs.cosimulation import simulate, simulate_monolithic, write_results
+from cosim.runs.cosimulation import simulate
+from cosim.runs.monolithic_run import simulate_monolithic
+from cosim.runs.run_files import write_results
 from cosim.scenario.scenario_loader import load_scenario
 from cosim.scenario.settings import with_overrides
 from cosim.scenario.sweep_cases import load_cases

@@ -32,6 +32,7 @@ from cosim.processes.executor import run_cases
 from cosim.processes.local_pool import LocalPool
 from cosim.processes.stop_signals import REASONS, StopSignals
 from cosim.runs.manifest import fmu_identity
+from cosim.runs.run_options import RunOptions
 from cosim.scenario.sweep_cases import cases_from_text
 from cosim.studies.sweep_table import sweep_table
 from cosim.xy.xy_system import build_system
@@ -44,6 +45,11 @@ CRASH = "instance faulty_x crashed (SIGSEGV) in fmi2DoStep at t = 0.05 s"
 def cluster():
     with DaskBackend("local") as backend:
         yield backend
+
+
+#: a case that a test stops [s]: 2e6 steps, about 5 s through the compiled loop (1e5 steps took 0.23 s, and ended
+#: before the first progress came, when the long cases lasted 1000 s)
+LONG = 20000.0
 
 
 def faulty_text(fmu: Path, fault: str, duration: float) -> str:
@@ -68,7 +74,7 @@ def jobs_in(folder: Path, fmu_dir: Path, faulty_fmu: Path, out: Path) -> list[Ca
     crash = cases_from_text((folder / "faulty.yaml").read_text(), folder / "faulty.yaml")[0]
     jobs = []
     for case in [*cases[:2], crash, cases[2]]:
-        options = {"fmu_dir": str(fmus), "monolithic": False, "step_timeout": None, "fmi_log": False}
+        options = RunOptions(fmu_dir=str(fmus))
         identities = tuple(fmu_identity(i.name, i.fmu) for i in build_system(case, fmus).instances)
         out_dir = None
         if case.case_values:
@@ -101,8 +107,7 @@ def test_a_local_cluster_gives_the_local_pools_table_with_nothing_read_from_the_
     for ours, theirs in zip(remote, local):
         assert (ours.status, ours.reason, ours.metrics, ours.rows) == (theirs.status, theirs.reason, theirs.metrics,
                                                                        theirs.rows)
-    tables = [sweep_table([o.result(j) for o, j in zip(outcomes, jobs)]).drop(columns="wall_time_s")
-              for outcomes, jobs in ((remote, dask_jobs), (local, local_jobs))]
+    tables = [sweep_table(results).drop(columns="wall_time_s") for results in (remote, local)]
     pd.testing.assert_frame_equal(*tables)
     assert tables[0]["contour.mean"].notna().sum() == 3
 
@@ -122,11 +127,10 @@ def test_a_local_cluster_gives_the_local_pools_table_with_nothing_read_from_the_
 
 @pytest.mark.slow
 def test_a_stop_reaches_the_running_cases_and_starts_no_other(cluster, faulty_fmu, tmp_path):
-    # 1e7 steps: about 25 s through the compiled loop, which took 1e5 steps in 0.23 s, before any progress came
-    text = faulty_text(faulty_fmu, "none", 100000.0)
+    text = faulty_text(faulty_fmu, "none", LONG)
     scenario = cases_from_text(text, tmp_path / "long.yaml")[0]
     identity = (fmu_identity("faulty_x", faulty_fmu),)
-    jobs = [CaseJob(f"long {i}", scenario, {"fmu_dir": None}, identity) for i in range(3)]
+    jobs = [CaseJob(f"long {i}", scenario, RunOptions(), identity) for i in range(3)]
     stops = StopSignals()
 
     def report(event):
@@ -150,7 +154,7 @@ def test_one_case_server_per_worker_forks_its_cases_and_outlives_a_case_killed_f
 
     identity = (fmu_identity("faulty_x", faulty_fmu),)
     jobs = [CaseJob(name, cases_from_text(faulty_text(faulty_fmu, "none", duration), tmp_path / f"{name}.yaml")[0],
-                    {"fmu_dir": None}, identity) for name, duration in (("long", 1000.0), ("short", 0.2))]
+                    RunOptions(), identity) for name, duration in (("long", LONG), ("short", 0.2))]
     killed = []
 
     def report(event):
@@ -182,9 +186,9 @@ def test_a_running_scheduler_is_used_with_the_workers_it_has(cluster, faulty_fmu
         assert remote.workers == 2
         assert remote.describe() == f"the Dask scheduler {address} (2 worker threads)"
         assert remote.dashboard == cluster.dashboard
-        [outcome] = run_cases([CaseJob("short", scenario, {"fmu_dir": None}, (fmu_identity("faulty_x", faulty_fmu),))],
+        [outcome] = run_cases([CaseJob("short", scenario, RunOptions(), (fmu_identity("faulty_x", faulty_fmu),))],
                               remote, stops)
-    assert (outcome.status, outcome.rows, outcome.series["faulty_x.x"].iloc[-1]) == ("complete", 21,
+    assert (outcome.status, outcome.rows, outcome.results["faulty_x.x"].iloc[-1]) == ("complete", 21,
                                                                                     pytest.approx(0.2))
 
 
@@ -224,10 +228,10 @@ def test_a_job_whose_fmus_differ_but_share_a_file_name_is_refused(tmp_path, faul
     scenario = cases_from_text(faulty_text(faulty_fmu, "none", 0.2), tmp_path / "short.yaml")[0]
     identity = fmu_identity("faulty_x", faulty_fmu)
     other = {**identity, "instance": "faulty_y", "path": "/elsewhere/" + faulty_fmu.name, "sha256": "1" * 64}
-    same = CaseJob("k", scenario, {}, (identity, {**identity, "instance": "faulty_y"}))
+    same = CaseJob("k", scenario, RunOptions(), (identity, {**identity, "instance": "faulty_y"}))
     assert same.relocated(tmp_path).scenario.setup.instances[0].fmu == tmp_path / faulty_fmu.name
     with pytest.raises(CosimError, match="two FMUs of case k share a file name"):
-        CaseJob("k", scenario, {}, (identity, other)).relocated(tmp_path)
+        CaseJob("k", scenario, RunOptions(), (identity, other)).relocated(tmp_path)
 
 
 @pytest.mark.slow
@@ -266,7 +270,8 @@ def test_the_dask_bench_measures_every_figure(fmu_dir):
 @pytest.mark.slow
 def test_ctrl_c_to_the_terminals_group_stops_the_cases_of_a_local_cluster_and_leaves_no_process(faulty_fmu, tmp_path):
     """The workers left the terminal's process group: the command alone gets the SIGINT and stops the cases."""
-    (tmp_path / "long.yaml").write_text(faulty_text(faulty_fmu, "none", 1000.0) + "sweep: {duration: [1000, 1001]}\n")
+    (tmp_path / "long.yaml").write_text(faulty_text(faulty_fmu, "none", LONG)
+                                        + f"sweep: {{duration: [{LONG:g}, {LONG + 1:g}]}}\n")
     command = subprocess.Popen([sys.executable, "-m", "cosim", "run", "long.yaml", "--out", "out", "--dask", "local"],
                                cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                                start_new_session=True, env={**os.environ, "TMPDIR": str(tmp_path)})
@@ -278,7 +283,7 @@ def test_ctrl_c_to_the_terminals_group_stops_the_cases_of_a_local_cluster_and_le
     stdout, stderr = command.communicate(timeout=60)
     assert command.returncode == 130, stderr
     assert "Traceback" not in stderr
-    assert re.search(r"error: faulty_none\[duration=100[01]\]: run is PARTIAL: interrupted by the user \(SIGINT\) at "
+    assert re.search(r"error: faulty_none\[duration=2000[01]\]: run is PARTIAL: interrupted by the user \(SIGINT\) at "
                      r"t = [\d.]+ s", stderr)
     assert "wrote out/sweep.csv" in stdout
     deadline = time.monotonic() + 1.0      # the processes left get 1 s to end; polled, so none left is seen at once

@@ -9,6 +9,7 @@ import pickle
 import signal
 import subprocess
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import pandas as pd
@@ -21,6 +22,7 @@ from cosim.processes.executor import CaseEvent, run_cases
 from cosim.processes.local_pool import LocalPool
 from cosim.processes.stop_signals import StopSignals
 from cosim.runs.manifest import fmu_identity
+from cosim.runs.run_options import RunOptions
 from cosim.scenario.scenario_loader import load_scenario
 from cosim.scenario.settings import with_overrides, with_stage_parameters
 from cosim.studies.progress_bars import StudyProgress, wanted
@@ -48,7 +50,7 @@ def _table(folder: Path) -> pd.DataFrame:
 def _jobs(fmu_dir, count=2, duration=0.01):
     scenario = with_overrides(load_scenario(SCENARIOS / "paper_circle.yaml"), duration=duration)
     fmus = tuple(fmu_identity(i.name, i.fmu) for i in build_system(scenario, fmu_dir).instances)
-    return [CaseJob(f"case {k}", scenario, {"monolithic": False, "fmu_dir": str(fmu_dir)}, fmus) for k in range(count)]
+    return [CaseJob(f"case {k}", scenario, RunOptions(fmu_dir=str(fmu_dir)), fmus) for k in range(count)]
 
 
 @pytest.mark.slow
@@ -157,12 +159,12 @@ def test_a_case_is_keyed_by_what_it_computes_not_by_where_its_fmus_lie(fmu_dir, 
     assert case_key(moved) == case_key(job)
     changed = CaseJob(job.key, with_stage_parameters(job.scenario, {"x.Fc": 0.2}), job.options, job.fmus)
     assert case_key(changed) != case_key(job)
-    logged = CaseJob(job.key, job.scenario, {**job.options, "fmi_log": True, "step_timeout": 5.0}, job.fmus)
+    logged = CaseJob(job.key, job.scenario, replace(job.options, fmi_log=True, step_timeout=5.0), job.fmus)
     assert case_key(logged) == case_key(job)
     # --no-figures is keyed when given (that case's folder has no figures), and an earlier run's key, made before
     # the option existed, is the same as a run's with its default
-    assert "no_figures" not in job.options
-    drawn, numbers = (CaseJob(job.key, job.scenario, {**job.options, "no_figures": given}, job.fmus)
+    assert "no_figures" not in job.options.keyed()
+    drawn, numbers = (CaseJob(job.key, job.scenario, replace(job.options, no_figures=given), job.fmus)
                       for given in (False, True))
     assert case_key(drawn) == case_key(job) != case_key(numbers)
 
@@ -175,7 +177,7 @@ def test_the_forkserver_preloads_what_more_cases_need_than_there_are_workers(tmp
 
     def jobs(n: int, monolithic: bool = False, files: bool = True, figures: bool = True) -> list[CaseJob]:
         return [CaseJob(f"{'monolithic' if monolithic else 'cosim'} {k}", scenario,
-                        {"monolithic": monolithic, "no_figures": not figures}, out_dir=tmp_path if files else None)
+                        RunOptions(monolithic=monolithic, no_figures=not figures), out_dir=tmp_path if files else None)
                 for k in range(n)]
 
     base = ["cosim.processes.local_pool", "pandas", "pyarrow.parquet"]
@@ -226,7 +228,7 @@ def test_outcomes_come_in_the_jobs_order_and_a_killed_case_process_is_a_partial_
     assert [o.key for o in outcomes] == ["case 0", "case 1", "case 2"]
     assert [o.status for o in outcomes] == ["complete", "partial", "complete"]
     assert outcomes[1].reason == "the case's process was killed by SIGKILL before it reported an outcome"
-    assert outcomes[0].rows == outcomes[2].rows == 5001 and outcomes[0].series["time"].iloc[-1] == pytest.approx(1.0)
+    assert outcomes[0].rows == outcomes[2].rows == 5001 and outcomes[0].results["time"].iloc[-1] == pytest.approx(1.0)
     kinds = [e.kind for e in events if e.key == "case 0"]
     assert kinds[0] == "started" and kinds[-1] == "finished" and "progress" in kinds
 

@@ -5,8 +5,9 @@ import os
 
 from conftest import SCENARIOS
 
-from cosim.runs.cosimulation import simulate_monolithic, write_results
 from cosim.runs.in_child import in_child
+from cosim.runs.monolithic_run import simulate_monolithic
+from cosim.runs.run_files import write_results
 from cosim.scenario.scenario_loader import load_scenario
 from cosim.scenario.settings import with_overrides
 
@@ -31,7 +32,7 @@ def test_figures_drawn_in_a_child_are_the_files_drawn_here(tmp_path):
 
 
 def test_a_failing_child_leaves_the_figures_to_this_process(tmp_path, monkeypatch):
-    import cosim.runs.cosimulation as run
+    import cosim.runs.run_files as run
 
     monkeypatch.setattr(run, "in_child", lambda work: lambda: False)     # as a child that died
     result = simulate_monolithic(with_overrides(load_scenario(SCENARIOS / "paper_circle.yaml"), duration=0.05))
@@ -41,7 +42,7 @@ def test_a_failing_child_leaves_the_figures_to_this_process(tmp_path, monkeypatc
 
 def test_the_child_draws_the_axes_figure_while_this_process_writes_the_files_and_the_contour(tmp_path, monkeypatch):
     """The longer figure (axes) beside the files and the shorter one (contour): on two cores, the longer half."""
-    import cosim.runs.cosimulation as run
+    import cosim.runs.run_files as run
 
     children = []
     monkeypatch.setattr(run, "in_child", lambda work: children.append(work) or (lambda: True))   # not run yet

@@ -22,7 +22,9 @@ from cosim.master.algorithms.fixed_step import GaussSeidel, make_algorithm
 from cosim.master.execution import Execution
 from cosim.master.observers import RecordingObserver
 from cosim.master.system_spec import SystemSpec
-from cosim.runs.cosimulation import simulate, simulate_monolithic, write_results
+from cosim.runs.cosimulation import simulate
+from cosim.runs.monolithic_run import simulate_monolithic
+from cosim.runs.run_files import write_results
 from cosim.scenario.scenario_loader import load_scenario
 from cosim.scenario.settings import with_overrides
 from cosim.studies.compare import differences
@@ -113,7 +115,7 @@ def test_error_control_meets_its_tolerance_with_fewer_steps_than_a_fixed_step(fm
     control = StepControl(rtol=1e-3, atol=1e-3, min_step=2.5e-5, max_step=6.4e-4)
     run = simulate(dataclasses.replace(scenario, step_control=control), fmu_dir)
     assert run.status == "complete"
-    log = run.step_log
+    log = run.step_log.to_dataframe()
     reference = simulate_monolithic(scenario, REFERENCE, times=run.results["time"].to_numpy()).results
     error = max(e[0] for e in differences(run.results, reference, POSITIONS).values())
     assert error < 1.53e-4 * 1.1                     # measured 1.53e-4 (10 % margin); the tolerance asked is local

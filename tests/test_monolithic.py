@@ -11,7 +11,8 @@ from fmpy import read_model_description
 from cosim.master.algorithms.events import regular_grid
 from cosim.master.system_spec import SystemSpec
 from cosim.models.signals import Step
-from cosim.runs.cosimulation import simulate, simulate_monolithic
+from cosim.runs.cosimulation import simulate
+from cosim.runs.monolithic_run import simulate_monolithic
 from cosim.scenario.scenario_loader import load_scenario
 from cosim.scenario.settings import with_overrides, with_stage_parameters
 from cosim.xy import monolithic

@@ -8,7 +8,8 @@ import pytest
 from conftest import SCENARIOS
 
 from cosim.master.parameters import check_parameters
-from cosim.runs.cosimulation import simulate, simulate_monolithic
+from cosim.runs.cosimulation import simulate
+from cosim.runs.monolithic_run import simulate_monolithic
 from cosim.scenario.scenario_loader import load_scenario
 from cosim.scenario.settings import with_overrides
 from cosim.xy.xy_system import build_system

@@ -233,14 +233,14 @@ def test_a_sweep_is_checked_whole_before_any_case_runs_and_names_the_bad_case(fm
 
 
 def test_sweep_cases_that_print_alike_are_numbered_and_the_table_has_the_swept_values(tmp_path):
-    from cosim.runs.cosimulation import RunResult
+    from cosim.runs.run_result import RunResult
     from cosim.scenario.sweep_cases import load_cases
     from cosim.studies.sweep_table import sweep_table
 
     path = _write(tmp_path, MINIMAL + "sweep:\n  disturbances.x: [{kind: constant, value: 0}, {kind: constant, value: 10}]\n")
     cases = load_cases(path)
     assert [c.name for c in cases] == ["s[disturbances.x=constant,#1]", "s[disturbances.x=constant,#2]"]
-    results = [RunResult(c, None, None, "complete", None, 0.0) for c in cases]
+    results = [RunResult(c, "complete") for c in cases]
     table = sweep_table(results)
     assert list(table["disturbances.x"]) == ["constant", "constant"] and list(table["case"]) == [c.name for c in cases]
 

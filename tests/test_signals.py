@@ -10,7 +10,8 @@ from conftest import SCENARIOS
 from cosim.errors import ScenarioError
 from cosim.master.algorithms.events import schedule
 from cosim.models.signals import Chirp, Constant, Noise, Product, Ramp, Sinusoid, Square, Step, Sum, Table, Triangle
-from cosim.runs.cosimulation import simulate, simulate_monolithic
+from cosim.runs.cosimulation import simulate
+from cosim.runs.monolithic_run import simulate_monolithic
 from cosim.scenario.scenario_loader import load_scenario
 from cosim.scenario.settings import with_overrides
 

@@ -331,10 +331,17 @@ def test_a_study_case_is_supervised_too(faulty_fmu, tmp_path):
 
 
 def test_a_divergence_in_the_worker_is_still_a_divergence_with_its_facts():
-    from cosim.errors import SimulationDiverged
-    from cosim.processes.supervised_worker import portable, rebuilt
+    """Every error pickles as itself (a worker's result carries its error home): a divergence keeps its facts, an
+    interruption its exit code, a scenario error its key."""
+    import pickle
 
-    error = rebuilt(portable(SimulationDiverged(0.06, "faulty_x.x", float("nan"), 1e6)))
+    from cosim.errors import RunInterrupted, ScenarioError, SimulationDiverged
+
+    error = pickle.loads(pickle.dumps(SimulationDiverged(0.06, "faulty_x.x", float("nan"), 1e6)))
+    interrupted = pickle.loads(pickle.dumps(RunInterrupted("stopped by SIGTERM", 143)))
+    assert (type(interrupted), str(interrupted), interrupted.exit_code) == (RunInterrupted, "stopped by SIGTERM", 143)
+    scenario = pickle.loads(pickle.dumps(ScenarioError("s.yaml", "stage.Kx", "unknown key", 7, 9)))
+    assert (scenario.key, scenario.line, str(scenario)) == ("stage.Kx", 7, "s.yaml: line 7, column 9: stage.Kx: unknown key")
     assert isinstance(error, SimulationDiverged) and (error.time, error.signal, error.limit) == (0.06, "faulty_x.x",
                                                                                                  1e6)
     assert str(error) == "simulation diverged at t = 0.06 s: faulty_x.x = nan (|value| > 1e+06 or not finite)"

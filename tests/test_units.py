@@ -18,7 +18,8 @@ from cosim.atomic_files import write_parquet_chunks
 from cosim.errors import FmuError
 from cosim.fmu_build import FMU_SOURCES, FmuSource, _check_names, build_fmu, fmu_path
 from cosim.master.series import FrameSeries
-from cosim.runs.cosimulation import simulate, write_results
+from cosim.runs.cosimulation import simulate
+from cosim.runs.run_files import write_results
 from cosim.scenario.scenario_loader import load_scenario
 from cosim.scenario.settings import with_overrides
 
@@ -150,7 +151,7 @@ record: [a.x.velocity, b.x.position]
                                                    ("csv_trajectory.yaml", "controller_y.integral")])
 def test_the_monolithic_run_s_parquet_carries_the_units_the_fmus_declare(fmu_dir, tmp_path, scenario_file, record):
     """The monolithic model reads no FMU: its units come from the tables the FMUs are built from."""
-    from cosim.runs.cosimulation import simulate_monolithic
+    from cosim.runs.monolithic_run import simulate_monolithic
 
     scenario = load_scenario(SCENARIOS / scenario_file)
     scenario = with_overrides(scenario, duration=0.01, record=(*scenario.record, record))

@@ -139,6 +139,11 @@ class OutputInterval:
         return self.recorder.rows
 
 
+def thinned(recorder: Recorder, interval: float | None) -> Recorder:
+    """``recorder`` behind an ``OutputInterval`` of ``interval`` (None: every communication point)."""
+    return recorder if interval is None else OutputInterval(recorder, interval)
+
+
 class CsvStreamObserver:
     """Writes each communication point to ``path`` as it comes.
 

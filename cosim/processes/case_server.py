@@ -16,7 +16,7 @@ for each case the task makes a socket pair and passes one end over it
 (``SCM_RIGHTS``), so any number of task threads can talk to one server and no
 socket file is needed.  On a case's socket the task sends ``(job, folder)``;
 the server forks the child there (in ``folder``), which sends ``("started",)``,
-``("progress", t)`` and ``("outcome", CaseOutcome)`` on the same socket; once
+``("progress", t)`` and ``("outcome", RunResult)`` on the same socket; once
 the child has ended, the server sends ``("exited", code)`` (its exit code, or
 minus the signal that killed it) and closes it.  The task may send
 ``("signal", signum)``: the server passes it to the child (``SIGKILL``: to the

@@ -6,7 +6,7 @@ tcp://HOST:8786`` uses a running scheduler and the workers it has.  Either
 way a case runs as on the local pool (``dask_task.run_task``: a supervised
 case process forked by the worker's case server, which the backend starts on
 each worker as soon as it is connected) and comes back as the same
-``CaseOutcome``, so a study's table is the same.
+``RunResult``, so a study's table is the same.
 
 Nothing travels by path: the FMUs go to the cluster once per study as data
 keyed by their SHA-256 (``cosim-fmu-<sha256>``, moved between workers by
@@ -34,11 +34,12 @@ from pathlib import Path
 from typing import Any, Iterator, Sequence
 
 from cosim.errors import CosimError
-from cosim.processes.case_job import CaseJob, CaseOutcome
+from cosim.processes.case_job import CaseJob, failed
 from cosim.processes.dask_task import leave_terminal_group, run_task, start_case_server
 from cosim.processes.executor import DASK_LOCAL_WORKERS, CaseEvent, Report
 from cosim.processes.stop_signals import StopSignals
 from cosim.runs.manifest import sha256_bytes
+from cosim.runs.run_result import RunResult
 
 #: how long to wait for a scheduler to answer, and for a scheduler with no worker to get one [s]
 CONNECT_TIMEOUT = 30.0
@@ -108,7 +109,7 @@ class DaskBackend:
             return f"a Dask LocalCluster of {self.workers} worker process{'es' if self.workers != 1 else ''}"
         return f"the Dask scheduler {self.address} ({self.workers} worker thread{'s' if self.workers != 1 else ''})"
 
-    def run(self, jobs: Sequence[CaseJob], stops: StopSignals, report: Report) -> Iterator[CaseOutcome]:
+    def run(self, jobs: Sequence[CaseJob], stops: StopSignals, report: Report) -> Iterator[RunResult]:
         from distributed import Variable, wait
         from distributed.client import FuturesCancelledError
 
@@ -176,16 +177,14 @@ def _relay(events: queue.SimpleQueue, report: Report, ended: set[str]) -> None:
             report(CaseEvent(kind, key, time=time[0] if time else None))
 
 
-def _collected(future: Any, job: CaseJob) -> CaseOutcome:
+def _collected(future: Any, job: CaseJob) -> RunResult:
     """The outcome of a finished task, its files written into the job's ``out_dir``; a task that failed (the
     worker could not run it) is a partial case naming why."""
     if future.status == "error":
         error = future.exception()
-        return CaseOutcome(job.key, "partial", f"the Dask task of the case failed: {type(error).__name__}: {error}",
-                           0.0)
+        return failed(job, f"the Dask task of the case failed: {type(error).__name__}: {error}")
     if future.status != "finished":             # its worker died, with the FMUs it held
-        return CaseOutcome(job.key, "partial", f"the Dask task of the case was {future.status} (its worker was lost)",
-                           0.0)
+        return failed(job, f"the Dask task of the case was {future.status} (its worker was lost)")
     outcome, files = future.result()
     if job.out_dir is not None:
         written = []

@@ -29,10 +29,11 @@ import time
 from pathlib import Path
 
 from cosim.errors import CosimError
-from cosim.processes.case_job import NOT_RUN, CaseJob, CaseOutcome
+from cosim.processes.case_job import CaseJob, failed, not_run
 from cosim.processes.case_server import CaseServer
 from cosim.processes.local_pool import STOP_GRACE, ended_without_outcome
 from cosim.processes.stop_signals import REASONS
+from cosim.runs.run_result import RunResult
 
 #: the folder of the worker's local directory that holds the FMUs it was sent, each named by its SHA-256
 CACHE = "cosim-fmus"
@@ -44,8 +45,8 @@ _server: CaseServer | None = None
 _server_lock = threading.Lock()
 
 
-def run_task(job: CaseJob, fmus: dict[str, bytes], stop: str, topic: str) -> tuple[CaseOutcome, dict[str, bytes]]:
-    """Run ``job`` on this Dask worker: its outcome, and the bytes of the files it wrote (by their path relative to
+def run_task(job: CaseJob, fmus: dict[str, bytes], stop: str, topic: str) -> tuple[RunResult, dict[str, bytes]]:
+    """Run ``job`` on this Dask worker: its result, and the bytes of the files it wrote (by their path relative to
     its folder) when the job has an ``out_dir``.  ``fmus``: each FMU's bytes by SHA-256; ``stop``: the name of the
     study's stop variable (0, or the signal to stop with); ``topic``: where the events go."""
     from distributed import Variable, get_worker
@@ -119,14 +120,14 @@ def start_case_server() -> int:
     return case_server().process.pid
 
 
-def _supervise(job: CaseJob, folder: Path, send, stop_variable) -> CaseOutcome:
+def _supervise(job: CaseJob, folder: Path, send, stop_variable) -> RunResult:
     """Run the job as a case of the worker's case server in ``folder``: relay its messages, pass a stop on, take
     its outcome."""
     try:
         conn = case_server().open()
         conn.send((job, str(folder)))
     except OSError as exc:                          # the server died just now
-        return CaseOutcome(job.key, "partial", f"the worker's case server is gone: {exc}", 0.0)
+        return failed(job, f"the worker's case server is gone: {exc}")
     outcome, code, started, stopped_at, asked, signum = None, None, False, None, 0.0, 0
     try:
         while True:
@@ -159,9 +160,8 @@ def _supervise(job: CaseJob, folder: Path, send, stop_variable) -> CaseOutcome:
     if stopped_at is not None:
         return _not_run(job, signum)
     if code is None:
-        return CaseOutcome(job.key, "partial", "the worker's case server ended before the case reported an outcome",
-                           0.0)
-    return ended_without_outcome(job.key, code)
+        return failed(job, "the worker's case server ended before the case reported an outcome")
+    return ended_without_outcome(job, code)
 
 
 def _send(conn, message: tuple) -> None:
@@ -179,6 +179,6 @@ def _stop_signal(variable) -> int:
         return signal.SIGTERM
 
 
-def _not_run(job: CaseJob, signum: int) -> CaseOutcome:
-    return CaseOutcome(job.key, NOT_RUN, f"{REASONS.get(signum, 'stopped')} before the case started", 0.0)
+def _not_run(job: CaseJob, signum: int) -> RunResult:
+    return not_run(job, f"{REASONS.get(signum, 'stopped')} before the case started")
 

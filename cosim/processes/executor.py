@@ -4,7 +4,7 @@ A study (a sweep, ``cosim compare``'s steps and couplings, ``cosim report``'s
 runs) makes a ``CaseJob`` per case and calls ``run_cases``.  A *backend* runs
 the jobs, at most ``workers`` at once, each in a process of its own that runs
 ``case_job.run_case`` (a supervised run, as ``cosim run``), and yields each
-``CaseOutcome`` as it ends.  ``LocalPool`` (``local_pool.py``) is the default:
+``RunResult`` as it ends.  ``LocalPool`` (``local_pool.py``) is the default:
 processes on this machine.  Another backend (Dask) implements the same
 ``Backend`` protocol; ``/work/notes/executor_contract.md`` and the README say
 what it must keep.
@@ -25,8 +25,9 @@ from typing import TYPE_CHECKING, Callable, Iterator, Protocol, Sequence
 from cosim.errors import CosimError
 
 if TYPE_CHECKING:                  # annotations only: the CLI builds its help from this module without pandas
-    from cosim.processes.case_job import CaseJob, CaseOutcome
+    from cosim.processes.case_job import CaseJob
     from cosim.processes.stop_signals import StopSignals
+    from cosim.runs.run_result import RunResult
 
 #: the worker processes of a Dask LocalCluster (``--dask local``) without ``--workers``
 DASK_LOCAL_WORKERS = 2
@@ -40,7 +41,7 @@ class CaseEvent:
     kind: str
     key: str
     time: float | None = None
-    outcome: CaseOutcome | None = None
+    outcome: RunResult | None = None
 
 
 Report = Callable[[CaseEvent], None]
@@ -55,7 +56,7 @@ class Backend(Protocol):
     def describe(self) -> str:
         """One line for the user: where the cases run (``2 local worker processes``)."""
 
-    def run(self, jobs: Sequence[CaseJob], stops: StopSignals, report: Report) -> Iterator[CaseOutcome]:
+    def run(self, jobs: Sequence[CaseJob], stops: StopSignals, report: Report) -> Iterator[RunResult]:
         """Run the jobs (at most ``workers`` at once, in the given order of starting), yielding each outcome as it
         ends, once per job started.  Reports "started" and "progress" events (``report`` is called in the calling
         thread).  Once ``stops.received`` is set: start no further job, pass the signal on to the running ones
@@ -78,13 +79,13 @@ def check_workers(workers: int) -> int:
 
 
 def run_cases(jobs: Sequence[CaseJob], backend: Backend, stops: StopSignals, report: Report = lambda _: None,
-              reuse: Callable[[CaseJob], CaseOutcome | None] = lambda _: None) -> list[CaseOutcome]:
+              reuse: Callable[[CaseJob], RunResult | None] = lambda _: None) -> list[RunResult]:
     """Every job's outcome, in the jobs' order: taken from ``reuse`` (an earlier run's, see ``resume``) when it gives
     one, else run on ``backend``.  Jobs that never started (a signal came first) have none."""
     keys = [job.key for job in jobs]
     if len(set(keys)) < len(keys):
         raise CosimError(f"cases with the same name: {sorted({k for k in keys if keys.count(k) > 1})}")
-    outcomes: dict[str, CaseOutcome] = {}
+    outcomes: dict[str, RunResult] = {}
     to_run = []
     for job in jobs:
         earlier = reuse(job)

@@ -33,19 +33,19 @@ from typing import Iterator, Sequence
 from cosim.errors import CosimError
 from cosim.processes.case_job import (
     DRAWING_IMPORTS,
-    NOT_RUN,
     SOLVING_IMPORTS,
     STEPPING_IMPORTS,
     WRITING_IMPORTS,
     CaseJob,
-    CaseOutcome,
-    draws,
+    failed,
+    not_run,
     run_case,
 )
 from cosim.processes.executor import CaseEvent, Report
 from cosim.processes.stop_signals import StopSignals
 from cosim.processes.supervised_worker import die_with
 from cosim.processes.supervisor import KILL_AFTER
+from cosim.runs.run_result import RunResult
 
 #: how often a case reports the simulated time it reached [s]
 PROGRESS_EVERY = 0.25
@@ -72,13 +72,13 @@ def forkserver_preload(jobs: Sequence[CaseJob], workers: int) -> list[str]:
     imports delay every case's start, while the cases' own imports run side by side on the workers, so they pay
     only once a worker runs two such cases or more (a 2-case study on 2 workers came out 1.13x slower with pyplot
     preloaded; 3 cases on 2 workers 0.89x the wall time, 8 cases 0.82x).  A case that writes its files with figures
-    is counted as drawing (``draws``): it does unless its system lacks the built-in figures' columns.  The
+    is counted as drawing (``CaseJob.draws``): it does unless its system lacks the built-in figures' columns.  The
     forkserver is started once per process: the first study's needs decide for the later ones."""
-    solved = sum(bool(job.options.get("monolithic")) for job in jobs)
+    solved = sum(job.options.monolithic for job in jobs)
     modules = list(POOL_IMPORTS)
     if solved < len(jobs):
         modules += STEPPING_IMPORTS
-    if sum(draws(job) for job in jobs) > workers:
+    if sum(job.draws for job in jobs) > workers:
         modules += DRAWING_IMPORTS
     if solved > workers:
         modules += SOLVING_IMPORTS
@@ -115,7 +115,7 @@ def _start_forkserver(preload: list[str]) -> None:
 
 def case_process(job: CaseJob, conn: multiprocessing.connection.Connection) -> None:
     """The body of one case's process (a Dask backend can start it the same way): run the job, send
-    ``("started",)``, ``("progress", t)`` and last ``("outcome", CaseOutcome)`` through ``conn``.
+    ``("started",)``, ``("progress", t)`` and last ``("outcome", RunResult)`` through ``conn``.
 
     It dies with the process that made it (the forkserver, which ends with the command)."""
     with StopSignals() as stops:               # first: a stop passed on at once is noted, not a KeyboardInterrupt
@@ -134,7 +134,7 @@ def case_process(job: CaseJob, conn: multiprocessing.connection.Connection) -> N
             outcome = run_case(job, stops, on_time)
         except BaseException as exc:           # a bug of ours: the case is partial, the study goes on
             traceback.print_exc()
-            outcome = CaseOutcome(job.key, "partial", f"the case's process failed: {type(exc).__name__}: {exc}", 0.0)
+            outcome = failed(job, f"the case's process failed: {type(exc).__name__}: {exc}")
         conn.send(("outcome", outcome))
         conn.close()
 
@@ -144,7 +144,7 @@ class _Running:
     job: CaseJob
     process: multiprocessing.process.BaseProcess
     conn: multiprocessing.connection.Connection
-    outcome: CaseOutcome | None = None
+    outcome: RunResult | None = None
     stop_sent: float | None = None
 
 
@@ -157,7 +157,7 @@ class LocalPool:
     def describe(self) -> str:
         return f"{self.workers} local worker process{'es' if self.workers != 1 else ''}"
 
-    def run(self, jobs: Sequence[CaseJob], stops: StopSignals, report: Report) -> Iterator[CaseOutcome]:
+    def run(self, jobs: Sequence[CaseJob], stops: StopSignals, report: Report) -> Iterator[RunResult]:
         context = _context(forkserver_preload(jobs, self.workers))
         waiting = deque(jobs)
         running: dict[int, _Running] = {}              # by the process's sentinel
@@ -225,19 +225,19 @@ class LocalPool:
         case.process.join()
 
     @staticmethod
-    def _ended(case: _Running, stops: StopSignals) -> CaseOutcome:
+    def _ended(case: _Running, stops: StopSignals) -> RunResult:
         case.process.join()
         case.conn.close()
         if case.outcome is not None:
             return case.outcome
         if stops.received is not None:
-            return CaseOutcome(case.job.key, NOT_RUN, f"{stops.reason} before the case started", 0.0)
-        return ended_without_outcome(case.job.key, case.process.exitcode)
+            return not_run(case.job, f"{stops.reason} before the case started")
+        return ended_without_outcome(case.job, case.process.exitcode)
 
 
-def ended_without_outcome(key: str, code: int | None) -> CaseOutcome:
+def ended_without_outcome(job: CaseJob, code: int | None) -> RunResult:
     """A case whose process ended (``code``: its exit code, or minus the signal that killed it, as both
     multiprocessing and subprocess give it) before it sent an outcome: partial, naming how it ended."""
     how = (f"was killed by {signal.Signals(-code).name}" if code is not None and code < 0
            else f"ended with exit code {code}")
-    return CaseOutcome(key, "partial", f"the case's process {how} before it reported an outcome", 0.0)
+    return failed(job, f"the case's process {how} before it reported an outcome")

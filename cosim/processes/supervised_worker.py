@@ -11,7 +11,7 @@ its supervisor.
 It records into a ``BlockRecorder`` (every row survives the worker), announces
 every FMI call in the shared ``Heartbeat``, extracts the FMUs under a
 temporary folder that the supervisor removes, and ends by writing its
-``Outcome`` to a file and leaving with ``os._exit``.
+result (``RunResult``, without its rows) to a file and leaving with ``os._exit``.
 """
 from __future__ import annotations
 
@@ -25,14 +25,15 @@ import traceback
 from pathlib import Path
 from typing import NoReturn
 
-from cosim.errors import CosimError, ResultsNotWritten, RunInterrupted, SimulationDiverged
+from cosim.errors import CosimError
 from cosim.master.block_recorder import BlockRecorder
 from cosim.master.fmi.fmu_loader import FmuLoader
 from cosim.master.fmi.fmu_log import FmuLog
 from cosim.master.fmi.heartbeat import Heartbeat
 from cosim.master.texts import TextTable
 from cosim.processes.stop_signals import EXIT_CODES, REASONS
-from cosim.runs.cosimulation import StopRequests, cosimulate, expected_rows
+from cosim.runs.cosimulation import cosimulate, expected_rows
+from cosim.runs.stop_requests import StopRequests
 from cosim.scenario.settings import Scenario
 
 #: the supervisor asks for a stop with this signal, the reason's signal in ``Heartbeat.stop``
@@ -70,10 +71,9 @@ def run_worker(scenario: Scenario, fmu_dir: Path | None, files: WorkerFiles, hea
         fmu_log = FmuLog(files.fmu_log, heartbeat, files.log_calls)
         try:
             loader = FmuLoader(heartbeat, fmu_log, scenario.limits.fmu_unpacked_bytes)
-            outcome = cosimulate(scenario, fmu_dir, recorder, loader, stop, TextTable(files.texts))
-            message = {"outcome": dataclasses.replace(outcome, error=None), "error": portable(outcome.error)}
+            message = {"result": cosimulate(scenario, fmu_dir, recorder, loader, stop, TextTable(files.texts))}
         except CosimError as exc:
-            message = {"raised": portable(exc)}
+            message = {"raised": exc.detached()}
         fmu_log.close()
         _write(files.outcome, message)
     except BaseException as exc:           # a bug of ours: the supervisor reports it, with the rows so far
@@ -94,32 +94,6 @@ def die_with(parent: int) -> None:
     libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
     if os.getppid() != parent:              # it died before the request was made
         os._exit(1)
-
-
-def portable(error: CosimError | None) -> tuple[str, str, int, dict] | None:
-    """An error as plain data (CosimError subclasses need not be picklable); a divergence keeps its facts."""
-    if error is None:
-        return None
-    facts = ({key: getattr(error, key) for key in ("time", "signal", "value", "limit")}
-             if isinstance(error, SimulationDiverged) else {})
-    return type(error).__name__, str(error), error.exit_code, facts
-
-
-def rebuilt(error: tuple[str, str, int, dict] | None, interrupt_exit_code: int = 130) -> CosimError | None:
-    """The error the worker reported, as one of the same kind (the studies tell a divergence from a failure)
-    that the command line reports with the same exit code."""
-    if error is None:
-        return None
-    kind, message, exit_code, facts = error
-    if kind == RunInterrupted.__name__:
-        return RunInterrupted(message, interrupt_exit_code)
-    if kind == ResultsNotWritten.__name__:
-        return ResultsNotWritten(message)
-    if kind == SimulationDiverged.__name__:
-        return SimulationDiverged(**facts)
-    rebuilt_error = CosimError(message)
-    rebuilt_error.exit_code = exit_code
-    return rebuilt_error
 
 
 def _write(path: Path, message: dict) -> None:

@@ -18,7 +18,6 @@ block file: a dead worker's run is partial with the reason, for example
 """
 from __future__ import annotations
 
-import dataclasses
 import os
 import select
 import shutil
@@ -34,10 +33,12 @@ from typing import Callable
 from cosim.errors import CosimError, RunCrashed, RunInterrupted
 from cosim.master.block_recorder import RecordedBlock
 from cosim.master.fmi.heartbeat import CallSite, Heartbeat
+from cosim.master.series import as_series
 from cosim.master.texts import read_texts
 from cosim.processes.stop_signals import StopSignals
-from cosim.processes.supervised_worker import STOP_REQUEST, WorkerFiles, read_message, rebuilt, run_worker
-from cosim.runs.cosimulation import Outcome, RunResult, described_columns, result_of, run_details
+from cosim.processes.supervised_worker import STOP_REQUEST, WorkerFiles, read_message, run_worker
+from cosim.runs.cosimulation import described_columns, run_details, with_recorded_rows
+from cosim.runs.run_result import PARTIAL, RunResult
 from cosim.scenario.settings import Scenario
 
 POLL = 0.1
@@ -159,34 +160,36 @@ def _result(scenario: Scenario, fmu_dir: Path | None, ending: _Ending, files: Wo
             stops: StopSignals) -> RunResult:
     message = read_message(files.outcome) if os.WIFEXITED(ending.status) else None
     if message is not None and "raised" in message:
-        raise rebuilt(message["raised"])
+        raise message["raised"]
     rows = RecordedBlock(files.block) if files.block.exists() else None
     texts = read_texts(files.texts)
-    if message is not None and "outcome" in message:
-        outcome: Outcome = message["outcome"]
-        outcome.error = rebuilt(message["error"], stops.exit_code)
-        return _kept(scenario, outcome, rows, stops, texts)
+    if message is not None and "result" in message:
+        result: RunResult = message["result"]
+        if isinstance(result.error, RunInterrupted):          # the worker stopped for the signal noted here
+            result.error.exit_code = stops.exit_code
+        return _kept(result, rows, stops, texts)
     reason = _death(ending, message)
     error: CosimError = (RunInterrupted(f"{stops.reason}; {reason}", stops.exit_code)
                          if stops.received is not None else RunCrashed(reason))
     stepped = ending.site is not None and ending.site.time > 0          # a step at t > 0 began: one ended
     units, text_columns = described_columns(scenario, fmu_dir, rows.columns if rows is not None else ())
-    outcome = Outcome("partial", str(error), error, ending.wall_time, run_details(scenario), None, {}, int(stepped),
-                      units, text_columns)
-    return _kept(scenario, outcome, rows, stops, texts)
+    result = RunResult(scenario, PARTIAL, str(error), ending.wall_time, error,
+                       details={**run_details(scenario), "fmi_calls": {}}, units=units, text_columns=text_columns,
+                       ticks=int(stepped))
+    return _kept(result, rows, stops, texts)
 
 
-def _kept(scenario: Scenario, outcome: Outcome, block: RecordedBlock | None, stops: StopSignals,
-          texts: list[str]) -> RunResult:
-    """The result; an error instead when nothing is worth writing (no row, or interrupted before a step)."""
+def _kept(result: RunResult, block: RecordedBlock | None, stops: StopSignals, texts: list[str]) -> RunResult:
+    """The result with its rows; an error instead when nothing is worth writing (no row, or interrupted before a
+    step)."""
     rows = 0 if block is None else block.rows
-    if isinstance(outcome.error, RunInterrupted) and (rows == 0 or outcome.ticks == 0):
+    if isinstance(result.error, RunInterrupted) and (rows == 0 or result.ticks == 0):
         raise RunInterrupted(f"{stops.reason} before the first step: nothing was written", stops.exit_code)
-    if outcome.error is not None and rows == 0:
-        error = RunCrashed(f"{outcome.error}; nothing was written")
-        error.exit_code = outcome.error.exit_code
+    if result.error is not None and rows == 0:
+        error = RunCrashed(f"{result.error}; nothing was written")
+        error.exit_code = result.error.exit_code
         raise error
-    return result_of(scenario, outcome, block, texts)
+    return with_recorded_rows(result, block, texts)
 
 
 def _death(ending: _Ending, message: dict | None) -> str:
@@ -212,7 +215,7 @@ def simulate_or_stop(scenario: Scenario, fmu_dir: Path | None) -> RunResult:
     or hung FMU makes the case partial; an interruption by the user stops the whole study instead."""
     with StopSignals() as stops, tempfile.TemporaryDirectory(prefix="cosim_case_") as workdir:
         result = run_supervised(scenario, fmu_dir, Path(workdir), stops, scenario.step_timeout)
-        result = dataclasses.replace(result, series=result.results)       # the rows, before their folder goes
+        result.series = as_series(result.results)       # the rows in memory, before their folder goes
     if isinstance(result.error, RunInterrupted):
         raise result.error
     return result

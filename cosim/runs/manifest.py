@@ -10,7 +10,6 @@ repeats a run from it (``cosim.runs.rerun``).
 """
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import datetime
 import functools
@@ -24,16 +23,18 @@ import subprocess
 import sys
 import zipfile
 from pathlib import Path
-from typing import Any
+from typing import Any, Sequence
 from xml.etree import ElementTree
 
+import numpy as np
+
+from cosim.master.system_spec import SystemSpec
+from cosim.runs.run_options import RunOptions
 from cosim.scenario.settings import Scenario
 from cosim.xy.xy_system import build_system
 
 #: the distributions whose versions a manifest records
 PACKAGES = ("fmpy", "pythonfmu", "numpy", "scipy", "pandas")
-#: the ``cosim run`` options that change the scenario file's settings (``cli._overridden``), and ``--fmu-dir``
-OVERRIDES = ("duration", "step", "coupling", "sgn_epsilon", "fmu_dir")
 #: a longer list of numbers (a table's samples) is recorded by its length and SHA-256
 MAX_LISTED_NUMBERS = 64
 GIT_TIMEOUT_S = 5.0
@@ -56,53 +57,55 @@ def sha256_file(path: Path) -> str:
     return digest.hexdigest()
 
 
-def run_options(args: argparse.Namespace) -> dict[str, Any]:
-    """The options of a ``cosim run`` command (defaults included) that a rerun sets again.
-
-    Paths are made absolute, so a rerun from another folder finds the same FMUs.
-    """
-    skip = {"func", "command", "verbose", "scenario", "out", "workers", "dask", "quiet", "no_resume"}  # no result changes
-    options = {k: v for k, v in vars(args).items()
-               if k not in skip and (v is None or isinstance(v, (str, int, float, bool)))}
-    if options.get("fmu_dir"):
-        options["fmu_dir"] = os.path.abspath(options["fmu_dir"])
-    return options
-
-
-def fmu_identities(scenario: Scenario, args: argparse.Namespace) -> list[dict[str, Any]]:
-    """Each FMU that a ``cosim run`` of ``scenario`` with ``args`` loads, identified before it runs (a file
-    replaced while the run goes on does not change what the manifest says the run used)."""
-    options = run_options(args)
-    if options.get("monolithic"):
+def fmu_identities(scenario: Scenario, options: RunOptions) -> list[dict[str, Any]]:
+    """Each FMU that a run of ``scenario`` with ``options`` loads, identified before it runs (a file replaced while
+    the run goes on does not change what the manifest says the run used)."""
+    if options.monolithic:
         return []
-    fmu_dir = Path(options["fmu_dir"]) if options.get("fmu_dir") else None
-    return [fmu_identity(i.name, i.fmu) for i in build_system(scenario, fmu_dir).instances]
+    return [fmu_identity(i.name, i.fmu) for i in build_system(scenario, options.fmu_folder).instances]
 
 
-def run_manifest(scenario: Scenario, args: argparse.Namespace, fmus: list[dict[str, Any]], started: str,
-                 status: str) -> dict[str, Any]:
-    """The manifest of a ``cosim run`` of ``scenario`` (one case of it) with the options ``args`` and the FMUs
-    ``fmus`` (``fmu_identities``), ending now."""
-    return build_manifest(scenario, fmus, run_options(args), started, utc_now(), status)
-
-
-def build_manifest(scenario: Scenario, fmus: list[dict[str, Any]], options: dict[str, Any], started: str,
+def build_manifest(scenario: Scenario, fmus: list[dict[str, Any]], options: RunOptions, started: str,
                    ended: str, status: str) -> dict[str, Any]:
     """The manifest of a run of ``scenario`` with the FMUs ``fmus`` (``fmu_identity`` each; none for a monolithic
-    run) and the ``cosim run`` ``options`` (``run_options``), between ``started`` and ``ended`` (``utc_now``)."""
+    run) and the ``options``, between ``started`` and ``ended`` (``utc_now``)."""
     text = scenario.source
     return {
-        "kind": "monolithic" if options.get("monolithic") else "co-simulation",
-        "solver": ({k: options.get(k) for k in ("method", "rtol", "atol")} if options.get("monolithic") else None),
+        "kind": "monolithic" if options.monolithic else "co-simulation",
+        "solver": ({"method": options.method, "rtol": options.rtol, "atol": options.atol} if options.monolithic
+                   else None),
         "scenario": {"file": os.path.abspath(scenario.path), "case": scenario.name if scenario.case_values else None,
                      "sha256": sha256_bytes(text.encode("utf-8")) if text is not None else None,
                      "text": text, "resolved": resolved(scenario)},
-        "overrides": {k: options[k] for k in OVERRIDES if options.get(k) is not None},
-        "options": options,
+        "overrides": options.overrides(),
+        "options": options.as_manifest(),
         "fmus": fmus,
         "software": software(),
         "started": started, "ended": ended, "status": status,
     }
+
+
+def case_key(scenario: Scenario, fmus: Sequence[dict[str, Any]], options: RunOptions,
+             times: np.ndarray | None = None) -> str:
+    """SHA-256 of what a case's results depend on: the case as resolved, each FMU's SHA-256, the options that
+    change results (``RunOptions.keyed``), the versions of cosim and its packages, and the times a monolithic case
+    is solved at.  A resumed study reuses a case only if it is equal."""
+    versions = software()
+    data = {"scenario": resolved(scenario), "fmus": [f.get("sha256") for f in fmus], "options": options.keyed(),
+            "cosim": versions["cosim"]["version"], "packages": versions["packages"],
+            "times": None if times is None else hashlib.sha256(np.ascontiguousarray(times).tobytes()).hexdigest()}
+    if isinstance(scenario.setup, SystemSpec) or fmus:
+        data["scenario"] = _without_fmu_paths(data["scenario"])
+    return hashlib.sha256(json.dumps(data, sort_keys=True, default=str).encode()).hexdigest()
+
+
+def _without_fmu_paths(value: Any) -> Any:
+    """The resolved scenario without where its FMUs lie (their SHA-256 says what they are)."""
+    if isinstance(value, dict):
+        return {k: _without_fmu_paths(v) for k, v in value.items() if k not in ("fmu", "fmu_dir")}
+    if isinstance(value, list):
+        return [_without_fmu_paths(v) for v in value]
+    return value
 
 
 def resolved(scenario: Scenario) -> dict[str, Any]:

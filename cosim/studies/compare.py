@@ -20,7 +20,6 @@ maximum is reported beside them.
 from __future__ import annotations
 
 import math
-import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Sequence
@@ -30,12 +29,13 @@ import pandas as pd
 
 from cosim.errors import CosimError, RunInterrupted, SimulationDiverged
 from cosim.master.algorithms import events
-from cosim.processes.case_job import CaseJob, CaseOutcome
+from cosim.processes.case_job import CaseJob
 from cosim.processes.executor import Backend, Report, default_workers, run_cases
 from cosim.processes.local_pool import LocalPool
 from cosim.processes.stop_signals import StopSignals
-from cosim.runs.cosimulation import RunResult
 from cosim.runs.manifest import fmu_identity
+from cosim.runs.run_options import RunOptions
+from cosim.runs.run_result import RunResult
 from cosim.scenario.settings import COUPLINGS, Scenario, with_overrides
 from cosim.studies.stable_step import StableStep, find_stable_step
 from cosim.studies.sweep_table import check_cases
@@ -151,28 +151,25 @@ class Reference:
 def reference_jobs(scenario: Scenario, settings: monolithic.SolverSettings,
                    times: np.ndarray | None = None) -> list[CaseJob]:
     """The two monolithic solves of the reference (``settings`` and 100x looser), as jobs for the executor."""
-    return [CaseJob(f"{scenario.name} {label}", scenario, {"monolithic": True, "method": s.method, "rtol": s.rtol,
-                                                           "atol": s.atol}, times=times)
+    return [CaseJob(f"{scenario.name} {label}", scenario,
+                    RunOptions(monolithic=True, method=s.method, rtol=s.rtol, atol=s.atol), times=times)
             for label, s in (("monolithic", settings), ("monolithic check", settings.loosened(CHECK_LOOSENING)))]
 
 
 def cosimulation_job(scenario: Scenario, fmu_dir: Path | None, key: str | None = None) -> CaseJob:
     """A co-simulation of ``scenario`` as a job whose rows come back (no folder)."""
     fmus = tuple(fmu_identity(i.name, i.fmu) for i in build_system(scenario, fmu_dir).instances)
-    options = {"monolithic": False, "fmu_dir": os.path.abspath(fmu_dir) if fmu_dir else None}
-    return CaseJob(key or scenario.name, scenario, options, fmus)
+    return CaseJob(key or scenario.name, scenario, RunOptions(fmu_dir=str(fmu_dir) if fmu_dir else None), fmus)
 
 
-def results_of(jobs: list[CaseJob], outcomes: list[CaseOutcome], stops: StopSignals) -> dict[str, RunResult]:
-    """Every job's result by key; a signal, or a case interrupted, stops the study (nothing is written)."""
+def results_of(results: list[RunResult], stops: StopSignals) -> dict[str, RunResult]:
+    """Every case's result by its key; a signal, or a case interrupted, stops the study (nothing is written)."""
     if stops.received is not None:
         raise RunInterrupted(f"{stops.reason}: the study stopped, nothing was written", stops.exit_code)
-    by_key = {job.key: job for job in jobs}
-    results = {o.key: o.result(by_key[o.key]) for o in outcomes}
-    for result in results.values():
+    for result in results:
         if isinstance(result.error, RunInterrupted):
             raise result.error
-    return results
+    return {result.key: result for result in results}
 
 
 def reference_from(scenario: Scenario, results: list[RunResult], trust_tolerance: float) -> Reference:
@@ -242,7 +239,7 @@ def compare(scenario: Scenario, steps: Sequence[float] | None = None, couplings:
     log(f"monolithic reference ({settings.method}, rtol {settings.rtol:g}, atol {settings.atol:g}) and "
         f"{len(runs)} co-simulations ...")
     with StopSignals() as stops:
-        results = results_of(jobs, run_cases(jobs, backend or LocalPool(default_workers()), stops, report), stops)
+        results = results_of(run_cases(jobs, backend or LocalPool(default_workers()), stops, report), stops)
     ref = reference_from(scenario, [results[j.key] for j in references], trust_tolerance)
     reference, trusted_until = ref.result, ref.trusted_until
     log(f"  reference {reference.wall_time + ref.check.wall_time:.1f} s; trusted up to t = {trusted_until:.4g} s")

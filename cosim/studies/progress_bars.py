@@ -15,8 +15,8 @@ from typing import TextIO
 
 from tqdm import tqdm
 
-from cosim.processes.case_job import NOT_RUN
 from cosim.processes.executor import CaseEvent
+from cosim.runs.run_result import NOT_RUN
 
 #: a run's bar appears after this many seconds of wall time
 DELAY = 2.0

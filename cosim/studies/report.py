@@ -20,7 +20,8 @@ from cosim.models.signals import Constant
 from cosim.processes.executor import Backend, Report, default_workers, run_cases
 from cosim.processes.local_pool import LocalPool
 from cosim.processes.stop_signals import StopSignals
-from cosim.runs.cosimulation import RunResult, write_results
+from cosim.runs.run_files import write_results
+from cosim.runs.run_result import RunResult
 from cosim.scenario.scenario_loader import load_scenario
 from cosim.scenario.settings import Scenario, with_overrides, with_stage_parameters
 from cosim.studies.compare import (
@@ -226,7 +227,7 @@ def write_report(out_dir: Path, scenario_dir: Path, fmu_dir: Path | None = None,
     jobs += variant_jobs.values()
     log(f"{len(scenarios)} scenarios co-simulated and monolithic, {len(variant_jobs)} variants: {len(jobs)} runs ...")
     with StopSignals() as stops:
-        results = results_of(jobs, run_cases(jobs, backend or LocalPool(default_workers()), stops, report), stops)
+        results = results_of(run_cases(jobs, backend or LocalPool(default_workers()), stops, report), stops)
     runs = []
     for scenario, (cosim, mono, check) in zip(scenarios, per_scenario):
         reference = reference_from(scenario, [results[mono.key], results[check.key]], DEFAULT_TRUST_TOLERANCE)

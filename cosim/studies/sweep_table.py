@@ -14,7 +14,7 @@ from typing import Sequence
 import pandas as pd
 
 from cosim.atomic_files import write_csv, write_parquet_chunks
-from cosim.runs.cosimulation import RunResult
+from cosim.runs.run_result import RunResult
 from cosim.xy.metrics import INDEXES
 
 

@@ -1,4 +1,4 @@
-"""Resuming a study: the cases an earlier run of it into the same folder completed are taken, not run again.
+"""An earlier run of a study in its folder: the cases it completed are taken, not run again (resuming).
 
 A sweep's folder is replaced as a whole when the study ends (``RunFolder``),
 and an interrupted study commits the cases that finished (the interrupted one
@@ -16,8 +16,9 @@ import os
 import shutil
 from pathlib import Path
 
-from cosim.processes.case_job import CaseJob, CaseOutcome, case_key
 from cosim.runs.run_folder import RUN_MARKER
+from cosim.runs.run_result import COMPLETE, RunResult
+from cosim.scenario.settings import Scenario
 
 #: the files a complete case's folder must hold to be taken
 REQUIRED = ("timeseries.csv", "timeseries.parquet", "metrics.json", RUN_MARKER)
@@ -30,22 +31,23 @@ class EarlierStudy:
         self.folder = Path(folder)
         self.is_sweep = _read(self.folder / RUN_MARKER).get("kind") == "sweep"
 
-    def reuse(self, job: CaseJob) -> CaseOutcome | None:
-        """The earlier case's outcome, its files linked into ``job.out_dir``; None if it must run again."""
-        if not self.is_sweep or job.out_dir is None:
+    def reuse(self, scenario: Scenario, key: str, out_dir: Path | None, case_key: str) -> RunResult | None:
+        """The earlier case of ``scenario`` (the study's case ``key``, whose ``case_key`` is given) as its result,
+        its files linked into ``out_dir``; None if it must run again."""
+        if not self.is_sweep or out_dir is None:
             return None
-        earlier = self.folder / job.out_dir.name
+        earlier = self.folder / out_dir.name
         run = _read(earlier / RUN_MARKER)
-        if run.get("status") != "complete" or run.get("manifest", {}).get("case_key") != case_key(job):
+        if run.get("status") != COMPLETE or run.get("manifest", {}).get("case_key") != case_key:
             return None
         if not all((earlier / name).is_file() for name in REQUIRED):
             return None
         metrics = _read(earlier / "metrics.json")
-        shutil.copytree(earlier, job.out_dir, copy_function=_link, dirs_exist_ok=True)
-        files = sorted(p for p in job.out_dir.iterdir() if p.is_file())
+        shutil.copytree(earlier, out_dir, copy_function=_link, dirs_exist_ok=True)
+        files = sorted(p for p in out_dir.iterdir() if p.is_file())
         details = {k: run[k] for k in ("model", "coupling", "step_control") if k in run}
-        return CaseOutcome(job.key, "complete", None, float(run.get("wall_time_s", 0.0)), metrics.get("eq21"),
-                           details, int(run.get("steps_recorded", 0)), files=files, reused=True)
+        return RunResult(scenario, COMPLETE, None, float(run.get("wall_time_s", 0.0)), metrics=metrics.get("eq21"),
+                         details=details, rows=int(run.get("steps_recorded", 0)), files=files, key=key, reused=True)
 
 
 def _link(source: str, target: str) -> None:

@@ -1,0 +1,98 @@
+"""How a run is asked for: the options of ``cosim run`` that change what it computes or writes, typed.
+
+A ``RunOptions`` travels with each case of a study (inside its ``CaseJob``),
+is recorded in the run manifest (``as_manifest``, the same keys in the same
+order as the command line's options) and is read back from it by ``cosim
+rerun`` (``from_manifest``).  The overrides (``duration``, ``step``,
+``coupling``, ``sgn_epsilon``) change the scenario as the file gives it and are
+checked like the file (``applied_to``).
+"""
+from __future__ import annotations
+
+import dataclasses
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from cosim.errors import CosimError
+from cosim.scenario.settings import Scenario, with_overrides, with_stage_parameters
+from cosim.xy.monolithic import SolverSettings
+
+_SOLVER = SolverSettings()
+#: the options that change no result (only what is logged, or which folder may be replaced): left out of a case's key
+UNKEYED = ("fmi_log", "step_timeout", "overwrite", "fmu_dir")
+#: the options that change which files a case writes, not its results: in a case's key only when given (such a case's
+#: folder lacks files), so that a case run before the option existed keeps its key
+KEYED_WHEN_GIVEN = ("no_figures",)
+#: the options that change the scenario file's settings, and ``fmu_dir``: the manifest's ``overrides``
+OVERRIDES = ("duration", "step", "coupling", "sgn_epsilon", "fmu_dir")
+
+
+@dataclass(frozen=True)
+class RunOptions:
+    #: the folder of the built FMUs (absolute), instead of the scenario's ``fmu_dir``
+    fmu_dir: str | None = None
+    duration: float | None = None
+    #: the friction's sgn(v) on both axes of the built-in stage: 0 sharp, > 0 tanh(v / eps)
+    sgn_epsilon: float | None = None
+    #: replace an output folder that holds files that are not a cosim run
+    overwrite: bool = False
+    #: write no figures
+    no_figures: bool = False
+    #: fmu.log records every FMI call
+    fmi_log: bool = False
+    #: the wall-clock limit [s] of one FMI call (None: the scenario's ``step_timeout``; 0: none)
+    step_timeout: float | None = None
+    step: float | None = None
+    coupling: str | None = None
+    #: solve the closed loop as one ODE instead of co-simulating the FMUs, with the solver below
+    monolithic: bool = False
+    method: str = _SOLVER.method
+    rtol: float = _SOLVER.rtol
+    atol: float = _SOLVER.atol
+
+    def __post_init__(self) -> None:
+        if self.fmu_dir is not None:
+            object.__setattr__(self, "fmu_dir", os.path.abspath(self.fmu_dir))   # a rerun from elsewhere finds them
+
+    @classmethod
+    def from_manifest(cls, recorded: dict[str, Any]) -> RunOptions:
+        """The options a manifest recorded (``as_manifest``); a key this cosim does not know is refused."""
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(recorded) - names)
+        if unknown:
+            raise CosimError(f"options {', '.join(unknown)}: not options of this cosim's runs")
+        return cls(**recorded)
+
+    def as_manifest(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    def keyed(self) -> dict[str, Any]:
+        """What a case's key holds of the options: those that change its results (``UNKEYED`` left out), and
+        ``KEYED_WHEN_GIVEN`` only where given."""
+        return {k: v for k, v in self.as_manifest().items()
+                if k not in UNKEYED and (v or k not in KEYED_WHEN_GIVEN)}
+
+    def overrides(self) -> dict[str, Any]:
+        """The overrides given, in ``OVERRIDES``' order (the manifest's)."""
+        values = self.as_manifest()
+        return {k: values[k] for k in OVERRIDES if values[k] is not None}
+
+    @property
+    def solver(self) -> SolverSettings:
+        return SolverSettings(self.method, self.rtol, self.atol)
+
+    @property
+    def fmu_folder(self) -> Path | None:
+        return Path(self.fmu_dir) if self.fmu_dir else None
+
+    def applied_to(self, scenario: Scenario) -> Scenario:
+        """``scenario`` with the overrides applied, each checked as the file's own settings are."""
+        scenario = with_overrides(scenario, step=self.step, coupling=self.coupling, duration=self.duration)
+        if self.sgn_epsilon is not None:
+            if scenario.own_system is not None:
+                raise CosimError(f"{scenario.path}: --sgn-epsilon sets the built-in stage's friction; this scenario "
+                                 f"has a system of its own: set x.sgn_epsilon among its instance's parameters")
+            scenario = with_stage_parameters(scenario, {f"{a}.sgn_epsilon": self.sgn_epsilon for a in ("x", "y")})
+        return scenario

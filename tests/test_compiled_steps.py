@@ -22,7 +22,8 @@ import pytest
 from conftest import REPO, SCENARIOS
 
 from cosim.errors import CosimError, RunInterrupted, SimulationDiverged
-from cosim.master.algorithms.fixed_step import make_algorithm
+from cosim.master.algorithms.error_control import ErrorControlled, StepControl
+from cosim.master.algorithms.fixed_step import GaussSeidel, make_algorithm
 from cosim.master.block_recorder import BlockRecorder, RecordedBlock
 from cosim.master.execution import Execution
 from cosim.master.fmi.fmu_loader import FmuLoader
@@ -30,6 +31,7 @@ from cosim.master.fmi.fmu_log import FmuLog
 from cosim.master.fmi.heartbeat import Heartbeat
 from cosim.master.kernel import library, steps
 from cosim.master.kernel.steps import BLOCK_STEPS
+from cosim.master.manipulators import CompiledChanges
 from cosim.master.observers import CsvStreamObserver, LastValueObserver, OutputInterval, RecordingObserver
 from cosim.master.system_spec import Connection, InstanceSpec, Source, SystemSpec, VariableRef
 from cosim.models.signals import Sinusoid
@@ -117,10 +119,11 @@ def test_compiled_runs_give_the_python_paths_rows_bit_for_bit(fmu_dir, tmp_path,
     assert calls[0] == calls[1]
 
 
-def xy_execution(fmu_dir, coupling="gauss-seidel", observers=(), loader=None, **kwargs) -> Execution:
+def xy_execution(fmu_dir, coupling="gauss-seidel", observers=(), loader=None, algorithm=None, **kwargs) -> Execution:
     scenario = load_scenario(SCENARIOS / "paper_circle.yaml")
-    return Execution(build_system(scenario, fmu_dir), scenario.step, make_algorithm(coupling, scenario.order),
-                     observers=list(observers), instance_factory=loader, **kwargs)
+    return Execution(build_system(scenario, fmu_dir), scenario.step,
+                     algorithm or make_algorithm(coupling, scenario.order), observers=list(observers),
+                     instance_factory=loader, **kwargs)
 
 
 @pytest.mark.slow
@@ -148,6 +151,47 @@ def test_pins_and_a_hand_over_between_the_paths_change_nothing(fmu_dir, python_p
     assert python[1] == compiled[1]                        # the samples the execution carries on with
     assert python[2] == compiled[2] == 1000
     assert python[3] == f"{library.SWITCH}=0" and compiled[3] is None
+
+
+class _Wobble:
+    """A manipulator of one's own: a sinusoid added to what the stage feeds controller_x.position, at each of its
+    step starts, and the same said as the compiled loop can do it."""
+
+    def __init__(self):
+        self.signal = Sinusoid(0.01, 30.0)
+
+    def bind(self, host):
+        self.position = host.input_position(VariableRef("controller_x", "position"))
+
+    def initialize(self, host):
+        self.step(host, 0)
+
+    def step(self, host, tick):
+        if host.is_due("controller_x", tick):
+            host.inputs("controller_x").offsets[self.position] = self.signal.value(host.time_at(tick))
+
+    def compiled_changes(self):
+        return CompiledChanges(offsets=(("controller_x", self.position, self.signal),))
+
+    def save(self): pass
+    def restore(self, state): pass
+
+
+@pytest.mark.slow
+def test_a_manipulator_of_ones_own_that_declares_its_changes_is_compiled_with_the_python_paths_bits(
+        fmu_dir, python_path):
+    def run():
+        recorder = RecordingObserver()
+        with xy_execution(fmu_dir, observers=[recorder], manipulators=[_Wobble()]) as ex:
+            ex.run_until(0.1)
+            return recorder.to_dataframe(), ex.stepping
+
+    python, compiled = both(python_path, run)
+    assert compiled[1] == "compiled" and python[1] == f"python ({library.SWITCH}=0)"
+    assert python[0].equals(compiled[0])
+    with xy_execution(fmu_dir, observers=[recorder := RecordingObserver()]) as ex:      # the wobble shows
+        ex.run_until(0.1)
+    assert not recorder.to_dataframe().equals(compiled[0])
 
 
 @pytest.fixture(scope="module")
@@ -322,8 +366,20 @@ def test_what_keeps_an_execution_on_the_python_path_is_named(fmu_dir, faulty_pai
             return ex.compiled_refusal
 
     assert refusal() is None
-    assert refusal(manipulators=[_Nothing()]) == "a manipulator of the program's own"
+    assert refusal(manipulators=[_Nothing()]) == "the manipulator _Nothing acts in Python (it gives no compiled_changes)"
+    assert refusal(manipulators=[_Declared()]) is None                       # it says what it does: compiled
     assert refusal(observers=[_Own()]) == "an observer of the program's own (it may act on each row as it comes)"
+    assert refusal(observers=[_Own(), _Blocks()]).startswith("an observer of the program's own")
+    assert refusal(observers=[_Blocks()]) is None                            # it takes rows a block at a time
+    assert refusal(observers=[OutputInterval(_Own(), 1e-3)]).startswith("an observer of the program's own")
+    assert refusal(algorithm=_OwnSteps()) == ("the algorithm _OwnSteps takes steps of its own (it gives no "
+                                              "block_stepping)")
+    assert refusal(algorithm=_OtherOrder()) is None                          # a subclass that steps as its base
+    control = StepControl(rtol=1e-3, atol=1e-3, min_step=2e-4, max_step=4e-4)
+    with Execution(build_system(load_scenario(SCENARIOS / "paper_circle.yaml"), fmu_dir), control.tick,
+                   ErrorControlled(GaussSeidel(), control)) as ex:
+        ex.run_until(2e-3)
+        assert ex.compiled_refusal == "error-controlled steps are chosen one at a time, each from the last"
     assert refusal(observers=[CsvStreamObserver(tmp_path / "rows.csv")]).startswith("an observer of the program's")
     assert refusal(observers=[OutputInterval(RecordingObserver(), 1e-3), LastValueObserver()]) is None
     heartbeat = Heartbeat()
@@ -354,6 +410,29 @@ class _Nothing:
     def step(self, host, tick): pass
     def save(self): pass
     def restore(self, state): pass
+
+
+class _Declared(_Nothing):
+    """A manipulator that declares what it does (nothing), as the compiled loop can do it."""
+
+    def compiled_changes(self):
+        return CompiledChanges()
+
+
+class _Blocks(_Own):
+    def observe_rows(self, times, rows): pass
+
+
+class _OwnSteps(GaussSeidel):
+    """Steps as Gauss-Seidel does, but by a step of its own: the compiled loop cannot know that."""
+
+    def step(self, host, tick, ticks):
+        return super().step(host, tick, ticks)
+
+
+class _OtherOrder(GaussSeidel):
+    def __init__(self):
+        super().__init__(["stage", "controller_y", "controller_x"])
 
 
 def cosim_run(scenario: Path, out: Path, switch: str, *options: str) -> tuple[int, bytes, str]:

@@ -146,12 +146,12 @@ def test_the_readme_step_by_step_example_runs(fmu_dir):
 
 
 def test_a_refused_error_control_is_a_set_up_error_not_a_partial_run(fmu_dir, monkeypatch):
-    import cosim.runs.cosimulation as run_module
+    import cosim.master.algorithms.error_control as error_control
 
-    def refuse(execution):
+    def refuse(host, algorithm):
         raise CosimError("error-controlled steps refused: a save/step/restore/step round trip does not reproduce")
 
-    monkeypatch.setattr(run_module, "check_rollback", refuse)
+    monkeypatch.setattr(error_control, "check_rollback", refuse)
     scenario = dataclasses.replace(with_overrides(load_scenario(SCENARIOS / "paper_circle.yaml"), duration=0.01),
                                    step_control=StepControl(rtol=1e-3, atol=1e-3, min_step=2.5e-5, max_step=6.4e-4))
     with pytest.raises(CosimError, match=r"paper_circle.yaml: error-controlled steps refused"):

@@ -93,6 +93,11 @@ class BlockRecorder:
         self._count += 1
         self._header_words[_ROWS_AT // 8] = self._count
 
+    def observe_rows(self, times: np.ndarray, rows: np.ndarray) -> None:
+        """Several communication points at once, each written as ``observe`` writes it (its count after it)."""
+        for time, values in zip(times.tolist(), rows):
+            self.observe(time, values)
+
     def _view_of(self, values: np.ndarray) -> memoryview:
         """``values`` as float64 cells; kept for the next row when it is the execution's row (a float64 array
         observed again and again), a copy otherwise."""

@@ -2,7 +2,7 @@
 
 - ``canHandleVariableCommunicationStepSize="false"``: the instance never gets a split step, so a
   source's breakpoint off the step grid acts at the next communication point (``fixed_step_instances``);
-  error-controlled steps are refused (``algorithms.step_control.check_rollback``).
+  error-controlled steps are refused (``algorithms.error_control.check_rollback``).
 - ``canGetAndSetFMUstate="false"``: no rollback, so no error-controlled steps (``check_rollback``).
 - ``canBeInstantiatedOnlyOncePerProcess="true"``: a system with two instances of such an FMU is refused
   (``check_once_per_process``); one instance is fine, and a supervised run is a process of its own.

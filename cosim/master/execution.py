@@ -3,15 +3,20 @@
 It opens and instantiates every instance (through an instance factory: FMUs
 by default, a mock in the master's unit tests), applies parameters, runs FMI
 initialization, and offers the primitives a stepping algorithm orders:
-``set_inputs`` (from the producers' output histories and the manipulators'
-changes), ``do_step`` and ``read_outputs``.  Time is integer ticks of the
+``act`` (the manipulators at a step boundary), ``set_inputs`` (from the
+producers' output histories and the manipulators' changes), ``do_step`` and
+``read_outputs``, ``save`` and ``restore``.  Time is integer ticks of the
 base step (``timebase.py``); each instance steps a whole number of ticks, its
 rate (multi-rate).
 
 One step (``step``), as libcosim's ``execution::impl::step()``: the
-manipulators act at the step boundary, the algorithm steps the instances,
-the observers are told the new communication point (and the run is checked
-for divergence).
+algorithm steps the instances (the manipulators acting at the step
+boundaries it takes: one for the fixed steps, each attempt's for error
+control), the observers are told the new communication point (and the run
+is checked for divergence).  ``run_until`` communicates at the points the
+algorithm lands on; the fixed steps run in C where the compiled loop can take
+them (``kernel/``: the algorithm, the manipulators and the observers each say
+whether and how), with the same numbers.
 
 Between steps a program may read any variable (``get``), pin an input to a
 value or set a tunable parameter (``set``), and release a pinned input
@@ -31,7 +36,6 @@ import numpy as np
 
 from cosim.errors import CosimError, RunInterrupted, SimulationDiverged, close_matches
 from cosim.master.algorithms.base import SteppingAlgorithm
-from cosim.master.algorithms.fixed_step import GaussSeidel, Jacobi
 from cosim.master.connections import connection_problem
 from cosim.master.feeds import ConnectionFeed, InstanceInputs
 from cosim.master.fmi.fmu_loader import FmuLoader
@@ -87,6 +91,8 @@ class Execution:
         self._stop_flag = ctypes.c_int64(0)
         #: the compiled loop, once made; ``compiled_refusal``: why it is not used (None: it is, or not asked yet)
         self._compiled: CompiledSteps | None = None
+        #: the declared pins the compiled loop is given before each run of steps (``CompiledChanges.pins``)
+        self._compiled_pins: list = []
         self.compiled_refusal: str | None = None
         self._stepped_compiled = False
         self.instances: dict[str, Instance] = {}
@@ -341,18 +347,21 @@ class Execution:
         return self.time
 
     def advance(self, ticks: int = 1) -> None:
-        """The manipulators act, then the algorithm advances every due instance by ``ticks``; no observer."""
+        """The algorithm's step of at most ``ticks`` base ticks (the manipulators acting at its boundaries); no
+        observer."""
         if ticks != 1 and self.macro_ticks != 1:
             raise CosimError(f"a step of {ticks} ticks with instances on their own steps: multi-rate runs "
                              f"advance one base tick at a time")
-        tick = self.tick
+        self.tick += self.algorithm.step(self, self.tick, ticks)
+
+    def act(self, tick: int) -> None:
+        """The manipulators act at the step boundary ``tick``: the changes of every instance due then are
+        forgotten first, so each holds for exactly one step of its instance."""
         for inputs, rate in self._clearing:
             if tick % rate == 0:
                 inputs.clear()
         for manipulator in self.manipulators:
             manipulator.step(self, tick)
-        self.algorithm.step(self, tick, ticks)
-        self.tick = tick + ticks
 
     def communicate(self) -> None:
         """Tell the observers the values at the present tick and check them for divergence."""
@@ -436,20 +445,23 @@ class Execution:
 
     # -- running ---------------------------------------------------------------------------
     def run_until(self, end_time: float) -> None:
-        """Step until ``end_time`` (a whole number of every instance's step from the start)."""
+        """Step until ``end_time`` (a whole number of every instance's step from the start), communicating at the
+        points the algorithm lands on (every base tick for the fixed steps; every accepted step under error
+        control)."""
         end = self._check_end(end_time)
-        self._run(range(self.tick + 1, end + 1))
+        self._run(self.algorithm.communication_points(self, self.tick, end))
 
     def run_points(self, points: Iterable[int]) -> None:
         """Step to each of ``points`` (increasing ticks) in turn and communicate there: uneven steps."""
         self._run(list(points))
 
     def _run(self, points: Sequence[int]) -> None:
-        """Step to each of ``points`` and communicate there: in C where the compiled loop can (``kernel/steps.py``:
-        an observer gets the rows a block at a time), else, and from where a signal raised in it, in Python."""
+        """Step to each of ``points`` and communicate there and at every point the algorithm lands on before it:
+        in C where the compiled loop can (``kernel/steps.py``: an observer gets the rows a block at a time), else,
+        and from where a signal raised in it, in Python."""
         compiled = self._compiled_steps()
         if compiled is not None:
-            compiled.set_pins(self._pins.pinned)
+            compiled.set_pins({key: value for pins in self._compiled_pins for key, value in pins().items()})
             try:
                 ended, reached = compiled.run(self.tick, points)
             finally:
@@ -458,10 +470,11 @@ class Execution:
                 raise self._interrupted()
             points = points[reached:]
         for point in points:
-            if self._stop_reason is not None:
-                raise self._interrupted()
-            self.advance(point - self.tick)
-            self.communicate()
+            while self.tick < point:
+                if self._stop_reason is not None:
+                    raise self._interrupted()
+                self.advance(point - self.tick)
+                self.communicate()
 
     def _interrupted(self) -> RunInterrupted:
         return RunInterrupted(f"{self._stop_reason} at t = {self.time:.6g} s")
@@ -483,25 +496,33 @@ class Execution:
         ``compiled_refusal``)."""
         if self._compiled is None and self.compiled_refusal is None and self.instances:
             parts = self._stepping_parts()
-            self.compiled_refusal = parts.refusal()
+            self.compiled_refusal = parts if isinstance(parts, str) else parts.refusal()
             if self.compiled_refusal is None:
                 self._compiled = CompiledSteps(parts, self._stop_flag)
                 self._stepped_compiled = True
         return self._compiled
 
-    def _stepping_parts(self) -> SteppingParts:
+    def _stepping_parts(self) -> SteppingParts | str:
+        """What the compiled loop needs, as the algorithm and the manipulators declare it; or why one of them
+        cannot be stepped so."""
+        form = self.algorithm.block_stepping(self)
+        if isinstance(form, str):
+            return form
+        changes = []
+        for manipulator in self.manipulators:
+            declared = getattr(manipulator, "compiled_changes", None)
+            if declared is None:
+                return f"the manipulator {type(manipulator).__name__} acts in Python (it gives no compiled_changes)"
+            changes.append(declared())
         names = list(self.instances)
         index = {name: k for k, name in enumerate(names)}
-        algorithm = self.algorithm
-        order = [index[n] for n in algorithm.order] if type(algorithm) in (Jacobi, GaussSeidel) else None
+        self._compiled_pins = [c.pins for c in changes if c.pins is not None]
         return SteppingParts(
             instances=[self.instances[n] for n in names], inputs=[self._inputs[n] for n in names],
             outputs=[self._output_ports[n] for n in names], histories=[self._histories[n] for n in names],
-            order=order, jacobi=type(algorithm) is Jacobi, single_rate=self.macro_ticks == 1,
-            sources=self._source_functions,
-            source_targets=[(index[name], position) for name, position in self._signal_sources.fed_inputs],
-            perturbations=[(index[name], position, signal) for name, position, signal in self._perturbations.resolved],
-            other_manipulators=len(self.manipulators) > 3,
+            order=[index[n] for n in form.order], jacobi=form.from_start, sources=self._source_functions,
+            source_targets=[(index[name], position, k) for c in changes for name, position, k in c.sources],
+            perturbations=[(index[name], position, signal) for c in changes for name, position, signal in c.offsets],
             recorded=[(index[owner], port) for owner, port in zip(self._record_owners, self._record_ports)],
             text_columns=bool(self.text_columns), columns=self.columns, divergence_limit=self.divergence_limit,
             bound=self._bound, timebase=self.timebase, observers=self.observers)

@@ -21,10 +21,17 @@ execution builds three from the system, in this order, and takes more after them
   (measurement noise);
 * ``PinnedInputs``: inputs pinned by ``Execution.set`` until ``release``; last,
   so a pinned value wins.
+
+A manipulator whose changes need no Python between two FMI calls says so with
+``compiled_changes`` (``CompiledChanges``: sources assigned, signals added,
+pins), and the compiled loop (``master/kernel``) makes them itself; the three
+above do.  One without it keeps the run on the Python path, where it acts as
+above at every step.
 """
 from __future__ import annotations
 
-from typing import Any, Mapping, Protocol, Sequence
+from dataclasses import dataclass
+from typing import Any, Callable, Mapping, Protocol, Sequence
 
 from cosim.errors import CosimError
 from cosim.master.feeds import InstanceInputs
@@ -64,6 +71,20 @@ class Manipulator(Protocol):
     def restore(self, state: Any) -> None: ...
 
 
+@dataclass(frozen=True)
+class CompiledChanges:
+    """What a manipulator does to the inputs, in the forms the compiled loop applies without Python: at each step
+    start of the instance, first every ``offsets`` signal's value added to what the connection feeds, then every
+    ``sources`` input given the system's source (``ManipulatorHost.source_values``), then the ``pins``."""
+
+    #: (instance, input position, source index)
+    sources: tuple[tuple[str, int, int], ...] = ()
+    #: (instance, input position, signal)
+    offsets: tuple[tuple[str, int, Signal], ...] = ()
+    #: the pinned inputs, (instance, input position) -> value, as they are when a run of steps starts
+    pins: Callable[[], Mapping[tuple[str, int], float]] | None = None
+
+
 class SignalSources:
     """Each source's value (or derivative) replaces its target's input for the step.
 
@@ -95,6 +116,10 @@ class SignalSources:
                 for position, k in pairs:
                     assigned[position] = values[k]
 
+    def compiled_changes(self) -> CompiledChanges:
+        return CompiledChanges(sources=tuple((instance, position, k)
+                                             for k, (instance, position) in enumerate(self.fed_inputs)))
+
     def save(self) -> None:
         """Nothing to save: the values follow from the time alone."""
 
@@ -124,6 +149,9 @@ class ConnectionPerturbations:
         for instance, position, signal in self.resolved:
             if host.is_due(instance, tick):
                 host.inputs(instance).offsets[position] = signal.value(t)
+
+    def compiled_changes(self) -> CompiledChanges:
+        return CompiledChanges(offsets=self.resolved)
 
     def save(self) -> None:
         """Nothing to save: the values follow from the time alone."""
@@ -161,6 +189,9 @@ class PinnedInputs:
             return
         for (instance, position), value in self._pinned.items():
             host.inputs(instance).assigned[position] = value
+
+    def compiled_changes(self) -> CompiledChanges:
+        return CompiledChanges(pins=lambda: self._pinned)
 
     def save(self) -> dict[tuple[str, int], float]:
         return dict(self._pinned)

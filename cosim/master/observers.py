@@ -32,11 +32,12 @@ class Observer(Protocol):
        in the order of ``columns`` (a view: copy what you keep);
     3. ``finish()`` once, when the execution closes, whether the run completed or not.
 
-    ``run_until`` and ``run_points`` step in C (``kernel/steps.py``) only with the master's recorders
-    (``RecordingObserver``, ``LastValueObserver``, ``block_recorder.BlockRecorder``, also behind an
-    ``OutputInterval``; not ``CsvStreamObserver``, whose flushes bound what a crash loses): they get a block's
-    communication points after the block, ``observe_rows(times, rows)`` in one call where they have it.  With
-    an observer of your own the steps are taken in Python, and it sees each row as it comes.
+    ``run_until`` and ``run_points`` step in C (``kernel/steps.py``) only with observers that take a block's
+    communication points at once, after the block: those that have ``observe_rows(times, rows)`` (the master's
+    recorders ``RecordingObserver``, ``LastValueObserver``, ``block_recorder.BlockRecorder`` and ``OutputInterval``
+    have it; ``CsvStreamObserver``, whose flushes bound what a crash loses, has not).  An observer without it may
+    act on each row as it comes (stop the run, read the execution): the steps are then taken in Python, and it
+    sees each row at once.  A subclass that changes ``observe`` changes ``observe_rows`` too.
     """
 
     def start(self, columns: Sequence[str]) -> None: ...
@@ -131,12 +132,25 @@ class OutputInterval:
             self.threshold = (self.origin + (math.floor((time - self.origin + self.slack) / self.interval) + 1)
                               * self.interval - self.slack)
 
+    def observe_rows(self, times: np.ndarray, rows: np.ndarray) -> None:
+        """Several communication points at once, thinned as ``observe`` one after another thins them."""
+        for time, values in zip(times.tolist(), rows):
+            self.observe(time, values)
+
     def finish(self) -> None:
         self.recorder.finish()
 
     @property
     def rows(self) -> int:
         return self.recorder.rows
+
+
+def takes_blocks(observer: Observer) -> bool:
+    """Whether ``observer`` may get a block's communication points at once, after the block (``observe_rows``);
+    an ``OutputInterval`` only if its recorder may."""
+    if isinstance(observer, OutputInterval):
+        return takes_blocks(observer.recorder)
+    return hasattr(observer, "observe_rows")
 
 
 def thinned(recorder: Recorder, interval: float | None) -> Recorder:
@@ -194,6 +208,11 @@ class LastValueObserver:
     def observe(self, time: float, values: np.ndarray) -> None:
         self.time = time
         self.values = dict(zip(self.columns, values.tolist()))
+
+    def observe_rows(self, times: np.ndarray, rows: np.ndarray) -> None:
+        """A block of communication points: the last of them."""
+        if len(times):
+            self.observe(float(times[-1]), rows[-1])
 
     def finish(self) -> None:
         pass

@@ -31,7 +31,7 @@ _APPROXIMATION_NAMES = {order: name for name, order in APPROXIMATIONS.items()}
 
 def _rollback_verdict(execution: Execution) -> str:
     try:
-        check_rollback(execution)
+        check_rollback(execution, execution.algorithm)
     except CosimError as exc:
         return f"no: {exc}"
     return "yes (round trip reproduces every output exactly)"

@@ -15,10 +15,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from cosim.errors import CosimError, ScenarioError
-from cosim.master.algorithms import events
-from cosim.master.algorithms.error_control import StepLog, check_rollback, run_error_controlled
-from cosim.master.algorithms.fixed_step import make_algorithm
-from cosim.master.capabilities import breakpoint_note, check_once_per_process, fixed_step_instances
+from cosim.master.capabilities import check_once_per_process
 from cosim.master.connections import connection_problem
 from cosim.master.declared_units import column_units
 from cosim.master.execution import Execution
@@ -27,6 +24,7 @@ from cosim.master.instances import InstanceTerminated
 from cosim.master.observers import Recorder, RecordingObserver, thinned
 from cosim.master.parameters import check_parameters
 from cosim.master.series import TimeSeries, as_series
+from cosim.master.stepping import plan_stepping
 from cosim.master.texts import TextTable, text_columns, with_texts
 from cosim.runs.run_result import COMPLETE, PARTIAL, RunResult
 from cosim.runs.stop_requests import StopRequests, stop_on_interrupt
@@ -64,13 +62,6 @@ def with_recorded_rows(result: RunResult, series: TimeSeries | pd.DataFrame,
     return result.with_rows(with_texts(as_series(series), result.text_columns, texts))
 
 
-class _Refused(Exception):
-    """A mode refused after the FMUs were opened but before any step: reported like a set-up error."""
-
-    def __init__(self, error: CosimError) -> None:
-        self.error = error
-
-
 def cosimulate(scenario: Scenario, fmu_dir: Path | None, recorder: Recorder, loader: FmuLoader,
                stop: StopRequests, texts: TextTable | None = None) -> RunResult:
     """Run the co-simulation, recording into ``recorder`` (a String as its code in ``texts``); set-up errors
@@ -83,65 +74,42 @@ def cosimulate(scenario: Scenario, fmu_dir: Path | None, recorder: Recorder, loa
         raise type(exc)(f"{scenario.path}: {exc}") from None
     if scenario.own_system is not None:
         check_connections(scenario, descriptions)
-    control = scenario.step_control
-    split = None if control else events.schedule(scenario.duration, scenario.step,
-                                                 events.breakpoints(system, scenario.duration))
-    fixed = fixed_step_instances(descriptions)
-    if split is not None and split.splits and fixed:
-        split = None                         # no split step for an FMU that cannot vary its step
-    multi_rate = any(spec.step is not None for spec in system.instances)
-    if split is not None and split.splits and multi_rate:
-        raise CosimError(f"{scenario.path}: sources jump between communication points (at "
-                         f"{', '.join(f'{t:g}' for t in list(split.exact.values())[:3])} s); with instances on "
-                         f"their own steps the jumps must lie on the base step's grid")
-    base_step = control.tick if control else (split.tick if split is not None else scenario.step)
-    record = scenario.recorded_variables
-    step_log = StepLog()
+    try:
+        stepping = plan_stepping(system, descriptions, scenario.duration, scenario.step, scenario.coupling,
+                                 scenario.order, scenario.step_control)
+    except CosimError as exc:
+        raise type(exc)(f"{scenario.path}: {exc}") from None
     started = time.perf_counter()
     status, reason, error, ended = COMPLETE, None, None, None
     recorder = thinned(recorder, scenario.output_interval)
-    execution = Execution(system, base_step, make_algorithm(scenario.coupling, scenario.order),
-                          stop_time=scenario.duration, observers=[recorder], record=record,
-                          divergence_limit=scenario.divergence_limit,
-                          exact_times=split.exact if split is not None else None, instance_factory=loader,
-                          texts=texts)
+    execution = Execution(system, stepping.tick, stepping.algorithm, stop_time=scenario.duration,
+                          observers=[recorder], record=scenario.recorded_variables,
+                          divergence_limit=scenario.divergence_limit, exact_times=stepping.exact_times,
+                          instance_factory=loader, texts=texts)
     try:
         stop.attach(execution)
         with execution:
-            if control:
-                try:
-                    check_rollback(execution)
-                except CosimError as exc:       # a refusal before any step: a set-up error, nothing written
-                    raise _Refused(exc) from None
-                run_error_controlled(execution, control, scenario.duration, step_log,
-                                     lambda: execution.stop_requested)
-            elif split is not None and split.splits:
-                execution.run_points(split.points())
-            else:
-                execution.run_until(scenario.duration)
-    except _Refused as refused:
-        raise type(refused.error)(f"{scenario.path}: {refused.error}") from None
+            stepping.run(execution, scenario.duration)
     except CosimError as exc:
         status, reason, error = PARTIAL, str(exc), exc
     except InstanceTerminated as exc:      # the FMU ended the run (fmi2Terminated): a complete run, ended early
         ended, reason = exc, str(exc)
     finally:
         stop.attach(None)
-    if recorder.rows == 0 and error is not None:    # nothing was computed: a set-up error
+    if recorder.rows == 0 and error is not None:    # nothing was computed: a set-up error (a refused mode too)
         if str(scenario.path) in str(error):
             raise error
         raise type(error)(f"{scenario.path}: {error}") from None
     wall = time.perf_counter() - started
-    details = {**run_details(scenario), "stepping": execution.stepping}
-    if fixed and not control:
-        details["breakpoints"] = breakpoint_note(fixed)
+    details = {**run_details(scenario), "stepping": execution.stepping, **stepping.details}
     if ended is not None:
         details["ended_by"] = {"instance": ended.instance, "time": ended.time}
-    if control:
-        details["step_control"] = {**dataclasses.asdict(control), "accepted_steps": step_log.accepted,
-                                   "rejected_steps": step_log.rejected}
+    log = stepping.algorithm.log if scenario.step_control is not None else None      # ``ErrorControlled``'s
+    if log is not None:
+        details["step_control"] = {**dataclasses.asdict(scenario.step_control), "accepted_steps": log.accepted,
+                                   "rejected_steps": log.rejected}
     details["fmi_calls"] = {name: instance.statistics.as_dict() for name, instance in loader.instances.items()}
-    return RunResult(scenario, status, reason, wall, error, details=details, step_log=step_log if control else None,
+    return RunResult(scenario, status, reason, wall, error, details=details, step_log=log,
                      units=column_units(system, descriptions), text_columns=execution.text_columns,
                      ticks=execution.tick, rows=recorder.rows)
 

@@ -4,7 +4,7 @@ import dataclasses
 import pytest
 
 from cosim.errors import CosimError
-from cosim.master.algorithms.error_control import StepControl, StepLog, check_rollback, run_error_controlled
+from cosim.master.algorithms.error_control import ErrorControlled, StepControl, check_rollback
 from cosim.master.algorithms.fixed_step import GaussSeidel, Jacobi
 from cosim.master.observers import RecordingObserver
 
@@ -26,10 +26,12 @@ def step_doubling_estimate(p: float, v: float, h: float, rtol: float, atol: floa
 
 def test_the_error_controlled_oscillator_stays_within_its_tolerance():
     recorder = RecordingObserver()
-    log = StepLog()
     control = StepControl(rtol=1e-4, atol=1e-4, min_step=1e-4, max_step=0.1)
-    with mock_execution(oscillator(), control.tick, GaussSeidel(), stop_time=2.0, observers=[recorder]) as ex:
-        run_error_controlled(ex, control, 2.0, log)
+    algorithm = ErrorControlled(GaussSeidel(), control)
+    with mock_execution(oscillator(), control.tick, algorithm, stop_time=2.0, observers=[recorder]) as ex:
+        ex.run_until(2.0)
+    log = algorithm.log
+    assert ex.stepping == "python (error-controlled steps are chosen one at a time, each from the last)"
     frame = recorder.to_dataframe()
     steps = log.to_dataframe()
     assert frame["time"].iloc[-1] == pytest.approx(2.0)
@@ -44,25 +46,34 @@ def test_the_error_controlled_oscillator_stays_within_its_tolerance():
     assert log.accepted == len(frame) - 1 and log.accepted < 2.0 / control.min_step / 100
     tighter = RecordingObserver()
     control = dataclasses.replace(control, rtol=1e-6, atol=1e-6)
-    with mock_execution(oscillator(), control.tick, GaussSeidel(), stop_time=2.0, observers=[tighter]) as ex:
-        run_error_controlled(ex, control, 2.0, StepLog())
+    with mock_execution(oscillator(), control.tick, ErrorControlled(GaussSeidel(), control), stop_time=2.0,
+                        observers=[tighter]) as ex:
+        ex.run_until(2.0)
     assert oscillator_error(tighter.to_dataframe()) < oscillator_error(frame) / 10
 
 
 def test_error_control_refuses_instances_that_cannot_roll_back(monkeypatch):
     with mock_execution(oscillator(), 0.01, Jacobi(), stop_time=1.0) as ex:
-        check_rollback(ex)                                   # the mock restores faithfully
+        check_rollback(ex, ex.algorithm)                     # the mock restores faithfully
         monkeypatch.setattr(ex.instances["v"], "set_state", lambda state: None)
         ex.advance(3)
         with pytest.raises(CosimError, match="round trip does not reproduce v.x"):
-            check_rollback(ex)
+            check_rollback(ex, ex.algorithm)
     stiff = dataclasses.replace(INTEGRATOR, can_roll_back=False)
     with mock_execution(oscillator(), 0.01, Jacobi(), stop_time=1.0, models=[stiff, GAIN]) as ex:
         with pytest.raises(CosimError, match="p, v do\\(es\\) not declare canGetAndSetFMUstate"):
-            check_rollback(ex)
+            check_rollback(ex, ex.algorithm)
     with mock_execution(oscillator(v_step=0.02), 0.01, Jacobi(), stop_time=1.0) as ex:
         with pytest.raises(CosimError, match="one communication step for all instances"):
-            check_rollback(ex)
+            check_rollback(ex, ex.algorithm)
+    # as the algorithm of an execution, it refuses at initialization, before the first communication point
+    control = StepControl(rtol=1e-3, atol=1e-3, min_step=0.01, max_step=0.1)
+    recorder = RecordingObserver()
+    execution = mock_execution(oscillator(), control.tick, ErrorControlled(Jacobi(), control), stop_time=1.0,
+                               models=[stiff, GAIN], observers=[recorder])
+    with pytest.raises(CosimError, match="not declare canGetAndSetFMUstate"):
+        execution.initialize()
+    assert recorder.rows == 0 and not execution.instances
 
 
 def test_step_control_settings_are_checked():

@@ -1,4 +1,4 @@
-"""Error-controlled communication steps with rollback (step doubling).
+"""Error-controlled communication steps with rollback (step doubling): an algorithm of its own (``ErrorControlled``).
 
 From a communication point the whole execution is saved (every FMU's state
 through fmi2GetFMUstate, and the master's histories).  It then takes one
@@ -20,16 +20,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Callable
+from typing import TYPE_CHECKING, Iterable
 
 import numpy as np
 
-from cosim.errors import CosimError, RunInterrupted
+from cosim.errors import CosimError
+from cosim.master.algorithms.base import AlgorithmHost, SteppingAlgorithm
 
 if TYPE_CHECKING:
     import pandas as pd
-
-    from cosim.master.execution import Execution
 
 MIN_FACTOR, MAX_FACTOR = 0.2, 5.0
 
@@ -97,78 +96,101 @@ class StepLog:
         return sum(1 for r in self.rows if not r[3])
 
 
-def check_rollback(execution: "Execution") -> None:
-    """Refuse error control unless every FMU can save and restore its state, and does so faithfully."""
-    if any(rate != 1 for rate in execution.rates.values()):
+def check_rollback(host: AlgorithmHost, algorithm: SteppingAlgorithm) -> None:
+    """Refuse error control unless every FMU can save and restore its state, and does so faithfully: a
+    save/step/restore/step round trip of two ticks with ``algorithm``'s steps must give the same outputs."""
+    if any(rate != 1 for rate in host.rates.values()):
         raise CosimError("error-controlled steps need one communication step for all instances "
                          "(no instance_steps)")
     for flag, need in (("canGetAndSetFMUstate", "fmi2GetFMUstate/fmi2SetFMUstate"),
                        ("canHandleVariableCommunicationStepSize", "variable communication steps")):
-        missing = [name for name, i in execution.instances.items()
-                   if not getattr(i.model_description.coSimulation, flag)]
+        missing = [name for name in host.instance_names() if not getattr(host.model_description(name).coSimulation,
+                                                                          flag)]
         if missing:
             raise CosimError(f"error-controlled steps need {need}; {', '.join(missing)} "
                              f"do(es) not declare {flag}")
-    snapshot = execution.save()
+    tick = host.tick
+    snapshot = host.save()
     try:
-        execution.advance(2)
-        first = execution.newest_outputs()
-        execution.restore(snapshot)
-        execution.advance(2)
-        second = execution.newest_outputs()
-        execution.restore(snapshot)
+        algorithm.step(host, tick, 2)
+        first = host.newest_outputs()
+        host.restore(snapshot)
+        algorithm.step(host, tick, 2)
+        second = host.newest_outputs()
+        host.restore(snapshot)
     finally:
-        execution.free(snapshot)
+        host.free(snapshot)
     if not np.array_equal(first, second):
         k = int(np.argmax(first != second))
         raise CosimError(f"error-controlled steps refused: a save/step/restore/step round trip does not "
-                         f"reproduce {execution.output_names[k]} ({first[k]!r} then {second[k]!r})")
+                         f"reproduce {host.output_names[k]} ({first[k]!r} then {second[k]!r})")
 
 
 def _even(ticks: float, low: int, high: int) -> int:
     return max(low, min(high, 2 * int(ticks // 2)))
 
 
-def run_error_controlled(execution: "Execution", control: StepControl, end_time: float,
-                         log: StepLog, should_stop: Callable[[], str | None] = lambda: None) -> None:
-    """Step ``execution`` (whose base step is ``control.tick``) to ``end_time`` under error control.
+class ErrorControlled:
+    """Error-controlled steps (the module's docstring) over the fixed steps of ``inner``: each attempt is one of its
+    steps of ``H`` and two of ``H/2``, from a saved state.  The execution's base step must be ``control.tick``;
+    ``log`` records every accepted and rejected step."""
 
-    Call ``check_rollback`` first: this loop relies on faithful save and restore.
-    Breakpoints of the sources are not landed on: steps are whole ticks of min_step / 2.
-    """
-    end = execution.timebase.ticks(end_time - execution.start_time, "end time minus start time")
-    low = 2
-    high = max(low, _even(control.max_step / control.tick + 1e-9, low, 1 << 62))
-    ticks = _even(control.first_step / control.tick + 1e-9, low, high)
-    if end % 2:
-        raise CosimError(f"the duration must be a whole number of min_step {control.min_step:g} s")
-    while execution.tick < end:
-        reason = should_stop()
-        if reason is not None:
-            raise RunInterrupted(f"{reason} at t = {execution.time:.6g} s")
-        ticks = min(ticks, end - execution.tick)
-        start_time = execution.time
-        snapshot = execution.save()
+    def __init__(self, inner: SteppingAlgorithm, control: StepControl) -> None:
+        self.inner = inner
+        self.control = control
+        self.name = inner.name
+        self.log = StepLog()
+        self._low = 2
+        self._high = max(self._low, _even(control.max_step / control.tick + 1e-9, self._low, 1 << 62))
+        self._ticks = _even(control.first_step / control.tick + 1e-9, self._low, self._high)
+
+    def bind(self, host: AlgorithmHost) -> None:
+        self.inner.bind(host)
+
+    def initialize(self, host: AlgorithmHost) -> None:
+        """The inner algorithm's set-up, then the round trip every attempt relies on (``check_rollback``)."""
+        self.inner.initialize(host)
+        check_rollback(host, self.inner)
+
+    def communication_points(self, host: AlgorithmHost, tick: int, end: int) -> Iterable[int]:
+        """The end only: every accepted step on the way is a communication point of its own."""
+        if end % 2:
+            raise CosimError(f"the duration must be a whole number of min_step {self.control.min_step:g} s")
+        return (end,)
+
+    def block_stepping(self, host: AlgorithmHost) -> str:
+        return "error-controlled steps are chosen one at a time, each from the last"
+
+    def step(self, host: AlgorithmHost, tick: int, ticks: int) -> int:
+        """One accepted step of at most ``ticks`` (as large as the error allows): tried, rolled back and retried
+        smaller until its error estimate is within tolerance, or it is at ``min_step``."""
+        if ticks < self._low:
+            raise CosimError(f"an error-controlled step takes at least {self._low} ticks (min_step), not {ticks}")
+        control, inner = self.control, self.inner
+        size = min(self._ticks, ticks)
+        start_time = host.timebase.time(tick)
+        snapshot = host.save()
         try:
             while True:
-                execution.advance(ticks)
-                big = execution.newest_outputs().copy()
-                execution.restore(snapshot)
-                execution.advance(ticks // 2)
-                execution.advance(ticks // 2)
-                small = execution.newest_outputs()
+                inner.step(host, tick, size)
+                big = host.newest_outputs().copy()
+                host.restore(snapshot)
+                inner.step(host, tick, size // 2)
+                inner.step(host, tick + size // 2, size // 2)
+                small = host.newest_outputs()
                 scale = control.atol + control.rtol * np.maximum(np.abs(small), np.abs(big))
                 error = float(np.max(np.abs(small - big) / scale)) if small.size else 0.0
                 if not math.isfinite(error):
                     error = math.inf
-                factor = MAX_FACTOR if error == 0.0 else min(MAX_FACTOR, max(MIN_FACTOR, control.safety / math.sqrt(error)))
-                if error <= 1.0 or ticks == low:
-                    log.add(start_time, ticks * control.tick, error, True, error > 1.0)
+                factor = (MAX_FACTOR if error == 0.0
+                          else min(MAX_FACTOR, max(MIN_FACTOR, control.safety / math.sqrt(error))))
+                if error <= 1.0 or size == self._low:
+                    self.log.add(start_time, size * control.tick, error, True, error > 1.0)
                     break
-                log.add(start_time, ticks * control.tick, error, False)
-                execution.restore(snapshot)
-                ticks = _even(ticks * factor, low, high)
+                self.log.add(start_time, size * control.tick, error, False)
+                host.restore(snapshot)
+                size = _even(size * factor, self._low, self._high)
         finally:
-            execution.free(snapshot)
-        execution.communicate()
-        ticks = _even(ticks * factor, low, high)
+            host.free(snapshot)
+        self._ticks = _even(size * factor, self._low, self._high)
+        return size

@@ -1,5 +1,8 @@
 """The fixed-step algorithms: Jacobi and Gauss-Seidel, both multi-rate (``base.py`` has the protocol).
 
+Both let the manipulators act at each step's start (``host.act``), and both are the compiled loop's steps
+where every instance is on the base step (``block_stepping``).
+
 * Jacobi: every due instance gets its inputs from samples at or before the
   step's start.  A connection acts with the delay of one producer step, and
   the instances could step in parallel.  They step one after another, each
@@ -11,27 +14,49 @@
 """
 from __future__ import annotations
 
-from typing import Sequence
+from typing import Iterable, Sequence
 
 from cosim.errors import CosimError, close_matches
-from cosim.master.algorithms.base import AlgorithmHost, SteppingAlgorithm, due_schedule
+from cosim.master.algorithms.base import AlgorithmHost, BlockStepping, SteppingAlgorithm, due_schedule
 from cosim.master.algorithms.dependencies import declared_dependencies, gauss_seidel_order
 
 
 class _InstanceSteps:
     """Steps the due instances in ``order``, each with its ``host.instance_step`` (inputs from the step's
-    start if ``from_start``, else the newest)."""
+    start if ``from_start``, else the newest).
+
+    Its steps are the compiled loop's too (``block_stepping``) where every instance is on the base step.  A subclass
+    that steps otherwise (its own ``step``) is not compiled unless it says how (its own ``block_stepping``)."""
 
     order: Sequence[str]
     from_start = False
+
+    def __init_subclass__(cls, **kwargs) -> None:
+        super().__init_subclass__(**kwargs)
+        if "step" in vars(cls) and "block_stepping" not in vars(cls):
+            cls.block_stepping = _InstanceSteps._own_steps
 
     def initialize(self, host: AlgorithmHost) -> None:
         steps = {name: host.instance_step(name, self.from_start) for name in self.order}
         self._due = tuple(tuple((steps[name], host.rates[name]) for name in due) for due in due_schedule(host, self.order))
 
-    def step(self, host: AlgorithmHost, tick: int, ticks: int) -> None:
+    def communication_points(self, host: AlgorithmHost, tick: int, end: int) -> Iterable[int]:
+        """Every base tick: a multi-rate execution records the slow instances' holds between their steps."""
+        return range(tick + 1, end + 1)
+
+    def step(self, host: AlgorithmHost, tick: int, ticks: int) -> int:
+        host.act(tick)
         for step, rate in self._due[tick % host.macro_ticks]:
             step(tick, rate * ticks)
+        return ticks
+
+    def block_stepping(self, host: AlgorithmHost) -> BlockStepping | str:
+        if host.macro_ticks != 1:
+            return "an instance steps on a step of its own"
+        return BlockStepping(tuple(self.order), self.from_start)
+
+    def _own_steps(self, host: AlgorithmHost) -> str:
+        return f"the algorithm {type(self).__name__} takes steps of its own (it gives no block_stepping)"
 
 
 class Jacobi(_InstanceSteps):

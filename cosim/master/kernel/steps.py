@@ -1,9 +1,11 @@
 """The execution's fixed steps run by the compiled loop (``step_block.c``), a block of steps per call.
 
-``Execution.run_until`` and ``run_points`` step here when ``SteppingParts.refusal`` finds nothing in the way:
-Jacobi or Gauss-Seidel, every instance on the base step, an FMU whose ports are all Real, zero-order holds,
-no manipulator but the system's sources, perturbations and pins, no String column, and the library built.
-Otherwise (``refusal`` says why) the execution steps in Python, with the same numbers.
+``Execution.run_until`` and ``run_points`` step here where the execution's parts say how: the algorithm gives
+its steps' form (``BlockStepping``: Jacobi or Gauss-Seidel, every instance on the base step), every manipulator
+its changes (``CompiledChanges``: the system's sources, perturbations and pins do), every observer takes a
+block's rows at once (``observe_rows``), and ``SteppingParts.refusal`` finds nothing else in the way: an FMU
+whose ports are all Real, zero-order holds, no String column, the library built.  Otherwise (the reason is
+kept) the execution steps in Python, with the same numbers.
 
 Python still computes every number the FMUs get, once per block: each step's times and length
 (``TimeBase.time``), the sources at each step's start and end and the perturbations at each step's start
@@ -15,20 +17,19 @@ each step); each is raised as the Python path raises it, with the rows computed 
 signal that raises hands the steps from there on to the Python path, which raises it where it would.
 
 A block lasts about ``BLOCK_SECONDS`` (at most ``BLOCK_STEPS`` steps): a signal handler (a stop) waits at most
-that long when no Python runs inside the FMUs.  The observers must be the master's recorders (``RECORDERS``,
-also behind an ``OutputInterval``): one of the program's own may act on a row as it comes (stop the run, read
-the execution), so it keeps the run on the Python path.  The rows go straight into a lone ``BlockRecorder``'s
-file (each row counted as it is written, so a worker that dies keeps them), also behind an ``OutputInterval``,
-whose thinning the loop does; the other recorders get them from a buffer after each block.  The signals are
-functions of time (the ``Signal`` protocol): a block's are evaluated before it, a block's first row is the
-previous block's last.
+that long when no Python runs inside the FMUs.  The observers get a block's rows after it (an observer that
+acts on each row as it comes, without ``observe_rows``, keeps the run on the Python path).  The rows go
+straight into a lone ``BlockRecorder``'s file (each row counted as it is written, so a worker that dies keeps
+them), also behind an ``OutputInterval``, whose thinning the loop does; the other observers get them from a
+buffer after each block.  The signals are functions of time (the ``Signal`` protocol): a block's are evaluated
+before it, a block's first row is the previous block's last.
 """
 from __future__ import annotations
 
 import ctypes
 import time
 from dataclasses import dataclass
-from typing import Any, Callable, Sequence
+from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
@@ -39,7 +40,7 @@ from cosim.master.fmi.port import RealPort
 from cosim.master.history import DEPTH, OutputHistory
 from cosim.master.instance_step import with_step_time
 from cosim.master.kernel import library
-from cosim.master.observers import LastValueObserver, Observer, OutputInterval, RecordingObserver
+from cosim.master.observers import Observer, OutputInterval, takes_blocks
 from cosim.master.timebase import TimeBase
 from cosim.models.signals import Signal
 
@@ -53,23 +54,21 @@ FIRST_BLOCK_STEPS = 8
 @dataclass(frozen=True)
 class SteppingParts:
     """What an execution hands the compiled loop, resolved, in the execution's orders (instances as it holds
-    them: the histories' and the row's order)."""
+    them: the histories' and the row's order): the algorithm's steps and the manipulators' changes as they
+    declare them (``BlockStepping``, ``CompiledChanges``)."""
 
     instances: Sequence[Any]
     inputs: Sequence[InstanceInputs]
     outputs: Sequence[Any]
     histories: Sequence[OutputHistory]
-    #: the algorithm's stepping order (instance indices); None if it is not a fixed-step one
-    order: Sequence[int] | None
+    #: the stepping order (instance indices), and whether each instance is fed the outputs of the step's start
+    order: Sequence[int]
     jacobi: bool
-    single_rate: bool
-    #: the sources' functions of time, and each one's (instance, input position)
+    #: the sources' functions of time, and (instance, input position, source index) for each input one feeds
     sources: Sequence[Callable[[float], float]]
-    source_targets: Sequence[tuple[int, int]]
-    #: (instance, input position, signal) for each perturbed connection
+    source_targets: Sequence[tuple[int, int, int]]
+    #: (instance, input position, signal) for each signal added to what a connection feeds
     perturbations: Sequence[tuple[int, int, Signal]]
-    #: manipulators besides the system's sources, perturbations and pins
-    other_manipulators: bool
     #: the recorded variables that are not connected outputs: (instance, port)
     recorded: Sequence[tuple[int, Any]]
     text_columns: bool
@@ -84,16 +83,9 @@ class SteppingParts:
         unavailable = library.unavailable()
         if unavailable:
             return unavailable
-        if self.order is None:
-            return "the algorithm is not Jacobi or Gauss-Seidel"
-        if not self.single_rate:
-            return "an instance steps on a step of its own"
-        if self.other_manipulators:
-            return "a manipulator of the program's own"
         if self.text_columns:
             return "a String column"
-        recorders = [o.recorder if isinstance(o, OutputInterval) else o for o in self.observers]
-        if not all(isinstance(o, RECORDERS) for o in recorders):
+        if not all(takes_blocks(o) for o in self.observers):
             return "an observer of the program's own (it may act on each row as it comes)"
         for instance, inputs, outputs in zip(self.instances, self.inputs, self.outputs):
             if getattr(instance, "native_calls", lambda: None)() is None:
@@ -111,9 +103,6 @@ class SteppingParts:
 DONE, STOPPED, TO_PYTHON = "done", "stopped", "to python"
 #: an outcome's kind before the loop has set it
 NOT_CALLED = -1
-#: the observers the loop may feed a block at a time: they only record (an observer of the program's own may
-#: act on each row as it comes, as the Python path lets it)
-RECORDERS = (BlockRecorder, RecordingObserver, LastValueObserver)
 
 
 def _doubles(n: int) -> ctypes.Array:
@@ -183,8 +172,7 @@ class CompiledSteps:
         offsets = [value for j, (target, position, _) in enumerate(parts.perturbations) if target == k
                    for value in (position, j)]
         entry.n_offsets, entry.offsets = len(offsets) // 2, self._int64s(offsets)
-        sources = [value for j, (target, position) in enumerate(parts.source_targets) if target == k
-                   for value in (position, j)]
+        sources = [value for target, position, j in parts.source_targets if target == k for value in (position, j)]
         entry.n_sources, entry.sources = len(sources) // 2, self._int64s(sources)
 
     def _sink_to(self, observers: Sequence[Observer]) -> None:
@@ -203,7 +191,7 @@ class CompiledSteps:
             self._rows = np.zeros((BLOCK_STEPS, self._width))
             self._row_count = library.c_int64(0)
 
-    def set_pins(self, pins: dict[tuple[str, int], float]) -> None:
+    def set_pins(self, pins: Mapping[tuple[str, int], float]) -> None:
         """The pinned inputs for the next steps: (instance name, input position) -> value."""
         if pins == self._pins:
             return
@@ -343,12 +331,8 @@ class CompiledSteps:
             self._direct.rows_added(rows)
             return
         block = self._rows[:rows]
-        if len(self._targets) == 1 and hasattr(self._targets[0], "observe_rows"):
-            self._targets[0].observe_rows(block[:, 0], block[:, 1:])
-            return
-        for row in block:
-            for observer in self._targets:
-                observer.observe(float(row[0]), row[1:])
+        for observer in self._targets:
+            observer.observe_rows(block[:, 0], block[:, 1:])
 
     def _raise(self, outcome: library.Outcome) -> None:
         parts = self.parts

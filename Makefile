@@ -30,7 +30,8 @@ mutants: $(FMUS)
 report: $(FMUS)
 	$(BIN)/cosim report --out results/report
 
-# bench/supervision.py, bench/floor.py and bench/slaves.py pin themselves to core 1 (they re-execute themselves under taskset)
+# bench/supervision.py, bench/floor.py, bench/slaves.py and bench/python_steps.py pin themselves to core 1 (they
+# re-execute themselves under taskset)
 bench: $(FMUS)
 	$(BIN)/python bench/stepping.py
 	$(BIN)/python bench/supervision.py
@@ -38,6 +39,7 @@ bench: $(FMUS)
 	$(BIN)/python bench/studies.py
 	$(BIN)/python bench/slaves.py
 	$(BIN)/python bench/dask_studies.py
+	$(BIN)/python bench/python_steps.py
 
 # on every core (pytest-xdist), a test file per worker at a time, so that a file's module fixtures are made once;
 # the longest files first (tests/conftest.py: LONGEST_FIRST), not in xdist's default order (by number of tests)

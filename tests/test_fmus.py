@@ -141,11 +141,11 @@ def _controller_inputs(instance: FmuInstance, values=(1.0, 0.5, 0.2, -0.1)) -> N
 THETA = [f"theta[{i}]" for i in range(1, 37)]
 
 
-def test_an_exchange_counts_every_call_and_names_the_slowest_and_when(controller_fmu, open_instance):
-    """The fused SetReal, DoStep and GetReal are timed back to back and counted once for the three; the
-    slowest call is still told apart, and a failing call is counted with the ones before it."""
+def test_a_step_s_calls_are_each_counted_and_the_slowest_named_with_when(controller_fmu, open_instance):
+    """A step's SetReal, DoStep and GetReal (the ports and ``do_step``) are each timed and counted
+    (``CallStatistics.add``); the slowest call is told apart, and a failing call is counted with the ones before
+    it."""
     ctrl = open_instance(controller_fmu, "c")
-    inputs, outputs = ctrl.port(["reference_position", "reference_velocity", "position", "velocity"]), ctrl.port(["i_q"])
     delays: dict[tuple[str, float], float] = {("fmi2GetReal", 2e-3): 0.05, ("fmi2SetReal", 4e-3): 0.1,
                                                ("fmi2DoStep", 5e-3): 0.06}
     now = {"t": 0.0}
@@ -160,7 +160,15 @@ def test_an_exchange_counts_every_call_and_names_the_slowest_and_when(controller
         return call
 
     ctrl._functions = {**functions, **{name: delayed(name) for name in ("fmi2SetReal", "fmi2DoStep", "fmi2GetReal")}}
-    exchange = ctrl.exchanger(inputs, outputs)
+    ctrl._callers.clear()                               # made again, with the delayed functions
+    ctrl._step = ctrl.caller("fmi2DoStep")
+    inputs, outputs = ctrl.port(["reference_position", "reference_velocity", "position", "velocity"]), ctrl.port(["i_q"])
+
+    def exchange(at: float, step: float) -> None:
+        inputs.flush()
+        ctrl.do_step(at, step)
+        outputs.read()
+
     statistics = ctrl.statistics
     calls, total = statistics.calls, statistics.total
     for k in range(3):
@@ -172,7 +180,7 @@ def test_an_exchange_counts_every_call_and_names_the_slowest_and_when(controller
     for k in range(3, 7):
         now["t"] = k * 1e-3
         exchange(now["t"], 1e-3)
-    # a SetReal is announced with the previous step's time (the heartbeat's), as outside an exchange
+    # a SetReal is announced with the previous step's time (the heartbeat's)
     assert (statistics.slowest_function, statistics.slowest_time) == ("fmi2SetReal", 3e-3)
     assert 0.1 <= statistics.slowest < 0.14 and statistics.calls == calls + 21
     assert 0.21 <= statistics.total - total < 0.27

@@ -98,8 +98,7 @@ MASTER_LAYERS: tuple[tuple[str, ...], ...] = (
      "cosim.master.algorithms.dependencies", "cosim.master.algorithms.events", "cosim.master.declared_units",
      "cosim.master.series", "cosim.master.texts", "cosim.master.block_recorder"),
     ("cosim.master.feeds", "cosim.master.connections", "cosim.master.manipulators", "cosim.master.algorithms.base",
-     "cosim.master.algorithms.fixed_step", "cosim.master.algorithms.error_control", "cosim.master.instance_step",
-     "cosim.master.kernel"),
+     "cosim.master.algorithms.fixed_step", "cosim.master.algorithms.error_control", "cosim.master.kernel"),
     ("cosim.master.execution",),
     ("cosim.master.preflight", "cosim.master.stepping", "cosim.master", "cosim.master.algorithms"),
 )

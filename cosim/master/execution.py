@@ -41,8 +41,7 @@ from cosim.master.feeds import ConnectionFeed, InstanceInputs
 from cosim.master.fmi.fmu_loader import FmuLoader
 from cosim.master.fmi.port import doubles
 from cosim.master.history import OutputHistory
-from cosim.master.instance_step import instance_step, with_step_time
-from cosim.master.instances import Instance, InstanceFactory
+from cosim.master.instances import Instance, InstanceFactory, with_step_time
 from cosim.master.kernel.steps import STOPPED, CompiledSteps, SteppingParts
 from cosim.master.manipulators import ConnectionPerturbations, Manipulator, PinnedInputs, SignalSources
 from cosim.master.observers import Observer
@@ -319,12 +318,6 @@ class Execution:
             self.instances[name].do_step(time, step_ticks * self.timebase.tick)
         except CosimError as exc:
             raise with_step_time(exc, time, step_ticks * self.timebase.tick) from None
-
-    def instance_step(self, name: str, from_start: bool = False) -> Callable[[int, int], None]:
-        """``step(tick, ticks)``: ``set_inputs(name, tick, ticks, tick if from_start else None)``, ``do_step``
-        and ``read_outputs`` in one closure (``instance_step.py``); made after initialization."""
-        return instance_step(self.instances[name], self._inputs[name], self._output_ports[name],
-                             self._histories[name], self.timebase, from_start)
 
     def read_outputs(self, name: str, end_tick: int) -> None:
         self._histories[name].push(end_tick, self._output_ports[name].read())

@@ -13,8 +13,14 @@ from __future__ import annotations
 
 from typing import Any, Mapping, MutableSequence, Protocol, Sequence
 
+from cosim.errors import CosimError
 from cosim.master.system_spec import InstanceSpec
 from cosim.master.texts import TextTable
+
+
+def with_step_time(error: CosimError, at: float, length: float) -> CosimError:
+    """``error`` as a step's failure says it: the step's start and length first."""
+    return type(error)(f"at t = {at:.6g} s (step {length:g} s): {error}")
 
 
 class InstanceTerminated(Exception):

@@ -1,7 +1,9 @@
 """What a stepping algorithm is, and what it may ask of the execution that runs it.
 
 An algorithm orders the execution's primitives (let the manipulators act,
-set inputs, step, read outputs; roll back); the execution owns the
+set inputs, step, read outputs; roll back): the readable reference of a
+step, which the compiled loop (``master/kernel``) reproduces bit for bit
+where it takes the steps.  The execution owns the
 instances, the exchanged values and time.  The execution calls, in this order:
 
 1. ``bind(host)`` once, after every name is resolved and before any instance
@@ -28,7 +30,7 @@ compiled only if it says how.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Callable, Iterable, Mapping, Protocol, Sequence
+from typing import Any, Iterable, Mapping, Protocol, Sequence
 
 from cosim.master.system_spec import SystemSpec
 from cosim.master.timebase import TimeBase
@@ -45,6 +47,8 @@ class AlgorithmHost(Protocol):
     macro_ticks: int
     #: the connected outputs, in ``newest_outputs``' order
     output_names: Sequence[str]
+    #: the present tick
+    tick: int
 
     def instance_names(self) -> tuple[str, ...]: ...
 
@@ -53,15 +57,15 @@ class AlgorithmHost(Protocol):
     def act(self, tick: int) -> None:
         """The manipulators act at the step boundary ``tick`` (for the instances due then)."""
 
-    def set_inputs(self, name: str, start_tick: int, step_ticks: int, latest_tick: int | None) -> None: ...
+    def set_inputs(self, name: str, start_tick: int, step_ticks: int, latest_tick: int | None) -> None:
+        """Feed ``name``'s inputs for its step ``[start_tick, start_tick + step_ticks]`` (one FMI call per type):
+        the producers' samples at or before ``latest_tick`` (None: the newest), then the manipulators' changes."""
 
-    def do_step(self, name: str, start_tick: int, step_ticks: int) -> None: ...
+    def do_step(self, name: str, start_tick: int, step_ticks: int) -> None:
+        """One fmi2DoStep of ``name``; a failure names the step's start and length."""
 
-    def read_outputs(self, name: str, end_tick: int) -> None: ...
-
-    def instance_step(self, name: str, from_start: bool = False) -> Callable[[int, int], None]:
-        """``step(tick, ticks)``: ``set_inputs`` (the newest values, or with ``from_start`` the newest at or
-        before ``tick``), ``do_step`` and ``read_outputs`` at once."""
+    def read_outputs(self, name: str, end_tick: int) -> None:
+        """``name``'s connected outputs (one FMI call per type) into its history, as its sample at ``end_tick``."""
 
     def newest_outputs(self) -> Any:
         """Every connected output's newest sample, in ``output_names`` order (a NumPy array)."""

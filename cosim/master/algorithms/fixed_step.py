@@ -6,7 +6,7 @@ where every instance is on the base step (``block_stepping``).
 * Jacobi: every due instance gets its inputs from samples at or before the
   step's start.  A connection acts with the delay of one producer step, and
   the instances could step in parallel.  They step one after another, each
-  fed, stepped and read at once (``host.instance_step``): as none sees the
+  fed, stepped and read at once: as none sees the
   samples another has just computed, the order changes no value.
 * Gauss-Seidel: due instances step one after another in ``order``; each gets
   the newest values, including those of instances that already stepped.  The
@@ -22,8 +22,8 @@ from cosim.master.algorithms.dependencies import declared_dependencies, gauss_se
 
 
 class _InstanceSteps:
-    """Steps the due instances in ``order``, each with its ``host.instance_step`` (inputs from the step's
-    start if ``from_start``, else the newest).
+    """Steps the due instances in ``order``, each fed (from the samples at or before the step's start if
+    ``from_start``, else the newest), stepped and read at once.
 
     Its steps are the compiled loop's too (``block_stepping``) where every instance is on the base step.  A subclass
     that steps otherwise (its own ``step``) is not compiled unless it says how (its own ``block_stepping``)."""
@@ -37,8 +37,7 @@ class _InstanceSteps:
             cls.block_stepping = _InstanceSteps._own_steps
 
     def initialize(self, host: AlgorithmHost) -> None:
-        steps = {name: host.instance_step(name, self.from_start) for name in self.order}
-        self._due = tuple(tuple((steps[name], host.rates[name]) for name in due) for due in due_schedule(host, self.order))
+        self._due = tuple(tuple((name, host.rates[name]) for name in due) for due in due_schedule(host, self.order))
 
     def communication_points(self, host: AlgorithmHost, tick: int, end: int) -> Iterable[int]:
         """Every base tick: a multi-rate execution records the slow instances' holds between their steps."""
@@ -46,8 +45,12 @@ class _InstanceSteps:
 
     def step(self, host: AlgorithmHost, tick: int, ticks: int) -> int:
         host.act(tick)
-        for step, rate in self._due[tick % host.macro_ticks]:
-            step(tick, rate * ticks)
+        latest = tick if self.from_start else None
+        for name, rate in self._due[tick % host.macro_ticks]:
+            length = rate * ticks
+            host.set_inputs(name, tick, length, latest)
+            host.do_step(name, tick, length)
+            host.read_outputs(name, tick + length)
         return ticks
 
     def block_stepping(self, host: AlgorithmHost) -> BlockStepping | str:

@@ -165,8 +165,9 @@ class FmuInstance:
         an FmuError, with every look-up done once (made on first use, then kept).
 
         The hot path (ports, fmi2DoStep): the C function itself, whose argument types fmpy has set, without
-        fmpy's Python wrapper around it, the statistics counted inline; with ``--fmi-log`` the wrapper stays,
-        as it writes each call."""
+        fmpy's Python wrapper around it, each call counted (``CallStatistics.add``, as every other call of the
+        instance is, and as the compiled loop counts its own); with ``--fmi-log`` the wrapper stays, as it writes
+        each call."""
         made = self._callers.get(function)
         if made is None:
             made = self._callers[function] = self._make_caller(function)
@@ -178,18 +179,13 @@ class FmuInstance:
             method = getattr(slave, function)
             return lambda *args: self._checked(function, method, slave.component, *args)
         c_function, heartbeat, code = self._functions[function], self._heartbeat, self._codes[function]
-        statistics, clock = self.statistics, time.perf_counter
+        count, clock = self.statistics.add, time.perf_counter
 
         def call(first, second, third) -> None:       # every function a port or step calls takes three
             heartbeat.call = code
             started = clock()
             status = c_function(slave.component, first, second, third)
-            elapsed = clock() - started
-            statistics.calls += 1
-            statistics.total += elapsed
-            if elapsed > statistics.slowest:
-                statistics.slowest, statistics.slowest_function, statistics.slowest_time = \
-                    elapsed, function, heartbeat.time
+            count(function, clock() - started, heartbeat.time)
             if status > _WARNING:
                 self._failed(function, status)
 
@@ -263,72 +259,6 @@ class FmuInstance:
         address = [ctypes.cast(self._functions[f], ctypes.c_void_p).value for f in functions]
         codes = tuple(self._codes[f] for f in functions)
         return self.slave.component, *address, codes, self._errors_logged, self._heartbeat
-
-    def exchanger(self, inputs: RealPort | TypedPort, outputs: RealPort | TypedPort) -> Callable[[float, float], None] | None:
-        """One step's FMI calls in one Python frame: ``inputs``' buffer sent (fmi2SetReal), fmi2DoStep,
-        ``outputs``' buffer filled (fmi2GetReal), each announced and checked as ``caller``'s and ``do_step``
-        do theirs.  None where it does not apply (a port that is not all-Real, ``--fmi-log``): the ports and
-        ``do_step`` then make the calls.  Made after ``instantiate`` (the component is fixed).
-
-        The calls are timed back to back, one clock reading between two calls (four for the three, not six),
-        so each call's time also holds the status check and heartbeat write before it, a few tenths of a
-        microsecond; the statistics are updated once for the three, and split per call only when the three
-        together took longer than the slowest call so far (none of them can be slower otherwise)."""
-        if self._functions is None or not (isinstance(inputs, RealPort) and isinstance(outputs, RealPort)):
-            return None
-        functions, heartbeat, statistics, clock = self._functions, self._heartbeat, self.statistics, time.perf_counter
-        component = self.slave.component
-        set_real, set_code = functions["fmi2SetReal"], self._codes["fmi2SetReal"]
-        do_step, step_code = functions["fmi2DoStep"], self._codes["fmi2DoStep"]
-        get_real, get_code = functions["fmi2GetReal"], self._codes["fmi2GetReal"]
-        in_vr, in_n, in_values = inputs.references, len(inputs.names), inputs.values
-        out_vr, out_n, out_values = outputs.references, len(outputs.names), outputs.values
-        calls = bool(in_n) + 1 + bool(out_n)
-        errors_logged = self._errors_logged
-
-        def each(started: float, sent: float, stepped: float | None, ended: float | None, before: float,
-                 at: float) -> None:
-            """Add the calls made (a later one's clock None: not made) one by one, the slowest among them."""
-            if in_n:
-                statistics.add("fmi2SetReal", sent - started, before)
-            if stepped is not None:
-                statistics.add("fmi2DoStep", stepped - sent, at)
-            if out_n and ended is not None:
-                statistics.add("fmi2GetReal", ended - stepped, at)
-
-        def exchange(at: float, step: float) -> None:
-            before = heartbeat.time                   # the previous step's: a SetReal's time, as ``caller``'s
-            started = sent = clock()
-            if in_n:
-                heartbeat.call = set_code
-                status = set_real(component, in_vr, in_n, in_values)
-                sent = clock()
-                if status > _WARNING:
-                    each(started, sent, None, None, before, at)
-                    self._failed("fmi2SetReal", status)
-            heartbeat.time = at
-            logged = errors_logged.value
-            heartbeat.call = step_code
-            status = do_step(component, at, step, 1)
-            ended = stepped = clock()
-            if status > _WARNING:
-                each(started, sent, stepped, None, before, at)
-                self.call_failed("fmi2DoStep", status, at, logged)
-            if out_n:
-                heartbeat.call = get_code
-                status = get_real(component, out_vr, out_n, out_values)
-                ended = clock()
-                if status > _WARNING:
-                    each(started, sent, stepped, ended, before, at)
-                    self._failed("fmi2GetReal", status)
-            elapsed = ended - started
-            if elapsed > statistics.slowest:          # one of the three may be the slowest call yet
-                each(started, sent, stepped, ended, before, at)
-            else:
-                statistics.calls += calls
-                statistics.total += elapsed
-
-        return exchange
 
     def _terminated(self) -> bool:
         """fmi2GetBooleanStatus(fmi2Terminated); an FMU that cannot say has not ended the run."""

@@ -1,7 +1,8 @@
 /* The master's fixed-step loop in C, for the case that needs no Python between FMI calls.
  *
  * ``steps.py`` builds a ``struct plan`` from an execution and calls ``cosim_step_block`` for a block of
- * steps at a time (``library.py`` declares these structures for ctypes).  Per step it does what the Python path does (``instance_step.py``, ``Execution``):
+ * steps at a time (``library.py`` declares these structures for ctypes).  Per step it does what the Python path does
+ * (``algorithms/fixed_step.py`` through ``Execution``'s primitives):
  * every instance in the algorithm's order gets its inputs (zero-order holds from the producers' newest
  * outputs, Jacobi: those at the step's start; then the perturbations added; then the sources and the pins
  * assigned), fmi2SetReal, fmi2DoStep and fmi2GetReal, each announced in the heartbeat and timed into the

@@ -38,7 +38,7 @@ from cosim.master.block_recorder import BlockRecorder
 from cosim.master.feeds import InstanceInputs
 from cosim.master.fmi.port import RealPort
 from cosim.master.history import DEPTH, OutputHistory
-from cosim.master.instance_step import with_step_time
+from cosim.master.instances import with_step_time
 from cosim.master.kernel import library
 from cosim.master.observers import Observer, OutputInterval, takes_blocks
 from cosim.master.timebase import TimeBase

@@ -6,6 +6,7 @@ histories the execution carries on with, the FMI call counts, where the heartbea
 """
 from __future__ import annotations
 
+import ctypes
 import dataclasses
 import itertools
 import json
@@ -28,7 +29,7 @@ from cosim.master.block_recorder import BlockRecorder, RecordedBlock
 from cosim.master.execution import Execution
 from cosim.master.fmi.fmu_loader import FmuLoader
 from cosim.master.fmi.fmu_log import FmuLog
-from cosim.master.fmi.heartbeat import Heartbeat
+from cosim.master.fmi.heartbeat import CallStatistics, Heartbeat
 from cosim.master.kernel import library, steps
 from cosim.master.kernel.steps import BLOCK_STEPS
 from cosim.master.manipulators import CompiledChanges
@@ -65,12 +66,37 @@ def both(python_path, run):
     return first, run()
 
 
+def _doctored(change):
+    """``library.read_fields`` with ``change(fields, sizes, constants)`` applied to what the library says."""
+    read = library.read_fields
+
+    def read_fields(loaded):
+        fields, sizes, constants = read(loaded)
+        return change(list(fields), dict(sizes), dict(constants))
+    return read_fields
+
+
+def _moved(fields, sizes, constants):
+    """struct instance's n_in and n_out exchanged: two int64 fields, the same size, each at the other's offset."""
+    at = {f.name: f for f in fields if f.structure == "instance"}
+    swapped = {"n_in": at["n_out"].offset, "n_out": at["n_in"].offset}
+    return ([dataclasses.replace(f, offset=swapped[f.name]) if f.structure == "instance" and f.name in swapped else f
+             for f in fields], sizes, constants)
+
+
 def test_the_library_is_built_and_one_of_another_source_or_layout_is_not_used(monkeypatch, tmp_path, fmu_dir):
     assert library.unavailable() is None, library.unavailable()
     edited = tmp_path / "step_block.c"
     edited.write_text(library.SOURCE.read_text() + "/* one more line */\n")
-    for change, refusal in ((("SOURCE", edited), "was built from another step_block.c"),
-                            (("_LAYOUT", tuple(reversed(library._LAYOUT))), "structures are not those")):
+    kinds = lambda f, s, c: ([dataclasses.replace(x, kind="P_I32") if x.name == "ring" else x for x in f], s, c)
+    for change, refusal in (
+            (("SOURCE", edited), "was built from another step_block.c"),
+            (("read_fields", _doctored(_moved)), "struct instance, field n_in: the C compiler put it at byte "),
+            (("read_fields", _doctored(kinds)), "struct instance, field ring: kind P_I32 is not one library.py knows"),
+            (("read_fields", _doctored(lambda f, s, c: (f, {**s, "plan": s["plan"] + 8}, c))),
+             "struct plan: "),
+            (("read_fields", _doctored(lambda f, s, c: (f, s, {k: v for k, v in c.items() if k != "DIVERGED"}))),
+             "declares no constant DIVERGED")):
         monkeypatch.setattr(library, *change)
         library._loaded.cache_clear()
         try:
@@ -82,6 +108,25 @@ def test_the_library_is_built_and_one_of_another_source_or_layout_is_not_used(mo
             monkeypatch.undo()
             library._loaded.cache_clear()
     assert library.unavailable() is None
+
+
+def test_the_structures_are_built_from_the_library_s_own_table_field_by_field():
+    """One declaration (step_block.c's field lists): the ctypes classes have the C fields in the C order, at the C
+    offsets, and the constants the C values."""
+    fields, sizes, constants = library.read_fields(ctypes.CDLL(str(library.library_path())))
+    shared = library.layout()
+    for structure, python in library.STRUCTURES.items():
+        cls = getattr(shared, python)
+        mine = [f for f in fields if f.structure == structure]
+        assert [name for name, _ in cls._fields_] == [f.name for f in mine]
+        assert [(getattr(cls, f.name).offset, getattr(cls, f.name).size) for f in mine] == [(f.offset, f.size)
+                                                                                          for f in mine]
+        assert ctypes.sizeof(cls) == sizes[structure]
+    assert [f.name for f in fields if f.structure == "statistics"] == list(CallStatistics.__slots__)
+    assert (shared.DONE, shared.DIVERGED, shared.FUNCTIONS) == (constants["DONE"], constants["DIVERGED"],
+                                                                {1: "fmi2SetReal", 2: "fmi2DoStep", 3: "fmi2GetReal"})
+    source = library.SOURCE.read_text()
+    assert "X(instance, I64, n_in)" in source and source.count("struct instance {") == 1
 
 
 def short(name: str, duration: float, edit: tuple[str, str], tmp_path: Path):

@@ -1,7 +1,7 @@
 /* The master's fixed-step loop in C, for the case that needs no Python between FMI calls.
  *
  * ``steps.py`` builds a ``struct plan`` from an execution and calls ``cosim_step_block`` for a block of
- * steps at a time (``library.py`` declares these structures for ctypes).  Per step it does what the Python path does
+ * steps at a time (``library.py`` builds its ctypes structures from the fields this file declares and exports).  Per step it does what the Python path does
  * (``algorithms/fixed_step.py`` through ``Execution``'s primitives):
  * every instance in the algorithm's order gets its inputs (zero-order holds from the producers' newest
  * outputs, Jacobi: those at the step's start; then the perturbations added; then the sources and the pins
@@ -19,6 +19,7 @@
  * each FMI call of the Python path); pythonfmu's slaves and fmpy's logger take it back for their Python.
  */
 #include <math.h>
+#include <stddef.h>
 #include <stdint.h>
 #include <string.h>
 #include <time.h>
@@ -31,102 +32,139 @@ typedef int (*set_real_f)(void *, const unsigned int *, size_t, const double *);
 typedef int (*do_step_f)(void *, double, double, int);
 typedef int (*get_real_f)(void *, const unsigned int *, size_t, double *);
 
-/* the first words of ``heartbeat.Heartbeat`` */
+/* What C and Python share is declared here once.  Each structure is a list of fields X(structure, kind, name):
+ * the C structure is made from it (a member of the kind's C type), and so is the table the library exports
+ * (``cosim_step_block_fields``: structure, field, kind, offset, size), from which ``library.py`` builds its ctypes
+ * structures, refusing a library whose offsets and sizes are not the ones ctypes gives those fields.  The
+ * constants (outcome kinds, FMI function codes) are exported the same way (``cosim_step_block_constants``). */
+#define CTYPE_I64 int64_t
+#define CTYPE_F64 double
+#define CTYPE_U32 unsigned int
+#define CTYPE_VOID void *
+#define CTYPE_HEARTBEAT struct heartbeat *
+#define CTYPE_SET_REAL set_real_f
+#define CTYPE_DO_STEP do_step_f
+#define CTYPE_GET_REAL get_real_f
+#define CTYPE_P_I64 int64_t *
+#define CTYPE_P_VOLATILE_I64 volatile int64_t *
+#define CTYPE_P_F64 double *
+#define CTYPE_P_U32 unsigned int *
+#define CTYPE_P_STATISTICS struct statistics *
+#define CTYPE_P_INSTANCE struct instance *
+#define CTYPE_P_RECORDED struct recorded *
+#define MEMBER(structure, kind, name) CTYPE_##kind name;
+
+/* the first words of ``heartbeat.Heartbeat`` (Python hands its address over, as a pointer) */
 struct heartbeat {
     int64_t call;
     double time;
 };
 
 /* ``heartbeat.CallStatistics``, for the calls of one block; Python adds them to the instance's */
-struct statistics {
-    int64_t calls;
-    double total;
-    double slowest;
-    int64_t slowest_function;           /* 0: none yet; else one of the FUNCTION_ codes below */
-    double slowest_time;
-};
+#define STATISTICS_FIELDS(X) \
+    X(statistics, I64, calls) \
+    X(statistics, F64, total) \
+    X(statistics, F64, slowest) \
+    X(statistics, I64, slowest_function)       /* 0: none yet; else one of the FUNCTION_ codes below */ \
+    X(statistics, F64, slowest_time)
+struct statistics { STATISTICS_FIELDS(MEMBER) };
 
-enum { FUNCTION_SET_REAL = 1, FUNCTION_DO_STEP = 2, FUNCTION_GET_REAL = 3 };
+#define FUNCTIONS(X) X(FUNCTION_SET_REAL, 1) X(FUNCTION_DO_STEP, 2) X(FUNCTION_GET_REAL, 3)
 
-struct instance {
-    struct heartbeat *heartbeat;               /* where its calls are announced */
-    void *component;
-    set_real_f set_real;
-    do_step_f do_step;
-    get_real_f get_real;
-    int64_t code_set, code_step, code_get;     /* the heartbeat's codes of the three calls */
-    const int64_t *errors_logged;              /* how many error or fatal messages the instance logged */
-    struct statistics *statistics;
-    int64_t n_in;
-    const unsigned int *in_references;
-    double *in_values;
-    int64_t n_out;
-    const unsigned int *out_references;
-    double *out_values;                        /* the newest outputs */
-    double *out_start;                         /* Jacobi: the outputs at the step's start */
-    double *ring;                              /* the newest ``depth`` samples, sample k at k % depth */
-    int64_t samples;                           /* samples taken in this block */
-    /* the inputs' feeds, applied in this order */
-    int64_t n_held;
-    const int64_t *held;                       /* (position, producer, column) triples */
-    int64_t n_offsets;
-    const int64_t *offsets;                    /* (position, perturbation) pairs */
-    int64_t n_sources;
-    const int64_t *sources;                    /* (position, source) pairs */
-    int64_t n_pins;
-    const int64_t *pin_positions;
-    const double *pin_values;
-};
+/* one instance: its FMI functions, its ports' buffers, its newest samples, and how its inputs are fed, in this
+   order: held (position, producer, column) triples, offsets (position, perturbation) pairs, sources (position,
+   source) pairs, pins */
+#define INSTANCE_FIELDS(X) \
+    X(instance, HEARTBEAT, heartbeat)          /* where its calls are announced */ \
+    X(instance, VOID, component) \
+    X(instance, SET_REAL, set_real) \
+    X(instance, DO_STEP, do_step) \
+    X(instance, GET_REAL, get_real) \
+    X(instance, I64, code_set)                 /* the heartbeat's codes of the three calls */ \
+    X(instance, I64, code_step) \
+    X(instance, I64, code_get) \
+    X(instance, P_I64, errors_logged)          /* how many error or fatal messages the instance logged */ \
+    X(instance, P_STATISTICS, statistics) \
+    X(instance, I64, n_in) \
+    X(instance, P_U32, in_references) \
+    X(instance, P_F64, in_values) \
+    X(instance, I64, n_out) \
+    X(instance, P_U32, out_references) \
+    X(instance, P_F64, out_values)             /* the newest outputs */ \
+    X(instance, P_F64, out_start)              /* Jacobi: the outputs at the step's start */ \
+    X(instance, P_F64, ring)                   /* the newest ``depth`` samples, sample k at k % depth */ \
+    X(instance, I64, samples)                  /* samples taken in this block */ \
+    X(instance, I64, n_held) \
+    X(instance, P_I64, held) \
+    X(instance, I64, n_offsets) \
+    X(instance, P_I64, offsets) \
+    X(instance, I64, n_sources) \
+    X(instance, P_I64, sources) \
+    X(instance, I64, n_pins) \
+    X(instance, P_I64, pin_positions) \
+    X(instance, P_F64, pin_values)
+struct instance { INSTANCE_FIELDS(MEMBER) };
 
 /* a recorded variable that is not a connected output: one fmi2GetReal of one value per row */
-struct recorded {
-    int64_t instance;
-    unsigned int reference;
-};
+#define RECORDED_FIELDS(X) \
+    X(recorded, I64, instance) \
+    X(recorded, U32, reference)
+struct recorded { RECORDED_FIELDS(MEMBER) };
 
-struct plan {
-    volatile const int64_t *stop;              /* not 0: stop before the next step */
-    int64_t jacobi;
-    int64_t depth;
-    int64_t n_instances;
-    struct instance *instances;
-    const int64_t *order;                      /* the instances in stepping order */
-    int64_t n_sources, n_perturbations, n_recorded;
-    const struct recorded *recorded;
-    double bound;                              /* a row's value outside [-bound, bound] has diverged */
-    /* the block: per step, its start time, length, end time; the sources at each step's start and at the
-       last step's end (steps + 1 rows); the perturbations at each step's start */
-    const double *at, *length, *end;
-    const double *source_rows;
-    const double *perturbation_rows;
-    /* the sink: rows of 1 + columns cells; ``*count`` = count_base + the rows written, after each row */
-    double *cells;
-    int64_t width;
-    int64_t *count;
-    int64_t count_base;
-    double *row;                               /* the communication point's row, before it goes to the sink */
-    /* an output interval (``thinned``): a row goes to the sink if its time >= ``threshold``, which then moves
-       to the next multiple of ``interval`` from ``interval_start``, less ``slack`` */
-    int64_t thinned;
-    double interval, interval_start, slack, threshold;
-};
+/* the block: per step, its start time, length, end time (``at``, ``length``, ``end``); the sources at each step's
+   start and at the last step's end (steps + 1 rows); the perturbations at each step's start.  The sink: rows of
+   ``width`` cells; ``*count`` = count_base + the rows written, after each row.  An output interval (``thinned``):
+   a row goes to the sink if its time >= ``threshold``, which then moves to the next multiple of ``interval`` from
+   ``interval_start``, less ``slack`` */
+#define PLAN_FIELDS(X) \
+    X(plan, P_VOLATILE_I64, stop)              /* not 0: stop before the next step */ \
+    X(plan, I64, jacobi) \
+    X(plan, I64, depth) \
+    X(plan, I64, n_instances) \
+    X(plan, P_INSTANCE, instances) \
+    X(plan, P_I64, order)                      /* the instances in stepping order */ \
+    X(plan, I64, n_sources) \
+    X(plan, I64, n_perturbations) \
+    X(plan, I64, n_recorded) \
+    X(plan, P_RECORDED, recorded) \
+    X(plan, F64, bound)                        /* a row's value outside [-bound, bound] has diverged */ \
+    X(plan, P_F64, at) \
+    X(plan, P_F64, length) \
+    X(plan, P_F64, end) \
+    X(plan, P_F64, source_rows) \
+    X(plan, P_F64, perturbation_rows) \
+    X(plan, P_F64, cells) \
+    X(plan, I64, width) \
+    X(plan, P_I64, count) \
+    X(plan, I64, count_base) \
+    X(plan, P_F64, row)                        /* the communication point's row, before it goes to the sink */ \
+    X(plan, I64, thinned) \
+    X(plan, F64, interval) \
+    X(plan, F64, interval_start) \
+    X(plan, F64, slack) \
+    X(plan, F64, threshold)
+struct plan { PLAN_FIELDS(MEMBER) };
 
 /* FAILED: a call of an instance's step; ROW_FAILED: a recorded variable's fmi2GetReal, after the step */
-enum { DONE = 0, STOPPED = 1, FAILED = 2, ROW_FAILED = 3, DIVERGED = 4 };
+#define OUTCOME_KINDS(X) X(DONE, 0) X(STOPPED, 1) X(FAILED, 2) X(ROW_FAILED, 3) X(DIVERGED, 4)
 
 /* where the block ended */
-struct outcome {
-    int64_t kind;
-    int64_t steps;                             /* the steps taken (all the instances stepped) */
-    int64_t rows;                              /* the rows written */
-    int64_t instance;                          /* FAILED: the instance (its index) and call */
-    int64_t function;
-    int64_t status;
-    int64_t errors_before;                     /* FAILED in fmi2DoStep: its errors logged before the step */
-    int64_t column;                            /* DIVERGED: the first column outside the bound, its value, */
-    double value;                              /* and the row's time */
-    double time;
-};
+#define OUTCOME_FIELDS(X) \
+    X(outcome, I64, kind) \
+    X(outcome, I64, steps)                     /* the steps taken (all the instances stepped) */ \
+    X(outcome, I64, rows)                      /* the rows written */ \
+    X(outcome, I64, instance)                  /* FAILED: the instance (its index) and call */ \
+    X(outcome, I64, function) \
+    X(outcome, I64, status) \
+    X(outcome, I64, errors_before)             /* FAILED in fmi2DoStep: its errors logged before the step */ \
+    X(outcome, I64, column)                    /* DIVERGED: the first column outside the bound, its value, */ \
+    X(outcome, F64, value)                     /* and the row's time */ \
+    X(outcome, F64, time)
+struct outcome { OUTCOME_FIELDS(MEMBER) };
+
+#define ENUMERATOR(name, value) name = value,
+enum { FUNCTIONS(ENUMERATOR) };
+enum { OUTCOME_KINDS(ENUMERATOR) };
 
 static double now(void)
 {
@@ -307,16 +345,48 @@ const char *cosim_step_block_source(void)
     return STEP_BLOCK_SOURCE;
 }
 
-/* the structures' sizes, which ``library.py`` compares with its own declarations: a library built from an
-   older source is refused, not called with the wrong layout */
-int64_t cosim_step_block_layout(int64_t which)
+/* every shared structure's fields, as ``library.py`` reads them: ends with a row whose structure is NULL */
+struct field {
+    const char *structure, *name, *kind;
+    int64_t offset, size;
+};
+
+#define FIELD(structure, kind, name) \
+    {#structure, #name, #kind, (int64_t)offsetof(struct structure, name), \
+     (int64_t)sizeof(((struct structure *)0)->name)},
+static const struct field FIELDS[] = {
+    STATISTICS_FIELDS(FIELD) INSTANCE_FIELDS(FIELD) RECORDED_FIELDS(FIELD) PLAN_FIELDS(FIELD) OUTCOME_FIELDS(FIELD)
+    {NULL, NULL, NULL, 0, 0},
+};
+
+const struct field *cosim_step_block_fields(void)
 {
-    switch (which) {
-    case 0: return (int64_t)sizeof(struct plan);
-    case 1: return (int64_t)sizeof(struct instance);
-    case 2: return (int64_t)sizeof(struct outcome);
-    case 3: return (int64_t)sizeof(struct statistics);
-    case 4: return (int64_t)sizeof(struct recorded);
-    default: return -1;
-    }
+    return FIELDS;
+}
+
+/* each shared structure's size, by name (-1: no such structure) */
+int64_t cosim_step_block_size(const char *structure)
+{
+    static const struct { const char *name; int64_t size; } sizes[] = {
+        {"statistics", sizeof(struct statistics)}, {"instance", sizeof(struct instance)},
+        {"recorded", sizeof(struct recorded)}, {"plan", sizeof(struct plan)}, {"outcome", sizeof(struct outcome)},
+    };
+    for (size_t k = 0; k < sizeof sizes / sizeof sizes[0]; k++)
+        if (strcmp(sizes[k].name, structure) == 0)
+            return sizes[k].size;
+    return -1;
+}
+
+/* the shared constants (name, value): ends with a row whose name is NULL */
+struct constant {
+    const char *name;
+    int64_t value;
+};
+
+#define CONSTANT(name, value) {#name, value},
+static const struct constant CONSTANTS[] = {FUNCTIONS(CONSTANT) OUTCOME_KINDS(CONSTANT) {NULL, 0}};
+
+const struct constant *cosim_step_block_constants(void)
+{
+    return CONSTANTS;
 }

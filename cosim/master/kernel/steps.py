@@ -106,7 +106,7 @@ NOT_CALLED = -1
 
 
 def _doubles(n: int) -> ctypes.Array:
-    return (library.c_double * max(1, n))()
+    return (ctypes.c_double * max(1, n))()
 
 
 class CompiledSteps:
@@ -115,23 +115,24 @@ class CompiledSteps:
     def __init__(self, parts: SteppingParts, stop_flag: ctypes.c_int64) -> None:
         self.parts = parts
         self._step_block = library.step_block()
+        self.layout = shared = library.layout()
         self._width = 1 + len(parts.columns)
-        self._statistics = (library.Statistics * len(parts.instances))()
-        self._outcome = library.Outcome()
+        self._statistics = (shared.Statistics * len(parts.instances))()
+        self._outcome = shared.Outcome()
         self._at, self._length, self._end = _doubles(BLOCK_STEPS), _doubles(BLOCK_STEPS), _doubles(BLOCK_STEPS)
         self._source_rows = _doubles((BLOCK_STEPS + 1) * len(parts.sources))
         self._perturbation_rows = _doubles(BLOCK_STEPS * len(parts.perturbations))
         self._row = _doubles(self._width)
         self._keep: list[Any] = [stop_flag]      # what the plan points to lives as long as it
         self._rings: list[ctypes.Array] = []     # each instance's newest samples (``struct instance``'s ring)
-        self._entries = (library.Instance * len(parts.instances))()
+        self._entries = (shared.Instance * len(parts.instances))()
         for k, entry in enumerate(self._entries):
             self._fill_entry(k, entry)
-        recorded = (library.Recorded * max(1, len(parts.recorded)))(
-            *[library.Recorded(k, port.references[0]) for k, port in parts.recorded])
+        recorded = (shared.Recorded * max(1, len(parts.recorded)))(
+            *[shared.Recorded(k, port.references[0]) for k, port in parts.recorded])
         order = self._int64s(parts.order)
         self._keep.append(recorded)
-        self.plan = library.Plan(
+        self.plan = shared.Plan(
             stop=ctypes.pointer(stop_flag), jacobi=parts.jacobi, depth=DEPTH, n_instances=len(parts.instances),
             instances=self._entries, order=order, n_sources=len(parts.sources),
             n_perturbations=len(parts.perturbations), n_recorded=len(parts.recorded), recorded=recorded,
@@ -145,11 +146,11 @@ class CompiledSteps:
         self.tick = 0
 
     def _int64s(self, values: Sequence[int]) -> ctypes.Array:
-        array = (library.c_int64 * max(1, len(values)))(*values)
+        array = (ctypes.c_int64 * max(1, len(values)))(*values)
         self._keep.append(array)
         return array
 
-    def _fill_entry(self, k: int, entry: library.Instance) -> None:
+    def _fill_entry(self, k: int, entry: Any) -> None:
         parts = self.parts
         instance, inputs, outputs = parts.instances[k], parts.inputs[k], parts.outputs[k]
         component, set_real, do_step, get_real, codes, errors_logged, heartbeat = instance.native_calls()
@@ -189,7 +190,7 @@ class CompiledSteps:
                 interval.slack
         if self._direct is None:
             self._rows = np.zeros((BLOCK_STEPS, self._width))
-            self._row_count = library.c_int64(0)
+            self._row_count = ctypes.c_int64(0)
 
     def set_pins(self, pins: Mapping[tuple[str, int], float]) -> None:
         """The pinned inputs for the next steps: (instance name, input position) -> value."""
@@ -200,8 +201,8 @@ class CompiledSteps:
             name = self.parts.instances[k].name
             mine = [(position, value) for (instance, position), value in pins.items() if instance == name]
             entry.n_pins = len(mine)               # the entry keeps the arrays it is given (ctypes' _objects)
-            entry.pin_positions = (library.c_int64 * max(1, len(mine)))(*[position for position, _ in mine])
-            entry.pin_values = (library.c_double * max(1, len(mine)))(*[value for _, value in mine])
+            entry.pin_positions = (ctypes.c_int64 * max(1, len(mine)))(*[position for position, _ in mine])
+            entry.pin_values = (ctypes.c_double * max(1, len(mine)))(*[value for _, value in mine])
 
     # -- running -------------------------------------------------------------------------
     def run(self, tick: int, points: Sequence[int]) -> tuple[str, int]:
@@ -248,9 +249,9 @@ class CompiledSteps:
                 self._catch_up(block, outcome.steps)
                 self.tick = block[outcome.steps - 1] if outcome.steps else self.tick
                 self._pass_on(outcome.rows)
-        if outcome.kind == library.STOPPED:
+        if outcome.kind == self.layout.STOPPED:
             return STOPPED, done + outcome.steps
-        if outcome.kind != library.DONE:
+        if outcome.kind != self.layout.DONE:
             self._raise(outcome)
         return DONE, done + n
 
@@ -298,11 +299,11 @@ class CompiledSteps:
         plan = self.plan
         if self._direct is not None:
             address, free, count_address, count = self._direct.row_window()
-            plan.cells = ctypes.cast(address, library._doubles)
-            plan.count = ctypes.cast(count_address, library._int64s)
+            plan.cells = ctypes.cast(address, ctypes.POINTER(ctypes.c_double))
+            plan.count = ctypes.cast(count_address, ctypes.POINTER(ctypes.c_int64))
             plan.count_base = count
         else:
-            plan.cells = self._rows.ctypes.data_as(library._doubles)
+            plan.cells = self._rows.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
             plan.count = ctypes.pointer(self._row_count)
             plan.count_base, free = 0, BLOCK_STEPS
         if self._interval is not None:
@@ -320,7 +321,7 @@ class CompiledSteps:
             counted = self._statistics[k]
             if counted.calls:
                 parts.instances[k].statistics.merge(counted.calls, counted.total, counted.slowest,
-                                                    library.FUNCTIONS.get(counted.slowest_function, ""),
+                                                    self.layout.FUNCTIONS.get(counted.slowest_function, ""),
                                                     counted.slowest_time)
 
     def _pass_on(self, rows: int) -> None:
@@ -334,14 +335,14 @@ class CompiledSteps:
         for observer in self._targets:
             observer.observe_rows(block[:, 0], block[:, 1:])
 
-    def _raise(self, outcome: library.Outcome) -> None:
+    def _raise(self, outcome: Any) -> None:
         parts = self.parts
-        if outcome.kind == library.DIVERGED:
+        if outcome.kind == self.layout.DIVERGED:
             raise SimulationDiverged(outcome.time, parts.columns[outcome.column], outcome.value,
                                      parts.divergence_limit)
         instance = parts.instances[outcome.instance]
-        function = library.FUNCTIONS[outcome.function]
-        if outcome.kind == library.ROW_FAILED:          # a recorded variable's read, as ``communicate`` makes it
+        function = self.layout.FUNCTIONS[outcome.function]
+        if outcome.kind == self.layout.ROW_FAILED:          # a recorded variable's read, as ``communicate`` makes it
             instance.call_failed(function, outcome.status)
         at, length = self._at[outcome.steps], self._length[outcome.steps]
         try:

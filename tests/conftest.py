@@ -19,6 +19,9 @@ pythonfmu_exit.install()
 
 REPO = Path(__file__).resolve().parents[1]
 SCENARIOS = REPO / "scenarios"
+#: the FMI 2.0 Reference FMUs beside the checkout (``../shared``: CI has them); ``COSIM_REFERENCE_FMUS`` names them
+#: for a copy of the tree elsewhere (``tests/mutants.py``)
+REFERENCE_FMUS = Path(os.environ.get("COSIM_REFERENCE_FMUS", REPO.parent / "shared" / "fixtures" / "reference-fmus"))
 
 
 def load_bench(name: str) -> ModuleType:

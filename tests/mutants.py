@@ -22,6 +22,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
+#: the Reference FMUs beside this checkout, which the copies' tests use (``conftest.REFERENCE_FMUS``)
+REFERENCE_FMUS = Path(os.environ.get("COSIM_REFERENCE_FMUS", REPO.parent / "shared" / "fixtures" / "reference-fmus"))
 #: the compiled step loop's source: every copy builds it, as ``pip install`` does, and a mutant of it again
 COMPILED = "cosim/master/kernel/step_block.c"
 
@@ -82,6 +84,14 @@ MUTANTS = (
     Mutant("compiled-jacobi-takes-the-newest", COMPILED,
            "(p->jacobi ? producer->out_start : producer->out_values)[h[2]]", "producer->out_values[h[2]]",
            ("tests/test_compiled_steps.py",)),
+    Mutant("compiled-jacobi-newest-other-systems", COMPILED,
+           "(p->jacobi ? producer->out_start : producer->out_values)[h[2]]", "producer->out_values[h[2]]",
+           ("tests/test_compiled_topologies.py",)),
+    Mutant("compiled-perturbation-other-systems", COMPILED, "values[in->offsets[2 * k]] +=",
+           "values[in->offsets[2 * k]] =", ("tests/test_compiled_topologies.py",)),
+    Mutant("compiled-history-other-systems", "cosim/master/kernel/steps.py",
+           "range(max(0, entry.samples - DEPTH), entry.samples)", "range(entry.samples - 1, entry.samples)",
+           ("tests/test_compiled_topologies.py",)),
     Mutant("compiled-pins-ignored", COMPILED, "values[in->pin_positions[k]] = in->pin_values[k];", ";",
            ("tests/test_compiled_steps.py",)),
     Mutant("compiled-perturbation-replaces", COMPILED, "values[in->offsets[2 * k]] +=", "values[in->offsets[2 * k]] =",
@@ -119,7 +129,7 @@ def build_compiled(tree: Path) -> None:
 def run_tests(tree: Path, tests: tuple[str, ...]) -> tuple[bool, str, float]:
     """(passed, the first failing test or error line, seconds)."""
     started = time.perf_counter()
-    env = {**os.environ, "PYTHONPATH": str(tree)}
+    env = {**os.environ, "PYTHONPATH": str(tree), "COSIM_REFERENCE_FMUS": str(REFERENCE_FMUS)}
     done = subprocess.run([sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", *tests],
                           cwd=tree, env=env, capture_output=True, text=True)
     lines = (done.stdout + done.stderr).splitlines()

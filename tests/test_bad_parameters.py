@@ -20,7 +20,7 @@ from pathlib import Path
 
 import pytest
 import warm_command
-from conftest import SCENARIOS
+from conftest import REFERENCE_FMUS, SCENARIOS
 
 from cosim.interop.export import standalone_system, write_osp, write_ssp
 from cosim.scenario.scenario_loader import load_scenario
@@ -107,7 +107,7 @@ def test_libcosim_prints_the_reason_and_aborts(bad_exported, tmp_path):
     assert "simulate_until" not in done.stdout
 
 
-DAHLQUIST = Path(__file__).parents[2] / "shared" / "fixtures" / "reference-fmus" / "Dahlquist.fmu"
+DAHLQUIST = REFERENCE_FMUS / "Dahlquist.fmu"
 
 
 @pytest.mark.slow

@@ -10,8 +10,9 @@ import numpy as np
 import pandas as pd
 import pytest
 import warm_command
+from conftest import REFERENCE_FMUS
 
-REFERENCE = Path(__file__).resolve().parents[2] / "shared" / "fixtures" / "reference-fmus"
+REFERENCE = REFERENCE_FMUS
 pytestmark = [pytest.mark.skipif(not REFERENCE.is_dir(), reason=f"needs the Reference FMUs ({REFERENCE})"),
               pytest.mark.slow]                 # a command-line run each
 

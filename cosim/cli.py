@@ -143,23 +143,18 @@ def _export(args: argparse.Namespace) -> int:
 
 
 def _crosscheck(args: argparse.Namespace) -> int:
-    from cosim.atomic_files import write_csv
-    from cosim.interop.crosscheck import crosscheck, format_agreement
-    from cosim.interop.export import standalone_system, write_osp, write_ssp
+    from cosim.interop.crosscheck import crosscheck_into, format_agreement
     from cosim.scenario.scenario_loader import load_scenario
 
     options = _options(args, coupling="jacobi")
     scenario = options.applied_to(load_scenario(args.scenario))
     out = Path(args.out) if args.out else Path("results") / f"{scenario.name}_crosscheck"
-    system = standalone_system(scenario, options.fmu_folder)
-    ssp = write_ssp(system, scenario, out / f"{scenario.name}.ssp")
-    osp = write_osp(system, scenario, out / "osp").parent
-    table = crosscheck(system, scenario, ssp, osp, args.tools,
-                       log=lambda line: print(line, file=sys.stderr, flush=True))
+    table, written = crosscheck_into(scenario, options.fmu_folder, args.tools, out,
+                                     log=lambda line: print(line, file=sys.stderr, flush=True))
     print(f"{scenario.name}: {scenario.duration:g} s, step {scenario.step:g} s, Jacobi; "
           f"max |position difference| at common time points")
     print(format_agreement(table))
-    print(f"wrote {write_csv(out / 'agreement.csv', table)}")
+    print(f"wrote {written[-1]}")
     return 0
 
 

@@ -178,3 +178,31 @@ def test_the_readme_architecture_table_lists_every_module_once() -> None:
     assert sorted(listed) == tree, {"not in the README": sorted(set(tree) - set(listed)),
                                     "not in the tree": sorted(set(listed) - set(tree)),
                                     "twice": sorted({m for m in listed if listed.count(m) > 1})}
+
+
+#: names of the public API's functions (``cosim.run``, ``cosim.load``, ``cosim.fit``, ...) that no module or package
+#: may take: ``cosim.run`` would be the module, not the function
+PUBLIC_FUNCTIONS = ("run", "load", "fit", "simulate", "plot")
+
+
+def test_every_module_name_is_unique_and_none_is_named_like_a_public_function() -> None:
+    names: dict[str, list[str]] = {}
+    for path in PACKAGE.rglob("*.py"):
+        if path.name != "__init__.py":
+            names.setdefault(path.stem, []).append(str(path.relative_to(PACKAGE)))
+    assert not {n: p for n, p in names.items() if len(p) > 1}
+    packages = {p.name for p in PACKAGE.rglob("*") if p.is_dir() and (p / "__init__.py").exists()}
+    assert not (set(names) | packages) & set(PUBLIC_FUNCTIONS)
+
+
+def test_the_execution_asks_its_parts_what_they_can_do_and_tests_no_type() -> None:
+    """The compiled loop is a capability the algorithm, the manipulators and the observers declare: the execution
+    compares no ``type(...)`` and counts no manipulator by position."""
+    tree = ast.parse((PACKAGE / "master" / "execution.py").read_text())
+    compared_types = [node.lineno for node in ast.walk(tree) if isinstance(node, ast.Compare)
+                      and any(isinstance(side, ast.Call) and getattr(side.func, "id", None) == "type"
+                              for side in (node.left, *node.comparators))]
+    assert not compared_types, f"type() compared at lines {compared_types}"
+    counted = [node.lineno for node in ast.walk(tree) if isinstance(node, ast.Call)
+               and getattr(node.func, "id", None) == "len" and "manipulators" in ast.unparse(node)]
+    assert not counted, f"manipulators counted at lines {counted}"

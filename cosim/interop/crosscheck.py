@@ -261,6 +261,20 @@ def _run_tools(system: SystemSpec, scenario: Scenario, ssp: Path, osp_dir: Path,
     return pd.DataFrame(rows)
 
 
+def crosscheck_into(scenario: Scenario, fmu_dir: Path | None, tools, out: Path,
+                    log: Callable[[str], None] = lambda _: None) -> tuple[pd.DataFrame, list[Path]]:
+    """``cosim crosscheck``: the scenario's standalone system exported into ``out`` (SSP and OSP), run in every tool
+    and in this master, and the agreement written; the table and the files written."""
+    from cosim.atomic_files import write_csv
+    from cosim.interop.export import standalone_system, write_osp, write_ssp
+
+    system = standalone_system(scenario, fmu_dir)
+    ssp = write_ssp(system, scenario, out / f"{scenario.name}.ssp")
+    osp = write_osp(system, scenario, out / "osp").parent
+    table = crosscheck(system, scenario, ssp, osp, tools, log)
+    return table, [ssp, osp, write_csv(out / "agreement.csv", table)]
+
+
 def format_agreement(table: pd.DataFrame) -> str:
     lines = [f"{'tool':20} {'against':20} {'points':>7} {'max|dx|':>10} {'max|dy|':>10} "
              f"{'within 1e-9 until':>17} {'wall s':>7}  how"]

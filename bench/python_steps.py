@@ -2,7 +2,8 @@
 
 Issue 26 (part 3): the readable Python path and the C block are the step's two implementations; the fused
 per-instance closure and the FMU's one-frame exchanger were retired if the Python path stays within 1.3x of
-fc5366e's time per step.  This measures it: ``paper_circle.yaml`` and ``circle_multirate.yaml`` run in this
+fc5366e's time per step.  This measures it: ``paper_circle.yaml``, ``circle_multirate.yaml`` and
+``circle_error_controlled.yaml`` (its time per accepted step) run in this
 process's Python with ``COSIM_COMPILED_STEPS=0``, once with this checkout's ``cosim`` and once with the
 baseline's (``git archive`` of ``--baseline``, default fc5366e, imported instead through ``PYTHONPATH``), each in
 a fresh process pinned to one core, the two trees interleaved for ``--pairs`` pairs (which goes first
@@ -28,7 +29,8 @@ from pathlib import Path
 
 from common import REPO, add_pin_arguments, extract, machine, paired, pin_as_asked
 
-SCENARIOS = ("paper_circle.yaml", "circle_multirate.yaml")
+#: the issue's two, and the error-controlled steps, which run in Python always (three inner steps an attempt)
+SCENARIOS = ("paper_circle.yaml", "circle_multirate.yaml", "circle_error_controlled.yaml")
 #: the commit the Python path is measured against (before the fused closure and the exchanger were retired)
 PYTHON_PATH_BASELINE = "fc5366e"
 #: the target of issue 26: the Python path within this factor of the baseline's time per step
@@ -54,7 +56,7 @@ for length in (duration / 10, duration):
     assert run.status == "complete", run.reason
     assert run.details["stepping"].startswith("python"), run.details["stepping"]
     walls.append(run.wall_time)
-    steps.append(round(length / base.step))
+    steps.append(run.details["step_control"]["accepted_steps"] if base.step_control else round(length / base.step))
 print(json.dumps({"per_step_s": (walls[1] - walls[0]) / (steps[1] - steps[0]), "steps": steps,
                   "wall_s": walls}))
 """

@@ -47,7 +47,7 @@ MUTANTS = (
     Mutant("error-norm-mean", "cosim/master/algorithms/error_control.py",
            "error = float(np.max(np.abs(small - big) / scale)) if small.size else 0.0",
            "error = float(np.mean(np.abs(small - big) / scale)) if small.size else 0.0",
-           ("tests/master/test_step_control.py",)),
+           ("tests/master/test_error_control.py",)),
     Mutant("accept-up-to-2", "cosim/master/algorithms/error_control.py", "if error <= 1.0 or size == self._low:",
            "if error <= 2.0 or size == self._low:",
            ("tests/test_master_fmus.py::test_error_control_meets_its_tolerance_with_fewer_steps_than_a_fixed_step",)),

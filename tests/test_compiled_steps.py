@@ -89,10 +89,15 @@ def test_the_library_is_built_and_one_of_another_source_or_layout_is_not_used(mo
     edited = tmp_path / "step_block.c"
     edited.write_text(library.SOURCE.read_text() + "/* one more line */\n")
     kinds = lambda f, s, c: ([dataclasses.replace(x, kind="P_I32") if x.name == "ring" else x for x in f], s, c)
+    retyped = lambda f, s, c: ([dataclasses.replace(x, c_type="int64_t") if x.name == "bound" else x for x in f], s, c)
+    beat = lambda f, s, c: ([dataclasses.replace(x, offset=16) if (x.structure, x.name) == ("heartbeat", "time")
+                             else x for x in f], s, c)
     for change, refusal in (
             (("SOURCE", edited), "was built from another step_block.c"),
             (("read_fields", _doctored(_moved)), "struct instance, field n_in: the C compiler put it at byte "),
             (("read_fields", _doctored(kinds)), "struct instance, field ring: kind P_I32 is not one library.py knows"),
+            (("read_fields", _doctored(retyped)), "struct plan, field bound: kind F64 is int64_t in C, double to "),
+            (("read_fields", _doctored(beat)), "struct heartbeat: "),
             (("read_fields", _doctored(lambda f, s, c: (f, {**s, "plan": s["plan"] + 8}, c))),
              "struct plan: "),
             (("read_fields", _doctored(lambda f, s, c: (f, s, {k: v for k, v in c.items() if k != "DIVERGED"}))),
@@ -112,7 +117,10 @@ def test_the_library_is_built_and_one_of_another_source_or_layout_is_not_used(mo
 
 def test_the_structures_are_built_from_the_library_s_own_table_field_by_field():
     """One declaration (step_block.c's field lists): the ctypes classes have the C fields in the C order, at the C
-    offsets, and the constants the C values."""
+    offsets, and take no other attribute; every field steps.py sets is one of them; the constants are the C values;
+    the statistics' fields are CallStatistics' and the heartbeat's words Heartbeat's."""
+    import ast
+
     fields, sizes, constants = library.read_fields(ctypes.CDLL(str(library.library_path())))
     shared = library.layout()
     for structure, python in library.STRUCTURES.items():
@@ -122,11 +130,21 @@ def test_the_structures_are_built_from_the_library_s_own_table_field_by_field():
         assert [(getattr(cls, f.name).offset, getattr(cls, f.name).size) for f in mine] == [(f.offset, f.size)
                                                                                           for f in mine]
         assert ctypes.sizeof(cls) == sizes[structure]
+        with pytest.raises(AttributeError):
+            cls().not_a_field = 1                       # a field C does not have fails at once
+    # every attribute steps.py sets on an instance's entry or the plan is a field of the C structure
+    tree = ast.parse((Path(steps.__file__)).read_text())
+    set_on = {"entry": "instance", "plan": "plan"}
+    used = {(set_on[node.value.id], node.attr) for node in ast.walk(tree)
+            if isinstance(node, ast.Attribute) and isinstance(node.ctx, ast.Store)
+            and isinstance(node.value, ast.Name) and node.value.id in set_on}
+    declared = {(f.structure, f.name) for f in fields}
+    assert used and used <= declared, used - declared
     assert [f.name for f in fields if f.structure == "statistics"] == list(CallStatistics.__slots__)
+    assert [(f.name, f.offset) for f in fields if f.structure == "heartbeat"] == [
+        ("call", Heartbeat.call.offset), ("time", Heartbeat.time.offset)]
     assert (shared.DONE, shared.DIVERGED, shared.FUNCTIONS) == (constants["DONE"], constants["DIVERGED"],
                                                                 {1: "fmi2SetReal", 2: "fmi2DoStep", 3: "fmi2GetReal"})
-    source = library.SOURCE.read_text()
-    assert "X(instance, I64, n_in)" in source and source.count("struct instance {") == 1
 
 
 def short(name: str, duration: float, edit: tuple[str, str], tmp_path: Path):

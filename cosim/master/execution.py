@@ -42,6 +42,7 @@ from cosim.master.fmi.fmu_loader import FmuLoader
 from cosim.master.fmi.port import doubles
 from cosim.master.history import OutputHistory
 from cosim.master.instances import Instance, InstanceFactory, with_step_time
+from cosim.master.kernel import library
 from cosim.master.kernel.steps import STOPPED, CompiledSteps, SteppingParts
 from cosim.master.manipulators import ConnectionPerturbations, Manipulator, PinnedInputs, SignalSources
 from cosim.master.observers import Observer
@@ -498,6 +499,9 @@ class Execution:
     def _stepping_parts(self) -> SteppingParts | str:
         """What the compiled loop needs, as the algorithm and the manipulators declare it; or why one of them
         cannot be stepped so."""
+        unavailable = library.unavailable()            # first: a run without the library says so, whatever else
+        if unavailable:
+            return unavailable
         form = self.algorithm.block_stepping(self)
         if isinstance(form, str):
             return form
@@ -507,6 +511,10 @@ class Execution:
             if declared is None:
                 return f"the manipulator {type(manipulator).__name__} acts in Python (it gives no compiled_changes)"
             changes.append(declared())
+        offsets = [(name, position) for c in changes for name, position, _ in c.offsets]
+        if len(set(offsets)) < len(offsets):           # Python keeps the last one given, the loop would add both
+            twice = next(o for o in offsets if offsets.count(o) > 1)
+            return f"two manipulators add a signal to one input ({twice[0]}, input {twice[1]})"
         names = list(self.instances)
         index = {name: k for k, name in enumerate(names)}
         self._compiled_pins = [c.pins for c in changes if c.pins is not None]

@@ -2,7 +2,7 @@
 
 The execution talks to its instances through these protocols only, so the
 master's unit tests run on an in-process mock (``tests/master/mock_instance.py``)
-with no FMU built, and ``fmi.loader.FmuLoader`` is the real factory: FMUs
+with no FMU built, and ``fmi.fmu_loader.FmuLoader`` is the real factory: FMUs
 through fmpy.  The lifecycle the execution drives, in this order:
 ``instantiate``, ``set_values`` (parameters and start values), ``setup``,
 ``enter_initialization_mode``, port reads and writes, ``exit_initialization_mode``;

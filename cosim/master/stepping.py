@@ -24,7 +24,7 @@ from typing import Any, Mapping, Sequence
 from cosim.errors import CosimError
 from cosim.master.algorithms import events
 from cosim.master.algorithms.base import SteppingAlgorithm
-from cosim.master.algorithms.error_control import ErrorControlled, StepControl
+from cosim.master.algorithms.error_control import ErrorControlled, StepControl, StepLog
 from cosim.master.algorithms.fixed_step import make_algorithm
 from cosim.master.capabilities import breakpoint_note, fixed_step_instances
 from cosim.master.execution import Execution
@@ -42,6 +42,11 @@ class Stepping:
     schedule: events.Schedule | None = None
     #: what run.json says of the choice (``breakpoints``: where an FMU kept split steps from being taken)
     details: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def step_log(self) -> StepLog | None:
+        """Every accepted and rejected step of an error-controlled run; None for the fixed steps."""
+        return self.algorithm.log if isinstance(self.algorithm, ErrorControlled) else None
 
     def run(self, execution: Execution, end_time: float) -> None:
         """Step ``execution`` from its start to ``end_time``."""

@@ -80,7 +80,7 @@ def check_workers(workers: int) -> int:
 
 def run_cases(jobs: Sequence[CaseJob], backend: Backend, stops: StopSignals, report: Report = lambda _: None,
               reuse: Callable[[CaseJob], RunResult | None] = lambda _: None) -> list[RunResult]:
-    """Every job's outcome, in the jobs' order: taken from ``reuse`` (an earlier run's, see ``resume``) when it gives
+    """Every job's outcome, in the jobs' order: taken from ``reuse`` (an earlier run's, see ``runs.earlier_run``) when it gives
     one, else run on ``backend``.  Jobs that never started (a signal came first) have none."""
     keys = [job.key for job in jobs]
     if len(set(keys)) < len(keys):

@@ -1,6 +1,6 @@
 """The parent side of a supervised run: fork the worker, watch it, and say how it ended.
 
-The worker (``worker.py``) is forked after the scenario is loaded and before
+The worker (``supervised_worker.py``) is forked after the scenario is loaded and before
 any FMU is, so a crash, an ``os._exit`` or a hang inside an FMU ends the
 worker and never this process.  While it runs, the supervisor waits on the
 worker's pidfd and looks at the shared heartbeat every ``POLL`` seconds:

@@ -104,7 +104,7 @@ def cosimulate(scenario: Scenario, fmu_dir: Path | None, recorder: Recorder, loa
     details = {**run_details(scenario), "stepping": execution.stepping, **stepping.details}
     if ended is not None:
         details["ended_by"] = {"instance": ended.instance, "time": ended.time}
-    log = stepping.algorithm.log if scenario.step_control is not None else None      # ``ErrorControlled``'s
+    log = stepping.step_log
     if log is not None:
         details["step_control"] = {**dataclasses.asdict(scenario.step_control), "accepted_steps": log.accepted,
                                    "rejected_steps": log.rejected}
@@ -125,7 +125,9 @@ def preflight_report(scenario: Scenario, fmu_dir: Path | None) -> str:
         descriptions = check_parameters(system)
         if scenario.own_system is not None:
             check_connections(scenario, descriptions)
-        base = scenario.step_control.tick if scenario.step_control else scenario.step
+        stepping = plan_stepping(system, descriptions, scenario.duration, scenario.step, scenario.coupling,
+                                 scenario.order, scenario.step_control)
+        base = stepping.tick if scenario.step_control else scenario.step      # the grid the report describes
         return preflight(system, base, scenario.coupling, scenario.order, scenario.recorded_variables,
                          step_control=scenario.step_control)
     except CosimError as exc:

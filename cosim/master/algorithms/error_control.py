@@ -164,6 +164,7 @@ class ErrorControlled:
     def step(self, host: AlgorithmHost, tick: int, ticks: int) -> int:
         """One accepted step of at most ``ticks`` (as large as the error allows): tried, rolled back and retried
         smaller until its error estimate is within tolerance, or it is at ``min_step``."""
+        ticks -= ticks % 2                            # a step halves exactly: a whole, even number of ticks
         if ticks < self._low:
             raise CosimError(f"an error-controlled step takes at least {self._low} ticks (min_step), not {ticks}")
         control, inner = self.control, self.inner

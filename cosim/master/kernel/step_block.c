@@ -54,11 +54,12 @@ typedef int (*get_real_f)(void *, const unsigned int *, size_t, double *);
 #define CTYPE_P_RECORDED struct recorded *
 #define MEMBER(structure, kind, name) CTYPE_##kind name;
 
-/* the first words of ``heartbeat.Heartbeat`` (Python hands its address over, as a pointer) */
-struct heartbeat {
-    int64_t call;
-    double time;
-};
+/* the first words of ``heartbeat.Heartbeat`` (Python hands its address over, as a pointer; ``library.py`` checks
+   these fields against the Python structure's) */
+#define HEARTBEAT_FIELDS(X) \
+    X(heartbeat, I64, call) \
+    X(heartbeat, F64, time)
+struct heartbeat { HEARTBEAT_FIELDS(MEMBER) };
 
 /* ``heartbeat.CallStatistics``, for the calls of one block; Python adds them to the instance's */
 #define STATISTICS_FIELDS(X) \
@@ -345,18 +346,21 @@ const char *cosim_step_block_source(void)
     return STEP_BLOCK_SOURCE;
 }
 
-/* every shared structure's fields, as ``library.py`` reads them: ends with a row whose structure is NULL */
+/* every shared structure's fields, as ``library.py`` reads them (the kind's C type spelt out, which library.py
+   compares with the ctypes type it gives the kind): ends with a row whose structure is NULL */
 struct field {
-    const char *structure, *name, *kind;
+    const char *structure, *name, *kind, *c_type;
     int64_t offset, size;
 };
 
+#define SPELT(text) #text
+#define SPELT_OUT(text) SPELT(text)
 #define FIELD(structure, kind, name) \
-    {#structure, #name, #kind, (int64_t)offsetof(struct structure, name), \
+    {#structure, #name, #kind, SPELT_OUT(CTYPE_##kind), (int64_t)offsetof(struct structure, name), \
      (int64_t)sizeof(((struct structure *)0)->name)},
 static const struct field FIELDS[] = {
-    STATISTICS_FIELDS(FIELD) INSTANCE_FIELDS(FIELD) RECORDED_FIELDS(FIELD) PLAN_FIELDS(FIELD) OUTCOME_FIELDS(FIELD)
-    {NULL, NULL, NULL, 0, 0},
+    HEARTBEAT_FIELDS(FIELD) STATISTICS_FIELDS(FIELD) INSTANCE_FIELDS(FIELD) RECORDED_FIELDS(FIELD) PLAN_FIELDS(FIELD)
+    OUTCOME_FIELDS(FIELD) {NULL, NULL, NULL, NULL, 0, 0},
 };
 
 const struct field *cosim_step_block_fields(void)
@@ -368,7 +372,8 @@ const struct field *cosim_step_block_fields(void)
 int64_t cosim_step_block_size(const char *structure)
 {
     static const struct { const char *name; int64_t size; } sizes[] = {
-        {"statistics", sizeof(struct statistics)}, {"instance", sizeof(struct instance)},
+        {"heartbeat", sizeof(struct heartbeat)}, {"statistics", sizeof(struct statistics)},
+        {"instance", sizeof(struct instance)},
         {"recorded", sizeof(struct recorded)}, {"plan", sizeof(struct plan)}, {"outcome", sizeof(struct outcome)},
     };
     for (size_t k = 0; k < sizeof sizes / sizeof sizes[0]; k++)

@@ -79,10 +79,7 @@ class SteppingParts:
     observers: Sequence[Observer]
 
     def refusal(self) -> str | None:
-        """Why the compiled loop cannot step this execution, or None."""
-        unavailable = library.unavailable()
-        if unavailable:
-            return unavailable
+        """Why the compiled loop cannot step this execution, or None (the library is there: the execution asked)."""
         if self.text_columns:
             return "a String column"
         if not all(takes_blocks(o) for o in self.observers):
@@ -105,7 +102,7 @@ DONE, STOPPED, TO_PYTHON = "done", "stopped", "to python"
 NOT_CALLED = -1
 
 
-def _doubles(n: int) -> ctypes.Array:
+def _double_array(n: int) -> ctypes.Array:
     return (ctypes.c_double * max(1, n))()
 
 
@@ -119,10 +116,10 @@ class CompiledSteps:
         self._width = 1 + len(parts.columns)
         self._statistics = (shared.Statistics * len(parts.instances))()
         self._outcome = shared.Outcome()
-        self._at, self._length, self._end = _doubles(BLOCK_STEPS), _doubles(BLOCK_STEPS), _doubles(BLOCK_STEPS)
-        self._source_rows = _doubles((BLOCK_STEPS + 1) * len(parts.sources))
-        self._perturbation_rows = _doubles(BLOCK_STEPS * len(parts.perturbations))
-        self._row = _doubles(self._width)
+        self._at, self._length, self._end = (_double_array(BLOCK_STEPS) for _ in range(3))
+        self._source_rows = _double_array((BLOCK_STEPS + 1) * len(parts.sources))
+        self._perturbation_rows = _double_array(BLOCK_STEPS * len(parts.perturbations))
+        self._row = _double_array(self._width)
         self._keep: list[Any] = [stop_flag]      # what the plan points to lives as long as it
         self._rings: list[ctypes.Array] = []     # each instance's newest samples (``struct instance``'s ring)
         self._entries = (shared.Instance * len(parts.instances))()
@@ -162,7 +159,7 @@ class CompiledSteps:
         port = inputs.port
         entry.n_in, entry.in_references, entry.in_values = len(port.names), port.references, port.values
         entry.n_out, entry.out_references, entry.out_values = len(outputs.names), outputs.references, outputs.values
-        start, ring = _doubles(len(outputs.names)), _doubles(DEPTH * len(outputs.names))
+        start, ring = _double_array(len(outputs.names)), _double_array(DEPTH * len(outputs.names))
         self._keep += [start, heartbeat, errors_logged]
         self._rings.append(ring)
         entry.out_start, entry.ring = start, ring

@@ -197,12 +197,26 @@ def _add_solver_options(parser: argparse.ArgumentParser) -> None:
     group.add_argument("--atol", type=float, default=defaults.atol, help="absolute tolerance (default: %(default)g)")
 
 
+def _limit(text: str) -> tuple[str, str]:
+    name, equals, value = text.partition("=")
+    if not equals or not name.strip() or not value.strip():
+        raise argparse.ArgumentTypeError(f"expected NAME=VALUE (such as table_bytes=1e9), got {text!r}")
+    return name.strip(), value.strip()
+
+
+def _add_limit_option(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--limit", type=_limit, action="append", default=[], metavar="NAME=VALUE",
+                        help="raise one of the tool's input limits for this command (repeatable): scenario_bytes, "
+                             "table_bytes, manifest_bytes, yaml_nodes, workers_per_core (the README's table)")
+
+
 def _add_model_options(parser: argparse.ArgumentParser, fmu_default: Path, several: bool = False) -> None:
     if several:
         parser.add_argument("scenario", nargs="+", help="scenario YAML file; several files (or a sweep) are one "
                                                         "study: each case in a folder of its own, one table")
     else:
         parser.add_argument("scenario", help="scenario YAML file")
+    _add_limit_option(parser)
     parser.add_argument("--fmu-dir", help=f"folder with the built FMUs (default: the scenario's fmu_dir, "
                                           f"else {fmu_default})")
     parser.add_argument("--duration", type=float, help="override the duration [s]")
@@ -291,6 +305,7 @@ def make_parser() -> argparse.ArgumentParser:
                     "timeseries.csv, steps.csv and metrics.json are byte-identical to the run's, 1 if not (the "
                     "first difference is named).")
     rerun.add_argument("run_dir", help="the folder of the run to repeat")
+    _add_limit_option(rerun)
     rerun.set_defaults(func=_rerun)
 
     cmp = sub.add_parser(
@@ -366,6 +381,7 @@ def make_parser() -> argparse.ArgumentParser:
                     "variants of paper_circle, and write report.md with the eq. 21 table beside the paper's "
                     "values, the figures and the paper's ambiguities with what each reading does.")
     report.add_argument("--out", default="results/report", help="output folder (default: %(default)s)")
+    _add_limit_option(report)
     report.add_argument("--scenarios", default="scenarios", help="folder with the paper*.yaml files "
                                                                  "(default: %(default)s)")
     report.add_argument("--fmu-dir", help=f"folder with the built FMUs (default: {DEFAULT_FMU_DIR})")
@@ -401,7 +417,10 @@ def main(argv: list[str] | None = None) -> int:
         logging.basicConfig(level=logging.DEBUG if args.verbose else logging.ERROR,
                             format="%(levelname)s %(name)s: %(message)s")
         started = True
-        return args.func(args)
+        from cosim import input_limits
+
+        with input_limits.using(input_limits.current().with_values(dict(getattr(args, "limit", [])))):
+            return args.func(args)
     except CosimError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return exc.exit_code

@@ -84,14 +84,20 @@ def _moved(fields, sizes, constants):
              for f in fields], sizes, constants)
 
 
+def _field_changed(which, **changes):
+    """A change for ``_doctored``: the fields ``which`` picks get ``changes``."""
+    def change(fields, sizes, constants):
+        return [dataclasses.replace(f, **changes) if which(f) else f for f in fields], sizes, constants
+    return change
+
+
 def test_the_library_is_built_and_one_of_another_source_or_layout_is_not_used(monkeypatch, tmp_path, fmu_dir):
     assert library.unavailable() is None, library.unavailable()
     edited = tmp_path / "step_block.c"
     edited.write_text(library.SOURCE.read_text() + "/* one more line */\n")
-    kinds = lambda f, s, c: ([dataclasses.replace(x, kind="P_I32") if x.name == "ring" else x for x in f], s, c)
-    retyped = lambda f, s, c: ([dataclasses.replace(x, c_type="int64_t") if x.name == "bound" else x for x in f], s, c)
-    beat = lambda f, s, c: ([dataclasses.replace(x, offset=16) if (x.structure, x.name) == ("heartbeat", "time")
-                             else x for x in f], s, c)
+    kinds = _field_changed(lambda x: x.name == "ring", kind="P_I32")
+    retyped = _field_changed(lambda x: x.name == "bound", c_type="int64_t")
+    beat = _field_changed(lambda x: (x.structure, x.name) == ("heartbeat", "time"), offset=16)
     for change, refusal in (
             (("SOURCE", edited), "was built from another step_block.c"),
             (("read_fields", _doctored(_moved)), "struct instance, field n_in: the C compiler put it at byte "),

@@ -276,7 +276,7 @@ def test_ctrl_c_to_the_terminals_group_stops_the_cases_of_a_local_cluster_and_le
                                cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                                start_new_session=True, env={**os.environ, "TMPDIR": str(tmp_path)})
     deadline = time.monotonic() + 120
-    while not _stepped(tmp_path / "dask-scratch-space"):                # its row at t0 alone: a case not run yet
+    while not _stepped(tmp_path):         # the workers' folders are under TMPDIR; its row at t0 alone: not run yet
         assert time.monotonic() < deadline and command.poll() is None
         time.sleep(0.05)
     os.killpg(command.pid, signal.SIGINT)                      # as a terminal's Ctrl-C does
@@ -290,6 +290,8 @@ def test_ctrl_c_to_the_terminals_group_stops_the_cases_of_a_local_cluster_and_le
     while (left := _running_in_session(command.pid)) and time.monotonic() < deadline:
         time.sleep(0.05)
     assert left == []
+    # the workers' files were in a folder of the command's under TMPDIR, removed with the cluster: none in the cwd
+    assert not (tmp_path / "dask-scratch-space").exists() and not list(tmp_path.glob("cosim_dask_*"))
 
 
 def _stepped(folder: Path) -> bool:

@@ -68,19 +68,19 @@ class BlockRecorder:
         self._width = 1 + len(self.columns)
         self._offset = _page_multiple(_HEADER.size + len(names))
         self._fd = os.open(self.path, os.O_RDWR | os.O_CREAT | os.O_TRUNC, 0o644)
+        self._reserved_rows = 0
         try:
             self._reserve(self.expected_rows)
-        except ResultsNotWritten:
-            os.close(self._fd)                  # finish() has nothing to release then
-            self._fd = None
+            os.pwrite(self._fd, _HEADER.pack(MAGIC, len(self.columns), 0, self._offset, len(names)) + names, 0)
+            self._header = mmap.mmap(self._fd, mmap.PAGESIZE)
+            self._header_words = memoryview(self._header).cast("q")        # the row count is word _ROWS_AT / 8
+            self._count_address = _address(self._header) + _ROWS_AT
+            self._window_start = 0
+            self._viewed: np.ndarray | None = None                        # the row whose view is cached
+            self._map_window()
+        except BaseException:
+            self._close()                       # finish() has nothing to release then
             raise
-        os.pwrite(self._fd, _HEADER.pack(MAGIC, len(self.columns), 0, self._offset, len(names)) + names, 0)
-        self._header = mmap.mmap(self._fd, mmap.PAGESIZE)
-        self._header_words = memoryview(self._header).cast("q")        # the row count is word _ROWS_AT / 8
-        self._count_address = _address(self._header) + _ROWS_AT
-        self._window_start = 0
-        self._viewed: np.ndarray | None = None                        # the row whose view is cached
-        self._map_window()
 
     def observe(self, time: float, values: np.ndarray) -> None:
         """The row goes into the mapped window, then the row count into the header: a reader (or whoever
@@ -109,10 +109,19 @@ class BlockRecorder:
     def finish(self) -> None:
         if self._fd is None:
             return
-        self._release_window()
-        self._header_words.release()
-        self._header.close()
-        os.ftruncate(self._fd, self._offset + self._count * self._width * 8)   # the unused reserve goes
+        try:
+            os.ftruncate(self._fd, self._offset + self._count * self._width * 8)   # the unused reserve goes
+        finally:
+            self._close()
+
+    def _close(self) -> None:
+        """Every mapping released and the file closed, as far as they were made."""
+        if hasattr(self, "_window"):
+            self._release_window()
+        if hasattr(self, "_header"):
+            self._header_words.release()
+            self._header.close()
+            del self._header
         os.close(self._fd)
         self._fd = None
 
@@ -126,36 +135,43 @@ class BlockRecorder:
         window moves, the address of the header's row count, and the count now.  The writer writes each row
         whole, then the count (as ``observe`` does), and tells ``rows_added``; the addresses hold until then."""
         index = self._next_index()
-        return (self._window_address + index * self._width * 8, WINDOW_ROWS - index, self._count_address,
+        return (self._window_address + index * self._width * 8, self._window_rows - index, self._count_address,
                 self._count)
 
     def rows_added(self, rows: int) -> None:
         self._count += rows
 
     def _next_index(self) -> int:
-        """The next row's index in the window, which moves on when it is full."""
-        if self._count - self._window_start == WINDOW_ROWS:
-            self._window_start += WINDOW_ROWS
+        """The next row's index in the window, which moves on when it is full (or grows over rows reserved for it
+        now, where the file had room for fewer rows than a window)."""
+        if self._count - self._window_start == self._window_rows:
+            if self._window_rows == WINDOW_ROWS:
+                self._window_start += WINDOW_ROWS
             self._map_window()
         return self._count - self._window_start
 
     # -- the file ----------------------------------------------------------------------
     def _reserve(self, rows: int) -> None:
+        """Room in the file for ``rows`` rows (a whole number of pages); a full disk is ResultsNotWritten."""
         size = self._offset + _page_multiple(rows * self._width * 8)
         try:
             os.posix_fallocate(self._fd, 0, size)
         except OSError as exc:
             raise ResultsNotWritten(f"cannot reserve {size / 2**20:.1f} MiB for the results in {self.path.parent}: "
                                     f"{exc.strerror}") from None
+        self._reserved_rows = max(self._reserved_rows, (size - self._offset) // (self._width * 8))
 
     def _map_window(self) -> None:
+        """Map the window that starts at ``_window_start`` (a multiple of ``WINDOW_ROWS``, so at a page), over the
+        rows reserved for it: a whole window once the file has room for it, reserved a window at a time past the
+        expected rows."""
         if hasattr(self, "_window"):
             self._release_window()
-        start = self._offset + self._window_start * self._width * 8
-        length = WINDOW_ROWS * self._width * 8          # a multiple of the page size: 4096 rows of 8 bytes
-        if self._window_start + WINDOW_ROWS > self.expected_rows:
+        if self._reserved_rows <= self._count:
             self._reserve(self._window_start + WINDOW_ROWS)
-        self._window = mmap.mmap(self._fd, length, offset=start)
+        self._window_rows = min(WINDOW_ROWS, self._reserved_rows - self._window_start)
+        start = self._offset + self._window_start * self._width * 8   # a page: 4096 rows of 8-byte cells
+        self._window = mmap.mmap(self._fd, _page_multiple(self._window_rows * self._width * 8), offset=start)
         self._window_address = _address(self._window)
         self._cells = memoryview(self._window).cast("d")              # the window's rows, flat
 

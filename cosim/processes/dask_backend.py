@@ -37,6 +37,7 @@ from cosim.errors import CosimError
 from cosim.processes.case_job import CaseJob, failed
 from cosim.processes.dask_task import leave_terminal_group, run_task, start_case_server
 from cosim.processes.executor import DASK_LOCAL_WORKERS, CaseEvent, Report
+from cosim.processes.owned_scratch import owned_folder, release
 from cosim.processes.stop_signals import StopSignals
 from cosim.runs.manifest import sha256_bytes
 from cosim.runs.run_result import RunResult
@@ -62,6 +63,7 @@ class DaskBackend:
         self.workers = workers or DASK_LOCAL_WORKERS
         self._cluster: Any = None
         self._client: Any = None
+        self._scratch: Path | None = None
         self._logger_level = logging.NOTSET
 
     def __enter__(self) -> "DaskBackend":
@@ -74,8 +76,15 @@ class DaskBackend:
         _DASK_LOGGER.setLevel(max(logging.getLogger().getEffectiveLevel(), logging.WARNING))
         try:
             if self.address == "local":
-                self._cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1, processes=True,
-                                             dashboard_address="127.0.0.1:0", silence_logs=logging.ERROR)
+                # the workers' files and Dask's locks (dask-scratch-space, in the working folder by default) in a
+                # folder of this process's, removed with the cluster
+                import dask
+
+                self._scratch = owned_folder("cosim_dask_")
+                with dask.config.set({"temporary-directory": str(self._scratch)}):
+                    self._cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1, processes=True,
+                                                 dashboard_address="127.0.0.1:0", silence_logs=logging.ERROR,
+                                                 local_directory=str(self._scratch))
                 self._client = Client(self._cluster)
                 self._client.run(leave_terminal_group)      # first: the case servers go with the workers' groups
             else:
@@ -96,7 +105,9 @@ class DaskBackend:
             self._client.close()
         if self._cluster is not None:
             self._cluster.close()
-        self._client = self._cluster = None
+        if self._scratch is not None:
+            release(self._scratch)
+        self._client = self._cluster = self._scratch = None
         _DASK_LOGGER.setLevel(self._logger_level)
 
     @property

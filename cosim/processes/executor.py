@@ -73,8 +73,16 @@ def default_workers() -> int:
 
 
 def check_workers(workers: int) -> int:
+    """``workers`` if a study may start that many processes at once: at least 1, at most ``workers_per_core``
+    (``input_limits``) times the cores this process may use."""
+    from cosim.input_limits import current, raise_hint
+
     if workers < 1:
         raise CosimError(f"--workers {workers}: expected a whole number >= 1 (the cases run at once)")
+    per_core, cores = current().workers_per_core, default_workers()
+    if workers > per_core * cores:
+        raise CosimError(f"--workers {workers}: at most {per_core * cores} processes run at once ({per_core} per "
+                         f"core this process may use, {cores} here; workers_per_core; {raise_hint('workers_per_core')})")
     return workers
 
 

@@ -42,6 +42,7 @@ from cosim.processes.case_job import (
     run_case,
 )
 from cosim.processes.executor import CaseEvent, Report
+from cosim.processes.owned_scratch import owned_folder, release
 from cosim.processes.stop_signals import StopSignals
 from cosim.processes.supervised_worker import die_with
 from cosim.processes.supervisor import KILL_AFTER
@@ -58,6 +59,8 @@ _POLL = 0.1
 _SOCKET_PATH_MAX = 107
 #: what multiprocessing adds to the temp dir for the forkserver's socket: ``/pymp-XXXXXXXX/listener-XXXXXXXX``
 _SOCKET_SUFFIX = len("/pymp-xxxxxxxx/listener-xxxxxxxx")
+#: what the folder this process owns around it adds: ``/cosim_pool_<pid>_XXXXXXXX``
+_OWNED_SUFFIX = len("/cosim_pool_4194304_xxxxxxxx")
 
 
 #: what every forkserver imports: this module (the cases' body) and the writers
@@ -102,15 +105,34 @@ def _start_forkserver(preload: list[str]) -> None:
 
     multiprocessing.get_context("forkserver").set_forkserver_preload(preload)
     saved = tempfile.tempdir
-    if len(tempfile.gettempdir()) + _SOCKET_SUFFIX > _SOCKET_PATH_MAX:
+    if len(tempfile.gettempdir()) + _SOCKET_SUFFIX + _OWNED_SUFFIX > _SOCKET_PATH_MAX:
         tempfile.tempdir = "/tmp"
     try:
+        _owned_temp_dir()
         forkserver.ensure_running()
     except OSError as exc:
         raise CosimError(f"cannot start the local worker processes' forkserver in {tempfile.gettempdir()}: "
                          f"{exc.strerror or exc}") from None
     finally:
         tempfile.tempdir = saved
+
+
+def _owned_temp_dir() -> None:
+    """multiprocessing's temp folder (``pymp-*``, the forkserver's socket) inside a folder this process owns
+    (``owned_scratch``), made once per process: multiprocessing removes its own at exit, and the owned folder is
+    removed after it; a command killed by SIGKILL leaves both, and the next study removes them."""
+    from multiprocessing import process, util
+
+    if process.current_process()._config.get("tempdir") is not None:
+        return
+    folder = owned_folder("cosim_pool_")
+    saved = tempfile.tempdir
+    tempfile.tempdir = str(folder)
+    try:
+        util.get_temp_dir()
+    finally:
+        tempfile.tempdir = saved
+    util.Finalize(None, release, args=(folder,), exitpriority=-101)     # after multiprocessing's own (-100)
 
 
 def case_process(job: CaseJob, conn: multiprocessing.connection.Connection) -> None:

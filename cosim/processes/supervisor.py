@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import os
 import select
-import shutil
 import signal
 import sys
 import tempfile
@@ -35,6 +34,7 @@ from cosim.master.block_recorder import RecordedBlock
 from cosim.master.fmi.heartbeat import CallSite, Heartbeat
 from cosim.master.series import as_series
 from cosim.master.texts import read_texts
+from cosim.processes.owned_scratch import owned_folder, release
 from cosim.processes.stop_signals import StopSignals
 from cosim.processes.supervised_worker import STOP_REQUEST, WorkerFiles, read_message, run_worker
 from cosim.runs.cosimulation import described_columns, run_details, with_recorded_rows
@@ -74,8 +74,9 @@ def run_supervised(scenario: Scenario, fmu_dir: Path | None, workdir: Path, stop
     (``RunCrashed``), or raises it when nothing was recorded.
     """
     # the FMUs are extracted under the temp dir: pythonfmu crashes (SIGSEGV in fmi2Instantiate) on resource
-    # paths such as a sweep case's folder, "name[key=value]"
-    scratch = Path(tempfile.mkdtemp(prefix="cosim_worker_"))
+    # paths such as a sweep case's folder, "name[key=value]"; a folder of a supervisor killed before it removed
+    # it is removed by the next (``owned_scratch``)
+    scratch = owned_folder("cosim_worker_")
     files = WorkerFiles(workdir / BLOCK_NAME, workdir / ".outcome.pickle", workdir / "fmu.log", scratch,
                         workdir / TEXTS_NAME, log_calls)
     heartbeat = Heartbeat.shared()
@@ -98,7 +99,7 @@ def run_supervised(scenario: Scenario, fmu_dir: Path | None, workdir: Path, stop
         files.block.unlink(missing_ok=True)
         raise
     finally:
-        shutil.rmtree(files.scratch, ignore_errors=True)
+        release(files.scratch)
         for leftover in (files.outcome, files.outcome.with_name(files.outcome.name + ".tmp"), files.texts):
             leftover.unlink(missing_ok=True)
 

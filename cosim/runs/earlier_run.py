@@ -20,16 +20,19 @@ from cosim.runs.run_folder import RUN_MARKER
 from cosim.runs.run_result import COMPLETE, RunResult
 from cosim.scenario.settings import Scenario
 
-#: the files a complete case's folder must hold to be taken
-REQUIRED = ("timeseries.csv", "timeseries.parquet", "metrics.json", RUN_MARKER)
+#: the files a complete case's folder must hold to be taken (``metrics.json`` too, for the built-in system: a system
+#: of the file's own has no eq. 21)
+REQUIRED = ("timeseries.csv", "timeseries.parquet", RUN_MARKER)
 
 
 class EarlierStudy:
-    """The cases of an earlier run of a sweep in ``folder`` (a sweep's run.json at its top), if any."""
+    """The cases of an earlier run of a sweep in ``folder``: a committed study (a sweep's run.json at its top), or
+    with ``unfinished`` the work folder of one that was killed before it committed (its cases' folders are
+    there, its own run.json not yet)."""
 
-    def __init__(self, folder: Path) -> None:
+    def __init__(self, folder: Path, unfinished: bool = False) -> None:
         self.folder = Path(folder)
-        self.is_sweep = _read(self.folder / RUN_MARKER).get("kind") == "sweep"
+        self.is_sweep = unfinished or _read(self.folder / RUN_MARKER).get("kind") == "sweep"
 
     def reuse(self, scenario: Scenario, key: str, out_dir: Path | None, case_key: str) -> RunResult | None:
         """The earlier case of ``scenario`` (the study's case ``key``, whose ``case_key`` is given) as its result,
@@ -40,7 +43,8 @@ class EarlierStudy:
         run = _read(earlier / RUN_MARKER)
         if run.get("status") != COMPLETE or run.get("manifest", {}).get("case_key") != case_key:
             return None
-        if not all((earlier / name).is_file() for name in REQUIRED):
+        required = REQUIRED if scenario.own_system is not None else (*REQUIRED, "metrics.json")
+        if not all((earlier / name).is_file() for name in required):
             return None
         metrics = _read(earlier / "metrics.json")
         shutil.copytree(earlier, out_dir, copy_function=_link, dirs_exist_ok=True)

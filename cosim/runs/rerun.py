@@ -20,16 +20,15 @@ from pathlib import Path
 from typing import Any
 
 from cosim.errors import CosimError, FmuError
-from cosim.runs.manifest import resolved, sha256_file
+from cosim.input_limits import InputRefused, excerpt, read_bounded
+from cosim.runs.manifest import resolved, sha256_bytes, sha256_file
+from cosim.runs.run_options import RunOptions
 from cosim.scenario.settings import Scenario
 from cosim.scenario.sweep_cases import cases_from_text
 from cosim.xy.xy_system import build_system
 
 #: the files whose bytes a rerun must reproduce
 COMPARED = ("timeseries.csv", "steps.csv", "metrics.json")
-#: what a rerun reads from a manifest (``manifest.build_manifest``)
-MANIFEST_KEYS = ("kind", "scenario", "options", "fmus")
-SCENARIO_KEYS = ("file", "sha256", "text", "resolved")
 
 
 @dataclass(frozen=True)
@@ -41,28 +40,33 @@ class RecordedRun:
 
     @classmethod
     def read(cls, folder: Path) -> "RecordedRun":
-        """The run in ``folder``; an error says why a folder cannot be rerun."""
+        """The run in ``folder``; an error says why a folder cannot be rerun (a malformed manifest: one line per
+        problem)."""
         run_json = folder / "run.json"
         if not folder.is_dir():
             raise CosimError(f"{folder}: no such run folder")
         if not run_json.is_file():
             raise CosimError(f"{folder}: no run.json here, so not a folder that cosim run wrote")
         try:
-            record = json.loads(run_json.read_text(encoding="utf-8"))
-            manifest = record.get("manifest")
-        except (OSError, UnicodeDecodeError, ValueError, AttributeError) as exc:
-            raise CosimError(f"{run_json}: cannot read it: {exc}") from None
+            record = json.loads(read_bounded(run_json, "manifest_bytes").decode("utf-8"))
+        except InputRefused as exc:
+            raise CosimError(f"{run_json} {exc.reason}") from None
+        except (OSError, UnicodeDecodeError, ValueError) as exc:
+            raise CosimError(f"{run_json}: cannot read it: {excerpt(str(exc))}") from None
+        if not isinstance(record, dict):
+            raise CosimError(f"{run_json}: expected a JSON object, found {type(record).__name__}")
         if record.get("kind") == "sweep":
             cases = sorted(p.parent.name for p in folder.glob("*/run.json"))
             raise CosimError(f"{folder} is a sweep's folder: rerun one case's folder, such as "
                              f"{folder / cases[0] if cases else folder / '<case>'}")
-        if not isinstance(manifest, dict) or not isinstance(manifest.get("scenario", {}).get("text"), str):
+        manifest = record.get("manifest")
+        if not isinstance(manifest, dict) or not isinstance(manifest.get("scenario"), dict) \
+                or "text" not in manifest["scenario"]:
             raise CosimError(f"{run_json} has no run manifest with the scenario's text (a cosim older than the "
                              f"manifest wrote it): it cannot be rerun")
-        missing = [key for key in MANIFEST_KEYS if key not in manifest] + [
-            f"scenario.{key}" for key in SCENARIO_KEYS if key not in manifest["scenario"]]
-        if missing:
-            raise CosimError(f"{run_json}: the manifest lacks {', '.join(missing)}: it cannot be rerun")
+        problems = manifest_problems(manifest)
+        if problems:
+            raise CosimError(f"{run_json}: the manifest cannot be rerun:\n" + "\n".join(f"  {p}" for p in problems))
         return cls(folder, manifest)
 
     @property
@@ -78,6 +82,17 @@ class RecordedRun:
     @property
     def rerun_folder(self) -> Path:
         return self.folder.with_name(self.folder.name + ".rerun")
+
+    def text_note(self) -> str | None:
+        """A line saying the recorded scenario text is not the one the run recorded the SHA-256 of (run.json was
+        edited since), and that the rerun uses the text as it is now."""
+        scenario = self.manifest["scenario"]
+        now = sha256_bytes(scenario["text"].encode("utf-8"))
+        if scenario["sha256"] is None or now == scenario["sha256"]:
+            return None
+        return (f"note: the scenario text in {self.folder / 'run.json'} is not the one the run recorded (sha256 "
+                f"recorded {scenario['sha256']}, now {now}: the file was edited since); rerunning the text as it is "
+                f"now")
 
     def scenario_note(self) -> str | None:
         """A line saying the scenario file has changed or gone since the run (the rerun uses the recorded text)."""
@@ -132,6 +147,48 @@ class RecordedRun:
             if now != fmu["sha256"]:
                 raise FmuError(f"{self.folder}: FMU {path} (instance {fmu['instance']}) has changed since the run: "
                                f"sha256 recorded {fmu['sha256']}, now {now}: not rerunning")
+
+
+#: what each part of a manifest must be for a rerun: (key path, what it is, the test)
+_SHAPE = (
+    ("kind", "\"co-simulation\" or \"monolithic\"", lambda v: v in ("co-simulation", "monolithic")),
+    ("scenario.file", "a path (text)", lambda v: isinstance(v, str) and v != ""),
+    ("scenario.sha256", "a SHA-256 (text) or null", lambda v: v is None or isinstance(v, str)),
+    ("scenario.text", "the scenario file's text", lambda v: isinstance(v, str)),
+    ("scenario.resolved", "an object with the case's name", lambda v: isinstance(v, dict)
+     and isinstance(v.get("name"), str)),
+    ("options", "an object", lambda v: isinstance(v, dict)),
+    ("fmus", "a list of objects, each with an instance, a path and a sha256", lambda v: isinstance(v, list) and all(
+        isinstance(f, dict) and isinstance(f.get("instance"), str) and isinstance(f.get("path"), str)
+        and isinstance(f.get("sha256"), (str, type(None))) for f in v)),
+)
+
+
+def manifest_problems(manifest: dict[str, Any]) -> list[str]:
+    """What keeps ``manifest`` from being rerun, one line each (none: it can be)."""
+    problems = []
+    for path, expected, fits in _SHAPE:
+        value: Any = manifest
+        for part in path.split("."):
+            value = value.get(part, _MISSING) if isinstance(value, dict) else _MISSING
+        if value is _MISSING:
+            problems.append(f"manifest.{path}: missing (expected {expected})")
+        elif not fits(value):
+            problems.append(f"manifest.{path}: expected {expected}, found {_described(value)}")
+    if isinstance(manifest.get("options"), dict):
+        problems += [f"manifest.options.{p}" for p in RunOptions.problems(manifest["options"])]
+    return problems
+
+
+_MISSING = object()
+
+
+def _described(value: Any) -> str:
+    if value is None:
+        return "null"
+    kind = {list: "a list", dict: "an object", str: "a text", bool: "a boolean", int: "a number",
+            float: "a number"}.get(type(value), type(value).__name__)
+    return f"{kind} {excerpt(json.dumps(value))}"
 
 
 def first_difference(recorded: Path, rerun: Path) -> tuple[list[str], str | None]:

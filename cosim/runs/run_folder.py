@@ -7,8 +7,11 @@ same folder is refused while one runs) and gives a new temporary folder
 beside it (``.<name>.new-*``, same file system).  ``commit`` moves the old
 run aside, renames the new one into place and deletes the old one, so no
 file of an earlier run survives; leaving without ``commit`` removes the new
-folder and leaves the target as it was.  A folder is a cosim run if it has a
-``run.json``; an empty folder may be replaced too.
+folder and leaves the target as it was.  The work folder of a run that was
+killed before it committed stays, for the next run into the target to take
+the cases it completed (``leftovers``), and goes when that one commits.  A folder is a cosim run if it has a
+``run.json``; an empty folder may be replaced too.  A symbolic link as the target is followed (the
+folder it names is replaced, the link kept); a mount point is refused before the run.
 """
 from __future__ import annotations
 
@@ -27,11 +30,14 @@ RUN_MARKER = "run.json"
 class RunFolder:
     def __init__(self, target: Path, overwrite: bool = False) -> None:
         self.shown = Path(target)                       # as the user gave it, for messages and "wrote ..."
-        self.target = Path(os.path.abspath(target))     # "x/.." is x's parent: the folder that is replaced
+        self.target = real_target(target)               # the folder that is replaced: a link's target
         self.overwrite = overwrite
         self.work: Path | None = None
         self._staged: Path | None = None            # the work folder, remembered after commit
         self._lock: int | None = None
+        #: the work folders of earlier runs into this target that died before they committed (killed, a power
+        #: loss): a study takes the cases they completed (``earlier_run``); removed once this run commits
+        self.leftovers: list[Path] = []
 
     def __enter__(self) -> "RunFolder":
         check_target(self.shown, self.overwrite)
@@ -47,7 +53,9 @@ class RunFolder:
             self._release()
             raise CosimError(f"--out {self.shown}: another cosim run is writing into it (lock "
                              f"{parent / f'.{self.target.name}.lock'}); wait for it or choose another --out") from None
-        self._remove_leftovers()
+        self.leftovers = self._leftovers()
+        for aside in self.target.parent.glob(f".{self.target.name}.old-*"):     # a dead commit's earlier run
+            shutil.rmtree(aside, ignore_errors=True)
         try:
             self.work = self._staged = Path(tempfile.mkdtemp(prefix=f".{self.target.name}.new-", dir=parent))
             os.chmod(self.work, 0o777 & ~umask())     # mkdtemp makes it 0700; a results folder is as any other
@@ -79,14 +87,15 @@ class RunFolder:
                 os.replace(old / self.target.name, self.target)         # the earlier run back in place
             raise ResultsNotWritten(f"cannot move the results into {self.shown}: {exc.strerror}") from None
         self.work = None
-        if old is not None:
-            shutil.rmtree(old, ignore_errors=True)
+        for leftover in ([old] if old is not None else []) + self.leftovers:
+            shutil.rmtree(leftover, ignore_errors=True)
+        self.leftovers = []
 
-    def _remove_leftovers(self) -> None:
-        """Folders of runs into this target that died before they finished (the lock says none is running)."""
-        for prefix in (f".{self.target.name}.new-", f".{self.target.name}.old-"):
-            for leftover in self.target.parent.glob(prefix + "*"):
-                shutil.rmtree(leftover, ignore_errors=True)
+    def _leftovers(self) -> list[Path]:
+        """The work folders of runs into this target that died before they committed (the lock says none is
+        running), newest first."""
+        found = [p for p in self.target.parent.glob(f".{self.target.name}.new-*") if p.is_dir()]
+        return sorted(found, key=lambda p: p.stat().st_mtime, reverse=True)
 
     def _release(self) -> None:
         if self._lock is not None:
@@ -94,15 +103,27 @@ class RunFolder:
             self._lock = None
 
 
+def real_target(target: Path) -> Path:
+    """The folder a run into ``target`` replaces: ``target`` made absolute (``x/..`` is x's parent), through a
+    symbolic link to its target, so the link is kept and the folder it names holds the new run."""
+    target = Path(os.path.abspath(target))
+    return Path(os.path.realpath(target)) if target.is_symlink() else target
+
+
 def check_target(target: Path, overwrite: bool = False) -> None:
     """Refuse, before anything runs, an output folder that a run may not replace or cannot write."""
-    given, target = Path(target), Path(os.path.abspath(target))
+    given, target = Path(target), real_target(target)
     here = Path.cwd()
     if target == here or target in here.parents:
         raise CosimError(f"--out {given}: the current folder or a folder above it cannot hold a run (a results "
                          f"folder is replaced as a whole): give a folder of its own")
+    if given.is_symlink() and not target.parent.is_dir():
+        raise CosimError(f"--out {given}: a symbolic link to {target}, whose folder {target.parent} does not exist")
     if target.exists() and not target.is_dir():
         raise CosimError(f"--out {given}: is a file; expected a folder (a new one, or an earlier cosim run's)")
+    if target.is_dir() and os.path.ismount(target):
+        raise CosimError(f"--out {given}: is a mount point; a run's folder is replaced as a whole, which a mount "
+                         f"point cannot be: give a folder inside it (--out {given / 'run'})")
     if target.is_dir() and not overwrite and any(target.iterdir()) and not (target / RUN_MARKER).is_file():
         raise CosimError(f"--out {given}: holds files that are not a cosim run (no {RUN_MARKER}); nothing was "
                          f"touched: give --overwrite to replace it, or choose another --out")

@@ -29,6 +29,16 @@ KEYED_WHEN_GIVEN = ("no_figures",)
 OVERRIDES = ("duration", "step", "coupling", "sgn_epsilon", "fmu_dir")
 
 
+#: each field's type (as its annotation reads) -> what it is, and the test of a recorded value
+_KINDS = {
+    "str | None": ("a text or null", lambda v: v is None or isinstance(v, str)),
+    "float | None": ("a number or null", lambda v: v is None or (isinstance(v, (int, float)) and not isinstance(v, bool))),
+    "bool": ("true or false", lambda v: isinstance(v, bool)),
+    "str": ("a text", lambda v: isinstance(v, str)),
+    "float": ("a number", lambda v: isinstance(v, (int, float)) and not isinstance(v, bool)),
+}
+
+
 @dataclass(frozen=True)
 class RunOptions:
     #: the folder of the built FMUs (absolute), instead of the scenario's ``fmu_dir``
@@ -58,12 +68,23 @@ class RunOptions:
 
     @classmethod
     def from_manifest(cls, recorded: dict[str, Any]) -> RunOptions:
-        """The options a manifest recorded (``as_manifest``); a key this cosim does not know is refused."""
-        names = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(recorded) - names)
-        if unknown:
-            raise CosimError(f"options {', '.join(unknown)}: not options of this cosim's runs")
+        """The options a manifest recorded (``as_manifest``); ``problems`` must find none."""
+        problems = cls.problems(recorded)
+        if problems:
+            raise CosimError("the recorded options: " + "; ".join(problems))
         return cls(**recorded)
+
+    @classmethod
+    def problems(cls, recorded: dict[str, Any]) -> list[str]:
+        """What keeps ``recorded`` from being options of this cosim's runs, one line each: an unknown key, or a value
+        of another type."""
+        fields = {f.name: f for f in dataclasses.fields(cls)}
+        found = [f"{key}: not an option of this cosim's runs" for key in recorded if key not in fields]
+        for name, value in recorded.items():
+            kind = _KINDS.get(fields[name].type) if name in fields else None
+            if kind is not None and not kind[1](value):
+                found.append(f"{name}: expected {kind[0]}, found {value!r:.60}")
+        return found
 
     def as_manifest(self) -> dict[str, Any]:
         return dataclasses.asdict(self)

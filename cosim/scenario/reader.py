@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import difflib
 import math
+import reprlib
 from pathlib import Path
 from typing import Any
 
@@ -87,12 +88,19 @@ class Reader:
         return value
 
 
+#: how a value is quoted in a message: a few of its elements, a few levels deep (a list that aliases expand a
+#: billion times is quoted as fast as a short one)
+_QUOTED = reprlib.Repr()
+_QUOTED.maxlevel, _QUOTED.maxlist, _QUOTED.maxdict, _QUOTED.maxstring, _QUOTED.maxother = 3, 30, 30, 60, 60
+
+
 def describe(value: Any) -> str:
     if value is None:
         return "nothing (null)"
     kind = {bool: "a boolean", int: "an integer", float: "a number", str: "a string",
             list: "a list", dict: "a mapping"}.get(type(value), type(value).__name__)
-    text = repr(value)
+    text = _QUOTED.repr(value) if isinstance(value, (list, dict)) else repr(value[:61] if isinstance(value, str)
+                                                                            else value)
     return f"{kind} {text[:60] + '...' if len(text) > 60 else text}"
 
 

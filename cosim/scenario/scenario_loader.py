@@ -16,6 +16,7 @@ from cosim.errors import ScenarioError
 from cosim.models.ranges import NON_NEGATIVE, POSITIVE, Range
 from cosim.scenario.limits import read_limits
 from cosim.scenario.reader import Reader, describe
+from cosim.scenario.run_names import name_problem
 from cosim.scenario.settings import (
     COUPLINGS,
     DEFAULT_STEP_TIMEOUT,
@@ -79,6 +80,11 @@ def read_scenario(data: Any, path: Path, case: str | None = None, source: str | 
     if output_interval is not None and output_interval_problem(output_interval, duration, step):
         r.fail(output_interval_problem(output_interval, duration, step), "output_interval")
     name, description = r.text("name", path.stem), r.text("description")
+    if case is None:                               # a sweep case's name is checked as its folder's (sweep_cases)
+        problem = name_problem(name)
+        if problem:
+            r.fail(problem if r.has("name") else f"the file's name gives the scenario the name {name!r}, which "
+                                                 f"{problem.split(': ')[0]}; give it a name with name:", "name")
     coupling = r.string("coupling", COUPLINGS, "gauss-seidel")
     if r.has("system"):
         for key in SECTIONS:

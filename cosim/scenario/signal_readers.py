@@ -1,7 +1,7 @@
 """The signal readers: a ``kind`` and its keys (``SIGNAL_KEYS``, which the JSON Schema uses too) into a ``Signal``."""
 from __future__ import annotations
 
-from cosim.errors import close_matches
+from cosim.input_limits import excerpt
 from cosim.models.ranges import FRACTION, NON_NEGATIVE, POSITIVE, Range
 from cosim.models.signals import (
     Chirp,
@@ -18,6 +18,7 @@ from cosim.models.signals import (
     Triangle,
     cosine,
 )
+from cosim.scenario.csv_tables import TableError, missing_column, read_csv_table
 from cosim.scenario.reader import Reader, describe, is_number
 
 SIGNAL_KEYS: dict[str, tuple[str, ...]] = {
@@ -43,7 +44,6 @@ SIGNAL_RANGES: dict[tuple[str, str], Range] = {
     ("chirp", "f1"): NON_NEGATIVE, ("chirp", "sweep_time"): POSITIVE, ("noise", "std"): NON_NEGATIVE,
     ("noise", "sample_time"): POSITIVE,
 }
-MAX_TABLE_ROWS = 10_000_000
 
 
 def read_signal(r: Reader) -> Signal:
@@ -109,8 +109,8 @@ def _points(r: Reader) -> Signal:
 
 
 def _table(r: Reader) -> Signal:
-    """A column of a CSV file (path relative to the scenario file): a ``time`` column and value columns.  pandas is
-    imported here, not with the module: a scenario without a table loads without it (0.4 s)."""
+    """A column of a CSV file (path relative to the scenario file): a ``time`` column and value columns, read by
+    ``csv_tables`` (a regular file within the table limit)."""
     import pandas as pd
 
     r.check_keys(SIGNAL_KEYS["table"])
@@ -122,23 +122,18 @@ def _table(r: Reader) -> Signal:
     if not column:
         r.fail("required key is missing (expected a column name of the CSV file)", "column")
     try:
-        frame = pd.read_csv(path, nrows=MAX_TABLE_ROWS + 1)
-    except FileNotFoundError:
-        r.fail(f"CSV file {path} not found", "file")
-    except (OSError, ValueError, UnicodeDecodeError, pd.errors.ParserError) as exc:
-        r.fail(f"cannot read CSV file {path}: {exc}", "file")
-    if len(frame) > MAX_TABLE_ROWS:
-        r.fail(f"{path} has more than {MAX_TABLE_ROWS} rows", "file")
+        frame = read_csv_table(path)
+    except TableError as exc:
+        r.fail(str(exc), "file")
     for needed in ("time", column):
-        if needed not in frame.columns:
-            names = list(map(str, frame.columns))
-            r.fail(f"{path} has no column {needed!r} (columns: {', '.join(names)}){close_matches(needed, names)}",
-                   "column" if needed == column else "file")
+        problem = missing_column(path, frame, needed)
+        if problem:
+            r.fail(problem, "column" if needed == column else "file")
     try:
         times = pd.to_numeric(frame["time"]).astype(float)
         values = pd.to_numeric(frame[column]).astype(float)
     except (ValueError, TypeError) as exc:
-        r.fail(f"{path}: columns 'time' and {column!r} must hold numbers: {exc}", "file")
+        r.fail(f"{path}: columns 'time' and {column!r} must hold numbers: {excerpt(str(exc))}", "file")
     try:
         return Table(tuple(times), tuple(values), r.string("interpolation", ("linear", "previous"), "linear"))
     except ValueError as exc:

@@ -16,6 +16,7 @@ from typing import Any
 from cosim.errors import ScenarioError
 from cosim.scenario.monte_carlo import draw_cases, is_monte_carlo
 from cosim.scenario.reader import Reader, describe
+from cosim.scenario.run_names import folder_problem, name_problem
 from cosim.scenario.scenario_loader import TOP_KEYS, read_scenario
 from cosim.scenario.settings import Scenario
 from cosim.scenario.yaml_source import locate, parse_yaml, read_text
@@ -51,7 +52,10 @@ def _cases(data: Any, path: Path, text: str) -> list[Scenario]:
         return [read_scenario(data, path, source=text)]
     sweep = Reader(path, data["sweep"], "sweep")
     base = {k: v for k, v in data.items() if k != "sweep"}
-    name = base.get("name", path.stem)
+    name = Reader(path, base).text("name", path.stem)
+    problem = name_problem(name)
+    if problem:
+        raise ScenarioError(str(path), "name", problem)
 
     def check_key(key: Any) -> None:
         if not isinstance(key, str) or key.split(".")[0] not in TOP_KEYS or key.split(".")[0] in ("sweep", "name"):
@@ -89,6 +93,9 @@ def _case(base: dict, values: dict[str, Any], name: str, label: str, path: Path,
     for key, value in values.items():
         _put(document, key, value, str(path))
     document["name"] = name
+    problem = folder_problem(name)
+    if problem:
+        raise ScenarioError(str(path), "sweep", problem)
     case = read_scenario(document, path, label, source=text)
     return dataclasses.replace(case, sample=sample, case_values={k: _label(v) if isinstance(v, dict) else v
                                                                   for k, v in values.items()})

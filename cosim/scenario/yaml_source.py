@@ -1,4 +1,7 @@
-"""Reading a scenario file's YAML: safe, without duplicate keys, with every key's line and column.
+"""Reading a scenario file's YAML: safe, bounded, without duplicate keys, with every key's line and column.
+
+The file is read through ``input_limits.read_bounded`` (a regular file, within ``scenario_bytes``) and its
+document bounded with its aliases followed (``yaml_nodes``), before anything is built from it.
 
 Numbers written as ``1e-3`` are numbers (plain PyYAML reads them as strings:
 YAML 1.1 wants a dot).  ``locate`` gives an error the line and column of its
@@ -6,6 +9,7 @@ key, or of the nearest enclosing key the file has.
 """
 from __future__ import annotations
 
+import io
 import re
 from pathlib import Path
 from typing import Any
@@ -13,6 +17,7 @@ from typing import Any
 import yaml
 
 from cosim.errors import ScenarioError
+from cosim.input_limits import InputRefused, current, excerpt, raise_hint, read_bounded
 
 
 class _UniqueKeyLoader(getattr(yaml, "CSafeLoader", yaml.SafeLoader)):
@@ -74,25 +79,84 @@ def locate(error: ScenarioError, positions: Positions) -> ScenarioError:
 
 
 def read_text(path: Path) -> str:
-    """The file's text; a missing or unreadable file is a ScenarioError naming it."""
+    """The file's text (within ``input_limits``' ``scenario_bytes``, newlines as Python reads a text file); a
+    missing, unreadable, oversized or not regular file is a ScenarioError naming it."""
     try:
-        return path.read_text(encoding="utf-8")
+        data = read_bounded(path, "scenario_bytes")
     except FileNotFoundError:
         raise ScenarioError(str(path), "", "file not found") from None
-    except (OSError, UnicodeDecodeError) as exc:
+    except InputRefused as exc:
+        raise ScenarioError(str(path), "", f"the file {exc.reason}") from None
+    except OSError as exc:
+        raise ScenarioError(str(path), "", f"cannot read the file: {exc.strerror or exc}") from None
+    try:
+        return io.TextIOWrapper(io.BytesIO(data), encoding="utf-8").read()
+    except UnicodeDecodeError as exc:
         raise ScenarioError(str(path), "", f"cannot read the file: {exc}") from None
 
 
+def expanded_size(root: yaml.Node, limit: int) -> tuple[int, yaml.Node | None]:
+    """How many nodes ``root`` has with every alias followed (each node once per place it stands), counted once
+    per node (a shared node's count is kept), so the count costs what the file is long, not what it expands to;
+    and the first node whose count passes ``limit`` (None: none does)."""
+    sizes: dict[int, int] = {}
+    stack: list[tuple[yaml.Node, bool]] = [(root, False)]
+    while stack:
+        node, children_done = stack.pop()
+        if id(node) in sizes:
+            continue
+        children = ([n for pair in node.value for n in pair] if isinstance(node, yaml.MappingNode)
+                    else list(node.value) if isinstance(node, yaml.SequenceNode) else [])
+        if not children_done:
+            stack.append((node, True))
+            stack.extend((child, False) for child in children if id(child) not in sizes)
+            continue
+        size = 1 + sum(sizes[id(child)] for child in children)
+        sizes[id(node)] = size
+        if size > limit:
+            return size, node
+    return sizes[id(root)], None
+
+
 def parse_yaml(text: str, path: Path) -> tuple[Any, Positions]:
-    """The YAML ``text`` of the file ``path`` (named in errors): its data and every key's position."""
+    """The YAML ``text`` of the file ``path`` (named in errors): its data and every key's position.
+
+    The document is composed first and its size with every alias followed bounded (``yaml_nodes``): a small file
+    whose aliases expand it a billion times is refused at the line where it passes the bound, before anything is
+    built from it."""
     loader = _UniqueKeyLoader(text)
     try:
         node = loader.get_single_node()             # parsed once: the data and every key's position come from it
-        return (loader.construct_document(node) if node is not None else None), _positions(node)
+        if node is None:
+            return None, {}
+        limit = current().yaml_nodes
+        size, over = expanded_size(node, limit)
+        if over is not None:
+            raise ScenarioError(str(path), "", f"line {over.start_mark.line + 1}, column {over.start_mark.column + 1}: "
+                                               f"the document has more than {limit:,} nodes, its aliases "
+                                               f"followed (yaml_nodes; {raise_hint('yaml_nodes')})")
+        return loader.construct_document(node), _positions(node)
     except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark else ""
-        problem = getattr(exc, "problem", None) or str(exc)
-        raise ScenarioError(str(path), "", f"{where}invalid YAML: {problem}") from None
+        raise ScenarioError(str(path), "", f"{_where(exc, text)}invalid YAML: {_problem(exc)}") from None
     finally:
         loader.dispose()
+
+
+def _where(error: yaml.YAMLError, text: str) -> str:
+    """``line L, column C: `` of a YAML error (a reader's error has a position in the text instead of a mark)."""
+    mark = getattr(error, "problem_mark", None)
+    if mark is not None:
+        return f"line {mark.line + 1}, column {mark.column + 1}: "
+    position = getattr(error, "position", None)
+    if isinstance(position, int):
+        before = text[:position]
+        return f"line {before.count(chr(10)) + 1}, column {position - before.rfind(chr(10))}: "
+    return ""
+
+
+def _problem(error: yaml.YAMLError) -> str:
+    """What is wrong, on one line (a reader's error names the character it cannot accept)."""
+    if isinstance(error, yaml.reader.ReaderError):
+        character = error.character if isinstance(error.character, str) else chr(error.character)
+        return f"character {excerpt(character)!s} (#x{ord(character):04x}): {error.reason}"
+    return " ".join((getattr(error, "problem", None) or str(error)).split())

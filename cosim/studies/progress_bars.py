@@ -20,6 +20,11 @@ from cosim.runs.run_result import NOT_RUN
 
 #: a run's bar appears after this many seconds of wall time
 DELAY = 2.0
+#: a study of more cases than this says how many before it starts, and how long it will take once its first
+#: cases have ended
+LARGE_STUDY = 100
+#: a message lists at most this many cases by name, then how many more
+LISTED = 10
 
 
 def wanted(quiet: bool, stream: TextIO | None = None) -> bool:
@@ -90,3 +95,45 @@ class StudyProgress:
 
     def __exit__(self, *exc) -> None:
         self.bar.close()
+
+
+def listed(names: list[str], most: int = LISTED) -> str:
+    """``a, b, c`` or, past ``most`` names, ``a, ..., j and 9990 more``."""
+    shown = ", ".join(names[:most])
+    return shown if len(names) <= most else f"{shown} and {len(names) - most} more"
+
+
+class StudyEstimate:
+    """What a large study says without a progress bar: how many cases before it starts, and once its first
+    cases have ended (as many as run at once, the first round) an estimate of the time left, on ``stream``."""
+
+    def __init__(self, total: int, workers: int, where: str, enabled: bool, stream: TextIO | None = None) -> None:
+        self.total, self.workers, self.stream = total, max(1, workers), stream or sys.stderr
+        self.enabled = enabled and total > LARGE_STUDY
+        self.started = time.monotonic()
+        self.done = 0
+        if self.enabled:
+            print(f"a study of {total} cases on {where}; the time it takes follows once its first "
+                  f"{min(self.workers, total)} have ended", file=self.stream, flush=True)
+
+    def report(self, event: CaseEvent) -> None:
+        if not self.enabled or event.kind != "finished":
+            return
+        if event.outcome is not None and (event.outcome.reused or event.outcome.status == NOT_RUN):
+            self.total -= 1                   # taken from an earlier run, or never run: no time of its own
+            return
+        self.done += 1
+        if self.done == min(self.workers, self.total):
+            elapsed = time.monotonic() - self.started
+            left = elapsed / self.done * (self.total - self.done)
+            print(f"{self.done} of {self.total} cases ended in {_duration(elapsed)}: about {_duration(left)} left",
+                  file=self.stream, flush=True)
+
+
+def _duration(seconds: float) -> str:
+    if seconds < 90:
+        return f"{seconds:.0f} s"
+    if seconds < 5400:
+        return f"{seconds / 60:.0f} min"
+    return f"{seconds / 3600:.1f} h"
+

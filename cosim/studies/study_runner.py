@@ -21,18 +21,20 @@ from pathlib import Path
 from typing import Iterator, Sequence
 
 from cosim.errors import CosimError, ResultsNotWritten, RunInterrupted, close_matches
-from cosim.processes.executor import default_workers
+from cosim.processes.executor import check_workers, default_workers
 from cosim.processes.stop_signals import EXIT_CODES, StopSignals
 from cosim.runs.run_options import RunOptions
 from cosim.runs.run_result import NOT_RUN, RunResult
 from cosim.scenario.settings import Scenario
+from cosim.studies.progress_bars import listed
 
 EXIT_PARTIAL = 3
 
 
 @dataclass(frozen=True)
 class StudyOptions:
-    """Where a study's cases run and how it shows its progress: they change no result."""
+    """Where a study's cases run and how it shows its progress: they change no result.  ``workers`` is checked at
+    once (``processes.executor.check_workers``), before any folder is touched."""
 
     #: cases at once (the local pool), or a Dask LocalCluster's worker processes; None: the default
     workers: int | None = None
@@ -42,6 +44,10 @@ class StudyOptions:
     quiet: bool = False
     #: run every case again, even those an earlier run into the same folder completed
     no_resume: bool = False
+
+    def __post_init__(self) -> None:
+        if self.workers is not None:
+            check_workers(self.workers)
 
 
 @contextlib.contextmanager
@@ -73,15 +79,42 @@ def run_scenarios(files: Sequence[str], options: RunOptions, study: StudyOptions
     if len(files) > 1 and not out:
         raise CosimError(f"{len(files)} scenario files are one study: give --out FOLDER for it")
     cases = [options.applied_to(case) for file in files for case in load_cases(file)]       # all checked first
+    check_unique_folders(cases)
     suffix = "_monolithic" if options.monolithic else ""
     single = len(cases) == 1 and "[" not in cases[0].name
-    target = Path(out) if out else Path("results") / ((cases[0].name if single else Path(files[0]).stem) + suffix)
+    target = Path(out) if out else default_folder((cases[0].name if single else Path(files[0]).stem) + suffix)
     check_target(target, options.overwrite)
     if not single:
         from cosim.studies.sweep_table import check_cases
 
         check_cases(cases, options.fmu_folder, options.monolithic)
     return run_into(cases, options, study, target, single, ", ".join(files), stops)[1]
+
+
+def default_folder(name: str) -> Path:
+    """``results/<name>``: a run's folder when no ``--out`` names one; a name that is no single folder name (a
+    study named after a file like ``..yaml``) is refused, so the folder is always inside ``results/``."""
+    from cosim.scenario.run_names import name_problem
+
+    problem = name_problem(name)
+    if problem:
+        raise CosimError(f"the default output folder results/{name!r} {problem}; give --out FOLDER")
+    return Path("results") / name
+
+
+def check_unique_folders(cases: Sequence[Scenario]) -> None:
+    """Each case of a study has a folder of its own: two cases with one name (two files that give the same
+    ``name:``, or one file given twice) are refused before any case runs, both named in one line."""
+    from cosim.scenario.run_names import case_folder
+
+    seen: dict[str, Scenario] = {}
+    for case in cases:
+        folder = case_folder(case.name)
+        other = seen.setdefault(folder, case)
+        if other is not case:
+            same = "both named" if other.name == case.name else f"named {other.name!r} and"
+            raise CosimError(f"two cases of the study are {same} {case.name!r}, so they would share a folder: "
+                             f"{other.path} and {case.path}; give each its own name (name:), or give a file once")
 
 
 def run_into(cases: Sequence[Scenario], options: RunOptions, study: StudyOptions, out: Path, single: bool,
@@ -98,7 +131,7 @@ def run_into(cases: Sequence[Scenario], options: RunOptions, study: StudyOptions
                 result, written = _run_one(cases[0], options, study, folder.work, stops)
                 results = [result]
             else:
-                results, written, not_run = _run_study(cases, options, study, out, folder.work, stops)
+                results, written, not_run = _run_study(cases, options, study, out, folder, stops)
             _stop_if_asked(stops, results)
             if not single:
                 from cosim.studies.sweep_table import write_study_record, write_sweep_results
@@ -121,7 +154,7 @@ def run_into(cases: Sequence[Scenario], options: RunOptions, study: StudyOptions
     if stops.received is not None:
         if not_run:
             print(f"error: study is PARTIAL: {stops.reason}: {len(not_run)} of {len(cases)} cases not run "
-                  f"({', '.join(not_run)})", file=sys.stderr)
+                  f"({listed(not_run)})", file=sys.stderr)
         elif all(r.complete for r in results):
             print(f"{stops.reason} while the results were written; they were written in full", file=sys.stderr)
         return results, stops.exit_code
@@ -193,31 +226,42 @@ def _import_writers(drawing: bool) -> None:
         pass
 
 
-def _run_study(cases: Sequence[Scenario], options: RunOptions, study: StudyOptions, out: Path, work: Path,
+def _run_study(cases: Sequence[Scenario], options: RunOptions, study: StudyOptions, out: Path, folder,
                stops: StopSignals):
-    """The cases of a sweep on the executor, each into its folder in ``work``; complete cases of an earlier run
-    in ``out`` are taken instead of run again (unless ``--no-resume``).  The results in the cases' order, the files,
-    and the cases that a stop kept from starting (their folders removed)."""
+    """The cases of a sweep on the executor, each into its folder in ``folder``'s work folder; complete cases of an
+    earlier run in ``out``, or of one killed before it committed (``RunFolder.leftovers``), are taken instead of run
+    again (unless ``--no-resume``).  The results in the cases' order, the files, and the cases that a stop kept from
+    starting (their folders removed)."""
     from cosim.processes.case_job import case_key
     from cosim.processes.executor import run_cases
     from cosim.runs.earlier_run import EarlierStudy
-    from cosim.studies.progress_bars import StudyProgress, wanted
-    from cosim.studies.sweep_table import case_folder
+    from cosim.scenario.run_names import case_folder
+    from cosim.studies.progress_bars import StudyEstimate, StudyProgress, wanted
     from cosim.xy.metrics import PAPER, side_by_side
 
     jobs = []
     for case in cases:
-        folder = work / case_folder(case.name)
-        folder.mkdir()
-        jobs.append(_job(case, options, folder))
-    earlier = EarlierStudy(out)
+        case_dir = folder.work / case_folder(case.name)
+        case_dir.mkdir()
+        jobs.append(_job(case, options, case_dir))
+    earlier = [EarlierStudy(out), *(EarlierStudy(leftover, unfinished=True) for leftover in folder.leftovers)]
 
     def reuse(job) -> RunResult | None:
-        return None if study.no_resume else earlier.reuse(job.scenario, job.key, job.out_dir, case_key(job))
+        if study.no_resume:
+            return None
+        key = case_key(job)
+        return next((found for study_run in earlier
+                     if (found := study_run.reuse(job.scenario, job.key, job.out_dir, key)) is not None), None)
 
     with study_backend(study, len(jobs)) as backend, \
             StudyProgress(f"{len(jobs)} cases on {backend.describe()}", len(jobs), wanted(study.quiet)) as bar:
-        outcomes = run_cases(jobs, backend, stops, bar.report, reuse)
+        estimate = StudyEstimate(len(jobs), backend.workers, backend.describe(), not study.quiet)
+
+        def report(event) -> None:
+            bar.report(event)
+            estimate.report(event)
+
+        outcomes = run_cases(jobs, backend, stops, report, reuse)
     results, written = [], []
     for result in outcomes:
         if isinstance(result.error, ResultsNotWritten):
@@ -276,6 +320,9 @@ def rerun(run_dir: Path, stops: StopSignals) -> int:
     recorded = RecordedRun.read(Path(run_dir))
     out = recorded.rerun_folder
     options = RunOptions.from_manifest(recorded.options)
+    edited = recorded.text_note()
+    if edited:
+        print(edited, file=sys.stderr)
     case = recorded.case([options.applied_to(c) for c in recorded.cases()])
     recorded.check_fmus(case, options.fmu_folder)
     for note in (recorded.scenario_note(), recorded.resolution_note(case)):

@@ -15,6 +15,7 @@ import pandas as pd
 
 from cosim.atomic_files import write_csv, write_parquet_chunks
 from cosim.runs.run_result import RunResult
+from cosim.scenario.run_names import case_folder
 from cosim.xy.metrics import INDEXES
 
 
@@ -49,11 +50,6 @@ def check_cases(cases, fmu_dir: Path | None, monolithic: bool) -> None:
             raise ScenarioError(f"{case.path} ({case.name})", exc.key, exc.message) from None
         except CosimError as exc:
             raise type(exc)(f"{case.path} ({case.name}): {exc}") from None
-
-
-def case_folder(name: str) -> str:
-    """A case's folder in its study's folder: its name, with no path separator."""
-    return name.replace("/", "_")
 
 
 def write_sweep_results(results: Sequence[RunResult], out_dir: Path, figures: bool = True) -> list[Path]:

@@ -51,6 +51,32 @@ def _run(args: argparse.Namespace) -> int:
         return run_scenarios(args.scenario, _options(args), _study(args), args.out, stops)
 
 
+def _simulate(args: argparse.Namespace) -> int:
+    with StopSignals() as stops:
+        from cosim.scenario.fmu_scenario import FmuRequest
+        from cosim.studies.single_fmu import simulate_fmu_file
+
+        request = FmuRequest(Path(args.fmu), args.start_time, args.stop_time, args.step_size,
+                             Path(args.input) if args.input else None, args.output, tuple(args.set))
+        return simulate_fmu_file(request, _options(args), _study(args), args.out, args.print_scenario, stops)
+
+
+def _assignment(text: str) -> tuple[str, str]:
+    from cosim.scenario.assignments import assignment
+
+    try:
+        return assignment(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def _names(text: str) -> tuple[str, ...]:
+    names = tuple(n.strip() for n in text.split(",") if n.strip())
+    if not names:
+        raise argparse.ArgumentTypeError(f"expected comma-separated variable names, got {text!r}")
+    return names
+
+
 def _rerun(args: argparse.Namespace) -> int:
     with StopSignals() as stops:                 # as cosim run: a signal at any moment stops it cleanly
         from cosim.studies.study_runner import rerun
@@ -210,6 +236,12 @@ def _add_limit_option(parser: argparse.ArgumentParser) -> None:
                              "table_bytes, manifest_bytes, yaml_nodes, workers_per_core (the README's table)")
 
 
+def _add_strict_option(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--strict-fmus", action="store_true",
+                        help="refuse an FMU whose modelDescription.xml breaks the FMI 2.0 schema (by default it runs, "
+                             "as FMPy runs it, and each breach is a warning), as the scenario's strict_fmus: true")
+
+
 def _add_model_options(parser: argparse.ArgumentParser, fmu_default: Path, several: bool = False) -> None:
     if several:
         parser.add_argument("scenario", nargs="+", help="scenario YAML file; several files (or a sweep) are one "
@@ -220,6 +252,7 @@ def _add_model_options(parser: argparse.ArgumentParser, fmu_default: Path, sever
     parser.add_argument("--fmu-dir", help=f"folder with the built FMUs (default: the scenario's fmu_dir, "
                                           f"else {fmu_default})")
     parser.add_argument("--duration", type=float, help="override the duration [s]")
+    _add_strict_option(parser)
     parser.add_argument("--sgn-epsilon", type=float,
                         help="override the friction's sgn(v) on both axes: 0 sharp, > 0 tanh(v/eps), in the FMU "
                              "and the monolithic model alike")
@@ -296,6 +329,36 @@ def make_parser() -> argparse.ArgumentParser:
                           "same scenario, FMUs and options (by default those are taken, not run)")
     _add_solver_options(run)
     run.set_defaults(func=_run)
+
+    simulate = sub.add_parser(
+        "simulate", help="run one FMU without a scenario file, as fmpy simulate runs it",
+        description="Run FMU from --start-time to --stop-time (default: its default experiment's, else 0 and 1 s) "
+                    "at --step (default: as FMPy chooses it), its inputs from --input, recording --output "
+                    "(default: every output). The options become a scenario, kept as scenario.yaml beside the "
+                    "run's files (timeseries.csv, run.json, ...): the same files, supervision and exit codes as "
+                    "cosim run.")
+    simulate.add_argument("fmu", help="an FMI 2.0 co-simulation FMU")
+    simulate.add_argument("--start-time", type=float, metavar="SECONDS")
+    simulate.add_argument("--stop-time", type=float, metavar="SECONDS")
+    simulate.add_argument("--step", type=_positive, dest="step_size", metavar="SECONDS",
+                          help="the communication step (default: the FMU's fixed internal step or its default "
+                               "experiment's, doubled to at most 1000 steps, else FMPy's auto_interval)")
+    simulate.add_argument("--input", metavar="CSV", help="the inputs: a time column, then one column per input "
+                                                         "by name; two rows at one time are an event")
+    simulate.add_argument("--output", type=_names, metavar="NAME,...", help="the variables to record")
+    simulate.add_argument("--set", type=_assignment, action="append", default=[], metavar="NAME=VALUE",
+                          help="a start value by the variable's name (repeatable)")
+    simulate.add_argument("--print-scenario", action="store_true",
+                          help="print the scenario the options make and run nothing")
+    simulate.add_argument("--out", help="output folder (default: results/<the FMU's name>)")
+    simulate.add_argument("--overwrite", action="store_true", help="replace --out even if it is not a cosim run")
+    _add_strict_option(simulate)
+    _add_limit_option(simulate)
+    simulate.add_argument("--fmi-log", action="store_true", help="fmu.log records every FMI call")
+    simulate.add_argument("--step-timeout", type=_non_negative, metavar="SECONDS",
+                          help="wall-clock limit of one FMI call (default 60; 0: none)")
+    simulate.add_argument("--quiet", action="store_true", help="no progress bar")
+    simulate.set_defaults(func=_simulate)
 
     rerun = sub.add_parser(
         "rerun", help="repeat a run from the manifest in its run.json; say whether the results are the same",

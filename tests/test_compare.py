@@ -162,7 +162,7 @@ def test_cli_run_monolithic_writes_the_same_files_and_columns_as_a_co_simulation
 
 
 @pytest.mark.parametrize("args, message", [
-    (["--steps", "3e-4"], "whole number of steps"),
+    (["--steps", "2"], "longer than the duration"),
     (["--steps", "abc"], "comma-separated numbers"),
     (["--coupling", "newton"], "comma-separated list of jacobi, gauss-seidel"),
     (["--coupling", "jacobi,gauss-seidle"], "got 'jacobi,gauss-seidle'; did you mean gauss-seidel?"),

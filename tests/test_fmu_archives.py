@@ -100,7 +100,7 @@ CASES: dict[str, tuple[Callable[[Path, dict], Path], str]] = {
     "model_description_broken_later": (lambda p, m: write_fmu(p, _md(m, b"</ModelVariables>", b"")),
                                        "bad.fmu: not a valid FMU: "),
     "no_guid": (lambda p, m: write_fmu(p, {**m, MD: re.sub(rb' guid="[^"]*"', b"", m[MD])}),
-                "bad.fmu: not a valid FMU: Failed to validate modelDescription.xml"),
+                "bad.fmu: not a valid FMU: modelDescription.xml gives no guid, which fmi2Instantiate needs"),
     "fmi_1": (lambda p, m: write_fmu(p, _md(m, b'fmiVersion="2.0"', b'fmiVersion="1.0"')),
               "bad.fmu: expected FMI 2.0, found FMI 1.0"),
     "fmi_3": (lambda p, m: write_fmu(p, _md(m, b'fmiVersion="2.0"', b'fmiVersion="3.0"')),

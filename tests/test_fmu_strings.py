@@ -128,8 +128,9 @@ def test_a_source_into_a_string_input_is_refused_with_the_reason(stair, tmp_path
     done = run(tmp_path, scenario_text(stair, "  sources:\n    - {name: n, target: b.note, signal: {kind: constant, "
                                               "value: 1}}\n"), "run")
     assert done.returncode == 2 and "Traceback" not in done.stderr, done.stderr
-    assert ("source 'n' to b.note: variable is String; a source is a numeric signal and feeds a Real, Integer or "
-            "Boolean variable (set a String as a parameter, or connect a String output to it)") in done.stderr
+    assert ("source 'n' to b.note: variable is String; a numeric signal feeds a Real, Integer or Boolean variable "
+            "(give the source a table of texts: points with text values, or a CSV column of texts; set a String as "
+            "a parameter, or connect a String output to it)") in done.stderr
 
 
 def test_noise_on_a_string_connection_is_refused():

@@ -162,9 +162,9 @@ def test_a_refused_error_control_is_a_set_up_error_not_a_partial_run(fmu_dir, mo
 def test_the_readme_multi_rate_claims(fmu_dir):
     """README, "Multi-rate steps": circle_multirate.yaml (stage at 1e-4 s, controllers at 4e-4 s, Gauss-Seidel)
     gives the contour eq. 21 of the single-rate run (0.5833 against 0.5832); under Jacobi it diverges
-    (measured at t = 0.5092 s)."""
+    (measured at t = 0.5128 s)."""
     scenario = load_scenario(SCENARIOS / "circle_multirate.yaml")
     run = simulate(scenario, fmu_dir)
     assert run.status == "complete" and f"{run.metrics['contour']['mean']:.4f}" == "0.5833"
     jacobi = simulate(with_overrides(scenario, coupling="jacobi"), fmu_dir)
-    assert jacobi.status == "partial" and "diverged at t = 0.5092 s" in jacobi.reason
+    assert jacobi.status == "partial" and "diverged at t = 0.5128 s" in jacobi.reason

@@ -87,7 +87,6 @@ disturbances:
     (MINIMAL.replace("duration: 1.0", "duration: .nan"), "duration", "expected a finite number"),
     (MINIMAL.replace("step: 1.0e-3", "step: -1.0e-3"), "step", "expected a number > 0"),
     (MINIMAL.replace("step: 1.0e-3", "step: 2.0"), "step", "longer than the duration"),
-    (MINIMAL.replace("step: 1.0e-3", "step: 3.0e-3"), "duration", "whole number of steps"),
     (MINIMAL.replace("duration: 1.0\n", ""), "duration", "required key is missing"),
     (MINIMAL.replace("kind: sine", "kind: sawtooth"), "references.x.kind", "expected one of constant, step, ramp, sine"),
     (MINIMAL + "controller: {k1: 0}\n", "controller.x", "k1 must be a finite number > 0"),

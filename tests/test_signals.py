@@ -1,6 +1,7 @@
 """Signal kinds: values, derivatives, breakpoints, reproducible noise; and the master landing on breakpoints."""
 from __future__ import annotations
 
+import re
 import textwrap
 
 import numpy as np
@@ -9,7 +10,20 @@ from conftest import SCENARIOS
 
 from cosim.errors import ScenarioError
 from cosim.master.algorithms.events import schedule
-from cosim.models.signals import Chirp, Constant, Noise, Product, Ramp, Sinusoid, Square, Step, Sum, Table, Triangle
+from cosim.models.signals import (
+    Chirp,
+    Constant,
+    Noise,
+    Product,
+    Ramp,
+    Sinusoid,
+    Square,
+    Step,
+    Sum,
+    Table,
+    TextSteps,
+    Triangle,
+)
 from cosim.runs.cosimulation import simulate
 from cosim.runs.monolithic_run import simulate_monolithic
 from cosim.scenario.scenario_loader import load_scenario
@@ -56,9 +70,47 @@ def test_noise_is_reproducible_whatever_order_it_is_asked_in_and_has_its_statist
     assert np.mean(forward) == pytest.approx(1.0, abs=0.01) and np.std(forward) == pytest.approx(0.2, rel=0.03)
 
 
-def test_a_table_refuses_times_that_do_not_increase():
-    with pytest.raises(ValueError, match=r"sample 3 \(t = 0.5\) does not come after t = 0.5"):
-        Table((0.0, 0.5, 0.5), (1.0, 2.0, 3.0))
+def test_two_rows_at_one_time_are_an_event_under_either_interpolation():
+    """The earlier row holds (or is reached) up to the time, the later from it on."""
+    linear = Table((0.0, 1.0, 1.0, 2.0), (0.0, 2.0, 10.0, 12.0))
+    assert [linear.value(t) for t in (0.5, 0.999, 1.0, 1.5, 3.0)] == pytest.approx([1.0, 1.998, 10.0, 11.0, 12.0])
+    assert linear.derivative(0.5) == 2.0 and linear.derivative(1.5) == 2.0
+    held = Table((0.0, 1.0, 1.0, 2.0), (0.0, 2.0, 10.0, 12.0), "previous")
+    assert [held.value(t) for t in (0.5, 0.999, 1.0, 1.5, 2.0)] == [0.0, 0.0, 10.0, 10.0, 12.0]
+    first = Table((0.0, 0.0, 1.0), (5.0, 7.0, 7.0))               # an event at the first time
+    assert first.value(-1.0) == 5.0 and first.value(0.0) == 7.0
+    assert linear.breakpoints(0.0, 3.0) == (1.0, 1.0, 2.0)
+
+
+def test_a_table_lands_on_its_rows_or_only_on_its_jumps():
+    rows = (0.0, 0.5, 1.0, 1.0, 1.5, 2.0)
+    assert Table(rows, (0, 1, 1, 3, 3, 4)).breakpoints(0, 3) == (0.5, 1.0, 1.0, 1.5, 2.0)
+    jumps = Table(rows, (0, 1, 1, 3, 3, 4), lands_on="jumps")
+    assert jumps.breakpoints(0, 3) == (1.0,) and jumps.breakpoint_count(0, 3) == 1
+    held = Table(rows, (0, 1, 1, 3, 3, 4), "previous", "jumps")      # a held value jumps where it changes
+    assert held.breakpoints(0, 3) == (0.5, 1.0, 2.0) and held.breakpoint_count(0.5, 2.0) == 1
+    with pytest.raises(ValueError, match="breakpoints must be 'rows' or 'jumps'"):
+        Table(rows, (0, 1, 1, 3, 3, 4), lands_on="every")
+
+
+@pytest.mark.parametrize("times, message", [
+    ((0.0, 0.5, 0.4), "times must not go back: sample 3 (t = 0.4) comes after sample 2 (t = 0.5)"),
+    ((0.0, 0.5, 0.5, 0.5), "samples 2, 3 and 4 share t = 0.5: at most two samples may share a time"),
+])
+def test_a_table_refuses_times_that_go_back_or_three_rows_at_one_time(times, message):
+    with pytest.raises(ValueError, match=re.escape(message)):
+        Table(times, tuple(range(len(times))))
+    with pytest.raises(ValueError, match=re.escape(message)):
+        TextSteps(times, tuple("abcd"[:len(times)]))
+
+
+def test_texts_are_held_from_their_times_and_land_where_they_change():
+    texts = TextSteps((0.0, 1.0, 2.0, 2.0, 3.0), ("a", "a", "b", "c", "c"))
+    assert [texts.text(t) for t in (-1.0, 0.5, 1.999, 2.0, 9.0)] == ["a", "a", "a", "c", "c"]
+    assert texts.breakpoints(0.0, 5.0) == (2.0,)
+    codes = {"a": 0.0, "c": 7.0, "b": 3.0}
+    coded = texts.coded(codes.__getitem__)
+    assert coded.interpolation == "previous" and [coded.value(t) for t in (0.5, 2.0)] == [0.0, 7.0]
 
 
 def _scenario(tmp_path, references: str, extra: str = ""):

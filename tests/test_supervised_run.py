@@ -77,9 +77,10 @@ def test_fmu_log_keeps_the_fmus_own_words_and_with_fmi_log_every_call(faulty_fmu
     done = cosim("run", str(faulty_scenario(tmp_path, faulty_fmu, "discard")), "--out", str(out), "--fmi-log",
                  tmpdir=tmpdir_)
     assert done.returncode == 3
-    # the error message shows the FMU's traceback by its ends; fmu.log keeps all of it, at the step's time
-    assert ("[error] faulty_x: do_step(t=0.05, h=0.01) failed: ... ValueError: the fault 'discard' at fault_time "
-            "0.05 s") in done.stderr
+    # the error message shows the FMU's traceback by its ends; fmu.log keeps all of it, at the step's time (the
+    # step is t(6) - t(5) of the grid, 0.06 - 0.05, as FMPy gives it)
+    assert ("[error] faulty_x: do_step(t=0.05, h=0.009999999999999995) failed: ... ValueError: the fault 'discard' "
+            "at fault_time 0.05 s") in done.stderr
     log = (out / "fmu.log").read_text().splitlines()
     error = next(k for k, line in enumerate(log) if "[error]" in line)
     assert log[error].split()[:3] == ["0.05", "faulty_x", "[error]"]

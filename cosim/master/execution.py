@@ -41,14 +41,15 @@ from cosim.master.feeds import ConnectionFeed, InstanceInputs
 from cosim.master.fmi.fmu_loader import FmuLoader
 from cosim.master.fmi.port import doubles
 from cosim.master.history import OutputHistory
-from cosim.master.instances import Instance, InstanceFactory, with_step_time
+from cosim.master.instances import Instance, InstanceFactory, InstanceTerminated, with_step_time
 from cosim.master.kernel import library
 from cosim.master.kernel.steps import STOPPED, CompiledSteps, SteppingParts
 from cosim.master.manipulators import ConnectionPerturbations, Manipulator, PinnedInputs, SignalSources
 from cosim.master.observers import Observer
 from cosim.master.system_spec import SystemSpec, VariableRef
 from cosim.master.texts import TextTable, text_columns
-from cosim.master.timebase import TimeBase
+from cosim.master.timebase import RESOLUTION, TimeBase
+from cosim.models.signals import TextSteps
 
 
 @dataclass
@@ -67,11 +68,13 @@ class Execution:
                  observers: Sequence[Observer] = (), record: Sequence[VariableRef] = (),
                  divergence_limit: float = 1e6, exact_times: dict[int, float] | None = None,
                  manipulators: Sequence[Manipulator] = (), instance_factory: InstanceFactory | None = None,
-                 texts: TextTable | None = None) -> None:
+                 texts: TextTable | None = None, grid: tuple[float, int] | None = None) -> None:
         """``manipulators`` act after the system's own (sources, perturbations) and before pinned inputs;
         ``instance_factory`` makes the instances (default: ``FmuLoader``); the execution closes it;
-        ``texts``: the table that codes String values (``texts.py``; default: a new one in memory)."""
-        self.timebase = TimeBase(float(step_size), float(start_time), dict(exact_times or {}))
+        ``texts``: the table that codes String values (``texts.py``; default: a new one in memory); ``grid``: with
+        split steps, the communication step and its ticks (``TimeBase``, ``Stepping.grid``)."""
+        self.timebase = TimeBase(float(step_size), float(start_time), dict(exact_times or {}),
+                                 *(grid or (None, 1)))
         self.system = system
         self.stop_time = stop_time
         self.algorithm = algorithm
@@ -205,7 +208,8 @@ class Execution:
             group[0].append(len(inputs[c.target.instance]) - 1)
             group[1].append(outputs[c.source.instance].index(c.source.variable))
         for s in self.system.sources:        # a source may also drive a tunable parameter
-            self._register_input(fed, inputs, s.target, f"source {s.name!r}", tunable_allowed=True)
+            self._register_input(fed, inputs, s.target, f"source {s.name!r}", tunable_allowed=True,
+                                 texts=isinstance(s.signal, TextSteps))
         self._inputs = {name: InstanceInputs(
             self.instances[name].port(inputs[name], self.texts),
             [ConnectionFeed(self._histories[producer], order, tuple(positions), tuple(columns))
@@ -213,7 +217,8 @@ class Execution:
             for name in self.instances}
         self._clearing = [(self._inputs[name], self.rates[name]) for name in self.instances]
         self.source_names = [s.name for s in self.system.sources]
-        self._source_functions = [s.signal.derivative if s.derivative else s.signal.value for s in self.system.sources]
+        self._source_functions = [s.signal.coded(self.texts.code).value if isinstance(s.signal, TextSteps) else
+                                  s.signal.derivative if s.derivative else s.signal.value for s in self.system.sources]
         self._sources_tick: int | None = None
         self._sources_now: list[float] = []
         self.columns = self.output_names + self.source_names
@@ -225,7 +230,8 @@ class Execution:
                 self._record_ports.append(self.instances[ref.instance].port([ref.variable], self.texts))
                 self._record_owners.append(ref.instance)
                 self.columns.append(str(ref))
-        self.text_columns = text_columns(self.columns, {n: i.model_description for n, i in self.instances.items()})
+        self.text_columns = text_columns(self.columns, {n: i.model_description for n, i in self.instances.items()},
+                                         self.system.text_sources)
         if self.text_columns:
             self._numeric_positions = [k for k, c in enumerate(self.columns) if c not in self.text_columns]
         #: the row the observers get: a NumPy view of a C buffer that each communication point fills
@@ -242,12 +248,16 @@ class Execution:
             raise CosimError(problem)
 
     def _register_input(self, fed: dict[VariableRef, str], inputs: dict[str, list[str]], target: VariableRef,
-                        what: str, tunable_allowed: bool) -> None:
+                        what: str, tunable_allowed: bool, texts: bool = False) -> None:
+        """``texts``: the source is a table of texts (``TextSteps``), which feeds a String variable only, as a
+        numeric signal feeds any other."""
         variable = self._instance(target, f"{what} to").variable(target.variable)
-        if tunable_allowed and variable.type == "String":
-            raise CosimError(f"{what} to {target}: variable is String; a source is a numeric signal and feeds a "
-                             f"Real, Integer or Boolean variable (set a String as a parameter, or connect a "
-                             f"String output to it)")
+        if tunable_allowed and (variable.type == "String") != texts:
+            raise CosimError(f"{what} to {target}: variable is {variable.type}, and the source gives texts; a text "
+                             f"feeds a String variable only" if texts else
+                             f"{what} to {target}: variable is String; a numeric signal feeds a Real, Integer or "
+                             f"Boolean variable (give the source a table of texts: points with text values, or a "
+                             f"CSV column of texts; set a String as a parameter, or connect a String output to it)")
         if tunable_allowed and not _feedable(variable):
             fitting = self._variables_where(target.instance, _feedable)
             raise CosimError(f"{what} to {target}: variable has causality {variable.causality!r} and variability "
@@ -261,6 +271,11 @@ class Execution:
         inputs[target.instance].append(target.variable)
 
     def _check_end(self, end_time: float) -> int:
+        """``end_time`` as a tick: a whole number of every instance's step from the start, or a tick whose time is
+        given exactly (a stop time after a shorter last step, ``stepping.py``)."""
+        exact = next((tick for tick, t in self.timebase.exact.items() if t == end_time), None)
+        if exact is not None:
+            return exact
         ticks = self.timebase.ticks(end_time - self.start_time, "end time minus start time")
         if ticks % self.macro_ticks:
             steps = {n: r * self.step_size for n, r in self.rates.items()}
@@ -314,11 +329,15 @@ class Execution:
         self._inputs[name].fill(latest_tick, start_tick, step_ticks)
 
     def do_step(self, name: str, start_tick: int, step_ticks: int) -> None:
+        """``name``'s fmi2DoStep from the grid's time at ``start_tick`` to its time at ``start_tick + step_ticks``,
+        the difference of the two as the step (as FMPy gives it: an FMU that adds up its steps lands on the next
+        communication point, not a rounding unit off it)."""
         time = self.timebase.time(start_tick)
+        length = self.timebase.time(start_tick + step_ticks) - time
         try:
-            self.instances[name].do_step(time, step_ticks * self.timebase.tick)
+            self.instances[name].do_step(time, length)
         except CosimError as exc:
-            raise with_step_time(exc, time, step_ticks * self.timebase.tick) from None
+            raise with_step_time(exc, time, length) from None
 
     def read_outputs(self, name: str, end_tick: int) -> None:
         self._histories[name].push(end_tick, self._output_ports[name].read())
@@ -452,7 +471,16 @@ class Execution:
     def _run(self, points: Sequence[int]) -> None:
         """Step to each of ``points`` and communicate there and at every point the algorithm lands on before it:
         in C where the compiled loop can (``kernel/steps.py``: an observer gets the rows a block at a time), else,
-        and from where a signal raised in it, in Python."""
+        and from where a signal raised in it, in Python.  An instance that ends the run inside a step has its last
+        sample recorded (``_last_sample``); one that ends it on the last point has completed the run."""
+        try:
+            self._run_steps(points)
+        except InstanceTerminated as ended:
+            end = next((point for point in points if point > self.tick), None)
+            if end is None or not self._last_sample(ended, end, final=end == points[-1]):
+                raise
+
+    def _run_steps(self, points: Sequence[int]) -> None:
         compiled = self._compiled_steps()
         if compiled is not None:
             compiled.set_pins({key: value for pins in self._compiled_pins for key, value in pins().items()})
@@ -469,6 +497,38 @@ class Execution:
                     raise self._interrupted()
                 self.advance(point - self.tick)
                 self.communicate()
+
+    def _last_sample(self, ended: InstanceTerminated, end: int, final: bool) -> bool:
+        """After ``ended`` stopped its step from the present tick towards ``end``: where its
+        fmi2LastSuccessfulTime lies inside the step, the observers get a row there (as FMPy samples it): its
+        outputs read then, the sources at that time, every other instance's outputs held from the step's start
+        (not with a recorded variable of another instance, whose value there is unknown: the run then ends at the
+        step's start, as before).  True where that row is the stop time's (the step reached it: the run is
+        complete: ``final``, the last point asked for), else False with ``ended.reached`` set where a row was
+        recorded."""
+        start, stop = self.time, self.timebase.time(end)
+        reached = self.instances[ended.instance].last_successful_time()
+        if (ended.time != start or reached is None or not start < reached <= stop + RESOLUTION
+                or any(owner != ended.instance for owner in self._record_owners)):
+            return False
+        completed = stop - reached <= RESOLUTION * max(1.0, abs(stop))
+        at = stop if completed else reached
+        values: list[float] = []
+        for name, history in self._histories.items():
+            if name == ended.instance:
+                values += self._output_ports[name].read()[:]
+            else:
+                values += history.samples[-1] if history.ticks[-1] <= self.tick else history.newest(self.tick)
+        values += [value(at) for value in self._source_functions]
+        for port in self._record_ports:
+            values.append(port.read()[0])
+        self._cells[:] = values
+        for observer in self.observers:
+            observer.observe(at, self._row)
+        if completed and final:
+            return True
+        ended.reached = at
+        return False
 
     def _interrupted(self) -> RunInterrupted:
         return RunInterrupted(f"{self._stop_reason} at t = {self.time:.6g} s")

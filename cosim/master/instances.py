@@ -26,11 +26,18 @@ def with_step_time(error: CosimError, at: float, length: float) -> CosimError:
 class InstanceTerminated(Exception):
     """An instance ended the run (FMI 2.0: fmi2Discard, then fmi2Terminated true, and no error logged).
 
-    Not a failure: the run ends at the step's start, the last communication point recorded."""
+    Not a failure: the run ends at the step's start ``time``, or where the instance says it got inside the step
+    (fmi2LastSuccessfulTime), its outputs recorded there: ``reached`` (``Execution`` sets it)."""
 
-    def __init__(self, instance: str, time: float) -> None:
-        self.instance, self.time = instance, time
-        super().__init__(f"instance {instance} ended the run at t = {time:.6g} s (fmi2Terminated)")
+    def __init__(self, instance: str, time: float, reached: float | None = None) -> None:
+        super().__init__(instance, time)
+        self.instance, self.time, self.reached = instance, time, reached
+
+    def __str__(self) -> str:
+        said = f"instance {self.instance} ended the run at t = {self.time if self.reached is None else self.reached:.6g} s"
+        if self.reached is None or self.reached == self.time:
+            return f"{said} (fmi2Terminated)"
+        return f"{said} (fmi2Terminated), in the step from {self.time:.6g} s: its last sample is recorded there"
 
 
 class Port(Protocol):
@@ -78,6 +85,9 @@ class Instance(Protocol):
 
     def get_value(self, name: str) -> float | str:
         """A number as a float, a String's text."""
+
+    def last_successful_time(self) -> float | None:
+        """After ``InstanceTerminated``: how far the ended step got (fmi2LastSuccessfulTime), None if unknown."""
 
     def get_state(self) -> Any: ...
 

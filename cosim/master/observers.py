@@ -153,9 +153,10 @@ def takes_blocks(observer: Observer) -> bool:
     return hasattr(observer, "observe_rows")
 
 
-def thinned(recorder: Recorder, interval: float | None) -> Recorder:
-    """``recorder`` behind an ``OutputInterval`` of ``interval`` (None: every communication point)."""
-    return recorder if interval is None else OutputInterval(recorder, interval)
+def thinned(recorder: Recorder, interval: float | None, start: float = 0.0) -> Recorder:
+    """``recorder`` behind an ``OutputInterval`` of ``interval`` from ``start`` (None: every communication
+    point)."""
+    return recorder if interval is None else OutputInterval(recorder, interval, start)
 
 
 class CsvStreamObserver:

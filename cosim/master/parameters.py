@@ -64,7 +64,7 @@ def check_parameters(system: SystemSpec) -> dict[str, object]:
     for spec in system.instances:
         path = Path(spec.fmu)
         if path not in descriptions:
-            descriptions[path] = read_description(path, validate=False)
+            descriptions[path] = read_description(path)
         variables = {v.name: v for v in descriptions[path].modelVariables}
         for name, value in spec.parameters.items():
             where = f"instance {spec.name!r} ({path.name})"

@@ -10,7 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from cosim.models.signals import Signal
+from cosim.models.signals import Signal, TextSteps
 
 
 @dataclass(frozen=True)
@@ -47,7 +47,7 @@ class Source:
 
     name: str
     target: VariableRef
-    signal: Signal
+    signal: Signal | TextSteps
     derivative: bool = False
 
     def value(self, t: float) -> float:
@@ -62,3 +62,8 @@ class SystemSpec:
 
     def instance_names(self) -> tuple[str, ...]:
         return tuple(i.name for i in self.instances)
+
+    @property
+    def text_sources(self) -> tuple[str, ...]:
+        """The sources that give texts (a String input's table), whose columns hold codes."""
+        return tuple(s.name for s in self.sources if isinstance(s.signal, TextSteps))

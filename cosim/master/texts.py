@@ -73,12 +73,13 @@ def read_texts(path: Path) -> list[str]:
     return [json.loads(line) for line in data.split(b"\n")[:-1]]
 
 
-def text_columns(columns: Sequence[str], descriptions: Mapping[str, Any]) -> tuple[str, ...]:
-    """The columns (``instance.variable``) that hold a String variable's codes; ``descriptions``: each
-    instance's fmpy ``ModelDescription``."""
+def text_columns(columns: Sequence[str], descriptions: Mapping[str, Any],
+                 text_sources: Sequence[str] = ()) -> tuple[str, ...]:
+    """The columns that hold codes: a String variable's (``instance.variable``; ``descriptions``: each
+    instance's fmpy ``ModelDescription``) and a source's that gives texts (``SystemSpec.text_sources``)."""
     strings = {f"{name}.{v.name}" for name, md in descriptions.items() for v in md.modelVariables
                if v.type == "String"}
-    return tuple(c for c in columns if c in strings)
+    return tuple(c for c in columns if c in strings or c in text_sources)
 
 
 class TextSeries:

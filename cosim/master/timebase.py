@@ -31,12 +31,25 @@ def whole_ratio(value: float, unit: float) -> int | None:
     return n
 
 
+def steps_in(duration: float, step: float) -> tuple[int, bool]:
+    """How many whole steps of ``step`` a run of ``duration`` takes, and whether a shorter last step ends it (a stop
+    time that is not a whole number of steps, as FMPy and libcosim take it)."""
+    whole = whole_ratio(duration, step)
+    if whole is not None:
+        return whole, False
+    return math.floor(duration / step), True
+
+
 @dataclass(frozen=True)
 class TimeBase:
     tick: float
     start: float = 0.0
     #: ticks whose time is given exactly (a source's breakpoint: see ``events.py``)
     exact: dict[int, float] = field(default_factory=dict)
+    #: with split steps, the communication step and its ticks: a grid point's time is ``start + n * step``, the
+    #: float it has in a run without them (and in FMPy's), not ``n * per_step * tick``
+    step: float | None = None
+    per_step: int = 1
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.tick) and self.tick > 0.0):
@@ -47,6 +60,10 @@ class TimeBase:
             exact = self.exact.get(ticks)
             if exact is not None:
                 return exact
+        if self.per_step > 1:
+            steps, rest = divmod(ticks, self.per_step)
+            if not rest:
+                return self.start + steps * self.step
         return self.start + ticks * self.tick
 
     def ticks(self, duration: float, what: str) -> int:

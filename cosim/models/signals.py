@@ -16,7 +16,7 @@ from __future__ import annotations
 import bisect
 import math
 from dataclasses import dataclass, field
-from typing import Protocol, Sequence
+from typing import Callable, Protocol, Sequence
 
 import numpy as np
 
@@ -235,28 +235,57 @@ class Chirp:
         return 0
 
 
+def time_order_problem(times: Sequence[float], first: int = 1, row: str = "sample") -> str | None:
+    """What is wrong with a table's times, or None: they must not go back, and at most two samples share a time
+    (an event row: the value before that time, then the value from it).  ``first``: the number of the first
+    sample as its reader counts (a CSV file's first row is its line 2), ``row``: what a sample is called there."""
+    for k in range(1, len(times)):
+        if times[k] < times[k - 1]:
+            return (f"times must not go back: {row} {k + first} (t = {times[k]!r}) comes after {row} "
+                    f"{k + first - 1} (t = {times[k - 1]!r})")
+        if k >= 2 and times[k] == times[k - 2]:
+            return (f"{row}s {k + first - 2}, {k + first - 1} and {k + first} share t = {times[k]!r}: at most two "
+                    f"{row}s may share a time (the value before it, then the value from it)")
+    return None
+
+
+def _check_samples(times: Sequence[float], values: Sequence, what: str) -> None:
+    """A table's samples: as many ``what`` as times, at least one, finite times in order (``time_order_problem``)."""
+    if len(times) != len(values) or not times:
+        raise ValueError(f"a table needs as many {what} as times, and at least one")
+    if not all(math.isfinite(t) for t in times):
+        raise ValueError(f"times and {what} must be finite numbers")
+    problem = time_order_problem(times)
+    if problem:
+        raise ValueError(problem)
+
+
 @dataclass(frozen=True)
 class Table:
     """Samples ``(times, values)``, interpolated linearly or held (``previous``); constant outside.
 
-    Piecewise-linear points and a CSV column are both tables.
+    Piecewise-linear points and a CSV column are both tables.  Two samples at one time are an event: the first
+    holds (or is reached) up to that time, the second from it on, under either interpolation.  Its breakpoints
+    (``lands_on``) are every sample's time (``rows``: where the value or its slope changes), or only where the
+    value jumps (``jumps``: an event, or a change of a held value), where FMPy lands its communication points.
     """
 
     times: tuple[float, ...]
     values: tuple[float, ...]
     interpolation: str = "linear"
+    lands_on: str = "rows"
+    _jumps: tuple[float, ...] = field(default=(), init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        if len(self.times) != len(self.values) or not self.times:
-            raise ValueError("a table needs as many values as times, and at least one")
-        if any(b <= a for a, b in zip(self.times, self.times[1:])):
-            k = next(i for i, (a, b) in enumerate(zip(self.times, self.times[1:])) if b <= a)
-            raise ValueError(f"times must increase strictly; sample {k + 2} (t = {self.times[k + 1]!r}) "
-                             f"does not come after t = {self.times[k]!r}")
-        if not all(math.isfinite(v) for v in (*self.times, *self.values)):
+        _check_samples(self.times, self.values, "values")
+        if not all(math.isfinite(v) for v in self.values):
             raise ValueError("times and values must be finite numbers")
         if self.interpolation not in ("linear", "previous"):
             raise ValueError(f"interpolation must be 'linear' or 'previous', got {self.interpolation!r}")
+        if self.lands_on not in ("rows", "jumps"):
+            raise ValueError(f"breakpoints must be 'rows' or 'jumps', got {self.lands_on!r}")
+        if self.lands_on == "jumps":
+            object.__setattr__(self, "_jumps", _jump_times(self.times, self.values, self.interpolation == "previous"))
 
     def _segment(self, t: float) -> int:
         """Index k with times[k] <= t < times[k + 1] (-1 before the first sample)."""
@@ -278,10 +307,50 @@ class Table:
         return (self.values[k + 1] - self.values[k]) / (self.times[k + 1] - self.times[k])
 
     def breakpoints(self, start: float, end: float) -> tuple[float, ...]:
-        return _inside(self.times, start, end)
+        return _inside(self._landings, start, end)
 
     def breakpoint_count(self, start: float, end: float) -> int:
-        return max(0, bisect.bisect_left(self.times, end) - bisect.bisect_right(self.times, start))
+        times = self._landings
+        return max(0, bisect.bisect_left(times, end) - bisect.bisect_right(times, start))
+
+    @property
+    def _landings(self) -> tuple[float, ...]:
+        return self._jumps if self.lands_on == "jumps" else self.times
+
+
+def _jump_times(times: Sequence[float], values: Sequence, held: bool) -> tuple[float, ...]:
+    """Where a table's value jumps: two samples at one time, or (``held``) a sample that changes the value."""
+    return tuple(dict.fromkeys(times[k] for k in range(1, len(times))
+                               if times[k] == times[k - 1] or (held and values[k] != values[k - 1])))
+
+
+@dataclass(frozen=True)
+class TextSteps:
+    """Texts ``(times, texts)`` for a String input, each held from its time (the first before it); two at one
+    time are an event, as in ``Table``.  A text is no number: the master sends it as the code its run gives it
+    (``coded``), and refuses it for a numeric input."""
+
+    times: tuple[float, ...]
+    texts: tuple[str, ...]
+    _jumps: tuple[float, ...] = field(default=(), init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        _check_samples(self.times, self.texts, "texts")
+        object.__setattr__(self, "_jumps", _jump_times(self.times, self.texts, held=True))
+
+    def text(self, t: float) -> str:
+        return self.texts[max(0, bisect.bisect_right(self.times, t) - 1)]
+
+    def coded(self, code: Callable[[str], float]) -> Table:
+        """The numeric table of each text's ``code``, held, landing where the text changes."""
+        return Table(self.times, tuple(code(text) for text in self.texts), "previous", "jumps")
+
+    def breakpoints(self, start: float, end: float) -> tuple[float, ...]:
+        """Where the text changes (a held text jumps only there)."""
+        return _inside(self._jumps, start, end)
+
+    def breakpoint_count(self, start: float, end: float) -> int:
+        return max(0, bisect.bisect_left(self._jumps, end) - bisect.bisect_right(self._jumps, start))
 
 
 @dataclass(frozen=True)

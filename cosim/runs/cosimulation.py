@@ -19,6 +19,7 @@ from cosim.master.capabilities import check_once_per_process
 from cosim.master.connections import connection_problem
 from cosim.master.declared_units import column_units
 from cosim.master.execution import Execution
+from cosim.master.fmi.description_checks import fmu_warnings, warning_lines
 from cosim.master.fmi.fmu_loader import FmuLoader
 from cosim.master.instances import InstanceTerminated
 from cosim.master.observers import Recorder, RecordingObserver, thinned
@@ -70,26 +71,29 @@ def cosimulate(scenario: Scenario, fmu_dir: Path | None, recorder: Recorder, loa
     try:
         descriptions = check_parameters(system)           # each instance's modelDescription, read once
         check_once_per_process(system, descriptions)
+        warnings = fmu_warnings({spec.name: spec.fmu for spec in system.instances}, scenario.strict_fmus)
     except CosimError as exc:
         raise type(exc)(f"{scenario.path}: {exc}") from None
     if scenario.own_system is not None:
         check_connections(scenario, descriptions)
     try:
         stepping = plan_stepping(system, descriptions, scenario.duration, scenario.step, scenario.coupling,
-                                 scenario.order, scenario.step_control)
+                                 scenario.order, scenario.step_control, scenario.start_time)
     except CosimError as exc:
         raise type(exc)(f"{scenario.path}: {exc}") from None
     started = time.perf_counter()
     status, reason, error, ended = COMPLETE, None, None, None
-    recorder = thinned(recorder, scenario.output_interval)
-    execution = Execution(system, stepping.tick, stepping.algorithm, stop_time=scenario.duration,
+    recorder = thinned(recorder, scenario.output_interval, scenario.start_time)
+    execution = Execution(system, stepping.tick, stepping.algorithm, start_time=scenario.start_time,
+                          stop_time=scenario.stop_time,
                           observers=[recorder], record=scenario.recorded_variables,
                           divergence_limit=scenario.divergence_limit, exact_times=stepping.exact_times,
+                          grid=stepping.grid,
                           instance_factory=loader, texts=texts)
     try:
         stop.attach(execution)
         with execution:
-            stepping.run(execution, scenario.duration)
+            stepping.run(execution, scenario.stop_time)
     except CosimError as exc:
         status, reason, error = PARTIAL, str(exc), exc
     except InstanceTerminated as exc:      # the FMU ended the run (fmi2Terminated): a complete run, ended early
@@ -103,7 +107,9 @@ def cosimulate(scenario: Scenario, fmu_dir: Path | None, recorder: Recorder, loa
     wall = time.perf_counter() - started
     details = {**run_details(scenario), "stepping": execution.stepping, **stepping.details}
     if ended is not None:
-        details["ended_by"] = {"instance": ended.instance, "time": ended.time}
+        details["ended_by"] = {"instance": ended.instance, "time": ended.time if ended.reached is None else ended.reached}
+    if warnings:
+        details["fmu_warnings"] = {path: list(problems) for path, problems in warnings.items()}
     log = stepping.step_log
     if log is not None:
         details["step_control"] = {**dataclasses.asdict(scenario.step_control), "accepted_steps": log.accepted,
@@ -125,11 +131,13 @@ def preflight_report(scenario: Scenario, fmu_dir: Path | None) -> str:
         descriptions = check_parameters(system)
         if scenario.own_system is not None:
             check_connections(scenario, descriptions)
+        warnings = fmu_warnings({spec.name: spec.fmu for spec in system.instances}, scenario.strict_fmus)
         stepping = plan_stepping(system, descriptions, scenario.duration, scenario.step, scenario.coupling,
-                                 scenario.order, scenario.step_control)
+                                 scenario.order, scenario.step_control, scenario.start_time)
         base = stepping.tick if scenario.step_control else scenario.step      # the grid the report describes
-        return preflight(system, base, scenario.coupling, scenario.order, scenario.recorded_variables,
-                         step_control=scenario.step_control)
+        report = preflight(system, base, scenario.coupling, scenario.order, scenario.recorded_variables,
+                           step_control=scenario.step_control)
+        return "\n".join([*warning_lines(warnings), report])
     except CosimError as exc:
         raise exc if str(scenario.path) in str(exc) else type(exc)(f"{where}: {exc}") from None
 
@@ -142,7 +150,7 @@ def described_columns(scenario: Scenario, fmu_dir: Path | None, columns: tuple[s
         descriptions = check_parameters(system)
     except CosimError:
         return {}, ()
-    return column_units(system, descriptions), text_columns(columns, descriptions)
+    return column_units(system, descriptions), text_columns(columns, descriptions, system.text_sources)
 
 
 def check_connections(scenario: Scenario, descriptions: dict) -> None:
@@ -159,7 +167,8 @@ def check_connections(scenario: Scenario, descriptions: dict) -> None:
 
 def run_details(scenario: Scenario) -> dict:
     """How a co-simulation of ``scenario`` is computed, for run.json."""
-    return {"model": "co-simulation", "coupling": scenario.coupling,
+    return {"model": "co-simulation", **({"start_time": scenario.start_time} if scenario.start_time else {}),
+            "coupling": scenario.coupling,
             "order": list(scenario.order) if scenario.order else None, **_exchange_settings(scenario)}
 
 

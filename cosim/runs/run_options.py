@@ -21,7 +21,7 @@ from cosim.xy.monolithic import SolverSettings
 
 _SOLVER = SolverSettings()
 #: the options that change no result (only what is logged, or which folder may be replaced): left out of a case's key
-UNKEYED = ("fmi_log", "step_timeout", "overwrite", "fmu_dir")
+UNKEYED = ("fmi_log", "step_timeout", "overwrite", "fmu_dir", "strict_fmus")
 #: the options that change which files a case writes, not its results: in a case's key only when given (such a case's
 #: folder lacks files), so that a case run before the option existed keeps its key
 KEYED_WHEN_GIVEN = ("no_figures",)
@@ -56,6 +56,8 @@ class RunOptions:
     step_timeout: float | None = None
     step: float | None = None
     coupling: str | None = None
+    #: refuse an FMU whose modelDescription breaks the FMI 2.0 schema, as the scenario's ``strict_fmus: true`` does
+    strict_fmus: bool = False
     #: solve the closed loop as one ODE instead of co-simulating the FMUs, with the solver below
     monolithic: bool = False
     method: str = _SOLVER.method
@@ -110,7 +112,8 @@ class RunOptions:
 
     def applied_to(self, scenario: Scenario) -> Scenario:
         """``scenario`` with the overrides applied, each checked as the file's own settings are."""
-        scenario = with_overrides(scenario, step=self.step, coupling=self.coupling, duration=self.duration)
+        scenario = with_overrides(scenario, step=self.step, coupling=self.coupling, duration=self.duration,
+                                  strict_fmus=True if self.strict_fmus else None)
         if self.sgn_epsilon is not None:
             if scenario.own_system is not None:
                 raise CosimError(f"{scenario.path}: --sgn-epsilon sets the built-in stage's friction; this scenario "

@@ -39,12 +39,30 @@ def read_csv_table(path: Path) -> pd.DataFrame:
     except OSError as exc:
         raise TableError(f"cannot read CSV file {path}: {exc.strerror or exc}") from None
     try:
-        frame = pd.read_csv(io.BytesIO(data), nrows=MAX_TABLE_ROWS + 1)
+        # only an empty cell is missing: "NA" or "null" in a text column is that text
+        frame = pd.read_csv(io.BytesIO(data), nrows=MAX_TABLE_ROWS + 1, keep_default_na=False, na_values=[""])
     except (ValueError, UnicodeDecodeError, pd.errors.ParserError) as exc:
         raise TableError(f"cannot read CSV file {path}: {excerpt(' '.join(str(exc).split()))}") from None
     if len(frame) > MAX_TABLE_ROWS:
         raise TableError(f"{path} has more than {MAX_TABLE_ROWS} rows")
     return frame
+
+
+def column_values(column: pd.Series) -> tuple[str, tuple]:
+    """A column's kind and values: ``number`` (floats), ``boolean`` (true/false in any case, or pandas' booleans,
+    as 1.0 and 0.0) or ``text`` (each cell's text, an empty cell ""), whichever fits every cell."""
+    import pandas as pd
+
+    if column.dtype == bool:
+        return "boolean", tuple(float(v) for v in column)
+    try:
+        return "number", tuple(pd.to_numeric(column).astype(float))
+    except (ValueError, TypeError):
+        pass
+    texts = tuple("" if isinstance(v, float) and v != v else str(v) for v in column)     # NaN: an empty cell
+    if all(t.strip().lower() in ("true", "false") for t in texts):
+        return "boolean", tuple(float(t.strip().lower() == "true") for t in texts)
+    return "text", texts
 
 
 def missing_column(path: Path, frame: pd.DataFrame, needed: str) -> str | None:

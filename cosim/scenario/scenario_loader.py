@@ -33,7 +33,7 @@ from cosim.scenario.yaml_source import locate, parse_yaml, read_text
 TOP_KEYS = ("name", "description", "duration", "step", "coupling", "order", "stage", "controller", "references",
             "contour", "disturbances", "metrics", "divergence_limit", "fmu_dir", "record", "instance_steps",
             "approximation", "step_control", "parameters", "measurement_noise", "system", "step_timeout",
-            "limits", "output_interval")
+            "limits", "output_interval", "strict_fmus", "start_time")
 #: the valid values of the top-level numbers (each read with it)
 NUMBER_RANGES: dict[str, Range] = {"duration": POSITIVE, "step": POSITIVE, "output_interval": POSITIVE,
                                    "divergence_limit": POSITIVE, "step_timeout": NON_NEGATIVE}
@@ -86,6 +86,10 @@ def read_scenario(data: Any, path: Path, case: str | None = None, source: str | 
             r.fail(problem if r.has("name") else f"the file's name gives the scenario the name {name!r}, which "
                                                  f"{problem.split(': ')[0]}; give it a name with name:", "name")
     coupling = r.string("coupling", COUPLINGS, "gauss-seidel")
+    strict_fmus = r.data.get("strict_fmus", False)
+    if not isinstance(strict_fmus, bool):
+        r.fail(f"expected true or false, found {describe(strict_fmus)}", "strict_fmus")
+    start_time = r.number("start_time", 0.0)
     if r.has("system"):
         for key in SECTIONS:
             if r.has(key):
@@ -94,6 +98,9 @@ def read_scenario(data: Any, path: Path, case: str | None = None, source: str | 
         system = read_system(r.child("system"))
         setup, own_steps = system, {i.name: i.step for i in system.instances if i.step}
     else:
+        if start_time != 0.0:
+            r.fail("the built-in X-Y system starts at t = 0 (its references, metrics and monolithic model do); "
+                   "start_time is for a system of your own", "start_time")
         setup = read_xy_setup(r, step, (path.parent / fmu_dir) if fmu_dir else None)
         own_steps = r.data.get("instance_steps") or {}
     scenario = Scenario(
@@ -106,7 +113,8 @@ def read_scenario(data: Any, path: Path, case: str | None = None, source: str | 
                               valid=NUMBER_RANGES["step_timeout"]), output_interval=output_interval,
         step_control=read_step_control(r.child("step_control"), step, duration, own_steps)
         if r.has("step_control") else None,
-        source=source, limits=read_limits(r.child("limits")))
+        source=source, limits=read_limits(r.child("limits")), strict_fmus=strict_fmus,
+        start_time=start_time)
     problem = scenario.work_problem()
     if problem:
         r.fail(problem[1], problem[0])

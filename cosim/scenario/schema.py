@@ -24,8 +24,9 @@ SCALAR = {"type": ["number", "boolean", "string"]}
 #: signal keys that are not numbers
 _SIGNAL_TYPES: dict[str, dict] = {
     "kind": TEXT, "file": TEXT, "column": TEXT, "interpolation": {"enum": ["linear", "previous"]},
-    "points": {"type": "array", "items": {"type": "array", "items": NUMBER, "minItems": 2, "maxItems": 2},
-               "minItems": 1},
+    "breakpoints": {"enum": ["rows", "jumps"]},
+    "points": {"type": "array", "minItems": 1, "items": {"type": "array", "minItems": 2, "maxItems": 2,
+                                                          "prefixItems": [NUMBER, {"type": ["number", "string"]}]}},
     "terms": {"type": "array", "items": SIGNAL, "minItems": 1},
     "factors": {"type": "array", "items": SIGNAL, "minItems": 1},
     "seed": {"type": "integer", "minimum": 0},
@@ -104,6 +105,7 @@ def _top() -> dict[str, dict]:
              for key in xy.CONTOUR_KEYS}, ("kind", "radius")),
         "disturbances": _axes(False), "metrics": _object({key: NUMBER for key in settings.METRICS_KEYS}),
         "divergence_limit": NUMBER, "step_timeout": NUMBER, "output_interval": NUMBER, "fmu_dir": TEXT, "record": NAMES,
+        "strict_fmus": {"type": "boolean"}, "start_time": NUMBER,
         "instance_steps": {"type": "object", "additionalProperties": NUMBER},
         "approximation": {"oneOf": [{"enum": list(APPROXIMATIONS)},
                                     {"type": "object", "additionalProperties": {"enum": list(APPROXIMATIONS)}}]},

@@ -55,9 +55,17 @@ class Scenario:
     step_timeout: float = DEFAULT_STEP_TIMEOUT
     #: record only the first communication point at or after each multiple of this [s] (None: every one)
     output_interval: float | None = None
+    #: the run's start [s] (a system of its own only): it ends at ``start_time + duration``
+    start_time: float = 0.0
+    #: refuse an FMU whose modelDescription breaks the FMI 2.0 schema (default: run it, with a warning)
+    strict_fmus: bool = False
     #: the scenario file's text as it was read: the run manifest records it, and ``cosim rerun`` rebuilds the
     #: scenario from it even when the file has changed since
     source: str | None = field(default=None, repr=False, compare=False)
+
+    @property
+    def stop_time(self) -> float:
+        return self.start_time + self.duration
 
     @property
     def recorded_variables(self) -> tuple[VariableRef, ...]:
@@ -108,7 +116,8 @@ def read_step_control(r: Reader, step: float, duration: float, instance_steps: d
 
 
 def timing_problem(duration: float, step: float) -> tuple[str, str] | None:
-    """What is wrong with a duration and communication step, as (key, message), or None."""
+    """What is wrong with a duration and communication step, as (key, message), or None.  A duration that is not a
+    whole number of steps is none: the run ends with a shorter step (``master/stepping.py``)."""
     if not (math.isfinite(step) and step > 0.0):
         return "step", f"expected a finite number > 0, found {step!r}"
     if step < RESOLUTION:
@@ -118,8 +127,6 @@ def timing_problem(duration: float, step: float) -> tuple[str, str] | None:
     steps = duration / step
     if steps > MAX_STEPS:
         return "step", f"duration / step = {steps:.3g} steps; at most {MAX_STEPS:.0e} are allowed"
-    if whole_ratio(duration, step) is None:
-        return "duration", f"the duration {duration:g} s must be a whole number of steps of {step:g} s"
     return None
 
 

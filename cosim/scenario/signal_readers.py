@@ -15,10 +15,12 @@ from cosim.models.signals import (
     Step,
     Sum,
     Table,
+    TextSteps,
     Triangle,
     cosine,
+    time_order_problem,
 )
-from cosim.scenario.csv_tables import TableError, missing_column, read_csv_table
+from cosim.scenario.csv_tables import TableError, column_values, missing_column, read_csv_table
 from cosim.scenario.reader import Reader, describe, is_number
 
 SIGNAL_KEYS: dict[str, tuple[str, ...]] = {
@@ -30,8 +32,8 @@ SIGNAL_KEYS: dict[str, tuple[str, ...]] = {
     "square": ("kind", "amplitude", "period", "duty", "offset", "delay"),
     "triangle": ("kind", "amplitude", "period", "offset", "delay"),
     "chirp": ("kind", "amplitude", "f0", "f1", "sweep_time", "phase", "offset"),
-    "points": ("kind", "points", "interpolation"),
-    "table": ("kind", "file", "column", "interpolation"),
+    "points": ("kind", "points", "interpolation", "breakpoints"),
+    "table": ("kind", "file", "column", "interpolation", "breakpoints"),
     "noise": ("kind", "std", "sample_time", "seed", "mean"),
     "sum": ("kind", "terms"),
     "product": ("kind", "factors"),
@@ -46,13 +48,29 @@ SIGNAL_RANGES: dict[tuple[str, str], Range] = {
 }
 
 
-def read_signal(r: Reader) -> Signal:
-    """The signal in the mapping ``r`` reads: its ``kind`` and that kind's keys."""
+def read_signal(r: Reader, texts: bool = False) -> Signal | TextSteps:
+    """The signal in the mapping ``r`` reads: its ``kind`` and that kind's keys.  ``texts``: whether a table of
+    texts (``TextSteps``: ``points`` with text values, a ``table`` column that is neither numbers nor
+    true/false) may stand here: a system's source may feed a String input with one, a reference may not."""
     kind = r.string("kind", SIGNAL_KINDS)
     try:
-        return _SIGNALS[kind](r)
+        signal = _SIGNALS[kind](r)
     except ValueError as exc:          # the signal's own checks (a table's times, ...)
         r.fail(str(exc))
+    if isinstance(signal, TextSteps) and not texts:
+        first = next((text for text in signal.texts if not _reads_as_number(text)), signal.texts[0])
+        held = "these points hold" if kind == "points" else "this column holds"
+        r.fail(f"{held} texts ({excerpt(repr(first))} is no number); numbers are expected here (only a system's "
+               f"source to a String input takes texts)", "points" if kind == "points" else "column")
+    return signal
+
+
+def _reads_as_number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
 
 
 def _number(r: Reader, kind: str, name: str, default: float | None = None) -> float:
@@ -98,14 +116,39 @@ def _chirp(r: Reader) -> Signal:
                  _number(r, "chirp", "sweep_time"), r.number("phase", 0.0), r.number("offset", 0.0))
 
 
-def _points(r: Reader) -> Signal:
+def _points(r: Reader) -> Signal | TextSteps:
+    """[time, value] pairs: numbers, or texts held from their times (``TextSteps``)."""
     r.check_keys(SIGNAL_KEYS["points"])
     points = r.data.get("points")
-    if (not isinstance(points, list) or not points or not all(
-            isinstance(p, list) and len(p) == 2 and all(is_number(v) for v in p) for p in points)):
-        r.fail(f"expected a list of [time, value] pairs of numbers, found {describe(points)}", "points")
-    return Table(tuple(float(p[0]) for p in points), tuple(float(p[1]) for p in points),
-                 r.string("interpolation", ("linear", "previous"), "linear"))
+    pairs = isinstance(points, list) and points and all(isinstance(p, list) and len(p) == 2 and is_number(p[0])
+                                                         for p in points)
+    numbers = pairs and all(is_number(p[1]) for p in points)
+    if not numbers and not (pairs and all(isinstance(p[1], str) for p in points)):
+        r.fail(f"expected a list of [time, value] pairs, each value a number (or each a text, for a String input), "
+               f"found {describe(points)}", "points")
+    times = tuple(float(p[0]) for p in points)
+    problem = time_order_problem(times, row="point")
+    if problem:
+        r.fail(problem, "points")
+    if not numbers:
+        _held(r)
+        _lands_on(r)                  # a text lands where it changes, whatever is asked
+        return TextSteps(times, tuple(p[1] for p in points))
+    return Table(times, tuple(float(p[1]) for p in points), r.string("interpolation", ("linear", "previous"), "linear"),
+                 _lands_on(r))
+
+
+def _lands_on(r: Reader) -> str:
+    """Where the master lands a communication point: each row's time (``rows``), or only where the value jumps
+    (``jumps``: as FMPy lands them)."""
+    return r.string("breakpoints", ("rows", "jumps"), "rows")
+
+
+def _held(r: Reader) -> None:
+    """Texts and true/false are held from their times: a table of them takes no linear interpolation."""
+    if r.data.get("interpolation", "previous") != "previous":
+        r.fail(f"texts and true/false values are held from their times: expected previous, found "
+               f"{describe(r.data['interpolation'])}", "interpolation")
 
 
 def _table(r: Reader) -> Signal:
@@ -130,12 +173,22 @@ def _table(r: Reader) -> Signal:
         if problem:
             r.fail(problem, "column" if needed == column else "file")
     try:
-        times = pd.to_numeric(frame["time"]).astype(float)
-        values = pd.to_numeric(frame[column]).astype(float)
+        times = tuple(pd.to_numeric(frame["time"]).astype(float))
     except (ValueError, TypeError) as exc:
-        r.fail(f"{path}: columns 'time' and {column!r} must hold numbers: {excerpt(str(exc))}", "file")
+        r.fail(f"{path}: column 'time' must hold numbers: {excerpt(str(exc))}", "file")
+    problem = time_order_problem(times, first=2, row="row")     # the header is row 1, as an editor counts
+    if problem:
+        r.fail(f"{path}: {problem}", "file")
+    kind, values = column_values(frame[column])
     try:
-        return Table(tuple(times), tuple(values), r.string("interpolation", ("linear", "previous"), "linear"))
+        if kind == "text":
+            _held(r)
+            _lands_on(r)              # a text lands where it changes, whatever is asked
+            return TextSteps(times, values)
+        if kind == "boolean":
+            _held(r)
+        default = "previous" if kind == "boolean" else "linear"
+        return Table(times, values, r.string("interpolation", ("linear", "previous"), default), _lands_on(r))
     except ValueError as exc:
         r.fail(f"{path}: {exc}", "file")
 

@@ -24,6 +24,7 @@ from typing import Any
 
 from cosim.master.history import APPROXIMATIONS
 from cosim.master.system_spec import Connection, InstanceSpec, Source, SystemSpec, VariableRef
+from cosim.models.signals import TextSteps
 from cosim.scenario.reader import Reader, describe
 from cosim.scenario.signal_readers import read_signal
 
@@ -86,7 +87,10 @@ def read_system(r: Reader) -> SystemSpec:
             sub.fail(f"expected true or false, found {describe(derivative)}", "derivative")
         if not sub.has("signal"):
             sub.fail("required key is missing (expected a signal mapping with 'kind')", "signal")
-        sources.append(Source(sub.text("name", f"source.{target}"), target, read_signal(sub.child("signal")), derivative))
+        signal = read_signal(sub.child("signal"), texts=True)
+        if derivative and isinstance(signal, TextSteps):
+            sub.fail("a table of texts has no derivative: expected false", "derivative")
+        sources.append(Source(sub.text("name", f"source.{target}"), target, signal, derivative))
     return SystemSpec(tuple(instances), tuple(connections), tuple(sources))
 
 

@@ -36,14 +36,15 @@ def wanted(quiet: bool, stream: TextIO | None = None) -> bool:
 class RunProgress:
     """The bar of one run: ``on_time(t)`` with the simulated time reached."""
 
-    def __init__(self, name: str, duration: float, step: float, enabled: bool) -> None:
-        self.step = step
+    def __init__(self, name: str, duration: float, step: float, enabled: bool, start: float = 0.0) -> None:
+        self.step, self.start = step, start
         self.bar = tqdm(total=duration, desc=name, unit="s sim", delay=DELAY, disable=not enabled, leave=False,
                         bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.3g}/{total:g} s [{elapsed}<{remaining}"
                                    "{postfix}]")
         self._last = (0.0, time.monotonic())
 
     def on_time(self, t: float) -> None:
+        t -= self.start
         if self.bar.disable or t <= self.bar.n:
             return
         now = time.monotonic()

@@ -18,7 +18,7 @@ import shutil
 import sys
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Iterator, Sequence
+from typing import Iterator, Mapping, Sequence
 
 from cosim.errors import CosimError, ResultsNotWritten, RunInterrupted, close_matches
 from cosim.processes.executor import check_workers, default_workers
@@ -118,8 +118,11 @@ def check_unique_folders(cases: Sequence[Scenario]) -> None:
 
 
 def run_into(cases: Sequence[Scenario], options: RunOptions, study: StudyOptions, out: Path, single: bool,
-             scenario_files: str, stops: StopSignals) -> tuple[list[RunResult], int]:
-    """Run the cases into ``out`` (replaced as a whole at the end); the results and the exit code."""
+             scenario_files: str, stops: StopSignals,
+             texts: Mapping[str, str] | None = None) -> tuple[list[RunResult], int]:
+    """Run the cases into ``out`` (replaced as a whole at the end); the results and the exit code.  ``texts``: files
+    of the folder besides the run's (by name: their text), such as the scenario ``cosim simulate`` wrote."""
+    from cosim.atomic_files import write_atomically
     from cosim.runs.run_folder import RunFolder
 
     _stop_if_asked(stops)
@@ -132,6 +135,9 @@ def run_into(cases: Sequence[Scenario], options: RunOptions, study: StudyOptions
                 results = [result]
             else:
                 results, written, not_run = _run_study(cases, options, study, out, folder, stops)
+            with _writing_results(folder.work):
+                written += [write_atomically(folder.work / name, lambda path, text=text: path.write_text(text))
+                            for name, text in (texts or {}).items()]
             _stop_if_asked(stops, results)
             if not single:
                 from cosim.studies.sweep_table import write_study_record, write_sweep_results
@@ -178,11 +184,23 @@ def _run_one(scenario: Scenario, options: RunOptions, study: StudyOptions, work:
 
     job = _job(scenario, options, work)            # the FMUs identified for the run manifest, before the run
     started = utc_now()
-    with RunProgress(scenario.name, scenario.duration, scenario.step, wanted(study.quiet)) as bar:
+    with RunProgress(scenario.name, scenario.duration, scenario.step, wanted(study.quiet), scenario.start_time) as bar:
         result = run_job(job, stops, bar.on_time, meanwhile=lambda: _import_writers(not options.no_figures))
     written = write_case(job, result, started, figures_in_child=True)
+    print_fmu_warnings([result])
     print_case(scenario, result)
     return result, written
+
+
+def print_fmu_warnings(results: list[RunResult]) -> None:
+    """The FMUs' breaches of the schema that the runs ran with (``run.json``: ``fmu_warnings``), once per FMU."""
+    from cosim.master.fmi.description_checks import warning_lines
+
+    found: dict[str, tuple[str, ...]] = {}
+    for result in results:
+        found.update({path: tuple(problems) for path, problems in result.details.get("fmu_warnings", {}).items()})
+    for line in warning_lines(found):
+        print(line, file=sys.stderr)
 
 
 def print_case(scenario: Scenario, result: RunResult, table: bool = True) -> None:
@@ -262,6 +280,7 @@ def _run_study(cases: Sequence[Scenario], options: RunOptions, study: StudyOptio
             estimate.report(event)
 
         outcomes = run_cases(jobs, backend, stops, report, reuse)
+    print_fmu_warnings(outcomes)
     results, written = [], []
     for result in outcomes:
         if isinstance(result.error, ResultsNotWritten):

@@ -1,4 +1,4 @@
-# expect: nonmonotonic.csv: times must increase strictly; sample 3 (t = 0.4) does not come after t = 0.5
+# expect: nonmonotonic.csv: times must not go back: row 4 (t = 0.4) comes after row 3 (t = 0.5)
 duration: 1.0
 step: 1.0e-3
 references:

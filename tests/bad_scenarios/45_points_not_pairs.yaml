@@ -1,4 +1,4 @@
-# expect: references.x.points: expected a list of [time, value] pairs of numbers
+# expect: references.x.points: expected a list of [time, value] pairs, each value a number (or each a text, for a String input), found a list [[0, 1], [2]]
 duration: 1.0
 step: 1.0e-3
 references:

@@ -30,6 +30,9 @@ STAIR_XML = """<?xml version="1.0" encoding="UTF-8"?>
     <ScalarVariable name="label" valueReference="12" causality="output" variability="discrete"><String/></ScalarVariable>
     <ScalarVariable name="note" valueReference="13" causality="input" variability="discrete"><String start=""/></ScalarVariable>
     <ScalarVariable name="heard" valueReference="14" causality="output" variability="discrete"><String/></ScalarVariable>
+    <ScalarVariable name="accumulate" valueReference="15" causality="parameter" variability="fixed" initial="exact"><Boolean start="false"/></ScalarVariable>
+    <ScalarVariable name="stop_inside" valueReference="16" causality="parameter" variability="fixed" initial="exact"><Boolean start="false"/></ScalarVariable>
+    <ScalarVariable name="lag" valueReference="17" causality="output" variability="continuous"><Real/></ScalarVariable>
   </ModelVariables>
   <ModelStructure>
     <Outputs>
@@ -42,8 +45,8 @@ STAIR_XML = """<?xml version="1.0" encoding="UTF-8"?>
 
 
 #: the outputs' indices in ModelVariables (1-based): x, counter, ended, integral, twice_level, enabled, label,
-#: heard; all states
-OUTPUTS = (1, 2, 3, 7, 10, 11, 13, 15)
+#: heard, lag; all states
+OUTPUTS = (1, 2, 3, 7, 10, 11, 13, 15, 18)
 UNKNOWNS = "".join(f'      <Unknown index="{k}" dependencies=""/>\n' for k in OUTPUTS)
 
 
@@ -51,22 +54,27 @@ def compiler() -> str | None:
     return shutil.which("cc") or shutil.which("gcc")
 
 
-def build_stair(dest: Path, variable_step: bool = True, once_per_process: bool = False) -> Path:
+def build_stair(dest: Path, variable_step: bool = True, once_per_process: bool = False, name: str | None = None,
+                edit: tuple[str, str] | None = None) -> Path:
     """``Stair.fmu`` in ``dest``; ``variable_step=False``: ``StairFixedStep.fmu``, which declares
     canHandleVariableCommunicationStepSize false (and refuses a step of another length);
-    ``once_per_process``: ``StairOnce.fmu``, which declares canBeInstantiatedOnlyOncePerProcess."""
+    ``once_per_process``: ``StairOnce.fmu``, which declares canBeInstantiatedOnlyOncePerProcess; ``name`` and
+    ``edit`` (old, new): ``<name>.fmu``, whose modelDescription has ``old`` replaced by ``new`` (it must occur)."""
     import fmpy
 
     dest = Path(dest)
-    name = "StairOnce" if once_per_process else "Stair" if variable_step else "StairFixedStep"
+    name = name or ("StairOnce" if once_per_process else "Stair" if variable_step else "StairFixedStep")
     build = dest / name
     (build / "binaries" / "linux64").mkdir(parents=True, exist_ok=True)
     subprocess.run([compiler(), "-shared", "-fPIC", "-O1", f"-DSTRICT_STEP={0 if variable_step else 1}",
                     "-I", str(Path(fmpy.__file__).parent / "c-code"), str(HERE / "stair.c"), "-lm",
                     "-o", str(build / "binaries" / "linux64" / "Stair.so")], check=True, capture_output=True)
-    (build / "modelDescription.xml").write_text(STAIR_XML.format(
-        variable="true" if variable_step else "false", once="true" if once_per_process else "false", unknowns=UNKNOWNS,
-        guid=f"{sum(map(ord, name)):012d}"))
+    xml = STAIR_XML.format(variable="true" if variable_step else "false", once="true" if once_per_process else "false",
+                           unknowns=UNKNOWNS, guid=f"{sum(map(ord, name)):012d}")
+    if edit is not None:
+        assert edit[0] in xml, edit[0]
+        xml = xml.replace(*edit)
+    (build / "modelDescription.xml").write_text(xml)
     fmu = dest / f"{name}.fmu"
     with zipfile.ZipFile(fmu, "w", zipfile.ZIP_DEFLATED) as archive:
         for path in sorted(build.rglob("*")):

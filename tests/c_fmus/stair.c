@@ -7,8 +7,14 @@
    the run, as FMI 2.0 allows); with terminate = false it logs an error (a refused step).
    greeting (String parameter) names label (String output): "<greeting> <counter>", so it changes with time;
    note (String input) is latched by each step into heard (String output), as level is.
-   The modelDescription (stair.xml) may declare canHandleVariableCommunicationStepSize="false": the
-   FMU then logs an error for any step that differs from its first one. */
+   The modelDescription (build.py) may declare canHandleVariableCommunicationStepSize="false": the
+   FMU then logs an error for any step that differs from its first one.
+   accumulate (Boolean parameter): the FMU keeps its own time as the sum of the steps it is given, as many
+   exported FMUs do (20-sim's), rather than t + h; lag (Real output) is the master's t at the last step's start
+   minus the FMU's own time then (0 when the steps add up to the communication points).
+   stop_inside (Boolean parameter): a step that passes end_time ends at end_time, inside the step (the FMU
+   integrates up to it, says fmi2Discard and fmi2Terminated, and fmi2LastSuccessfulTime = end_time), as
+   Test-FMUs' Stair does. */
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -16,13 +22,14 @@
 #include "fmi2Functions.h"
 
 enum { VR_X, VR_COUNTER, VR_ENDED, VR_END_TIME, VR_TERMINATE, VR_U, VR_INTEGRAL, VR_LEVEL, VR_ENABLE,
-       VR_TWICE_LEVEL, VR_ENABLED, VR_GREETING, VR_LABEL, VR_NOTE, VR_HEARD };
+       VR_TWICE_LEVEL, VR_ENABLED, VR_GREETING, VR_LABEL, VR_NOTE, VR_HEARD, VR_ACCUMULATE, VR_STOP_INSIDE,
+       VR_LAG };
 
 typedef struct {
     fmi2CallbackFunctions cb;
     fmi2String name;
-    double time, end_time, u, integral, first_step, last_successful;
-    int terminate, terminated, strict_step, level, enable, twice_level, enabled;
+    double time, end_time, u, integral, first_step, last_successful, lag;
+    int terminate, terminated, strict_step, level, enable, twice_level, enabled, accumulate, stop_inside;
     char *greeting, *note, *heard;
     char label[300];      /* what fmi2GetString hands out for label: valid until the next call */
 } Stair;
@@ -83,6 +90,7 @@ fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n,
         case VR_END_TIME: value[i] = s->end_time; break;
         case VR_U: value[i] = s->u; break;
         case VR_INTEGRAL: value[i] = s->integral; break;
+        case VR_LAG: value[i] = s->lag; break;
         default: return fmi2Error;
         }
     }
@@ -107,6 +115,8 @@ fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t
         else if (vr[i] == VR_TERMINATE) value[i] = s->terminate;
         else if (vr[i] == VR_ENABLE) value[i] = s->enable;
         else if (vr[i] == VR_ENABLED) value[i] = s->enabled;
+        else if (vr[i] == VR_ACCUMULATE) value[i] = s->accumulate;
+        else if (vr[i] == VR_STOP_INSIDE) value[i] = s->stop_inside;
         else return fmi2Error;
     }
     return fmi2OK;
@@ -150,6 +160,8 @@ fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t
     for (size_t i = 0; i < n; i++) {
         if (vr[i] == VR_TERMINATE) s->terminate = value[i];
         else if (vr[i] == VR_ENABLE) s->enable = value[i];
+        else if (vr[i] == VR_ACCUMULATE) s->accumulate = value[i];
+        else if (vr[i] == VR_STOP_INSIDE) s->stop_inside = value[i];
         else return fmi2Error;
     }
     return fmi2OK;
@@ -199,11 +211,19 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean no_pr
         }
         return fmi2Discard;
     }
+    s->lag = t - s->time;
+    if (s->stop_inside && t + h > s->end_time + 1e-9) {     /* ends inside this step, at end_time */
+        s->integral += s->u * (s->end_time - t);
+        s->time = s->last_successful = s->end_time;
+        s->terminated = 1;
+        say(s, fmi2OK, "logEvents", "end_time reached inside the step: the FMU ends the simulation");
+        return fmi2Discard;
+    }
     s->integral += s->u * h;
     s->twice_level = 2 * s->level;
     s->enabled = s->enable;
     replace_text(&s->heard, s->note);
-    s->time = t + h;
+    s->time = s->accumulate ? s->time + h : t + h;
     s->last_successful = s->time;
     return fmi2OK;
 }

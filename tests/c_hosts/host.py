@@ -56,7 +56,7 @@ def write_system(system: SystemSpec, step: float, duration: float, record: list[
              f"sources {len(system.sources)}"]
     folders: dict[Path, Path] = {}
     for spec in system.instances:
-        md = read_description(spec.fmu, validate=False)
+        md = read_description(spec.fmu)
         variables = {v.name: v for v in md.modelVariables}
         fmu = Path(spec.fmu).resolve()
         if fmu not in folders:                      # one extraction per FMU file, as the master's loader

@@ -14,7 +14,8 @@
      an exchange each instance in turn gets its inputs from the newest outputs and its outputs are read;
    - each step (Jacobi): every instance gets the outputs of the previous communication point and the
      sources at the step's start, then all step, then all outputs are read.
-   The time of point n is start + n * step, as the master's time base computes it.
+   The time of point n is start + n * step, as the master's time base computes it, and each fmi2DoStep gets
+   the difference of its two points' times as its step, as the master gives it.
    This host needs libpython loaded before the FMUs (they do not link it): `cosim host-env`. */
 #include <dlfcn.h>
 #include <stdarg.h>
@@ -236,11 +237,12 @@ int main(int argc, char **argv) {
     write_point(out, start);
 
     for (size_t n = 0; n < steps; n++) {
-        double time = start + (double)n * step;
+        double time = start + (double)n * step, next = start + (double)(n + 1) * step;
         if (n > 0) read_sources(source_file, sources);
         for (size_t i = 0; i < n_instances; i++) set_inputs(&instances[i], sources);
         for (size_t i = 0; i < n_instances; i++)
-            check(instances[i].do_step(instances[i].component, time, step, fmi2True), &instances[i], "fmi2DoStep");
+            check(instances[i].do_step(instances[i].component, time, next - time, fmi2True), &instances[i],
+                  "fmi2DoStep");
         for (size_t i = 0; i < n_instances; i++) read_outputs(&instances[i]);
         write_point(out, start + (double)(n + 1) * step);
     }

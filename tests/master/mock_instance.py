@@ -147,6 +147,9 @@ class MockInstance:
             return self.model.feedthrough[name](self.values)
         return self.values[name]
 
+    def last_successful_time(self) -> None:
+        return None                      # a mock never ends the run
+
     def get_state(self) -> dict:
         self.live_states += 1
         return {"values": dict(self.values), "steps": len(self.steps)}

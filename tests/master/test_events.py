@@ -73,7 +73,9 @@ def test_the_schedule_is_the_brute_force_one(seed):
         assert not split.splits and split.tick == step and split.exact == ticks
         return
     assert split.tick == float(tick) and tuple(split.points()) == points and split.exact == ticks
-    assert list(split.times()) == [0.0, *(ticks.get(p, p * float(tick)) for p in points)]
+    # a breakpoint's time is its own float, a grid point's n * step, as in a run without breakpoints
+    per_step = round(step / float(tick))
+    assert list(split.times()) == [0.0, *(ticks.get(p, (p // per_step) * step) for p in points)]
 
 
 def test_a_time_is_the_decimal_it_is_written_as():

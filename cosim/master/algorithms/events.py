@@ -24,6 +24,7 @@ import numpy as np
 
 from cosim.errors import CosimError
 from cosim.master.system_spec import SystemSpec
+from cosim.master.timebase import TimeBase, steps_in
 
 #: Times are made rational with denominators up to this: a resolution of 1e-9 s.
 DENOMINATOR = 10 ** 9
@@ -48,6 +49,9 @@ class Schedule:
     per_step: int = 1
     end: int = 0
     extra: np.ndarray | None = None   # the off-grid breakpoints' ticks, sorted; None: no split steps
+    #: the communication step: a grid point's time is ``n * step`` (as without breakpoints, and as FMPy's
+    #: ``start + n * h``), whatever tick the breakpoints ask for
+    step: float = 0.0
 
     @property
     def splits(self) -> bool:
@@ -67,13 +71,14 @@ class Schedule:
         yield from extra[k:]
 
     def times(self) -> np.ndarray:
-        return np.array([0.0, *(self.exact.get(p, p * self.tick) for p in self.points())])
+        base = TimeBase(self.tick, 0.0, self.exact, self.step or None, self.per_step)
+        return np.array([0.0, *(base.time(p) for p in self.points())])
 
 
-def breakpoints(system: SystemSpec, duration: float) -> tuple[float, ...]:
-    """Where a source or a connection's perturbation jumps, inside ``(0, duration)``."""
+def breakpoints(system: SystemSpec, duration: float, start: float = 0.0) -> tuple[float, ...]:
+    """Where a source or a connection's perturbation jumps, inside ``(start, start + duration)``."""
     signals = [s.signal for s in system.sources] + [c.perturbation for c in system.connections if c.perturbation]
-    return tuple(sorted({t for signal in signals for t in signal.breakpoints(0.0, duration)}))
+    return tuple(sorted({t for signal in signals for t in signal.breakpoints(start, start + duration)}))
 
 
 Rational = tuple[int, int]
@@ -173,7 +178,7 @@ def schedule(duration: float, step: float, events: Sequence[float]) -> Schedule 
     event_ticks = {finder.tick_of(r): e for e, r in zip(events, rationals)}
     ticks = np.fromiter(event_ticks, dtype=np.int64, count=len(event_ticks))
     extra = np.unique(ticks[ticks % finder.per_step != 0])
-    return Schedule(finder.tick, event_ticks, duration, finder.per_step, end, extra)
+    return Schedule(finder.tick, event_ticks, duration, finder.per_step, end, extra, step)
 
 
 def regular_grid(duration: float, step: float) -> np.ndarray:
@@ -182,6 +187,10 @@ def regular_grid(duration: float, step: float) -> np.ndarray:
 
 
 def communication_times(system: SystemSpec, duration: float, step: float) -> np.ndarray:
-    """Every communication point of a fixed-step run, breakpoints included."""
-    split = schedule(duration, step, breakpoints(system, duration))
-    return split.times() if split is not None else regular_grid(duration, step)
+    """Every communication point of a fixed-step run, breakpoints included, and the stop time after a shorter last
+    step where the duration is not a whole number of steps (``stepping.py``)."""
+    whole, partial = steps_in(duration, step)
+    span = whole * step if partial else duration
+    split = schedule(span, step, breakpoints(system, span)) if whole else None
+    times = split.times() if split is not None else regular_grid(span, step) if whole else np.zeros(1)
+    return np.append(times, duration) if partial else times

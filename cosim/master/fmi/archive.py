@@ -2,8 +2,10 @@
 
 Everything that can be wrong with the file is found here, before any FMI
 call, and said as an ``FmuError`` naming the file: not a zip, an unsafe or
-oversized archive (``zip_safety.py``), no or invalid ``modelDescription.xml``,
-another FMI version, no co-simulation, no binary for this platform.
+oversized archive (``zip_safety.py``), no or unparsable ``modelDescription.xml``,
+another FMI version, no co-simulation, no binary for this platform, two variables
+on one value reference of one base type (``description_checks.py``; a breach of the
+schema that leaves the FMU usable is a warning there, not an error here).
 """
 from __future__ import annotations
 
@@ -16,14 +18,17 @@ from pathlib import Path
 
 from cosim.errors import FmuError, close_matches
 from cosim.master.fmi import zip_safety
+from cosim.master.fmi.description_checks import fatal_problem
 from cosim.master.fmi.zip_safety import DEFAULT_MAX_UNPACKED_BYTES
 
 _DESCRIPTION = "modelDescription.xml"
 
 
-def read_description(path: Path, validate: bool = True, max_unpacked_bytes: int | None = None):
+def read_description(path: Path, max_unpacked_bytes: int | None = None):
     """fmpy's ``ModelDescription`` of an FMI 2.0 co-simulation FMU, from an archive whose members are safe
-    (and, given a limit, whose unpacked size is within it: checked before the XML is parsed)."""
+    (and, given a limit, whose unpacked size is within it: checked before the XML is parsed).  Read as FMPy
+    reads it with ``validate=False``: a description that breaks the schema but can be read is returned
+    (``description_checks.schema_problems`` says how it breaks it), one that makes the FMU unusable refused."""
     from fmpy import read_model_description
 
     path = Path(path)
@@ -37,11 +42,14 @@ def read_description(path: Path, validate: bool = True, max_unpacked_bytes: int 
     if version != "2.0":
         raise FmuError(f"{path}: expected FMI 2.0, found " + (f"FMI {version}" if version else "no fmiVersion"))
     try:
-        md = read_model_description(str(path), validate=validate)
+        md = read_model_description(str(path), validate=False)
     except Exception as exc:  # fmpy raises plain Exceptions for invalid files
-        raise FmuError(f"{path}: not a valid FMU: {exc}") from None
+        raise FmuError(f"{path}: not a valid FMU: {' '.join(str(exc).split())}") from None
     if md.coSimulation is None:
         raise FmuError(f"{path}: expected an FMI 2.0 co-simulation FMU, found model exchange only")
+    problem = fatal_problem(md)
+    if problem:
+        raise FmuError(f"{path}: not a valid FMU: {problem}")
     return md
 
 

@@ -21,7 +21,7 @@ FUNCTIONS = ("loading", "fmi2Instantiate", "fmi2SetupExperiment", "fmi2EnterInit
              "fmi2ExitInitializationMode", "fmi2DoStep", "fmi2GetReal", "fmi2SetReal", "fmi2GetInteger",
              "fmi2SetInteger", "fmi2GetBoolean", "fmi2SetBoolean", "fmi2GetString", "fmi2SetString",
              "fmi2GetFMUstate", "fmi2SetFMUstate", "fmi2FreeFMUstate", "fmi2Terminate", "fmi2FreeInstance",
-             "fmi2GetBooleanStatus")
+             "fmi2GetBooleanStatus", "fmi2GetRealStatus")
 _CODE = {name: number for number, name in enumerate(FUNCTIONS, start=1)}
 _PER_INSTANCE = 64
 MAX_INSTANCES = 256

@@ -199,7 +199,13 @@ class FmuInstance:
                        f"{self._recent_messages()}")
 
     def setup(self, start_time: float, stop_time: float | None) -> None:
-        self._checked("fmi2SetupExperiment", self.slave.setupExperiment, startTime=start_time, stopTime=stop_time)
+        """fmi2SetupExperiment, with the default experiment's tolerance where it gives one (as FMPy gives it: an
+        FMU's own solver may use it)."""
+        experiment = self.model_description.defaultExperiment
+        tolerance = experiment.tolerance if experiment is not None else None
+        self._checked("fmi2SetupExperiment", self.slave.setupExperiment,
+                      tolerance=None if tolerance is None else float(tolerance), startTime=start_time,
+                      stopTime=stop_time)
 
     def enter_initialization_mode(self) -> None:
         self._checked("fmi2EnterInitializationMode", self.slave.enterInitializationMode)
@@ -268,6 +274,16 @@ class FmuInstance:
             return bool(self._checked("fmi2GetBooleanStatus", self.slave.getBooleanStatus, fmi2Terminated))
         except FmuError:
             return False
+
+    def last_successful_time(self) -> float | None:
+        """fmi2GetRealStatus(fmi2LastSuccessfulTime): where an FMU that ended the run inside a step got to (FMPy
+        samples its outputs there); None if it cannot say."""
+        from fmpy.fmi2 import fmi2LastSuccessfulTime
+
+        try:
+            return float(self._checked("fmi2GetRealStatus", self.slave.getRealStatus, fmi2LastSuccessfulTime))
+        except FmuError:
+            return None
 
     def get_state(self):
         return self._checked("fmi2GetFMUstate", self.slave.getFMUstate)

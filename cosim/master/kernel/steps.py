@@ -256,12 +256,12 @@ class CompiledSteps:
         """The block's times, lengths, sources and perturbations into the plan's buffers; how many of its steps
         have them all (fewer where a signal raised: each step needs the sources at its start and end and the
         perturbations at its start; the next block then has none and hands over to Python)."""
-        parts, time_at, tick_length = self.parts, self.parts.timebase.time, self.parts.timebase.tick
+        parts, time_at = self.parts, self.parts.timebase.time
         ticks = [self.tick, *block]
         times = [time_at(tick) for tick in ticks]
         n = len(block)
         self._at[:n], self._end[:n] = times[:-1], times[1:]
-        self._length[:n] = [(end - start) * tick_length for start, end in zip(ticks, block)]
+        self._length[:n] = [end - start for start, end in zip(times[:-1], times[1:])]     # as ``Execution.do_step``
         if parts.sources:
             rows = self._evaluated(ticks, times, parts.sources)
             n = min(n, len(rows) - 1)

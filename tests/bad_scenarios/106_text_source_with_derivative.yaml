@@ -1,0 +1,8 @@
+# expect: system.sources[0].derivative: a table of texts has no derivative
+duration: 1.0
+step: 1.0e-3
+system:
+  instances:
+    - {name: pid_x, fmu: ../../build/fmus/PidController.fmu}
+  sources:
+    - {target: pid_x.reference_velocity, signal: {kind: points, points: [[0, a]]}, derivative: true}

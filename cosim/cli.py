@@ -171,10 +171,11 @@ def _export(args: argparse.Namespace) -> int:
 def _crosscheck(args: argparse.Namespace) -> int:
     from cosim.interop.crosscheck import crosscheck_into, format_agreement
     from cosim.scenario.scenario_loader import load_scenario
+    from cosim.studies.study_runner import default_folder
 
     options = _options(args, coupling="jacobi")
     scenario = options.applied_to(load_scenario(args.scenario))
-    out = Path(args.out) if args.out else Path("results") / f"{scenario.name}_crosscheck"
+    out = Path(args.out) if args.out else default_folder(scenario.name, "_crosscheck")
     table, written = crosscheck_into(scenario, options.fmu_folder, args.tools, out,
                                      log=lambda line: print(line, file=sys.stderr, flush=True))
     print(f"{scenario.name}: {scenario.duration:g} s, step {scenario.step:g} s, Jacobi; "

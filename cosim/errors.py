@@ -2,7 +2,7 @@
 from __future__ import annotations
 
 import difflib
-from typing import Iterable
+from typing import Iterable, Sequence
 
 
 class CosimError(Exception):
@@ -80,6 +80,16 @@ class ResultsNotWritten(CosimError):
     """The results could not be written (a full disk, a file size limit): exit 3, and no file says complete."""
 
     exit_code = 3
+
+
+#: a message lists at most this many cases by name, then how many more
+LISTED = 10
+
+
+def listed(names: Sequence[str], most: int = LISTED) -> str:
+    """``a, b, c`` or, past ``most`` names, ``a, ..., j and 9990 more``: a message names a few of many."""
+    shown = ", ".join(names[:most])
+    return shown if len(names) <= most else f"{shown} and {len(names) - most} more"
 
 
 def close_matches(name: str, names: Iterable[str]) -> str:

@@ -22,6 +22,7 @@ from __future__ import annotations
 import contextlib
 import contextvars
 import dataclasses
+import math
 import os
 import stat
 from dataclasses import dataclass
@@ -57,7 +58,7 @@ class InputLimits:
                 value = float(text)
             except ValueError:
                 value = float("nan")
-            if not (value >= 1 and value == int(value) and value < 1e18):
+            if not (math.isfinite(value) and value >= 1 and value == int(value) and value < 1e18):
                 raise CosimError(f"--limit {name}={text}: expected a whole number >= 1")
             values[name] = int(value)
         return dataclasses.replace(self, **values)

@@ -428,6 +428,21 @@ def test_a_keyboard_interrupt_as_a_block_returns_loses_nothing(fmu_dir, tmp_path
     assert RecordedBlock(block.path).rows == ex.tick + 1                   # finish kept every row
 
 
+def test_the_compiled_loop_writes_across_a_window_smaller_than_a_window_into_the_block_file(fmu_dir, tmp_path,
+                                                                                           python_path):
+    """A block file reserved for fewer rows than a window (3 expected): the first window is that small, and the
+    loop writes on through ``row_window`` as it grows (about 4500 rows), each row as the Python path records it."""
+    def rows(name: str):
+        block = BlockRecorder(tmp_path / f"{name}.block", expected_rows=3)
+        with xy_execution(fmu_dir, observers=[block]) as ex:
+            ex.run_until(0.9)
+        return ex.stepping, RecordedBlock(block.path).to_dataframe()
+
+    (python, expected), (compiled, written) = both(python_path, lambda: rows(str(len(list(tmp_path.iterdir())))))
+    assert python.startswith("python") and compiled == "compiled" and len(written) == 4501
+    assert written.equals(expected)
+
+
 def test_what_keeps_an_execution_on_the_python_path_is_named(fmu_dir, faulty_pair, tmp_path):
     def refusal(**kwargs) -> str | None:
         with xy_execution(fmu_dir, **kwargs) as ex:

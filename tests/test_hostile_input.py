@@ -16,13 +16,14 @@ import pytest
 import warm_command
 from conftest import REPO, SCENARIOS
 
+from cosim.errors import CosimError, ScenarioError, listed
 from cosim.input_limits import InputLimits, excerpt, using
 from cosim.processes.executor import CaseEvent
 from cosim.processes.owned_scratch import owned_folder, release, remove_dead
 from cosim.runs.run_result import RunResult
 from cosim.scenario.reader import describe
 from cosim.scenario.scenario_loader import load_scenario
-from cosim.studies.progress_bars import StudyEstimate, listed
+from cosim.studies.progress_bars import StudyEstimate
 
 PAPER = SCENARIOS / "paper_circle.yaml"
 GiB = 1 << 30
@@ -50,7 +51,8 @@ def scenario_text(name: str | None = None, extra: str = "") -> str:
     ("../..", "name: holds '/': a name is no path"), ("/tmp/elsewhere", "name: holds '/': a name is no path"),
     ("..", "name: starts with a dot"), ("a\x00b", "name: holds the control character '\\x00'"),
     ("tab\there", "name: holds the control character '\\t'"), ("back\\slash", "name: holds '\\\\'"),
-    ("é" * 116, "name: is 232 bytes long (UTF-8); at most 230"),
+    ("é" * 113, "name: is 226 bytes long (UTF-8); at most 224"),
+    ("  ", "name: begins or ends with a space"), ("a\u2028b", "name: holds the control character '\\u2028'"),
 ])
 def test_a_name_is_refused_at_its_line_when_it_could_name_a_folder_elsewhere(tmp_path, name, problem):
     (tmp_path / "s.yaml").write_text(scenario_text(name), encoding="utf-8")
@@ -71,7 +73,7 @@ def test_a_sweep_case_whose_folder_name_would_be_too_long_is_refused_before_anyt
     value = "x" * 300
     (tmp_path / "s.yaml").write_text(scenario_text(extra=f"sweep: {{description: [{value}]}}\n"))
     line = one_line_error(warm_command.cosim("run", "s.yaml", "--out", "out", tmpdir=tmp_path, cwd=tmp_path))
-    assert "sweep: the case 'paper_circle[description=xxx" in line and "a folder's name may have at most 255" in line
+    assert "sweep: the case 'paper_circle[description=xxx" in line and "a case's folder may have at most 235" in line
     assert not (tmp_path / "out").exists()
 
 
@@ -100,6 +102,21 @@ def test_aliases_that_expand_a_small_file_a_billion_times_are_refused_at_their_l
            "(yaml_nodes; --limit yaml_nodes=N raises it)" in line, line
 
 
+@pytest.mark.parametrize("text, message", [
+    ("duration: 1\nx: &a [*a]\n", "line 2, column 4: an alias stands inside the node it names: the document would "
+                                   "contain itself"),
+    ("duration: 1\nx: &a {k: [1, *a]}\n", "line 2, column 11: an alias stands inside the node it names"),
+    ("duration: 1\nx: " + "{a: " * 250 + "1" + "}" * 250 + "\n", "line 2, column 400: the document nests mappings "
+                                                                 "and lists more than 100 levels deep"),
+])
+def test_a_document_that_contains_itself_or_nests_too_deep_is_refused_at_its_line(tmp_path, text, message):
+    (tmp_path / "s.yaml").write_text(text)
+    started = time.monotonic()
+    line = one_line_error(warm_command.cosim("check", "s.yaml", tmpdir=tmp_path, cwd=tmp_path,
+                                             limits={"RLIMIT_AS": 3 * GiB}))
+    assert time.monotonic() - started < 20 and f"error: s.yaml: {message}" in line, line
+
+
 def test_a_value_that_aliases_make_huge_is_quoted_as_fast_as_a_short_one():
     value = ["lol"] * 9
     for _ in range(8):
@@ -117,6 +134,12 @@ def test_the_node_limit_is_the_tools_not_the_files(tmp_path):
             load_scenario(tmp_path / "s.yaml")
     assert load_scenario(tmp_path / "s.yaml").name == "paper_circle"
     assert InputLimits().with_values({"yaml_nodes": "1e7"}).yaml_nodes == 10_000_000
+    for bad in ("inf", "1e400", "nan", "0"):
+        with pytest.raises(CosimError, match=f"--limit yaml_nodes={bad}: expected a whole number >= 1"):
+            InputLimits().with_values({"yaml_nodes": bad})
+    (tmp_path / "raised.yaml").write_text(scenario_text() + "limits: {yaml_nodes: 1.0e+9}\n")
+    with pytest.raises(ScenarioError, match="limits.yaml_nodes: unknown key"):
+        load_scenario(tmp_path / "raised.yaml")
 
 
 # -- 3. tables that are not regular files ----------------------------------------------------------------------
@@ -167,6 +190,32 @@ def test_an_error_about_a_table_quotes_it_by_a_short_excerpt_only(tmp_path):
 
 
 # -- 4. two cases with one name ------------------------------------------------------------------------------
+def test_a_case_named_as_a_file_of_its_study_is_refused_before_any_runs(tmp_path):
+    (tmp_path / "a.yaml").write_text(scenario_text("sweep.csv"))
+    (tmp_path / "b.yaml").write_text(scenario_text("b"))
+    line = one_line_error(warm_command.cosim("run", "a.yaml", "b.yaml", "--out", "study", tmpdir=tmp_path,
+                                             cwd=tmp_path))
+    assert "a case of the study is named 'sweep.csv'" in line and "as a file the study writes beside" in line
+    assert not (tmp_path / "study").exists()
+
+
+@pytest.mark.slow
+def test_a_large_study_says_so_before_its_cases_run(tmp_path, monkeypatch, capsys):
+    """StudyEstimate is wired into a study's run: with the threshold lowered, a study of two cases says how many."""
+    from cosim.processes.stop_signals import StopSignals
+    from cosim.runs.run_options import RunOptions
+    from cosim.studies import progress_bars
+    from cosim.studies.study_runner import StudyOptions, run_scenarios
+
+    monkeypatch.setattr(progress_bars, "LARGE_STUDY", 1)
+    (tmp_path / "s.yaml").write_text(scenario_text(extra="sweep: {duration: [0.01, 0.02]}\n"))
+    with StopSignals() as stops:
+        code = run_scenarios([str(tmp_path / "s.yaml")], RunOptions(no_figures=True), StudyOptions(workers=1),
+                             str(tmp_path / "out"), stops)
+    assert code == 0
+    assert "a study of 2 cases on " in capsys.readouterr().err
+
+
 def test_two_cases_with_one_name_are_refused_naming_both_before_any_runs(tmp_path):
     (tmp_path / "other.yaml").write_text(PAPER.read_text())
     for files in (["p.yaml", "p.yaml"], ["p.yaml", "other.yaml"]):
@@ -212,6 +261,82 @@ def test_a_full_disk_is_one_line_and_leaves_the_earlier_run_as_it_was(tmp_path):
     assert "nothing was written, the earlier run there is as it was" in errors[0]
     assert (tmp_path / "before").read_text() == (tmp_path / "after").read_text()       # byte for byte
     assert done.stdout.split("exit=3")[1].split() == [".out.lock", "out"]                # nothing beside it
+
+
+@needs_a_mount
+@pytest.mark.slow
+def test_a_disk_that_fills_while_the_run_grows_keeps_the_earlier_run(tmp_path):
+    """An error-controlled run records more rows than it reserved at its start: the disk fills while it runs, and
+    the earlier run in the folder stays as it was, not replaced by a partial one."""
+    out = tmp_path / "small" / "out"
+    first = f"{sys.executable} -m cosim run {PAPER} --no-figures --out {out} --duration 0.05"
+    grown = f"{sys.executable} -m cosim run {SCENARIOS / 'circle_error_controlled.yaml'} --step 0.5 --no-figures " \
+            f"--out {out}"
+    done = in_small_disk(tmp_path, f"{first} > /dev/null && md5sum {out}/* > {tmp_path}/before && {grown} > /dev/null;"
+                                   f" echo exit=$?; md5sum {out}/* > {tmp_path}/after; ls -A {tmp_path / 'small'}",
+                         size="400k")
+    assert "exit=3" in done.stdout, done.stdout + done.stderr
+    errors = [line for line in done.stderr.splitlines() if line.strip()]
+    assert errors == [f"error: cannot reserve 0.4 MiB for the results in {out}: No space left on device; nothing was "
+                      f"written, the earlier run there is as it was"], errors
+    assert (tmp_path / "before").read_text() == (tmp_path / "after").read_text()
+    assert done.stdout.split("exit=3")[1].split() == [".out.lock", "out"]
+
+
+@needs_a_mount
+def test_an_out_that_is_a_bind_mount_of_the_same_file_system_is_refused_before_the_run(tmp_path):
+    bound = tmp_path / "small" / "bound"
+    done = in_small_disk(tmp_path, f"mkdir {tmp_path}/small/source {bound} && mount --bind {tmp_path}/small/source "
+                                   f"{bound} && {sys.executable} -m cosim run {PAPER} --duration 0.02 --out {bound}; "
+                                   f"echo exit=$?")
+    assert "exit=2" in done.stdout, done.stdout + done.stderr
+    assert f"error: --out {bound}: is a mount point" in done.stderr
+
+
+def test_an_out_that_loops_or_is_too_long_is_one_line(tmp_path):
+    (tmp_path / "loop").symlink_to("loop")
+    for out, message in (("loop", "a symbolic link that leads back to itself"), ("x" * 300, "File name too long")):
+        line = one_line_error(warm_command.cosim("run", str(PAPER), "--out", out, tmpdir=tmp_path, cwd=tmp_path))
+        assert line.startswith("error: --out ") and line.endswith(message), line
+
+
+def test_a_killed_runs_work_folder_is_pruned_to_the_cases_it_finished_when_the_next_run_starts(tmp_path):
+    """The next run into the folder keeps of a dead run's work folder what a study takes from it (its cases with a
+    run.json, without their reserved block files) and removes the rest at once: it holds disk and nothing else."""
+    from cosim.runs.run_folder import RunFolder
+
+    dead = tmp_path / ".out.new-abcd1234"
+    (dead / "done").mkdir(parents=True)
+    (dead / "done" / "run.json").write_text("{}")
+    (dead / "done" / ".timeseries.block").write_bytes(b"\0" * 4096)
+    (dead / "running").mkdir()
+    (dead / "running" / ".timeseries.block").write_bytes(b"\0" * 4096)
+    (dead / "timeseries.csv").write_text("time\n")                      # a single run's files
+    single = tmp_path / ".out.new-efgh5678"
+    single.mkdir()
+    (single / ".timeseries.block").write_bytes(b"\0" * 4096)
+    other = tmp_path / ".out.new-x.new-ijkl9012"                        # a run into "out.new-x": not this one's
+    other.mkdir()
+    with RunFolder(tmp_path / "out") as folder:
+        assert folder.leftovers == [dead] and not single.exists() and other.is_dir()
+        assert sorted(p.name for p in dead.rglob("*")) == ["done", "run.json"]
+
+
+def test_no_cleaner_sees_an_owned_folder_before_its_owner_has_locked_it(tmp_path):
+    """Two processes make and release owned folders while a third removes the dead owners' folders, for 1.5 s: no
+    owner loses its folder or fails to lock it."""
+    script = (f"import sys, time; sys.path.insert(0, {str(REPO)!r}); from cosim.processes.owned_scratch import *\n"
+              f"end, made = time.monotonic() + 1.5, 0\n"
+              f"while time.monotonic() < end:\n"
+              f"    if sys.argv[1] == 'clean':\n        remove_dead('cosim_race_', {str(tmp_path)!r}); continue\n"
+              f"    folder = owned_folder('cosim_race_', {str(tmp_path)!r}); (folder / 'x').write_text('1')\n"
+              f"    assert (folder / 'x').read_text() == '1'; release(folder); made += 1\n"
+              f"print(made)\n")
+    processes = [subprocess.Popen([sys.executable, "-c", script, role], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                  text=True) for role in ("make", "make", "clean")]
+    outcomes = [p.communicate(timeout=60) for p in processes]
+    assert all(p.returncode == 0 for p in processes), [err for _, err in outcomes]
+    assert all(int(out) > 100 for out, _ in outcomes[:2])
 
 
 def test_an_out_that_is_a_link_writes_into_its_target_and_keeps_the_link(tmp_path):
@@ -313,7 +438,13 @@ def test_a_malformed_manifest_gives_one_line_per_problem_and_an_edited_text_is_s
     done = warm_command.cosim("rerun", "run", tmpdir=tmp_path, cwd=tmp_path)
     assert done.returncode == 2 and done.stderr.splitlines() == [
         "error: run/run.json: the manifest cannot be rerun:",
-        "  manifest.options.step: expected a number or null, found 'fast'"]
+        "  manifest.options.step: expected a finite number or null, found 'fast'"]
+    broken["manifest"] = {**record["manifest"], "scenario": ["a", "list"]}
+    (tmp_path / "run" / "run.json").write_text(json.dumps(broken))
+    done = warm_command.cosim("rerun", "run", tmpdir=tmp_path, cwd=tmp_path)
+    assert done.returncode == 2 and done.stderr.splitlines() == [
+        "error: run/run.json: the manifest cannot be rerun:",
+        "  manifest.scenario: expected an object with the scenario's text, found list"]
 
 
 # -- 9. what a killed run leaves ------------------------------------------------------------------------------

@@ -4,7 +4,7 @@ A supervised run extracts its FMUs into a scratch folder, a study's forkserver k
 LocalCluster its workers' files.  A process killed by SIGKILL removes none of them.  Each is made by
 ``owned_folder``: ``<temp dir>/<prefix><pid>_XXXXXXXX`` (the pid is for a person reading the folder), holding
 ``.owner.lock``, on which its process keeps an ``flock`` until ``release`` (or its death: the kernel drops the lock
-of a dead process, whatever its pid is reused for).  ``remove_dead`` removes every folder of a prefix whose lock
+of a dead process, whatever its pid is reused for); it is locked before it appears under that name.  ``remove_dead`` removes every folder of a prefix whose lock
 it can take: their owners are gone.
 """
 from __future__ import annotations
@@ -25,11 +25,21 @@ def owned_folder(prefix: str, parent: Path | None = None) -> Path:
     owners' folders of the same prefix there are removed first."""
     parent = Path(parent or tempfile.gettempdir())
     remove_dead(prefix, parent)
-    folder = Path(tempfile.mkdtemp(prefix=f"{prefix}{os.getpid()}_", dir=parent))
-    fd = os.open(folder / LOCK, os.O_RDWR | os.O_CREAT | getattr(os, "O_CLOEXEC", 0), 0o600)
-    fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-    _OWNED[folder] = fd
-    return folder
+    while True:
+        # made and locked under a hidden name that no ``remove_dead`` looks at, then renamed into view: a cleaner
+        # never sees one of these folders unlocked
+        staging = Path(tempfile.mkdtemp(prefix=f".{prefix}{os.getpid()}_", dir=parent))
+        fd = os.open(staging / LOCK, os.O_RDWR | os.O_CREAT | getattr(os, "O_CLOEXEC", 0), 0o600)
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        folder = parent / staging.name[1:]
+        try:
+            os.rename(staging, folder)          # refused onto another's folder (never empty: it has its lock)
+        except OSError:
+            os.close(fd)
+            shutil.rmtree(staging, ignore_errors=True)
+            continue
+        _OWNED[folder] = fd
+        return folder
 
 
 def release(folder: Path) -> None:
@@ -58,9 +68,9 @@ def remove_dead(prefix: str, parent: Path | None = None) -> list[Path]:
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
-            continue                         # alive
-        finally:
             os.close(fd)
-        shutil.rmtree(folder, ignore_errors=True)
+            continue                         # alive
+        shutil.rmtree(folder, ignore_errors=True)      # holding the lock, so no other cleaner takes it meanwhile
+        os.close(fd)
         removed.append(folder)
     return removed

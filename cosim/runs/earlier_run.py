@@ -16,6 +16,7 @@ import os
 import shutil
 from pathlib import Path
 
+from cosim.input_limits import InputRefused, read_bounded
 from cosim.runs.run_folder import RUN_MARKER
 from cosim.runs.run_result import COMPLETE, RunResult
 from cosim.scenario.settings import Scenario
@@ -41,7 +42,8 @@ class EarlierStudy:
             return None
         earlier = self.folder / out_dir.name
         run = _read(earlier / RUN_MARKER)
-        if run.get("status") != COMPLETE or run.get("manifest", {}).get("case_key") != case_key:
+        manifest = run.get("manifest")
+        if run.get("status") != COMPLETE or not isinstance(manifest, dict) or manifest.get("case_key") != case_key:
             return None
         required = REQUIRED if scenario.own_system is not None else (*REQUIRED, "metrics.json")
         if not all((earlier / name).is_file() for name in required):
@@ -63,8 +65,10 @@ def _link(source: str, target: str) -> None:
 
 
 def _read(path: Path) -> dict:
+    """A JSON object read within ``manifest_bytes``; {} for anything else (a case that cannot be taken runs
+    again)."""
     try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, ValueError):
+        data = json.loads(read_bounded(path, "manifest_bytes").decode("utf-8"))
+    except (OSError, ValueError, InputRefused):
         return {}
     return data if isinstance(data, dict) else {}

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from cosim.errors import CosimError, FmuError
+from cosim.errors import CosimError, FmuError, listed
 from cosim.input_limits import InputRefused, excerpt, read_bounded
 from cosim.runs.manifest import resolved, sha256_bytes, sha256_file
 from cosim.runs.run_options import RunOptions
@@ -60,10 +60,15 @@ class RecordedRun:
             raise CosimError(f"{folder} is a sweep's folder: rerun one case's folder, such as "
                              f"{folder / cases[0] if cases else folder / '<case>'}")
         manifest = record.get("manifest")
-        if not isinstance(manifest, dict) or not isinstance(manifest.get("scenario"), dict) \
-                or "text" not in manifest["scenario"]:
+        if manifest is None or (isinstance(manifest, dict) and "scenario" not in manifest):
             raise CosimError(f"{run_json} has no run manifest with the scenario's text (a cosim older than the "
                              f"manifest wrote it): it cannot be rerun")
+        if not isinstance(manifest, dict) or not isinstance(manifest["scenario"], dict) \
+                or "text" not in manifest["scenario"]:
+            shape = (f"manifest: expected a JSON object, found {type(manifest).__name__}" if not isinstance(manifest, dict)
+                     else f"manifest.scenario: expected an object with the scenario's text, found "
+                          f"{type(manifest['scenario']).__name__}")
+            raise CosimError(f"{run_json}: the manifest cannot be rerun:\n  {shape}")
         problems = manifest_problems(manifest)
         if problems:
             raise CosimError(f"{run_json}: the manifest cannot be rerun:\n" + "\n".join(f"  {p}" for p in problems))
@@ -81,7 +86,8 @@ class RecordedRun:
 
     @property
     def rerun_folder(self) -> Path:
-        return self.folder.with_name(self.folder.name + ".rerun")
+        folder = self.folder if self.folder.name else self.folder.resolve()     # "." has a name once resolved
+        return folder.with_name(folder.name + ".rerun")
 
     def text_note(self) -> str | None:
         """A line saying the recorded scenario text is not the one the run recorded the SHA-256 of (run.json was
@@ -119,7 +125,7 @@ class RecordedRun:
             if case.name == name:
                 return case
         raise CosimError(f"{self.folder}: the recorded scenario has no case {name!r} now; its cases are "
-                         + ", ".join(c.name for c in cases))
+                         + listed([c.name for c in cases]))
 
     def resolution_note(self, scenario: Scenario) -> str | None:
         """A line saying the rebuilt scenario resolves differently from the recorded one (a changed CSV table,

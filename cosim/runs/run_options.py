@@ -10,6 +10,7 @@ checked like the file (``applied_to``).
 from __future__ import annotations
 
 import dataclasses
+import math
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -32,10 +33,11 @@ OVERRIDES = ("duration", "step", "coupling", "sgn_epsilon", "fmu_dir")
 #: each field's type (as its annotation reads) -> what it is, and the test of a recorded value
 _KINDS = {
     "str | None": ("a text or null", lambda v: v is None or isinstance(v, str)),
-    "float | None": ("a number or null", lambda v: v is None or (isinstance(v, (int, float)) and not isinstance(v, bool))),
+    "float | None": ("a finite number or null",
+                     lambda v: v is None or (isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v))),
     "bool": ("true or false", lambda v: isinstance(v, bool)),
     "str": ("a text", lambda v: isinstance(v, str)),
-    "float": ("a number", lambda v: isinstance(v, (int, float)) and not isinstance(v, bool)),
+    "float": ("a finite number", lambda v: isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)),
 }
 
 

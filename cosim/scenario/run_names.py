@@ -10,20 +10,27 @@ from __future__ import annotations
 
 import unicodedata
 
-#: the longest ``name:`` in bytes (UTF-8): a folder's name has at most 255, and a run's staging folder adds 14
-#: (``.<name>.new-XXXXXXXX``) to ``<name>_monolithic``'s 11
-MAX_NAME_BYTES = 230
 #: the longest name of a file or folder on the file systems cosim writes to
 MAX_FOLDER_BYTES = 255
+#: what the names of a run's folders add to the one it is named after: the staging folder's ``.`` and
+#: ``.new-XXXXXXXX`` (14), a rerun's ``.rerun`` (6)
+STAGING_BYTES, RERUN_BYTES = 14, 6
+#: the longest folder a run may be named into (a study's case, a default folder with its suffix): its rerun's
+#: staging folder still has a name
+MAX_RUN_FOLDER_BYTES = MAX_FOLDER_BYTES - STAGING_BYTES - RERUN_BYTES
+#: the longest ``name:`` in bytes (UTF-8): its default folder adds at most ``_crosscheck`` (11)
+MAX_NAME_BYTES = MAX_RUN_FOLDER_BYTES - len("_crosscheck")
 
 
 def name_problem(name: str) -> str | None:
     """What keeps ``name`` from naming a run's folder, or None."""
     if not name:
         return "expected a name of one character or more"
-    control = next((c for c in name if unicodedata.category(c) in ("Cc", "Cf", "Cs", "Co", "Cn")), None)
+    control = next((c for c in name if unicodedata.category(c) in ("Cc", "Cf", "Cs", "Co", "Cn", "Zl", "Zp")), None)
     if control is not None:
         return f"holds the control character {control!r}: a name is one line of printable text"
+    if name != name.strip():
+        return "begins or ends with a space: a name begins and ends with a visible character"
     separator = next((c for c in name if c in "/\\"), None)
     if separator is not None:
         return f"holds {separator!r}: a name is no path (a run's folder is named after it, in results/)"
@@ -47,7 +54,18 @@ def folder_problem(name: str) -> str | None:
     if control is not None:
         return f"the case {name!r} holds the control character {control!r}: its folder cannot be named after it"
     size = len(folder.encode("utf-8"))
-    if size > MAX_FOLDER_BYTES:
-        return (f"the case {name[:60]!r}... is {size} bytes long (UTF-8); a folder's name may have at most "
-                f"{MAX_FOLDER_BYTES}: shorten the name or the swept values")
+    if size > MAX_RUN_FOLDER_BYTES:
+        return (f"the case {name[:60]!r}... is {size} bytes long (UTF-8); a case's folder may have at most "
+                f"{MAX_RUN_FOLDER_BYTES} (a folder's name {MAX_FOLDER_BYTES}, less what its rerun's staging folder "
+                f"adds): shorten the name or the swept values")
+    return None
+
+
+def default_folder_problem(folder: str) -> str | None:
+    """What keeps ``folder`` (a name with its command's suffix, such as ``_monolithic``) from naming a run's
+    default folder in results/, or None."""
+    size = len(folder.encode("utf-8"))
+    if size > MAX_RUN_FOLDER_BYTES:
+        return (f"is {size} bytes long (UTF-8); a run's folder may have at most {MAX_RUN_FOLDER_BYTES}: give a "
+                f"shorter name:, or --out FOLDER")
     return None

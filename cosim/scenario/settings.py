@@ -118,6 +118,8 @@ def read_step_control(r: Reader, step: float, duration: float, instance_steps: d
 def timing_problem(duration: float, step: float) -> tuple[str, str] | None:
     """What is wrong with a duration and communication step, as (key, message), or None.  A duration that is not a
     whole number of steps is none: the run ends with a shorter step (``master/stepping.py``)."""
+    if not (math.isfinite(duration) and duration > 0.0):
+        return "duration", f"expected a finite number > 0, found {duration!r}"
     if not (math.isfinite(step) and step > 0.0):
         return "step", f"expected a finite number > 0, found {step!r}"
     if step < RESOLUTION:

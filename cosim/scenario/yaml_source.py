@@ -95,46 +95,64 @@ def read_text(path: Path) -> str:
         raise ScenarioError(str(path), "", f"cannot read the file: {exc}") from None
 
 
-def expanded_size(root: yaml.Node, limit: int) -> tuple[int, yaml.Node | None]:
-    """How many nodes ``root`` has with every alias followed (each node once per place it stands), counted once
-    per node (a shared node's count is kept), so the count costs what the file is long, not what it expands to;
-    and the first node whose count passes ``limit`` (None: none does)."""
+#: how deep a document may nest mappings and lists (the scenario format needs 6; Python's own recursion, which
+#: builds the data, would fail past about 250)
+MAX_DEPTH = 100
+
+
+def document_problem(root: yaml.Node, limit: int) -> tuple[yaml.Node, str] | None:
+    """What keeps the document ``root`` from being built, and the node where it shows, or None: more than
+    ``limit`` nodes with every alias followed (each node counted once per place it stands, a shared node's count
+    kept, so the count costs what the file is long, not what it expands to), more than ``MAX_DEPTH`` levels, or
+    an alias inside the node it names (the document would contain itself)."""
     sizes: dict[int, int] = {}
-    stack: list[tuple[yaml.Node, bool]] = [(root, False)]
+    open_nodes: set[int] = set()          # the nodes being counted: the path from the root to the present one
+    stack: list[tuple[yaml.Node, int, bool]] = [(root, 1, False)]
     while stack:
-        node, children_done = stack.pop()
+        node, depth, children_done = stack.pop()
+        if children_done:
+            open_nodes.discard(id(node))
+            sizes[id(node)] = size = 1 + sum(sizes[id(child)] for child in _children(node))
+            if size > limit:
+                return node, (f"the document has more than {limit:,} nodes, its aliases followed (yaml_nodes; "
+                              f"{raise_hint('yaml_nodes')})")
+            continue
         if id(node) in sizes:
             continue
-        children = ([n for pair in node.value for n in pair] if isinstance(node, yaml.MappingNode)
-                    else list(node.value) if isinstance(node, yaml.SequenceNode) else [])
-        if not children_done:
-            stack.append((node, True))
-            stack.extend((child, False) for child in children if id(child) not in sizes)
-            continue
-        size = 1 + sum(sizes[id(child)] for child in children)
-        sizes[id(node)] = size
-        if size > limit:
-            return size, node
-    return sizes[id(root)], None
+        if depth > MAX_DEPTH:
+            return node, f"the document nests mappings and lists more than {MAX_DEPTH} levels deep"
+        open_nodes.add(id(node))
+        stack.append((node, depth, True))
+        for child in _children(node):
+            if id(child) in open_nodes:
+                return node, "an alias stands inside the node it names: the document would contain itself"
+            if id(child) not in sizes:
+                stack.append((child, depth + 1, False))
+    return None
+
+
+def _children(node: yaml.Node) -> list[yaml.Node]:
+    if isinstance(node, yaml.MappingNode):
+        return [n for pair in node.value for n in pair]
+    return list(node.value) if isinstance(node, yaml.SequenceNode) else []
 
 
 def parse_yaml(text: str, path: Path) -> tuple[Any, Positions]:
     """The YAML ``text`` of the file ``path`` (named in errors): its data and every key's position.
 
-    The document is composed first and its size with every alias followed bounded (``yaml_nodes``): a small file
-    whose aliases expand it a billion times is refused at the line where it passes the bound, before anything is
-    built from it."""
+    The document is composed first and checked (``document_problem``): a small file whose aliases expand it a
+    billion times, one that contains itself or nests too deep is refused at its line, before anything is built
+    from it."""
     loader = _UniqueKeyLoader(text)
     try:
         node = loader.get_single_node()             # parsed once: the data and every key's position come from it
         if node is None:
             return None, {}
-        limit = current().yaml_nodes
-        size, over = expanded_size(node, limit)
-        if over is not None:
-            raise ScenarioError(str(path), "", f"line {over.start_mark.line + 1}, column {over.start_mark.column + 1}: "
-                                               f"the document has more than {limit:,} nodes, its aliases "
-                                               f"followed (yaml_nodes; {raise_hint('yaml_nodes')})")
+        problem = document_problem(node, current().yaml_nodes)
+        if problem is not None:
+            at, message = problem
+            raise ScenarioError(str(path), "", f"line {at.start_mark.line + 1}, column {at.start_mark.column + 1}: "
+                                               f"{message}")
         return loader.construct_document(node), _positions(node)
     except yaml.YAMLError as exc:
         raise ScenarioError(str(path), "", f"{_where(exc, text)}invalid YAML: {_problem(exc)}") from None

@@ -23,8 +23,6 @@ DELAY = 2.0
 #: a study of more cases than this says how many before it starts, and how long it will take once its first
 #: cases have ended
 LARGE_STUDY = 100
-#: a message lists at most this many cases by name, then how many more
-LISTED = 10
 
 
 def wanted(quiet: bool, stream: TextIO | None = None) -> bool:
@@ -96,12 +94,6 @@ class StudyProgress:
 
     def __exit__(self, *exc) -> None:
         self.bar.close()
-
-
-def listed(names: list[str], most: int = LISTED) -> str:
-    """``a, b, c`` or, past ``most`` names, ``a, ..., j and 9990 more``."""
-    shown = ", ".join(names[:most])
-    return shown if len(names) <= most else f"{shown} and {len(names) - most} more"
 
 
 class StudyEstimate:

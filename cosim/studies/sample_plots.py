@@ -10,6 +10,7 @@ from typing import Sequence
 
 import pandas as pd
 
+from cosim.studies.study_files import PLOT_FILES
 from cosim.xy.plots import pyplot, save_png
 
 FIGURE = "contour.mean"
@@ -21,8 +22,8 @@ def write_sample_plots(table: pd.DataFrame, varied: Sequence[str], out_dir: Path
     complete = table[table["status"] == "complete"]
     if complete.empty:
         return []
-    return [_histogram(complete, Path(out_dir) / "contour_error_histogram.png"),
-            _scatter(complete, varied, Path(out_dir) / "contour_error_scatter.png")]
+    return [_histogram(complete, Path(out_dir) / PLOT_FILES[0]),
+            _scatter(complete, varied, Path(out_dir) / PLOT_FILES[1])]
 
 
 def _histogram(complete: pd.DataFrame, path: Path) -> Path:

@@ -14,6 +14,7 @@ import numpy as np
 import pandas as pd
 
 from cosim.atomic_files import write_csv, write_json
+from cosim.studies.study_files import SUMMARY_FILES
 from cosim.xy.metrics import INDEXES
 
 QUANTILES = (0.05, 0.25, 0.50, 0.75, 0.95)
@@ -51,7 +52,7 @@ def write_summary(table: pd.DataFrame, out_dir: Path) -> list[Path]:
     frame = summary(table)
     figures = {row.pop("figure"): {k: (None if isinstance(v, float) and math.isnan(v) else v) for k, v in row.items()}
                for row in frame.to_dict("records")}
-    return [write_csv(Path(out_dir) / "summary.csv", frame),
-            write_json(Path(out_dir) / "summary.json", {
+    return [write_csv(Path(out_dir) / SUMMARY_FILES[0], frame),
+            write_json(Path(out_dir) / SUMMARY_FILES[1], {
                 "cases": len(table), "complete": int((table["status"] == "complete").sum()),
                 "quantiles": [round(q * 100) for q in QUANTILES], "figures": figures})]

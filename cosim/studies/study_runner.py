@@ -20,13 +20,13 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterator, Mapping, Sequence
 
-from cosim.errors import CosimError, ResultsNotWritten, RunInterrupted, close_matches
+from cosim.errors import CosimError, ResultsNotWritten, RunInterrupted, close_matches, listed
+from cosim.input_limits import excerpt
 from cosim.processes.executor import check_workers, default_workers
 from cosim.processes.stop_signals import EXIT_CODES, StopSignals
 from cosim.runs.run_options import RunOptions
 from cosim.runs.run_result import NOT_RUN, RunResult
 from cosim.scenario.settings import Scenario
-from cosim.studies.progress_bars import listed
 
 EXIT_PARTIAL = 3
 
@@ -79,10 +79,11 @@ def run_scenarios(files: Sequence[str], options: RunOptions, study: StudyOptions
     if len(files) > 1 and not out:
         raise CosimError(f"{len(files)} scenario files are one study: give --out FOLDER for it")
     cases = [options.applied_to(case) for file in files for case in load_cases(file)]       # all checked first
-    check_unique_folders(cases)
     suffix = "_monolithic" if options.monolithic else ""
     single = len(cases) == 1 and "[" not in cases[0].name
-    target = Path(out) if out else default_folder((cases[0].name if single else Path(files[0]).stem) + suffix)
+    if not single:
+        check_unique_folders(cases)
+    target = Path(out) if out else default_folder(cases[0].name if single else Path(files[0]).stem, suffix)
     check_target(target, options.overwrite)
     if not single:
         from cosim.studies.sweep_table import check_cases
@@ -91,25 +92,30 @@ def run_scenarios(files: Sequence[str], options: RunOptions, study: StudyOptions
     return run_into(cases, options, study, target, single, ", ".join(files), stops)[1]
 
 
-def default_folder(name: str) -> Path:
-    """``results/<name>``: a run's folder when no ``--out`` names one; a name that is no single folder name (a
-    study named after a file like ``..yaml``) is refused, so the folder is always inside ``results/``."""
-    from cosim.scenario.run_names import name_problem
+def default_folder(name: str, suffix: str = "") -> Path:
+    """``results/<name><suffix>``: a run's folder when no ``--out`` names one (``suffix``: the command's, such as
+    ``_monolithic``); a name that is no single folder name (a study named after a file like ``..yaml``) is
+    refused, so the folder is always inside ``results/``."""
+    from cosim.scenario.run_names import default_folder_problem, name_problem
 
-    problem = name_problem(name)
+    problem = name_problem(name) or default_folder_problem(name + suffix)
     if problem:
-        raise CosimError(f"the default output folder results/{name!r} {problem}; give --out FOLDER")
-    return Path("results") / name
+        raise CosimError(f"the default output folder results/{excerpt(name + suffix)!r} {problem}; give --out FOLDER")
+    return Path("results") / (name + suffix)
 
 
 def check_unique_folders(cases: Sequence[Scenario]) -> None:
     """Each case of a study has a folder of its own: two cases with one name (two files that give the same
     ``name:``, or one file given twice) are refused before any case runs, both named in one line."""
     from cosim.scenario.run_names import case_folder
+    from cosim.studies.study_files import STUDY_FILES as reserved
 
     seen: dict[str, Scenario] = {}
     for case in cases:
         folder = case_folder(case.name)
+        if folder in reserved:
+            raise CosimError(f"a case of the study is named {case.name!r} ({case.path}), as a file the study "
+                             f"writes beside its cases' folders ({', '.join(reserved)}): give it another name:")
         other = seen.setdefault(folder, case)
         if other is not case:
             same = "both named" if other.name == case.name else f"named {other.name!r} and"
@@ -186,6 +192,8 @@ def _run_one(scenario: Scenario, options: RunOptions, study: StudyOptions, work:
     started = utc_now()
     with RunProgress(scenario.name, scenario.duration, scenario.step, wanted(study.quiet), scenario.start_time) as bar:
         result = run_job(job, stops, bar.on_time, meanwhile=lambda: _import_writers(not options.no_figures))
+    if isinstance(result.error, ResultsNotWritten):          # the disk filled while it ran: nothing is kept
+        raise ResultsNotWritten(result.reason)
     written = write_case(job, result, started, figures_in_child=True)
     print_fmu_warnings([result])
     print_case(scenario, result)
@@ -384,11 +392,11 @@ def one_case(path: str, case: str | None, options: RunOptions) -> Scenario:
     if case is None and len(cases) == 1 and not cases[0].case_values:
         return options.applied_to(cases[0])
     if case is None:
-        raise CosimError(f"{path} is a sweep of {len(cases)} cases; give --case NAME, one of: " + ", ".join(names))
+        raise CosimError(f"{path} is a sweep of {len(cases)} cases; give --case NAME, one of: {listed(names)}")
     short = [name.partition("[")[2].rstrip("]") for name in names]
     chosen = [c for c, brackets in zip(cases, short) if case in (c.name, brackets)]
     if not chosen:
-        raise CosimError(f"{path}: no case {case!r}; the cases are: {', '.join(names)}"
+        raise CosimError(f"{path}: no case {case!r}; the cases are: {listed(names)}"
                          f"{close_matches(case, [*names, *short])}")
     return options.applied_to(chosen[0])
 
@@ -404,7 +412,7 @@ def compare_scenario(path: str, options: RunOptions, study: StudyOptions, out: s
     from cosim.studies.progress_bars import StudyProgress, wanted
 
     scenario = options.applied_to(load_scenario(path))
-    target = Path(out) if out else Path("results") / f"{scenario.name}_compare"
+    target = Path(out) if out else default_folder(scenario.name, "_compare")
     cases = 2 + len(couplings) * len(steps or DEFAULT_STEP_FACTORS)
     with study_backend(study) as backend, \
             StudyProgress(f"compare on {backend.describe()}", cases, wanted(study.quiet)) as bar:

@@ -14,8 +14,10 @@ from typing import Sequence
 import pandas as pd
 
 from cosim.atomic_files import write_csv, write_parquet_chunks
+from cosim.runs.run_folder import RUN_MARKER
 from cosim.runs.run_result import RunResult
 from cosim.scenario.run_names import case_folder
+from cosim.studies.study_files import TABLE_FILES
 from cosim.xy.metrics import INDEXES
 
 
@@ -56,8 +58,8 @@ def write_sweep_results(results: Sequence[RunResult], out_dir: Path, figures: bo
     """The table as ``sweep.csv`` and ``sweep.parquet``; for a Monte Carlo study also its summary and (with
     ``figures``) its figures."""
     table = sweep_table(results)
-    written = [write_csv(Path(out_dir) / "sweep.csv", table),
-               write_parquet_chunks(Path(out_dir) / "sweep.parquet", [_one_type_per_column(table)])]
+    written = [write_csv(Path(out_dir) / TABLE_FILES[0], table),
+               write_parquet_chunks(Path(out_dir) / TABLE_FILES[1], [_one_type_per_column(table)])]
     if any(r.scenario.sample is not None for r in results):
         from cosim.studies.sample_plots import write_sample_plots
         from cosim.studies.sample_summary import write_summary
@@ -88,7 +90,7 @@ def write_study_record(results: Sequence[RunResult], scenario_file: str | Path, 
     reasons = [f"{len(partial)} of {total} cases partial"] if partial else []
     if not_run:
         reasons.append(f"{len(not_run)} of {total} cases not run ({stopped_by or 'stopped'})")
-    return write_json(Path(out_dir) / "run.json", {
+    return write_json(Path(out_dir) / RUN_MARKER, {
         "status": "partial" if reasons else "complete",
         "reason": "; ".join(reasons) or None,
         "kind": "sweep", "scenario": str(scenario_file),

@@ -61,17 +61,26 @@ def _simulate(args: argparse.Namespace) -> int:
         return simulate_fmu_file(request, _options(args), _study(args), args.out, args.print_scenario, stops)
 
 
-def _assignment(text: str) -> tuple[str, str]:
+def _assignment(text: str, example: str = "k1=2.5") -> tuple[str, str]:
     from cosim.scenario.assignments import assignment
 
     try:
-        return assignment(text)
+        return assignment(text, example)
     except ValueError as exc:
         raise argparse.ArgumentTypeError(str(exc)) from None
 
 
 def _names(text: str) -> tuple[str, ...]:
-    names = tuple(n.strip() for n in text.split(",") if n.strip())
+    """Comma-separated names; a comma inside brackets is a name's own (``a[1,2]``)."""
+    names, depth, current = [], 0, ""
+    for character in text:
+        depth += {"[": 1, "]": -1}.get(character, 0)
+        if character == "," and depth == 0:
+            names.append(current)
+            current = ""
+        else:
+            current += character
+    names = tuple(n.strip() for n in [*names, current] if n.strip())
     if not names:
         raise argparse.ArgumentTypeError(f"expected comma-separated variable names, got {text!r}")
     return names
@@ -225,10 +234,10 @@ def _add_solver_options(parser: argparse.ArgumentParser) -> None:
 
 
 def _limit(text: str) -> tuple[str, str]:
-    name, equals, value = text.partition("=")
-    if not equals or not name.strip() or not value.strip():
+    name, value = _assignment(text, "table_bytes=1e9")
+    if not value.strip():
         raise argparse.ArgumentTypeError(f"expected NAME=VALUE (such as table_bytes=1e9), got {text!r}")
-    return name.strip(), value.strip()
+    return name, value.strip()
 
 
 def _add_limit_option(parser: argparse.ArgumentParser) -> None:

@@ -6,7 +6,10 @@ CPU.  Until then they were e611531's (before the lean FMUs), with numpy's dot, w
 CPU: e611531's figures are reproduced by the exact sum within 2.2e-16 for the positions and the 1 s runs, and within
 5e-4 at full length but for ``circle_error_controlled`` (x std 2.66e-3 off), whose 10 s figures e611531's own code
 gives 2.67e-3 apart on two CPUs (the Intel host that wrote them and an AMD EPYC) — the step control turns
-round-off into other accepted steps.
+round-off into other accepted steps.  Written again when each fmi2DoStep began to get ``t(n+1) - t(n)`` of the grid
+instead of the constant ``h`` (issue 28): the positions moved by 6.2e-15 at most, the 1 s figures by round-off, and
+the 10 s ones where the sharp friction decides a stick differently at a reversal (3.162 s): ``paper_circle``'s X
+mean 0.09724 to 0.09677, std 0.03951 to 0.04027.
 
 
     .venv/bin/python tests/golden_values.py write            # short runs: what tests/test_results_unchanged.py checks

@@ -89,7 +89,7 @@ MUTANTS = (
            "[(end - start) * self.parts.timebase.tick for start, end in zip(ticks[:-1], ticks[1:])]",
            ("tests/test_foreign_fmus.py",)),
     Mutant("no-last-sample", "cosim/master/execution.py",
-           "if end is None or not self._last_sample(ended, end, final=end == points[-1]):", "if True:",
+           "if end is None or not self._last_sample(ended, end, points[-1]):", "if True:",
            ("tests/test_foreign_fmus.py",)),
     Mutant("grid-times-of-the-fine-tick", "cosim/master/timebase.py", "if self.per_step > 1:", "if False:",
            ("tests/test_foreign_fmus.py",)),

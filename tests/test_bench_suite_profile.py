@@ -86,12 +86,13 @@ def test_a_profiled_command_shows_its_import_its_work_and_its_exit_code(tmp_path
         raise SystemExit(3)
     """)
     done = subprocess.run([sys.executable, str(REPO / "bench" / "suite_profile.py"), "--out", str(tmp_path),
-                           "--rate", "50", "--", sys.executable, "-c", script],
+                           "--rate", "200", "--", sys.executable, "-c", script],
                           capture_output=True, text=True, timeout=120)
     assert done.returncode == 3, done.stdout + done.stderr                    # the command's, not py-spy's
     figures = json.loads((tmp_path / "suite_profile.json").read_text())
     assert figures["exit_code"] == 3 and figures["interrupted"] is False
-    assert figures["activity"]["importing"] > 0.06 and figures["imports"]["scipy"] > 0.04      # 3 and 2 samples
+    # 12 and 8 samples at 200 Hz: at 50 Hz a warm import of 0.1 s was missed in about one run in eight
+    assert figures["activity"]["importing"] > 0.06 and figures["imports"].get("scipy", 0) > 0.04
     # work() is none of the named activities; a thread waiting for the CPU is sampled too, so the bound is loose
     assert 0.5 < figures["activity"]["other"] < 10
     assert "by activity:" in done.stdout and "importing, by package:" in done.stdout
@@ -124,7 +125,7 @@ def test_ctrl_c_keeps_the_samples_up_to_it_marked_interrupted(tmp_path):
     it sampled, the script sums it up and exits with 130."""
     script = "import time\nend = time.process_time() + 30\nwhile time.process_time() < end:\n    pass\n"
     process = subprocess.Popen([sys.executable, str(REPO / "bench" / "suite_profile.py"), "--out", str(tmp_path),
-                                "--rate", "50", "--", sys.executable, "-c", script], stdout=subprocess.PIPE,
+                                "--rate", "200", "--", sys.executable, "-c", script], stdout=subprocess.PIPE,
                                stderr=subprocess.PIPE, text=True, start_new_session=True)
     time.sleep(2.0)
     os.killpg(process.pid, signal.SIGINT)

@@ -16,6 +16,7 @@ from c_fmus.build import build_stair, compiler
 from conftest import REFERENCE_FMUS
 
 pytestmark = pytest.mark.skipif(compiler() is None, reason="no C compiler (cc or gcc) on this machine")
+needs_reference_fmus = pytest.mark.skipif(not REFERENCE_FMUS.is_dir(), reason=f"needs the Reference FMUs ({REFERENCE_FMUS})")
 
 #: the schema breach of Test-FMUs' Stair: an Integer declared continuous
 CONTINUOUS_INTEGER = ('<ScalarVariable name="counter" valueReference="1" causality="output" variability="discrete">',
@@ -41,10 +42,11 @@ def cosim(*args: str, cwd: Path | None = None, env: dict | None = None):
 
 
 def scenario(tmp_path: Path, fmu: Path, *, duration: float = 10, step: float = 0.5, parameters: str = "",
-             sources: str = "", record: str = "stair.x, stair.integral", extra: str = "") -> Path:
+             sources: str = "", record: str = "stair.x, stair.integral", extra: str = "", system: str = "") -> Path:
+    """A scenario of one stair (or of ``system``'s instances and connections instead)."""
     path = tmp_path / "stair.yaml"
-    path.write_text(f"name: stair\nduration: {duration}\nstep: {step}\n{extra}system:\n  instances:\n"
-                    f"    - {{name: stair, fmu: {fmu}, parameters: {{{parameters}}}}}\n"
+    instances = system or f"  instances:\n    - {{name: stair, fmu: {fmu}, parameters: {{{parameters}}}}}\n"
+    path.write_text(f"name: stair\nduration: {duration}\nstep: {step}\n{extra}system:\n{instances}"
                     + (f"  sources:\n{sources}" if sources else "") + f"record: [{record}]\n")
     return path
 
@@ -124,11 +126,55 @@ def test_an_fmu_that_ends_inside_a_step_has_its_last_sample_recorded_there_as_fm
 
 def test_an_fmu_that_ends_its_run_on_reaching_the_stop_time_completed_it(stairs, tmp_path):
     """As an AMESim FMU that says fmi2Terminated in the step that reaches its stop time: not 'ended by'."""
-    path = scenario(tmp_path, stairs["variable"], parameters="end_time: 9.999999999999, stop_inside: true")
+    path = scenario(tmp_path, stairs["variable"], parameters="end_time: 9.999999995, stop_inside: true",
+                    record="stair.x, stair.ended")
     done, ours, record = run(tmp_path, path)
     assert done.returncode == 0, done.stderr
     assert "ended the run" not in done.stdout and "ended_by" not in record and record["status"] == "complete"
     assert ours["time"].iloc[-1] == 10.0 and len(ours) == 21
+    assert ours["stair.ended"].iloc[-1] == 1 and ours["stair.x"].iloc[-1] == 9.999999995     # it did terminate
+
+
+def test_with_other_instances_an_fmu_that_ends_at_the_stop_time_ended_the_run_with_their_outputs_held(stairs,
+                                                                                                    tmp_path):
+    """The others' values at the stop time are not known when one ends the run: it is ended, not complete, and the
+    message says their outputs are held."""
+    system = (f"  instances:\n    - {{name: a, fmu: {stairs['variable']}, parameters: {{end_time: 9.999999995, "
+              f"stop_inside: true}}}}\n    - {{name: b, fmu: {stairs['variable']}}}\n"
+              f"  connections:\n    - a.x -> b.u\n    - b.integral -> a.u\n")
+    done, ours, record = run(tmp_path, scenario(tmp_path, stairs["variable"], system=system, record="a.integral"))
+    assert done.returncode == 0, done.stderr
+    assert record["status"] == "complete" and record["ended_by"] == {"instance": "a", "time": 9.999999995}
+    assert "(the other instances' outputs held from the step's start)" in done.stdout
+    assert ours["time"].iloc[-1] == 9.999999995 and ours["a.x"].iloc[-1] == 9.999999995
+    assert ours["b.integral"].iloc[-1] == ours["b.integral"].iloc[-2]            # b's held from 9.5 s
+
+
+def test_a_recorded_variable_of_another_instance_ends_the_run_at_the_step_s_start(stairs, tmp_path):
+    """Its value at the ended FMU's last time is unknown: no row is made up there."""
+    system = (f"  instances:\n    - {{name: a, fmu: {stairs['variable']}, parameters: {{end_time: 8.8, "
+              f"stop_inside: true}}}}\n    - {{name: b, fmu: {stairs['variable']}}}\n")
+    done, ours, record = run(tmp_path, scenario(tmp_path, stairs["variable"], system=system, record="a.x, b.x"))
+    assert done.returncode == 0 and record["ended_by"] == {"instance": "a", "time": 8.5}, done.stderr
+    assert ours["time"].iloc[-1] == 8.5
+
+
+def test_an_instance_on_a_step_of_its_own_ends_the_run_inside_its_step_not_the_base_step(stairs, tmp_path):
+    system = (f"  instances:\n    - {{name: a, fmu: {stairs['variable']}, step: 1.0, parameters: {{end_time: 9.7, "
+              f"stop_inside: true}}}}\n    - {{name: b, fmu: {stairs['variable']}}}\n"
+              f"  connections:\n    - a.x -> b.u\n")
+    done, ours, record = run(tmp_path, scenario(tmp_path, stairs["variable"], system=system, record="a.integral"))
+    assert done.returncode == 0, done.stderr
+    assert record["ended_by"] == {"instance": "a", "time": 9.7} and ours["time"].iloc[-1] == 9.7
+    assert ours["a.x"].iloc[-1] == 9.7
+
+
+def test_the_last_sample_is_recorded_behind_an_output_interval_too(stairs, tmp_path):
+    path = scenario(tmp_path, stairs["variable"], parameters="end_time: 8.8, stop_inside: true",
+                    extra="output_interval: 1.0\n")
+    done, ours, record = run(tmp_path, path)
+    assert done.returncode == 0, done.stderr
+    assert list(ours["time"].iloc[-3:]) == [7.0, 8.0, 8.8] and ours["stair.x"].iloc[-1] == 8.8
 
 
 # -- the grid -------------------------------------------------------------------------------------------
@@ -163,6 +209,36 @@ def test_a_stop_time_off_the_grid_takes_a_shorter_last_step_as_fmpy_does(stairs,
                                output=["x", "integral"])
     assert list(ours["time"].iloc[-2:]) == [10.0, 10.3] and np.array_equal(ours["time"], theirs["time"])
     assert np.array_equal(ours["stair.integral"], theirs["integral"]) and record["status"] == "complete"
+
+
+def test_a_system_that_starts_later_lands_on_its_breakpoints_and_records_its_output_interval(stairs, tmp_path):
+    """start_time 1.05: the grid is 1.05 + n 0.1, a jump at 1.27 lands, the interval counts from the start."""
+    path = scenario(tmp_path, stairs["variable"], duration=2.0, step=0.1, extra="start_time: 1.05\n",
+                    sources="    - {name: u, target: stair.u, signal: {kind: step, time: 1.27, before: 0, after: 1}}\n")
+    done, ours, record = run(tmp_path, path)
+    assert done.returncode == 0 and record["start_time"] == 1.05, done.stderr
+    assert ours["time"].iloc[0] == 1.05 and ours["time"].iloc[-1] == 3.05 and 1.27 in set(ours["time"])
+    assert ours["stair.x"].iloc[0] == 1.05 and ours["stair.x"].iloc[-1] == pytest.approx(3.05, abs=1e-12)
+    assert ours["stair.integral"].to_numpy() == pytest.approx(np.maximum(0.0, ours["time"] - 1.27), abs=1e-12)
+    again = scenario(tmp_path, stairs["variable"], duration=2.0, step=0.1,
+                     extra="start_time: 1.05\noutput_interval: 0.5\n")
+    done, thinned, _ = run(tmp_path, again)
+    assert done.returncode == 0 and list(thinned["time"]) == pytest.approx([1.05, 1.55, 2.05, 2.55, 3.05], abs=1e-12)
+
+
+def test_a_jump_in_a_shorter_last_step_and_one_off_the_grid_both_land_as_fmpy_lands_them(stairs, tmp_path):
+    import fmpy
+    from fmpy.util import read_csv
+
+    (tmp_path / "in.csv").write_text("time,u\n0,0\n0.52,0\n0.52,1\n2.025,1\n2.025,3\n3,3\n")
+    done = cosim("simulate", str(stairs["variable"]), "--input", "in.csv", "--output", "x,integral", "--stop-time",
+                 "2.05", "--step", "0.1", "--out", "out", cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    ours = pd.read_csv(tmp_path / "out" / "timeseries.csv")
+    theirs = fmpy.simulate_fmu(str(stairs["variable"]), input=read_csv(str(tmp_path / "in.csv")), stop_time=2.05,
+                               output_interval=0.1, output=["x", "integral"])
+    assert {0.52, 2.025, 2.05} <= set(ours["time"]) and np.array_equal(ours["time"], theirs["time"])
+    assert np.allclose(ours["Stair.integral"], theirs["integral"], rtol=1e-12, atol=1e-12)
 
 
 def test_a_stop_time_off_the_grid_is_refused_for_an_fmu_that_cannot_vary_its_step(stairs, tmp_path):
@@ -233,11 +309,14 @@ def _assert_as_fmpy(ours: pd.DataFrame, theirs: np.ndarray, instance: str) -> No
     assert validate_result(result, theirs) == 0.0
 
 
+@needs_reference_fmus
 @pytest.mark.parametrize("model, options, fmpy_options", [
     ("BouncingBall", [], {}),
     ("Dahlquist", [], {}),
     ("VanDerPol", ["--set", "mu=2.5"], {"start_values": {"mu": 2.5}}),
     ("VanDerPol", ["--stop-time", "3.005", "--step", "0.01"], {"stop_time": 3.005, "output_interval": 0.01}),
+    ("Dahlquist", ["--start-time", "6.28", "--stop-time", "14.65"], {"start_time": 6.28, "stop_time": 14.65}),
+    ("Dahlquist", ["--stop-time", "0.05", "--step", "1"], {"stop_time": 0.05, "output_interval": 1}),
 ])
 def test_cosim_simulate_runs_a_reference_fmu_as_fmpy_does(tmp_path, model, options, fmpy_options):
     import fmpy
@@ -254,6 +333,7 @@ FEEDTHROUGH_INPUT = ("time,Float64_continuous_input,Float64_discrete_input,Int32
                      "2,0,4,6,0\n")
 
 
+@needs_reference_fmus
 @pytest.mark.parametrize("options", [[], ["--stop-time", "2.05", "--step", "0.1"]])
 def test_cosim_simulate_takes_an_input_table_with_events_as_fmpy_does(tmp_path, options):
     """Event rows on and off the grid, a held discrete input that changes off it, a non-multiple stop time."""
@@ -273,6 +353,7 @@ def test_cosim_simulate_takes_an_input_table_with_events_as_fmpy_does(tmp_path, 
     _assert_as_fmpy(ours, theirs, "Feedthrough")
 
 
+@needs_reference_fmus
 def test_a_simulate_run_keeps_its_scenario_which_reruns_and_runs_again(tmp_path):
     fmu = REFERENCE_FMUS / "Dahlquist.fmu"
     done = cosim("simulate", str(fmu), "--stop-time", "2", "--set", "k=2", cwd=tmp_path)
@@ -292,7 +373,12 @@ def test_a_simulate_run_keeps_its_scenario_which_reruns_and_runs_again(tmp_path)
         folder / "timeseries.csv").read_bytes()
 
 
+@needs_reference_fmus
 @pytest.mark.parametrize("options, message", [
+    (["--step", "nan"], "--step: expected a finite number > 0, got 'nan'"),
+    (["--stop-time", "inf"], "--stop-time: expected a finite time, found inf"),
+    (["--input", "bad_rows.csv"], "--input bad_rows.csv: rows 3, 4 and 5 share t = 0.5"),
+    (["--input", "texts.csv"], "column 'Float64_continuous_input' holds texts, and Float64_continuous_input is Real"),
     (["--set", "kk=2"], "--set kk=2: Dahlquist.fmu has no variable 'kk'; did you mean k?"),
     (["--set", "k=two"], "--set k=two: k is Real; expected a number, found 'two'"),
     (["--set", "k"], "expected NAME=VALUE (such as k1=2.5), got 'k'"),
@@ -300,9 +386,17 @@ def test_a_simulate_run_keeps_its_scenario_which_reruns_and_runs_again(tmp_path)
     (["--start-time", "3", "--stop-time", "2"], "--stop-time 2 s must come after --start-time 3 s"),
     (["--input", "in.csv"], "column 'u': Dahlquist.fmu has no variable 'u'"),
     (["--input", "missing.csv"], "--input"),
+    ([], "nowhere.fmu: no such FMU file"),
 ])
 def test_cosim_simulate_names_the_option_that_is_wrong(tmp_path, options, message):
     (tmp_path / "in.csv").write_text("time,u\n0,1\n")
-    done = cosim("simulate", str(REFERENCE_FMUS / "Dahlquist.fmu"), *options, cwd=tmp_path)
+    (tmp_path / "bad_rows.csv").write_text("time,k\n0,1\n0.5,1\n0.5,2\n0.5,3\n")
+    (tmp_path / "texts.csv").write_text("time,Float64_continuous_input\n0,one\n")
+    model = "Feedthrough" if "texts.csv" in options else "Dahlquist"
+    if not options:
+        done = cosim("simulate", "nowhere.fmu", cwd=tmp_path)
+        assert done.returncode == 2 and message in done.stderr and "build-fmus" not in done.stderr, done.stderr
+        return
+    done = cosim("simulate", str(REFERENCE_FMUS / f"{model}.fmu"), *options, cwd=tmp_path)
     assert done.returncode == 2 and "Traceback" not in done.stderr and message in done.stderr, done.stderr
     assert not (tmp_path / "results").exists()

@@ -106,11 +106,11 @@ def test_a_table_refuses_times_that_go_back_or_three_rows_at_one_time(times, mes
 
 def test_texts_are_held_from_their_times_and_land_where_they_change():
     texts = TextSteps((0.0, 1.0, 2.0, 2.0, 3.0), ("a", "a", "b", "c", "c"))
-    assert [texts.text(t) for t in (-1.0, 0.5, 1.999, 2.0, 9.0)] == ["a", "a", "a", "c", "c"]
     assert texts.breakpoints(0.0, 5.0) == (2.0,)
     codes = {"a": 0.0, "c": 7.0, "b": 3.0}
     coded = texts.coded(codes.__getitem__)
-    assert coded.interpolation == "previous" and [coded.value(t) for t in (0.5, 2.0)] == [0.0, 7.0]
+    assert coded.interpolation == "previous"
+    assert [coded.value(t) for t in (-1.0, 0.5, 1.999, 2.0, 9.0)] == [0.0, 0.0, 0.0, 7.0, 7.0]
 
 
 def _scenario(tmp_path, references: str, extra: str = ""):

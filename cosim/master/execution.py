@@ -49,7 +49,6 @@ from cosim.master.observers import Observer
 from cosim.master.system_spec import SystemSpec, VariableRef
 from cosim.master.texts import TextTable, text_columns
 from cosim.master.timebase import RESOLUTION, TimeBase
-from cosim.models.signals import TextSteps
 
 
 @dataclass
@@ -68,13 +67,13 @@ class Execution:
                  observers: Sequence[Observer] = (), record: Sequence[VariableRef] = (),
                  divergence_limit: float = 1e6, exact_times: dict[int, float] | None = None,
                  manipulators: Sequence[Manipulator] = (), instance_factory: InstanceFactory | None = None,
-                 texts: TextTable | None = None, grid: tuple[float, int] | None = None) -> None:
+                 texts: TextTable | None = None, timebase: TimeBase | None = None) -> None:
         """``manipulators`` act after the system's own (sources, perturbations) and before pinned inputs;
         ``instance_factory`` makes the instances (default: ``FmuLoader``); the execution closes it;
-        ``texts``: the table that codes String values (``texts.py``; default: a new one in memory); ``grid``: with
-        split steps, the communication step and its ticks (``TimeBase``, ``Stepping.grid``)."""
-        self.timebase = TimeBase(float(step_size), float(start_time), dict(exact_times or {}),
-                                 *(grid or (None, 1)))
+        ``texts``: the table that codes String values (``texts.py``; default: a new one in memory); ``timebase``:
+        the run's time as ``Stepping.timebase`` gives it (its exact times and grid), instead of ``step_size``,
+        ``start_time`` and ``exact_times``."""
+        self.timebase = timebase or TimeBase(float(step_size), float(start_time), dict(exact_times or {}))
         self.system = system
         self.stop_time = stop_time
         self.algorithm = algorithm
@@ -209,7 +208,7 @@ class Execution:
             group[1].append(outputs[c.source.instance].index(c.source.variable))
         for s in self.system.sources:        # a source may also drive a tunable parameter
             self._register_input(fed, inputs, s.target, f"source {s.name!r}", tunable_allowed=True,
-                                 texts=isinstance(s.signal, TextSteps))
+                                 texts=s.gives_texts)
         self._inputs = {name: InstanceInputs(
             self.instances[name].port(inputs[name], self.texts),
             [ConnectionFeed(self._histories[producer], order, tuple(positions), tuple(columns))
@@ -217,8 +216,7 @@ class Execution:
             for name in self.instances}
         self._clearing = [(self._inputs[name], self.rates[name]) for name in self.instances]
         self.source_names = [s.name for s in self.system.sources]
-        self._source_functions = [s.signal.coded(self.texts.code).value if isinstance(s.signal, TextSteps) else
-                                  s.signal.derivative if s.derivative else s.signal.value for s in self.system.sources]
+        self._source_functions = [s.function(self.texts.code) for s in self.system.sources]
         self._sources_tick: int | None = None
         self._sources_now: list[float] = []
         self.columns = self.output_names + self.source_names
@@ -477,7 +475,7 @@ class Execution:
             self._run_steps(points)
         except InstanceTerminated as ended:
             end = next((point for point in points if point > self.tick), None)
-            if end is None or not self._last_sample(ended, end, final=end == points[-1]):
+            if end is None or not self._last_sample(ended, end, points[-1]):
                 raise
 
     def _run_steps(self, points: Sequence[int]) -> None:
@@ -498,25 +496,28 @@ class Execution:
                 self.advance(point - self.tick)
                 self.communicate()
 
-    def _last_sample(self, ended: InstanceTerminated, end: int, final: bool) -> bool:
-        """After ``ended`` stopped its step from the present tick towards ``end``: where its
-        fmi2LastSuccessfulTime lies inside the step, the observers get a row there (as FMPy samples it): its
-        outputs read then, the sources at that time, every other instance's outputs held from the step's start
-        (not with a recorded variable of another instance, whose value there is unknown: the run then ends at the
-        step's start, as before).  True where that row is the stop time's (the step reached it: the run is
-        complete: ``final``, the last point asked for), else False with ``ended.reached`` set where a row was
-        recorded."""
-        start, stop = self.time, self.timebase.time(end)
-        reached = self.instances[ended.instance].last_successful_time()
+    def _last_sample(self, ended: InstanceTerminated, end: int, last: int) -> bool:
+        """After ``ended`` stopped its step from the present tick (towards ``end``, the next point, or the end of
+        its own step on a step of its own): where its fmi2LastSuccessfulTime lies inside the step, the observers
+        get a row there (as FMPy samples it; an ``output_interval`` does not thin it out): its outputs read then,
+        the sources at that time, every other instance's outputs held from the step's start (not with a recorded
+        variable of another instance, whose value there is unknown: the run then ends at the step's start).  True
+        where an instance alone in its system reached the stop time (``last``, the last point asked for): the run
+        is complete; else False, ``ended`` saying where its last sample is."""
+        name = ended.instance
+        step_end = end if self.macro_ticks == 1 else self.tick + self.rates[name]
+        start, stop = self.time, self.timebase.time(step_end)
+        reached = self.instances[name].last_successful_time()
         if (ended.time != start or reached is None or not start < reached <= stop + RESOLUTION
-                or any(owner != ended.instance for owner in self._record_owners)):
+                or any(owner != name for owner in self._record_owners)):
             return False
-        completed = stop - reached <= RESOLUTION * max(1.0, abs(stop))
+        alone = len(self.instances) == 1            # else the others' values at the stop time are not known here
+        completed = alone and stop - reached <= RESOLUTION * max(1.0, abs(stop))
         at = stop if completed else reached
         values: list[float] = []
-        for name, history in self._histories.items():
-            if name == ended.instance:
-                values += self._output_ports[name].read()[:]
+        for other, history in self._histories.items():
+            if other == name:
+                values += self._output_ports[other].read()[:]
             else:
                 values += history.samples[-1] if history.ticks[-1] <= self.tick else history.newest(self.tick)
         values += [value(at) for value in self._source_functions]
@@ -524,10 +525,10 @@ class Execution:
             values.append(port.read()[0])
         self._cells[:] = values
         for observer in self.observers:
-            observer.observe(at, self._row)
-        if completed and final:
+            getattr(observer, "observe_last", observer.observe)(at, self._row)
+        if completed and step_end >= last:
             return True
-        ended.reached = at
+        ended.reached, ended.held = at, not alone
         return False
 
     def _interrupted(self) -> RunInterrupted:

@@ -29,15 +29,18 @@ class InstanceTerminated(Exception):
     Not a failure: the run ends at the step's start ``time``, or where the instance says it got inside the step
     (fmi2LastSuccessfulTime), its outputs recorded there: ``reached`` (``Execution`` sets it)."""
 
-    def __init__(self, instance: str, time: float, reached: float | None = None) -> None:
+    def __init__(self, instance: str, time: float, reached: float | None = None, held: bool = False) -> None:
         super().__init__(instance, time)
-        self.instance, self.time, self.reached = instance, time, reached
+        #: ``held``: the last sample holds the other instances' outputs from the step's start
+        self.instance, self.time, self.reached, self.held = instance, time, reached, held
 
     def __str__(self) -> str:
         said = f"instance {self.instance} ended the run at t = {self.time if self.reached is None else self.reached:.6g} s"
         if self.reached is None or self.reached == self.time:
             return f"{said} (fmi2Terminated)"
-        return f"{said} (fmi2Terminated), in the step from {self.time:.6g} s: its last sample is recorded there"
+        others = " (the other instances' outputs held from the step's start)" if self.held else ""
+        return (f"{said} (fmi2Terminated), in the step from {self.time:.6g} s: its last sample is recorded "
+                f"there{others}")
 
 
 class Port(Protocol):

@@ -32,6 +32,10 @@ class Observer(Protocol):
        in the order of ``columns`` (a view: copy what you keep);
     3. ``finish()`` once, when the execution closes, whether the run completed or not.
 
+    An observer may have ``observe_last(time, values)``: the last row of a run an FMU ended inside a step, at
+    the time it reached (``OutputInterval`` passes it on whatever its interval); without it, ``observe`` gets
+    that row.
+
     ``run_until`` and ``run_points`` step in C (``kernel/steps.py``) only with observers that take a block's
     communication points at once, after the block: those that have ``observe_rows(times, rows)`` (the master's
     recorders ``RecordingObserver``, ``LastValueObserver``, ``block_recorder.BlockRecorder`` and ``OutputInterval``
@@ -131,6 +135,10 @@ class OutputInterval:
             self._record(time, values)
             self.threshold = (self.origin + (math.floor((time - self.origin + self.slack) / self.interval) + 1)
                               * self.interval - self.slack)
+
+    def observe_last(self, time: float, values: np.ndarray) -> None:
+        """The run's last row where an FMU ended it inside a step (``Execution``): passed on, not thinned."""
+        self._record(time, values)
 
     def observe_rows(self, times: np.ndarray, rows: np.ndarray) -> None:
         """Several communication points at once, thinned as ``observe`` one after another thins them."""

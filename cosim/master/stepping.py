@@ -17,8 +17,8 @@ settings, and gives a ``Stepping``:
   (refused otherwise, with the reason); a breakpoint inside that last step acts
   at its end.
 
-``Stepping.run`` then steps an execution made with ``tick``, the algorithm and
-``exact_times`` to the end.
+``Stepping.run`` then steps an execution made with the algorithm and
+``Stepping.timebase`` (the tick, the exact times, the grid) to the end.
 """
 from __future__ import annotations
 
@@ -35,7 +35,7 @@ from cosim.master.algorithms.fixed_step import make_algorithm
 from cosim.master.capabilities import breakpoint_note, fixed_step_instances
 from cosim.master.execution import Execution
 from cosim.master.system_spec import SystemSpec
-from cosim.master.timebase import steps_in
+from cosim.master.timebase import TimeBase
 
 
 @dataclass(frozen=True)
@@ -54,6 +54,10 @@ class Stepping:
     #: with split steps, the communication step and its ticks (``TimeBase``: a grid point's time is ``n * step``)
     grid: tuple[float, int] | None = None
 
+    def timebase(self, start: float = 0.0) -> TimeBase:
+        """The execution's time base for a run from ``start``: the tick, the exact times, the grid."""
+        return TimeBase(self.tick, start, dict(self.exact_times), *(self.grid or (None, 1)))
+
     @property
     def step_log(self) -> StepLog | None:
         """Every accepted and rejected step of an error-controlled run; None for the fixed steps."""
@@ -69,22 +73,18 @@ class Stepping:
 
 def plan_stepping(system: SystemSpec, descriptions: Mapping[str, Any], duration: float, step: float,
                   coupling: str, order: Sequence[str] | None = None,
-                  step_control: StepControl | None = None, start: float = 0.0) -> Stepping:
+                  step_control: StepControl | None = None, start: float = 0.0, stop: float | None = None) -> Stepping:
     """How ``system`` (its FMUs' modelDescriptions by instance) runs for ``duration`` from ``start``; see the
-    module's docstring.  The exact times are the run's own (a breakpoint's time as its signal gives it)."""
+    module's docstring.  The exact times are the run's own (a breakpoint's time as its signal gives it, the stop
+    time after a shorter last step ``stop``, default ``start + duration``)."""
     fixed = fixed_step_instances(descriptions)
     algorithm = make_algorithm(coupling, order)
     if step_control is not None:
         return Stepping(step_control.tick, ErrorControlled(algorithm, step_control))
-    whole, partial = steps_in(duration, step)
+    whole, partial, _ = events.span_of(duration, step)
     if partial:
         _check_shorter_last_step(system, duration, step, fixed)
-    span = whole * step if partial else duration
-    # the schedule counts from 0: each breakpoint as its time from the start, its tick then given its own time
-    since_start = {t - start: t for t in events.breakpoints(system, span, start)}
-    split = events.schedule(span, step, tuple(since_start)) if whole else None
-    if split is not None:
-        split = dataclasses.replace(split, exact={tick: since_start.get(t, start + t) for tick, t in split.exact.items()})
+    split = events.run_schedule(system, duration, step, start)
     details = {"breakpoints": breakpoint_note(fixed)} if fixed else {}
     if split is None or (split.splits and fixed):           # no split step for an FMU that cannot vary its step
         stepping = Stepping(step, algorithm, details=details)
@@ -97,8 +97,9 @@ def plan_stepping(system: SystemSpec, descriptions: Mapping[str, Any], duration:
                             grid=(step, split.per_step) if split.per_step > 1 else None)
     if not partial:
         return stepping
-    final = (stepping.schedule.end if stepping.schedule is not None else whole) + 1
-    return dataclasses.replace(stepping, exact_times={**stepping.exact_times, final: start + duration}, final=final)
+    final = events.final_tick(stepping.schedule, whole)
+    stop = start + duration if stop is None else stop
+    return dataclasses.replace(stepping, exact_times={**stepping.exact_times, final: stop}, final=final)
 
 
 def _check_shorter_last_step(system: SystemSpec, duration: float, step: float, fixed: Sequence[str]) -> None:

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Callable
 
 from cosim.models.signals import Signal, TextSteps
 
@@ -50,8 +51,22 @@ class Source:
     signal: Signal | TextSteps
     derivative: bool = False
 
+    @property
+    def gives_texts(self) -> bool:
+        """A table of texts, for a String input: it feeds the codes of its texts."""
+        return isinstance(self.signal, TextSteps)
+
+    def function(self, code: Callable[[str], float] | None = None) -> Callable[[float], float]:
+        """What the master evaluates at each step's start, as a function of time: the signal's value (or its
+        derivative); a table of texts' codes in the run's ``texts.TextTable`` (``code``)."""
+        if self.gives_texts:
+            if code is None:
+                raise TypeError(f"source {self.name!r} gives texts: its values are codes of the run's text table")
+            return self.signal.coded(code).value
+        return self.signal.derivative if self.derivative else self.signal.value
+
     def value(self, t: float) -> float:
-        return self.signal.derivative(t) if self.derivative else self.signal.value(t)
+        return self.function()(t)
 
 
 @dataclass(frozen=True)
@@ -66,4 +81,4 @@ class SystemSpec:
     @property
     def text_sources(self) -> tuple[str, ...]:
         """The sources that give texts (a String input's table), whose columns hold codes."""
-        return tuple(s.name for s in self.sources if isinstance(s.signal, TextSteps))
+        return tuple(s.name for s in self.sources if s.gives_texts)

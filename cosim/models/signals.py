@@ -338,9 +338,6 @@ class TextSteps:
         _check_samples(self.times, self.texts, "texts")
         object.__setattr__(self, "_jumps", _jump_times(self.times, self.texts, held=True))
 
-    def text(self, t: float) -> str:
-        return self.texts[max(0, bisect.bisect_right(self.times, t) - 1)]
-
     def coded(self, code: Callable[[str], float]) -> Table:
         """The numeric table of each text's ``code``, held, landing where the text changes."""
         return Table(self.times, tuple(code(text) for text in self.texts), "previous", "jumps")

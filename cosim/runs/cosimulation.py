@@ -78,17 +78,16 @@ def cosimulate(scenario: Scenario, fmu_dir: Path | None, recorder: Recorder, loa
         check_connections(scenario, descriptions)
     try:
         stepping = plan_stepping(system, descriptions, scenario.duration, scenario.step, scenario.coupling,
-                                 scenario.order, scenario.step_control, scenario.start_time)
+                                 scenario.order, scenario.step_control, scenario.start_time,
+                                 scenario.stop_time)
     except CosimError as exc:
         raise type(exc)(f"{scenario.path}: {exc}") from None
     started = time.perf_counter()
     status, reason, error, ended = COMPLETE, None, None, None
     recorder = thinned(recorder, scenario.output_interval, scenario.start_time)
-    execution = Execution(system, stepping.tick, stepping.algorithm, start_time=scenario.start_time,
-                          stop_time=scenario.stop_time,
+    execution = Execution(system, stepping.tick, stepping.algorithm, stop_time=scenario.stop_time,
                           observers=[recorder], record=scenario.recorded_variables,
-                          divergence_limit=scenario.divergence_limit, exact_times=stepping.exact_times,
-                          grid=stepping.grid,
+                          divergence_limit=scenario.divergence_limit, timebase=stepping.timebase(scenario.start_time),
                           instance_factory=loader, texts=texts)
     try:
         stop.attach(execution)
@@ -133,7 +132,8 @@ def preflight_report(scenario: Scenario, fmu_dir: Path | None) -> str:
             check_connections(scenario, descriptions)
         warnings = fmu_warnings({spec.name: spec.fmu for spec in system.instances}, scenario.strict_fmus)
         stepping = plan_stepping(system, descriptions, scenario.duration, scenario.step, scenario.coupling,
-                                 scenario.order, scenario.step_control, scenario.start_time)
+                                 scenario.order, scenario.step_control, scenario.start_time,
+                                 scenario.stop_time)
         base = stepping.tick if scenario.step_control else scenario.step      # the grid the report describes
         report = preflight(system, base, scenario.coupling, scenario.order, scenario.recorded_variables,
                            step_control=scenario.step_control)

@@ -22,10 +22,10 @@ from cosim.xy.monolithic import SolverSettings
 
 _SOLVER = SolverSettings()
 #: the options that change no result (only what is logged, or which folder may be replaced): left out of a case's key
-UNKEYED = ("fmi_log", "step_timeout", "overwrite", "fmu_dir", "strict_fmus")
+UNKEYED = ("fmi_log", "step_timeout", "overwrite", "fmu_dir")
 #: the options that change which files a case writes, not its results: in a case's key only when given (such a case's
 #: folder lacks files), so that a case run before the option existed keeps its key
-KEYED_WHEN_GIVEN = ("no_figures",)
+KEYED_WHEN_GIVEN = ("no_figures", "strict_fmus")
 #: the options that change the scenario file's settings, and ``fmu_dir``: the manifest's ``overrides``
 OVERRIDES = ("duration", "step", "coupling", "sgn_epsilon", "fmu_dir")
 

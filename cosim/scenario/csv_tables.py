@@ -60,6 +60,10 @@ def column_values(column: pd.Series) -> tuple[str, tuple]:
     except (ValueError, TypeError):
         pass
     texts = tuple("" if isinstance(v, float) and v != v else str(v) for v in column)     # NaN: an empty cell
+    try:                      # what pandas leaves as text but Python reads as a number: "nan", "inf" (refused later)
+        return "number", tuple(float(t) for t in texts)
+    except ValueError:
+        pass
     if all(t.strip().lower() in ("true", "false") for t in texts):
         return "boolean", tuple(float(t.strip().lower() == "true") for t in texts)
     return "text", texts

@@ -18,6 +18,7 @@ Every option is checked against the FMU's modelDescription here, each error nami
 """
 from __future__ import annotations
 
+import math
 import re
 from dataclasses import dataclass
 from pathlib import Path
@@ -26,6 +27,8 @@ from typing import Any, Sequence
 from cosim.errors import CosimError, close_matches
 from cosim.master.fmi.archive import read_description
 from cosim.master.parameters import check_value, settable
+from cosim.master.timebase import whole_ratio
+from cosim.models.signals import time_order_problem
 from cosim.scenario.csv_tables import TableError, column_values, read_csv_table
 from cosim.scenario.run_names import name_problem
 
@@ -55,6 +58,9 @@ def default_times(md: Any, start: float | None, stop: float | None, step: float 
                   experiment.startTime if experiment is not None and experiment.startTime is not None else 0.0)
     stop = float(stop if stop is not None else
                  experiment.stopTime if experiment is not None and experiment.stopTime is not None else start + 1.0)
+    for option, value in (("--start-time", start), ("--stop-time", stop)):
+        if not math.isfinite(value):
+            raise CosimError(f"{option}: expected a finite time, found {value!r}")
     if not stop > start:
         raise CosimError(f"--stop-time {stop:g} s must come after --start-time {start:g} s")
     if step is None:
@@ -66,7 +72,7 @@ def default_times(md: Any, start: float | None, stop: float | None, step: float 
             step = float(given)
             while (stop - start) / step > 1000:
                 step *= 2
-    return start, stop, float(step)
+    return start, stop, min(float(step), stop - start)           # a longer step: one step to the stop, as FMPy
 
 
 def instance_name(md: Any) -> str:
@@ -78,9 +84,12 @@ def instance_name(md: Any) -> str:
 def scenario_for(request: FmuRequest) -> dict[str, Any]:
     """The scenario (as the YAML's data) that runs ``request``."""
     fmu = Path(request.fmu).resolve()
+    if not fmu.is_file():
+        raise CosimError(f"{request.fmu}: no such FMU file")
     md = read_description(fmu)
     variables = {v.name: v for v in md.modelVariables}
     start, stop, step = default_times(md, request.start_time, request.stop_time, request.step)
+    _check_stop(md, fmu, stop - start, step)
     name = instance_name(md)
     outputs = request.outputs if request.outputs is not None else tuple(
         v.name for v in md.modelVariables if v.causality == "output")
@@ -91,15 +100,24 @@ def scenario_for(request: FmuRequest) -> dict[str, Any]:
     scenario_name = fmu.stem if name_problem(fmu.stem) is None else name
     scenario: dict[str, Any] = {
         "name": scenario_name, "description": f"cosim simulate {fmu.name}",
-        **({"start_time": start} if start else {}), "duration": stop - start, "step": step,
+        **({"start_time": start} if start else {}), "stop_time": stop, "step": step,
         "system": {"instances": [{"name": name, "fmu": str(fmu),
                                   **({"parameters": _values(request.values, variables, fmu)}
                                      if request.values else {})}]},
         "record": [f"{name}.{output}" for output in outputs],
     }
     if request.input is not None:
-        scenario["system"]["sources"] = _sources(Path(request.input).resolve(), variables, name, fmu)
+        scenario["system"]["sources"] = _sources(Path(request.input), variables, name, fmu)
     return scenario
+
+
+def _check_stop(md: Any, fmu: Path, duration: float, step: float) -> None:
+    """A stop time off the step grid needs a shorter last step, which an FMU that cannot vary its step cannot
+    take (FMPy then ends the run early, at the last whole step; this says why instead)."""
+    if whole_ratio(duration, step) is None and not md.coSimulation.canHandleVariableCommunicationStepSize:
+        raise CosimError(f"--stop-time: the run of {duration:g} s is not a whole number of steps of {step:g} s, and "
+                         f"{fmu.name} cannot take the shorter last step to it (canHandleVariableCommunicationStepSize"
+                         f"=\"false\"): give a stop time on the step grid, or --step dividing the run")
 
 
 def _values(given: Sequence[tuple[str, str]], variables: dict[str, Any], fmu: Path) -> dict[str, Any]:
@@ -137,7 +155,8 @@ def typed_value(variable: Any, text: str, where: str) -> float | int | bool | st
 
 
 def _sources(table: Path, variables: dict[str, Any], name: str, fmu: Path) -> list[dict[str, Any]]:
-    """A source per input column of ``table``, each as FMPy applies it."""
+    """A source per input column of ``table`` (named as given in messages, absolute in the scenario), each as
+    FMPy applies it."""
     try:
         frame = read_csv_table(table)
     except TableError as exc:
@@ -147,6 +166,10 @@ def _sources(table: Path, variables: dict[str, Any], name: str, fmu: Path) -> li
         raise CosimError(f"--input {table}: the first column must be 'time' (the cross-check's format: time, then "
                          f"an input per column), found {columns[:1] or 'none'}")
     inputs = [n for n, v in variables.items() if v.causality == "input" or v.variability == "tunable"]
+    times = tuple(_numbers(frame["time"], table, "time"))
+    problem = time_order_problem(times, first=2, row="row")
+    if problem:
+        raise CosimError(f"--input {table}: {problem}")
     sources = []
     for column in columns[1:]:
         variable = variables.get(column)
@@ -155,11 +178,21 @@ def _sources(table: Path, variables: dict[str, Any], name: str, fmu: Path) -> li
             raise CosimError(f"--input {table}: column {column!r}: {fmu.name} has {what} {column!r}"
                              f"{close_matches(column, inputs)}")
         kind, _ = column_values(frame[column])
+        if (kind == "text") != (variable.type == "String"):
+            raise CosimError(f"--input {table}: column {column!r} holds {'texts' if kind == 'text' else 'numbers'}, "
+                             f"and {column} is {variable.type}")
         continuous = variable.type == "Real" and variable.variability == "continuous" and kind == "number"
-        signal = {"kind": "table", "file": str(table), "column": column,
+        signal = {"kind": "table", "file": str(table.resolve()), "column": column,
                   "interpolation": "linear" if continuous else "previous", "breakpoints": "jumps"}
         sources.append({"name": column, "target": f"{name}.{column}", "signal": signal})
     return sources
+
+
+def _numbers(column: Any, table: Path, name: str) -> list[float]:
+    kind, values = column_values(column)
+    if kind != "number" or not all(math.isfinite(v) for v in values):
+        raise CosimError(f"--input {table}: column {name!r} must hold finite numbers")
+    return list(values)
 
 
 def scenario_text(scenario: dict[str, Any]) -> str:

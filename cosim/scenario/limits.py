@@ -47,11 +47,11 @@ def read_limits(r: Reader) -> Limits:
 
 
 def work_problem(setup: XYSetup | SystemSpec, duration: float, step: float, event_exact: bool,
-                 limits: Limits) -> tuple[str, str] | None:
+                 limits: Limits, start: float = 0.0) -> tuple[str, str] | None:
     """What asks for too much work, as (key, message), or None.
 
     ``setup`` is the built-in X-Y setup or a system of its own; ``event_exact``: the run lands on the
-    breakpoints (a fixed-step run; error-controlled steps do not).
+    breakpoints (a fixed-step run; error-controlled steps do not); ``start``: the run's start time.
     """
     internal = setup.stage_parameters.get("max_internal_step") if isinstance(setup, XYSetup) else None
     if internal is not None and duration / internal > limits.internal_steps:
@@ -66,22 +66,26 @@ def work_problem(setup: XYSetup | SystemSpec, duration: float, step: float, even
                 f"duration / sample_time = {duration:g} s / {leaf.sample_time:g} s = "
                 f"{duration / leaf.sample_time:.3g} noise samples; at most {limits.noise_samples:.3g} are allowed "
                 f"(limits.noise_samples raises it)")
-    counts = [(leaf.breakpoint_count(0.0, duration), key) for key, leaf in leaves]
+    counts = [(leaf.breakpoint_count(start, start + duration), key) for key, leaf in leaves]
     total = sum(count for count, _ in counts)
     if total > limits.breakpoints:
         most, key = max(counts)
         return key, (f"the sources have {total:.3g} breakpoints in the run, {most:.3g} of them here; at most "
                      f"{limits.breakpoints:.3g} are allowed (limits.breakpoints raises it)")
-    return _time_base_problem(setup, duration, step) if event_exact else None
+    return _time_base_problem(setup, duration, step, start) if event_exact else None
 
 
-def _time_base_problem(setup: XYSetup | SystemSpec, duration: float, step: float) -> tuple[str, str] | None:
-    """The source whose breakpoints need a time base finer than the run allows, as (key, message), or None."""
-    finder = events.TickFinder(duration, step)
+def _time_base_problem(setup: XYSetup | SystemSpec, duration: float, step: float,
+                       start: float) -> tuple[str, str] | None:
+    """The source whose breakpoints need a time base finer than the run allows, as (key, message), or None: the
+    run's schedule as ``events.run_schedule`` makes it (its whole steps, the breakpoints as times from the start,
+    one in a shorter last step too), one source at a time so that the message names the one that passes."""
+    _, _, span = events.span_of(duration, step)
+    finder = events.TickFinder(span, step)
     last: tuple[str, list] | None = None
     try:
         for key, signal in _signals(setup):
-            times = [(t, events.rational(t)) for t in signal.breakpoints(0.0, duration)]
+            times = [(t, events.rational(t - start)) for t in signal.breakpoints(start, start + duration)]
             off_grid = [(t, r) for t, r in times if finder.grid_tick(r) is None]
             if off_grid:
                 last = key, off_grid

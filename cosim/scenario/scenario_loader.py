@@ -33,7 +33,7 @@ from cosim.scenario.yaml_source import locate, parse_yaml, read_text
 TOP_KEYS = ("name", "description", "duration", "step", "coupling", "order", "stage", "controller", "references",
             "contour", "disturbances", "metrics", "divergence_limit", "fmu_dir", "record", "instance_steps",
             "approximation", "step_control", "parameters", "measurement_noise", "system", "step_timeout",
-            "limits", "output_interval", "strict_fmus", "start_time")
+            "limits", "output_interval", "strict_fmus", "start_time", "stop_time")
 #: the valid values of the top-level numbers (each read with it)
 NUMBER_RANGES: dict[str, Range] = {"duration": POSITIVE, "step": POSITIVE, "output_interval": POSITIVE,
                                    "divergence_limit": POSITIVE, "step_timeout": NON_NEGATIVE}
@@ -59,7 +59,17 @@ def read_scenario(data: Any, path: Path, case: str | None = None, source: str | 
     every error."""
     r = Reader(path, data, "", case)
     r.check_keys(list(TOP_KEYS))
-    duration = r.number("duration", valid=NUMBER_RANGES["duration"])
+    start_time = r.number("start_time", 0.0)
+    stop_time = None
+    if r.has("stop_time"):                    # the stop itself: start + (stop - start) may miss it by a rounding unit
+        if r.has("duration"):
+            r.fail("give the duration or the stop time, not both", "stop_time")
+        stop_time = r.number("stop_time")
+        if not stop_time > start_time:
+            r.fail(f"the stop time must come after the start time {start_time:g} s, found {stop_time:g}", "stop_time")
+        duration = stop_time - start_time
+    else:
+        duration = r.number("duration", valid=NUMBER_RANGES["duration"])
     step = r.number("step", valid=NUMBER_RANGES["step"])
     problem = timing_problem(duration, step)
     if problem:
@@ -89,7 +99,6 @@ def read_scenario(data: Any, path: Path, case: str | None = None, source: str | 
     strict_fmus = r.data.get("strict_fmus", False)
     if not isinstance(strict_fmus, bool):
         r.fail(f"expected true or false, found {describe(strict_fmus)}", "strict_fmus")
-    start_time = r.number("start_time", 0.0)
     if r.has("system"):
         for key in SECTIONS:
             if r.has(key):
@@ -114,7 +123,7 @@ def read_scenario(data: Any, path: Path, case: str | None = None, source: str | 
         step_control=read_step_control(r.child("step_control"), step, duration, own_steps)
         if r.has("step_control") else None,
         source=source, limits=read_limits(r.child("limits")), strict_fmus=strict_fmus,
-        start_time=start_time)
+        start_time=start_time, given_stop_time=stop_time)
     problem = scenario.work_problem()
     if problem:
         r.fail(problem[1], problem[0])

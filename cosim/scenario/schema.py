@@ -97,7 +97,7 @@ def _monte_carlo() -> dict:
 
 def _top() -> dict[str, dict]:
     return {
-        "name": TEXT, "description": TEXT, "duration": NUMBER, "step": NUMBER,
+        "name": TEXT, "description": TEXT, "duration": NUMBER, "stop_time": NUMBER, "step": NUMBER,
         "coupling": {"enum": list(settings.COUPLINGS)}, "order": NAMES, "stage": _stage(), "controller": _controller(),
         "references": _axes(True), "contour": _object(
             {key: ({"const": "circle"} if key == "kind" else
@@ -124,7 +124,8 @@ def scenario_schema() -> dict:
     top["sweep"] = {"oneOf": [{"type": "object", "additionalProperties": {"type": "array", "minItems": 1},
                                "minProperties": 1, "not": {"anyOf": [{"required": [k]} for k in mc.MONTE_CARLO_KEYS]}},
                               _monte_carlo()]}
-    schema = _object(top, ("duration", "step"))
+    schema = _object(top, ("step",))
+    schema["oneOf"] = [{"required": ["duration"]}, {"required": ["stop_time"]}]
     return {"$schema": "https://json-schema.org/draft/2020-12/schema",
             "title": "cosim scenario file", **schema,
             "$defs": {"signal": {"oneOf": [_signal(kind) for kind in signal_readers.SIGNAL_KINDS]}}}

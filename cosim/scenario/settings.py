@@ -57,6 +57,9 @@ class Scenario:
     output_interval: float | None = None
     #: the run's start [s] (a system of its own only): it ends at ``start_time + duration``
     start_time: float = 0.0
+    #: the stop time as the file gives it (``stop_time:`` instead of ``duration:``), which ``start_time +
+    #: duration`` may miss by a rounding unit; None: the duration was given
+    given_stop_time: float | None = None
     #: refuse an FMU whose modelDescription breaks the FMI 2.0 schema (default: run it, with a warning)
     strict_fmus: bool = False
     #: the scenario file's text as it was read: the run manifest records it, and ``cosim rerun`` rebuilds the
@@ -65,7 +68,7 @@ class Scenario:
 
     @property
     def stop_time(self) -> float:
-        return self.start_time + self.duration
+        return self.given_stop_time if self.given_stop_time is not None else self.start_time + self.duration
 
     @property
     def recorded_variables(self) -> tuple[VariableRef, ...]:
@@ -87,7 +90,8 @@ class Scenario:
 
     def work_problem(self) -> tuple[str, str] | None:
         """What in the scenario asks for more work than its limits allow, as (key, message), or None."""
-        return work_problem(self.setup, self.duration, self.step, self.step_control is None, self.limits)
+        return work_problem(self.setup, self.duration, self.step, self.step_control is None, self.limits,
+                            self.start_time)
 
     def with_xy(self, **changes: Any) -> "Scenario":
         """The scenario with settings of its X-Y setup replaced."""
@@ -150,7 +154,10 @@ def _output_problem(scenario: Scenario) -> tuple[str, str] | None:
 
 def with_overrides(scenario: Scenario, **overrides: Any) -> Scenario:
     """The scenario with top-level settings replaced (None: keep), checked like the file."""
-    changed = dataclasses.replace(scenario, **{k: v for k, v in overrides.items() if v is not None})
+    given = {k: v for k, v in overrides.items() if v is not None}
+    if "duration" in given:
+        given["given_stop_time"] = None               # a new duration: the run ends at start + duration
+    changed = dataclasses.replace(scenario, **given)
     problem = timing_problem(changed.duration, changed.step) or _output_problem(changed) or changed.work_problem()
     if problem:
         raise ScenarioError(f"{scenario.path} (with command-line overrides)", problem[0], problem[1])

@@ -20,10 +20,12 @@ SCENARIO_FILE = "scenario.yaml"
 def simulate_fmu_file(request: FmuRequest, options: RunOptions, study: StudyOptions, out: str | None,
                       print_scenario: bool, stops: StopSignals) -> int:
     """Run ``request`` into ``out`` (default ``results/<the FMU's name>``), or print its scenario; the exit code."""
+    from cosim.master.fmi.description_checks import fmu_warnings
     from cosim.runs.run_folder import check_target, real_target
     from cosim.scenario.sweep_cases import cases_from_text
 
     scenario = scenario_for(request)
+    fmu_warnings({"": request.fmu}, options.strict_fmus)          # strict: refused here, naming the FMU
     text = scenario_text(scenario)
     if print_scenario:
         print(text, end="")

@@ -14,6 +14,7 @@ breakpoint's own float (``5 * 3e-4`` is 0.0014999999999999998, and a jump at
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from decimal import Decimal
@@ -186,11 +187,36 @@ def regular_grid(duration: float, step: float) -> np.ndarray:
     return np.arange(round(duration / step) + 1) * step
 
 
+def span_of(duration: float, step: float) -> tuple[int, bool, float]:
+    """A run's whole steps, whether a shorter last step ends it (a duration off the grid), and the span of the
+    whole steps: what its schedule's grid covers (``step`` <= ``duration``, so at least one whole step)."""
+    whole, partial = steps_in(duration, step)
+    return whole, partial, (whole * step if partial else duration)
+
+
+def run_schedule(system: SystemSpec, duration: float, step: float, start: float = 0.0) -> Schedule | None:
+    """The schedule of a fixed-step run from ``start`` (None: the grid alone): every breakpoint of the run lands,
+    one in a shorter last step too, and each breakpoint's tick has the breakpoint's own time (the schedule counts
+    from 0: a breakpoint enters it as its time from the start)."""
+    _, _, span = span_of(duration, step)
+    since_start = {t - start: t for t in breakpoints(system, duration, start)}
+    split = schedule(span, step, tuple(since_start))
+    if split is None:
+        return None
+    return dataclasses.replace(split, exact={tick: since_start.get(t, start + t) for tick, t in split.exact.items()})
+
+
+def final_tick(split: Schedule | None, whole: int) -> int:
+    """The tick of the stop time after a shorter last step: past the last whole step and every breakpoint."""
+    if split is None or not split.splits:
+        return whole + 1
+    return max(split.end, int(split.extra[-1]) if len(split.extra) else 0) + 1
+
+
 def communication_times(system: SystemSpec, duration: float, step: float) -> np.ndarray:
     """Every communication point of a fixed-step run, breakpoints included, and the stop time after a shorter last
     step where the duration is not a whole number of steps (``stepping.py``)."""
-    whole, partial = steps_in(duration, step)
-    span = whole * step if partial else duration
-    split = schedule(span, step, breakpoints(system, span)) if whole else None
-    times = split.times() if split is not None else regular_grid(span, step) if whole else np.zeros(1)
+    _, partial, span = span_of(duration, step)
+    split = run_schedule(system, duration, step)
+    times = split.times() if split is not None else regular_grid(span, step)
     return np.append(times, duration) if partial else times

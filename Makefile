@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 FMUS := build/fmus/XYStage.fmu build/fmus/AdaptiveFuzzyController.fmu build/fmus/TrajectoryGenerator.fmu build/fmus/PidController.fmu
-SLAVE_SOURCES := $(wildcard fmus/*.py) $(wildcard cosim/models/*.py) cosim/fmu_build.py
+SLAVE_SOURCES := $(wildcard fmus/*.py) fmus/fmi2_guard.c $(wildcard cosim/models/*.py) cosim/fmu_build.py cosim/fmu_guard.py
 
 .PHONY: demo test test-fast mutants report bench fmus clean
 

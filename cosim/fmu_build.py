@@ -21,6 +21,7 @@ from pathlib import Path
 from xml.etree import ElementTree
 
 from cosim.errors import FmuError
+from cosim.fmu_guard import guarded_binaries
 
 PACKAGE_DIR = Path(__file__).resolve().parent
 REPO_DIR = PACKAGE_DIR.parent
@@ -51,7 +52,13 @@ def fmu_path(model_name: str, fmu_dir: Path = DEFAULT_FMU_DIR) -> Path:
 
 
 def stage_slave(source: FmuSource, staging: Path) -> Path:
-    """Copy the slave and its helper package into ``staging``; returns the slave's script there."""
+    """Copy the slave and its helper package into ``staging``; returns the slave's script there.
+
+    The script defines the slave's class itself.  pythonfmu 0.7.0's runtime executes it anew at every
+    fmi2Instantiate and keeps the class each execution makes (about 17 to 30 kB per instantiation); a script
+    that binds one class made once per process, or that subclasses one, crashes the runtime after a few
+    instantiations (findClass: "bad argument to internal function", then SIGSEGV): it releases references it does
+    not own to the classes of the slave's MRO, which each kept class's own references make up for."""
     slave = Path(source.directory) / source.slave_file
     if not slave.is_file():
         raise FmuError(f"slave source {slave} not found; cosim must be installed from a checkout "
@@ -124,6 +131,7 @@ def _write_reproducible(raw: Path, target: Path) -> None:
     root = ElementTree.fromstring(entries.pop("modelDescription.xml"))
     _check_variabilities(root, target.name)
     _check_names(root, target.name)
+    entries.update(guarded_binaries(root, entries, root.find("CoSimulation").get("modelIdentifier")))
     root.attrib.pop("generationDateAndTime", None)
     root.set("guid", "")
     digest = hashlib.sha256()

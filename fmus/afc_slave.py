@@ -40,6 +40,8 @@ class AdaptiveFuzzyController(support.SlaveBase):
     description = "Direct adaptive fuzzy controller (L.X. Wang), 6x6 rules, one axis"
 
     output_dependencies = {"i_q": list(INPUTS)}
+    #: u = theta^T xi(z): theta starts at theta_start, z is the state or the error (fuzzy_inputs)
+    initial_dependencies = {"i_q": [*INPUTS, "fuzzy_inputs", *adaptive_fuzzy.THETA_START_NAMES]}
     variable_units = adaptive_fuzzy.VARIABLE_UNITS
     state_attributes = ("values", "theta_start", "theta")
 

@@ -21,6 +21,7 @@ class PidController(support.SlaveBase):
     description = "PID position controller, one axis (the baseline for the adaptive fuzzy controller)"
 
     output_dependencies = {"i_q": list(INPUTS)}
+    initial_dependencies = {"i_q": [*INPUTS, *GAINS, "integral"]}
     variable_units = pid.VARIABLE_UNITS
     state_attributes = ("values",)
 

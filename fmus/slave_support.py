@@ -127,11 +127,14 @@ def state_from_bytes(data: bytes) -> dict[str, Any]:
     return json.loads(data.rstrip(b"\0").decode("utf-8"))
 
 
-def complete_model_structure(root: Element, output_dependencies: Mapping[str, Iterable[str]]) -> Element:
+def complete_model_structure(root: Element, output_dependencies: Mapping[str, Iterable[str]],
+                             initial_dependencies: Mapping[str, Iterable[str]] = {}) -> Element:
     """Add output dependencies and the ``<InitialUnknowns>`` pythonfmu leaves out.
 
     ``output_dependencies`` names, for each output, the inputs it depends on
-    directly (an empty list: it depends on the state only).
+    directly (an empty list: it depends on the state only); ``initial_dependencies``, for each initial unknown,
+    the knowns of initialization (inputs, parameters, start values) its value after initialization depends on.
+    An initial unknown without them gets no ``dependencies``, which FMI 2.0 reads as "on every known".
     """
     variables = root.find("ModelVariables")
     index = {sv.get("name"): i + 1 for i, sv in enumerate(variables)}
@@ -150,7 +153,10 @@ def complete_model_structure(root: Element, output_dependencies: Mapping[str, It
     if initial:
         node = SubElement(structure, "InitialUnknowns")
         for i in initial:
-            SubElement(node, "Unknown", {"index": str(i)})
+            unknown = SubElement(node, "Unknown", {"index": str(i)})
+            name = variables[i - 1].get("name")
+            if name in initial_dependencies:
+                unknown.set("dependencies", " ".join(str(d) for d in sorted(index[k] for k in initial_dependencies[name])))
     return root
 
 
@@ -195,6 +201,8 @@ class SlaveBase(Fmi2Slave):
     ``__init__`` (``register_stored`` for those whose value is ``self.values[name]``) and sets:
 
     * ``output_dependencies``: each output -> the inputs it depends on directly ([]: a state);
+    * ``initial_dependencies``: each output -> the knowns its value after initialization depends on (inputs,
+      parameters, start values: the modelDescription's ``<InitialUnknowns>``);
     * ``variable_units``: each physical Real variable -> its unit (a name of ``models/units.py``), in the modelDescription;
     * ``state_attributes``: the attributes that make up its state, copied whole by fmi2GetFMUstate and
       fmi2SetFMUstate;
@@ -206,6 +214,7 @@ class SlaveBase(Fmi2Slave):
     """
 
     output_dependencies: Mapping[str, Sequence[str]] = {}
+    initial_dependencies: Mapping[str, Sequence[str]] = {}
     variable_units: Mapping[str, str] = {}
     state_attributes: tuple[str, ...] = ()
 
@@ -306,8 +315,8 @@ class SlaveBase(Fmi2Slave):
         return guarded_step(self, self._advance, current_time, step_size)
 
     def to_xml(self, model_options=dict()):
-        return add_units(complete_model_structure(super().to_xml(model_options), self.output_dependencies),
-                         self.variable_units)
+        return add_units(complete_model_structure(super().to_xml(model_options), self.output_dependencies,
+                                                  self.initial_dependencies), self.variable_units)
 
     def _get_fmu_state(self):
         return capture_state({name: getattr(self, name) for name in self.state_attributes})

@@ -25,6 +25,8 @@ CHANNELS = ("x.reference", "y.reference", "x.disturbance", "y.disturbance")
 OUTPUTS = {"position": ("reference", False, units.ANGLE), "velocity": ("reference", True, units.ANGULAR_VELOCITY),
            "T_L": ("disturbance", False, units.TORQUE)}
 CONSTANT, SINE, STEP = 0, 1, 2
+#: what a sine's derivative depends on
+SINE_SHAPE = ("amplitude", "angular_frequency", "phase")
 #: each parameter's description and unit (None: the unit of the channel's signal)
 PARAMETERS = {
     "value": ("constant level; the level after a step", None),
@@ -54,6 +56,11 @@ class TrajectoryGenerator(support.SlaveBase):
     description = "References (position, velocity) and disturbances of the X-Y stage scenarios"
 
     output_dependencies = {f"{a}.{name}": [] for a in ("x", "y") for name in OUTPUTS}
+    #: a channel's value depends on its kind and every parameter; its derivative (velocity) on those of a sine's
+    #: but the offset (a constant's and a step's are 0)
+    initial_dependencies = {f"{a}.{name}": [f"{a}.{kind}.kind", *(f"{a}.{kind}.{p}" for p in PARAMETERS
+                                                                   if not derivative or p in SINE_SHAPE)]
+                            for a in ("x", "y") for name, (kind, derivative, _) in OUTPUTS.items()}
     variable_units = {**{f"{a}.{name}": unit for a in ("x", "y") for name, (_, _, unit) in OUTPUTS.items()},
                       **{f"{channel}.{name}": unit or SIGNAL_UNITS[channel.split(".")[1]]
                          for channel in CHANNELS for name, (_, unit) in PARAMETERS.items()}}

@@ -30,6 +30,8 @@ class XYStage(support.SlaveBase):
 
     #: Outputs are states: they depend on no input directly.
     output_dependencies = {f"{a}.{q}": [] for a in AXES for q in ("position", "velocity")}
+    #: after initialization each state is its start value
+    initial_dependencies = {f"{a}.{q}": [f"{a}.{q}_start"] for a in AXES for q in ("position", "velocity")}
     variable_units = {"max_internal_step": units.TIME,
              **{f"{a}.{n}": u for a in AXES for n, u in stage.VARIABLE_UNITS.items()}}
     state_attributes = ("values", "started")

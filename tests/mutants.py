@@ -93,6 +93,13 @@ MUTANTS = (
            ("tests/test_foreign_fmus.py",)),
     Mutant("grid-times-of-the-fine-tick", "cosim/master/timebase.py", "if self.per_step > 1:", "if False:",
            ("tests/test_foreign_fmus.py",)),
+    # the FMUs' guard layer (issue 29), built into the copy's FMUs by the tests' session fixture
+    Mutant("guard-any-call-in-any-state", "fmus/fmi2_guard.c", "    if (g->state & mask)\n        return 1;",
+           "    if (mask)\n        return 1;", ("tests/test_strict_host.py::test_every_call_gets_the_status_fmi_2_0_asks_for_and_a_refused_one_changes_nothing",)),
+    Mutant("guard-uri-not-decoded", "fmus/fmi2_guard.c", "        if (*p == '%' && path != location) {",
+           "        if (0) {", ("tests/test_strict_host.py::test_every_form_of_a_file_uri_finds_a_folder_of_any_name",)),
+    Mutant("guard-outputs-settable", "fmus/fmi2_guard.c", '"an output, which no host may set";', "NULL;",
+           ("tests/test_strict_host.py::test_every_call_gets_the_status_fmi_2_0_asks_for_and_a_refused_one_changes_nothing",)),
     # the compiled step loop (built again for each mutant of its C), against the Python path
     Mutant("compiled-jacobi-takes-the-newest", COMPILED,
            "(p->jacobi ? producer->out_start : producer->out_values)[h[2]]", "producer->out_values[h[2]]",

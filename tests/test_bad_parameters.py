@@ -1,13 +1,15 @@
-"""A bad parameter (stage x.J = -1) in every host: the FMU fails fmi2ExitInitializationMode with fmi2Fatal.
+"""A bad parameter (stage x.J = -1) in every host: the FMU fails fmi2ExitInitializationMode with fmi2Error.
 
-pythonfmu 0.7.0 fails it only on an exception (``support.check_setup`` raises); what each host then does
-is pinned here, each in a subprocess (a host may abort):
-- FMPy ``simulate_fmu`` raises; the reason is in the FMU's log (pythonfmu logs only with debug logging on);
-- our master (``cosim run``) exits 2 with the FMU's reason and never calls the instance again;
+pythonfmu 0.7.0 fails it only on an exception (``support.check_setup`` raises), as fmi2Fatal; the FMU's guard
+layer (``fmus/fmi2_guard.c``) reports fmi2Error (the other instances go on) and passes the reason on whatever
+the host's debug logging.  What each host then does is pinned here, each in a subprocess (a host may abort):
+- FMPy ``simulate_fmu`` raises; the reason is in the FMU's log, with debug logging on or off;
+- our master (``cosim run``) exits 2 with the FMU's reason, and frees the instance without terminating it;
 - libcosim prints the reason and aborts the process (its thread pool lets the error escape; a C FMU
   that returns fmi2Error does the same);
 - Ecos ignores the status and runs on, reporting nothing (it turns FMU logging off);
-- a host that frees the instance after fmi2Fatal (Ecos, a C host) makes no invalid memory access.
+- a host that terminates and frees the instance after the failure (Ecos, a C host): the termination is refused
+  (FMI 2.0 allows only freeing and resetting then), the free is safe.
 """
 from __future__ import annotations
 
@@ -69,11 +71,12 @@ def test_fmpy_simulate_fmu_raises_and_the_fmus_log_has_the_reason(stage_fmu):
     done = _python(FMPY, str(stage_fmu), "on")
     assert done.returncode == 0, done.stderr
     lines = done.stdout.splitlines()
-    assert lines[0] == "raised: fmi2ExitInitializationMode failed with status 4 (fatal)."
-    assert eval(lines[1]) == [(4, "Fatal py exception encountered: [exitInitializationMode] PyObject_CallMethod\n"
-                                  f"XYStage: {REASON}")]
-    quiet = _python(FMPY, str(stage_fmu), "off")                 # pythonfmu logs nothing without debug logging
-    assert quiet.stdout.splitlines() == ["raised: fmi2ExitInitializationMode failed with status 4 (fatal).", "[]"]
+    assert lines[0] == "raised: fmi2ExitInitializationMode failed with status 3 (error)."
+    reason = (3, "Fatal py exception encountered: [exitInitializationMode] PyObject_CallMethod\n"
+                 f"XYStage: {REASON}")
+    assert eval(lines[1])[0] == reason and eval(lines[1])[1][0] == 1           # the guard's warning follows
+    quiet = _python(FMPY, str(stage_fmu), "off")      # pythonfmu logs its errors only with debug logging: not so here
+    assert quiet.stdout.splitlines()[0] == lines[0] and eval(quiet.stdout.splitlines()[1])[0] == reason
 
 
 @pytest.mark.slow
@@ -174,7 +177,8 @@ def test_ecos_ignores_the_failure_and_frees_the_instance_without_crashing(bad_ex
     ssp, _ = bad_exported
     done = _python(ECOS, str(ssp), env={**os.environ, "TMPDIR": str(tmp_path)})
     assert done.returncode == 0, (done.stdout, done.stderr[-2000:])
-    assert done.stdout.splitlines() == ["init: True", "J: -1.0 position: 1.0", "freed"]     # every step refused
+    lines = done.stdout.splitlines()        # every call after the failure refused: the values are none of the FMU's
+    assert lines[0] == "init: True" and lines[1].startswith("J: ") and lines[2] == "freed"
     assert "invalid parameter" not in done.stdout + done.stderr
 
 
@@ -195,7 +199,10 @@ FREE_AFTER_FATAL = """
             fmu.exitInitializationMode()
         except Exception as exc:
             print(exc)
-        fmu.fmi2Terminate(fmu.component)
+        try:
+            fmu.fmi2Terminate(fmu.component)
+        except Exception as exc:
+            print("terminate:", exc.status)
         fmu.fmi2FreeInstance(fmu.component)
     import gc
     gc.collect()
@@ -205,15 +212,14 @@ FREE_AFTER_FATAL = """
 
 
 def test_a_host_that_frees_the_instance_after_fatal_survives_it(stage_fmu):
-    """fmi2Terminate and fmi2FreeInstance after the fatal fmi2ExitInitializationMode, three instances: the host
-    goes on.  Whether it touches freed memory depends on timing: valgrind found nothing in most runs and 4
-    invalid reads in one (pythonfmu releases its slave on fmi2Fatal), so this master never frees a fatal
-    instance, and this test asserts only what holds every time."""
+    """fmi2Terminate and fmi2FreeInstance after the failed fmi2ExitInitializationMode, three instances: the
+    termination is refused (3: fmi2Error), the host goes on.  pythonfmu's runtime has released the slave; the
+    guard layer never calls it for that instance again, so freeing it touches no freed memory."""
     done = subprocess.run([sys.executable, "-c", textwrap.dedent(FREE_AFTER_FATAL), str(stage_fmu), "-1.0"],
                           capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr[-2000:]
-    assert done.stdout.count("fmi2ExitInitializationMode failed with status 4 (fatal)") == 3
-    assert done.stdout.splitlines()[-1] == "freed"
+    assert done.stdout.count("fmi2ExitInitializationMode failed with status 3 (error)") == 3
+    assert done.stdout.count("terminate: 3") == 3 and done.stdout.splitlines()[-1] == "freed"
 
 
 @pytest.mark.skipif(shutil.which("fmusim") is None,

@@ -81,12 +81,20 @@ def test_host_env_refuses_a_python_without_numpy(monkeypatch):
     assert str(error.value) == f"numpy is not installed in this Python ({sys.executable}); the FMUs import it"
 
 
-def test_without_libpython_the_c_host_cannot_load_the_fmus(host, fmu_dir, tmp_path):
+def test_without_the_host_environment_the_fmus_say_what_is_missing(host, fmu_dir, tmp_path):
+    """No libpython preloaded, no PYTHONPATH: the FMU's guard layer loads libpython by its soname where the
+    dynamic loader finds one (here the system's), whose Python then lacks the slaves' packages; where it finds
+    none, the guard says so.  Either way fmi2Instantiate returns NULL with the reason, and the host goes on."""
+    from cosim.fmu_guard import libpython_soname
+
     system, sources = write_system(*_jacobi_run(fmu_dir), tmp_path)
     done = subprocess.run([str(host), str(system), str(sources), str(tmp_path / "out.txt")],
                           capture_output=True, text=True, env={"PATH": "/usr/bin:/bin"})
-    assert done.returncode == 1
-    assert "undefined symbol: _Py_NoneStruct" in done.stderr
+    assert done.returncode == 1 and "fmi2Instantiate returned NULL" in done.stderr
+    cached = libpython_soname() in subprocess.run(["ldconfig", "-p"], capture_output=True, text=True).stdout
+    expected = ("No module named 'numpy'" if cached else
+                f"no Python in this process, and {libpython_soname()} cannot be loaded")
+    assert expected in done.stderr, done.stderr
 
 
 def _jacobi_run(fmu_dir: Path):

@@ -118,7 +118,7 @@ CASES: dict[str, tuple[Callable[[Path, dict], Path], str]] = {
                            " the FMU has no binaries"),
     "misnamed_binary": (lambda p, m: write_fmu(p, {(n.replace("PidController.so", "Pid.so")): d for n, d in m.items()}),
                         "bad.fmu: no binary for this platform: expected binaries/linux64/PidController.so;"
-                        " the FMU has binaries for linux64 (Pid.so), win64 (PidController.dll)"),
+                        " the FMU has binaries for linux64 (Pid.so, PidController_pythonfmu.so), win64 (PidController.dll)"),
     "binary_is_text": (lambda p, m: write_fmu(p, {**m, SO: b"not a shared library"}),
                        "bad.fmu: cannot load its binary binaries/linux64/PidController.so: file too short"),
     "binary_is_not_an_fmu": (lambda p, m: write_fmu(p, {**m, SO: SHARED_LIBRARY.read_bytes()}),

@@ -42,6 +42,46 @@ def test_model_descriptions_declare_what_the_master_relies_on(stage_fmu, control
         "position", "reference_position", "reference_velocity", "velocity"]
 
 
+def test_without_a_c_compiler_the_build_says_what_it_needs(tmp_path, monkeypatch):
+    from cosim import fmu_guard
+
+    monkeypatch.setattr(fmu_guard, "compiler", lambda: None)
+    with pytest.raises(FmuError, match=r"building the FMUs needs a C compiler \(cc or gcc\) for their guard layer, "
+                                       r"fmus/fmi2_guard.c: install one \(Debian: apt install gcc\)"):
+        build_fmu(FMU_SOURCES[3], tmp_path)
+    assert not list(tmp_path.glob("*.fmu"))
+
+
+def test_the_guard_compiles_without_a_warning(fmu_dir, tmp_path):
+    import subprocess
+
+    import fmpy
+
+    from cosim.fmu_guard import GUARD_SOURCE, compiler, guard_header
+
+    if compiler() is None:
+        pytest.skip("no C compiler")
+    from xml.etree import ElementTree
+
+    with zipfile.ZipFile(fmu_dir / "XYStage.fmu") as archive:
+        (tmp_path / "guard_model.h").write_text(guard_header(ElementTree.fromstring(archive.read(
+            "modelDescription.xml")), "XYStage"))
+    done = subprocess.run([compiler(), "-std=gnu11", "-O2", "-fPIC", "-shared", "-Wall", "-Wextra", "-Werror",
+                           "-Wno-unused-parameter", "-I", str(tmp_path), "-I",
+                           str(Path(fmpy.__file__).parent / "c-code"), str(GUARD_SOURCE), "-o",
+                           str(tmp_path / "guard.so"), "-ldl", "-lpthread", "-lm"], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+
+
+def test_the_linux64_binary_is_the_guard_and_pythonfmu_s_runtime_lies_beside_it(fmu_dir):
+    for source in FMU_SOURCES:
+        with zipfile.ZipFile(fmu_dir / f"{source.model_name}.fmu") as archive:
+            names = set(archive.namelist())
+            guard = archive.read(f"binaries/linux64/{source.model_name}.so")
+        assert f"binaries/linux64/{source.model_name}_pythonfmu.so" in names
+        assert b"the communication point t = %.17g s does not follow on" in guard     # the guard's own words
+
+
 def test_build_is_reproducible(tmp_path, fmu_dir):
     for source in FMU_SOURCES:
         again = build_fmu(source, tmp_path)
@@ -232,7 +272,7 @@ def test_two_controller_instances_stay_independent(controller_fmu, open_instance
     assert (a.get_value("r"), b.get_value("r"), b.get_value("k1")) == (50.0, 20.0, 10.0)
     _controller_inputs(b)
     a2 = [a.get_value(n) for n in THETA]
-    for k in range(5):
+    for k in range(5, 10):                                   # on from where b's steps got (FMI 2.0)
         b.do_step(k * 1e-3, 1e-3)
     thetas_b = np.array([b.get_value(n) for n in THETA])
     assert [a.get_value(n) for n in THETA] == a2              # stepping b leaves a alone
@@ -253,8 +293,9 @@ def test_a_slave_exception_becomes_a_clean_error(stage_fmu, open_instance):
 
 def test_invalid_parameter_fails_initialization_with_the_reason_and_the_instance_is_left_alone(controller_fmu,
                                                                                                  tmp_path):
-    """pythonfmu fails fmi2ExitInitializationMode only on an exception, as fmi2Fatal: the master shows the
-    FMU's reason without pythonfmu's header line and never calls the instance again (not even to free it)."""
+    """pythonfmu fails fmi2ExitInitializationMode only on an exception, as fmi2Fatal, and releases the slave; the
+    FMU's guard layer reports fmi2Error: the master shows the FMU's reason without pythonfmu's header line, then
+    the guard's, and frees the instance without terminating it (FMI 2.0: after fmi2Error, free or reset)."""
     instance = FmuInstance("c", FmuArchive.open(controller_fmu, tmp_path))
     instance.instantiate()
     instance.set_values({"k1": -1.0})
@@ -265,13 +306,16 @@ def test_invalid_parameter_fails_initialization_with_the_reason_and_the_instance
     assert str(info.value) == ("instance 'c' reported errors during initialization:\n"
                                "  c: invalid parameter: k1 must be a finite number > 0 "
                                "(A must be Hurwitz, r positive), got -1.0")
-    assert instance.fatal
-    assert instance.messages[-1][0] == "fatal" and instance.messages[-1][2].startswith("Fatal py exception")
+    assert instance.errored and not instance.fatal
+    assert any(label == "error" and text.startswith("Fatal py exception") for label, _, text in instance.messages)
+    assert instance.messages[-1][:2] == ("warning", "logStatusWarning") and \
+        "the FMU's runtime released this instance" in instance.messages[-1][2]
     called = []
     instance.slave.terminate = lambda: called.append("fmi2Terminate")
-    instance.slave.freeInstance = lambda: called.append("fmi2FreeInstance")
+    free = instance.slave.freeInstance
+    instance.slave.freeInstance = lambda: (called.append("fmi2FreeInstance"), free())
     instance.close()
-    assert called == []
+    assert called == ["fmi2FreeInstance"]
 
 
 def test_unknown_variable_names_close_matches(controller_fmu, tmp_path):

@@ -14,7 +14,7 @@ PACKAGE = Path(__file__).resolve().parents[1] / "cosim"
 
 #: lowest first; a module may import from its own layer and the layers before it
 LAYERS: tuple[tuple[str, ...], ...] = (
-    ("cosim.errors", "cosim.atomic_files", "cosim.input_limits", "cosim.fmu_build", "cosim.models"),
+    ("cosim.errors", "cosim.atomic_files", "cosim.input_limits", "cosim.fmu_build", "cosim.fmu_guard", "cosim.models"),
     ("cosim.master",),
     ("cosim.scenario",),
     ("cosim.xy",),

@@ -107,6 +107,13 @@ def test_the_ssp_validates_and_holds_the_system(exported):
         root = ET.fromstring(z.read("SystemStructure.ssd"))
     experiment = root.find("{http://ssp-standard.org/SSP1/SystemStructureDescription}DefaultExperiment")
     assert float(experiment.get("stopTime")) == scenario.duration
+    # OMSimulator's annotation of the root system, which it needs to load the file (the others ignore it)
+    ssd, ssc = "{http://ssp-standard.org/SSP1/SystemStructureDescription}", "{http://ssp-standard.org/SSP1/SystemStructureCommon}"
+    oms = "{https://raw.githubusercontent.com/OpenModelica/OMSimulator/master/schema/oms.xsd}"
+    annotation = root.find(f"{ssd}System/{ssd}Annotations/{ssc}Annotation")
+    assert annotation.get("type") == "org.openmodelica"
+    master = annotation.find(f"{oms}Annotations/{oms}SimulationInformation/{oms}FixedStepMaster")
+    assert master.get("description") == "oms-ma" and float(master.get("stepSize")) == scenario.step
     bound = {p.name: p.value for p in fmpy_parameter_set(ssp).parameters}
     for spec in system.instances:
         causality = {v.name: v.causality for v in read_model_description(str(spec.fmu)).modelVariables}

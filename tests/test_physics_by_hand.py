@@ -107,8 +107,8 @@ def test_a_tunable_friction_set_between_steps_acts_from_then_on(stage_fmu, tmp_p
                   "x.velocity_start": changed[100, 1]}
     instance = open_fmu(stage_fmu, "fresh", tmp_path, parameters)
     instance.set_values({"x.i_q": 0.5, "x.T_L": 0.1})
-    for k in range(100):
-        instance.do_step(0.1 + k * 1e-3, 1e-3)
+    for k in range(100):                           # from its own start: the stage is time-invariant
+        instance.do_step(k * 1e-3, 1e-3)
     fresh = (instance.get_value("x.position"), instance.get_value("x.velocity"))
     instance.close()
     assert tuple(changed[-1]) == pytest.approx(fresh, rel=1e-12)
@@ -149,13 +149,13 @@ def test_the_controller_computes_wangs_law_written_by_hand(controller_fmu, tmp_p
     design = {"k1": k1, "k2": k2, "q11": q11, "q12": q12, "q22": q22, "r": r,
               **{f"theta_start[{i + 1}]": float(theta[i]) for i in range(36)}}
     instance = open_fmu(controller_fmu, "c", tmp_path, design)
-    for _ in range(5):
+    for k in range(5):
         ym, dym, x, dx = rng.uniform(-2.5, 2.5, size=4)
         instance.set_values({"reference_position": ym, "reference_velocity": dym, "position": x, "velocity": dx})
         basis = np.array(xi(x, dx))
         assert instance.get_value("i_q") == pytest.approx(float(theta @ basis), rel=1e-12, abs=1e-14)
         e = np.array([ym - x, dym - dx])
-        instance.do_step(0.0, 1e-3)
+        instance.do_step(k * 1e-3, 1e-3)
         theta = theta + 1e-3 * r * float(e @ p_n) * basis
         assert [instance.get_value(f"theta[{i + 1}]") for i in range(36)] == pytest.approx(list(theta), rel=1e-12)
     instance.close()

@@ -52,9 +52,13 @@ def _run(fmu: Path, mode: int) -> dict:
     return json.loads(proc.stdout.strip().splitlines()[-1])
 
 
-def test_unguarded_exception_is_fatal_and_guarded_one_is_a_discard_with_traceback(probe_fmu):
+def test_unguarded_exception_is_an_error_and_guarded_one_is_a_discard_with_traceback(probe_fmu):
+    """pythonfmu's runtime answers an unguarded exception with fmi2Fatal (and releases the slave); the FMU's guard
+    layer (fmus/fmi2_guard.c) reports fmi2Error, as the other instances go on, says so in a warning, and refuses
+    the instance's further calls but fmi2FreeInstance."""
     fatal = _run(probe_fmu, 2)
-    assert "status 4 (fatal)" in fatal["status"]
+    assert "status 3 (error)" in fatal["status"]
+    assert any("fmi2DoStep failed: the FMU's runtime released this instance" in m for m in fatal["messages"])
     guarded = _run(probe_fmu, 1)
     assert "status 2 (discard)" in guarded["status"]
     assert any("Traceback" in m and "probe failure at 100%" in m for m in guarded["messages"])
@@ -136,18 +140,22 @@ EXIT_HOST = textwrap.dedent("""
 @pytest.mark.slow
 @pytest.mark.skipif(shutil.which("valgrind") is None, reason="needs valgrind to see the use after free")
 def test_exit_time_double_release_is_reproduced_and_avoided(probe_fmu, tmp_path):
-    """pythonfmu 0.7.0 frees its interpreter state twice at process exit; cosim resets it first.
+    """pythonfmu 0.7.0 frees its interpreter state twice at process exit; cosim resets it first, and so does each
+    FMU's guard layer (an exit hook registered after the runtime's destructors, so it runs before them).
 
     The corruption aborts only some runs ("corrupted double-linked list"), so the test
     looks at it directly: valgrind sees finalizePythonInterpreter read freed memory.
     Every pythonfmu FMU carries the same export library, so the trap probe's instance shows it.
     """
-    archive = FmuArchive.open(probe_fmu, tmp_path)
-    host_arguments = [str(archive.unzip_dir / archive.binary), (archive.unzip_dir / "resources").as_uri(),
-                      archive.model_description.guid]
+    from cosim.fmu_guard import runtime_name
 
-    def invalid_reads_in_finalizer(mode: str) -> int:
-        log = tmp_path / f"{mode}.log"
+    archive = FmuArchive.open(probe_fmu, tmp_path)
+    guard = archive.unzip_dir / archive.binary
+    runtime = guard.with_name(runtime_name(archive.model_description.coSimulation.modelIdentifier))
+
+    def invalid_reads_in_finalizer(mode: str, library: Path = runtime) -> int:
+        host_arguments = [str(library), (archive.unzip_dir / "resources").as_uri(), archive.model_description.guid]
+        log = tmp_path / f"{mode}_{library.name}.log"
         # --undef-value-errors=no: a read of freed memory is an addressability error, which memcheck still
         # reports; not tracking undefined values makes each run about twice as fast.  --leak-check=no: no
         # leak search of the whole heap at exit, which the count does not read
@@ -157,5 +165,6 @@ def test_exit_time_double_release_is_reproduced_and_avoided(probe_fmu, tmp_path)
         assert proc.returncode == 0, proc.stderr
         return log.read_text().count("finalizePythonInterpreter")
 
-    assert invalid_reads_in_finalizer("plain") > 0
-    assert invalid_reads_in_finalizer("released") == 0
+    assert invalid_reads_in_finalizer("plain") > 0                 # pythonfmu's runtime alone: the trap
+    assert invalid_reads_in_finalizer("released") == 0              # the master's release before exit
+    assert invalid_reads_in_finalizer("plain", guard) == 0          # the FMU as built: its guard releases it

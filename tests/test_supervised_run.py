@@ -47,7 +47,7 @@ FAULTS = {
     "segfault": (3, "instance faulty_x crashed (SIGSEGV) in fmi2DoStep at t = 0.05 s", 6),
     "abort": (3, "instance faulty_x crashed (SIGABRT) in fmi2DoStep at t = 0.05 s", 6),
     "exit": (3, "instance faulty_x ended the worker process (exit code 7) in fmi2DoStep at t = 0.05 s", 6),
-    "raise": (3, "at t = 0.05 s (step 0.01 s): instance 'faulty_x': fmi2DoStep failed with status 4 (fatal)", 6),
+    "raise": (3, "at t = 0.05 s (step 0.01 s): instance 'faulty_x': fmi2DoStep failed with status 3 (error)", 6),
     "discard": (3, "at t = 0.05 s (step 0.01 s): instance 'faulty_x': fmi2DoStep failed with status 2 (discard)", 6),
     "nan": (3, "simulation diverged at t = 0.06 s: faulty_x.x = nan", 7),
 }

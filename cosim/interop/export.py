@@ -41,6 +41,8 @@ CONSTANT, SINE, STEP = 0, 1, 2
 SSD = "http://ssp-standard.org/SSP1/SystemStructureDescription"
 SSC = "http://ssp-standard.org/SSP1/SystemStructureCommon"
 SSV = "http://ssp-standard.org/SSP1/SystemStructureParameterValues"
+#: OMSimulator's vendor annotation, from which alone it takes the root system's kind (other tools ignore it)
+OMS = "https://raw.githubusercontent.com/OpenModelica/OMSimulator/master/schema/oms.xsd"
 OSP = "http://opensimulationplatform.com/MSMI/OSPSystemStructure"
 
 
@@ -103,6 +105,7 @@ def ssd_document(system: SystemSpec, scenario: Scenario, md: dict) -> ET.Element
     ET.register_namespace("ssd", SSD)
     ET.register_namespace("ssc", SSC)
     ET.register_namespace("ssv", SSV)
+    ET.register_namespace("oms", OMS)
     root = ET.Element(f"{{{SSD}}}SystemStructureDescription", version="1.0", name=scenario.name)
     sys_el = ET.SubElement(root, f"{{{SSD}}}System", name=scenario.name)
     elements = ET.SubElement(sys_el, f"{{{SSD}}}Elements")
@@ -126,9 +129,20 @@ def ssd_document(system: SystemSpec, scenario: Scenario, md: dict) -> ET.Element
     for c in system.connections:
         ET.SubElement(connections, f"{{{SSD}}}Connection", startElement=c.source.instance,
                       startConnector=c.source.variable, endElement=c.target.instance, endConnector=c.target.variable)
+    _oms_master(sys_el, scenario.step)
     ET.SubElement(root, f"{{{SSD}}}DefaultExperiment", startTime="0.0", stopTime=repr(float(scenario.duration)))
     ET.indent(root)
     return ET.ElementTree(root)
+
+
+def _oms_master(system: ET.Element, step: float) -> None:
+    """OMSimulator's annotation of the root system: a fixed-step master at ``step`` (without it OMSimulator refuses
+    the file, "[NewSystem] internal error"; the SSP schema lets any tool annotate)."""
+    annotation = ET.SubElement(ET.SubElement(system, f"{{{SSD}}}Annotations"), f"{{{SSC}}}Annotation",
+                               type="org.openmodelica")
+    information = ET.SubElement(ET.SubElement(annotation, f"{{{OMS}}}Annotations"),
+                                f"{{{OMS}}}SimulationInformation")
+    ET.SubElement(information, f"{{{OMS}}}FixedStepMaster", description="oms-ma", stepSize=repr(float(step)))
 
 
 def write_ssp(system: SystemSpec, scenario: Scenario, path: Path) -> Path:

@@ -1,15 +1,15 @@
 """What a C or C++ host needs to run this project's FMUs with the Python that runs this module.
 
-A pythonfmu 0.7.0 FMU's binary calls into CPython but has no ``DT_NEEDED`` on libpython, and its slave
-imports numpy.  Loaded by a program that is not Python, it fails with ``undefined symbol: _Py_NoneStruct``
-unless libpython is loaded first (``LD_PRELOAD``, or the host's own ``dlopen(..., RTLD_GLOBAL)``), and its
-fmi2Instantiate fails with ``No module named 'numpy'`` unless numpy is on ``PYTHONPATH``.
+The FMUs' binary (the guard layer, ``fmus/fmi2_guard.c``) calls into CPython but has no ``DT_NEEDED`` on
+libpython, and the slaves import numpy.  Loaded by a program that is not Python, the guard loads libpython by
+its soname where the host has not loaded one, which finds the system's if there is one (another Python than
+the venv's), and fmi2Instantiate fails with ``No module named 'numpy'`` unless numpy is on ``PYTHONPATH``.
+``LD_PRELOAD`` makes it this Python's libpython.
 
-``PYTHONHOME`` is given too: pythonfmu starts the interpreter under the program name ``./PythonFMU``,
-so CPython looks for its standard library from the host's working directory up before it falls back
-to the prefix it was built with.  A host started under ``/usr`` with a pyenv libpython gets the
-system's ``/usr/lib/python3.11`` (seen on this machine); ``PYTHONHOME`` makes the choice independent of
-the working directory.
+``PYTHONHOME`` is given too: CPython looks for its standard library from the program it runs in upward before
+it falls back to the prefix it was built with.  A host started under ``/usr`` with a pyenv libpython gets the
+system's ``/usr/lib/python3.11`` (seen on this machine); ``PYTHONHOME`` makes the choice independent of where
+the host is.
 """
 from __future__ import annotations
 

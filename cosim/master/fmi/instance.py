@@ -30,7 +30,7 @@ from cosim.master.texts import TextTable
 log = logging.getLogger(__name__)
 
 _STATUS = ["ok", "warning", "discard", "error", "fatal", "pending"]
-_WARNING, _DISCARD, _FATAL = 1, 2, 4
+_WARNING, _DISCARD, _ERROR, _FATAL = 1, 2, 3, 4
 #: how many of an instance's newest messages it keeps in memory (an FMU that logs every step stays bounded)
 KEPT_MESSAGES = 200
 #: the variable types a port reads and writes (as float64 values; a String as its text's code)
@@ -121,6 +121,8 @@ class FmuInstance:
         self._instantiated = False
         self._status = 0                         # the newest failing call's status
         self.fatal = False
+        #: a call returned fmi2Error: FMI 2.0 then allows fmi2FreeInstance and fmi2Reset only, not fmi2Terminate
+        self.errored = False
 
     # -- lifecycle -------------------------------------------------------------------------
     def instantiate(self) -> None:
@@ -194,6 +196,7 @@ class FmuInstance:
     def _failed(self, function: str, status: int) -> NoReturn:
         self._status = status
         self.fatal = self.fatal or status >= _FATAL
+        self.errored = self.errored or status == _ERROR
         label = _STATUS[status] if 0 <= status < len(_STATUS) else "illegal return code"
         raise FmuError(f"instance {self.name!r}: {function} failed with status {status} ({label})."
                        f"{self._recent_messages()}")
@@ -295,7 +298,7 @@ class FmuInstance:
         self._checked("fmi2FreeFMUstate", self.slave.freeFMUstate, state)
 
     def close(self) -> None:
-        """Terminate and free; safe to call after a failure.
+        """Terminate and free; safe to call after a failure (after fmi2Error only freed, as FMI 2.0 allows).
 
         After fmi2Fatal no FMI function may be called (pythonfmu frees its Python
         object on a fatal error, so freeing the instance again corrupts memory):
@@ -308,8 +311,9 @@ class FmuInstance:
             log.warning("instance %s returned fmi2Fatal; it is not terminated or freed", self.name)
             return
         try:
-            self._heartbeat.call = self._codes["fmi2Terminate"]
-            self.slave.terminate()
+            if not self.errored:
+                self._heartbeat.call = self._codes["fmi2Terminate"]
+                self.slave.terminate()
         except Exception as exc:  # a failed instance may refuse to terminate
             log.debug("instance %s: terminate failed: %s", self.name, exc)
         try:
@@ -329,7 +333,8 @@ class FmuInstance:
             return method(*args, **kwargs)
         except FMICallException as exc:
             self._status = exc.status
-            self.fatal = self.fatal or exc.status >= 4
+            self.fatal = self.fatal or exc.status >= _FATAL
+            self.errored = self.errored or exc.status == _ERROR
             raise FmuError(f"instance {self.name!r}: {exc}{self._recent_messages()}") from None
         except Exception as exc:
             raise FmuError(f"instance {self.name!r}: {exc}{self._recent_messages()}") from None
